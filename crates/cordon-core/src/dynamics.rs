@@ -1,0 +1,87 @@
+//! Agent dynamics.
+//!
+//! [`AgentDynamics`] is the swappable part of step 3 of the loop: it holds
+//! a commanded velocity for `dt` and advances one agent's state. The paper's
+//! model is [`SingleIntegrator`]; richer vehicles (a multirotor with a
+//! cascaded velocity loop) implement the same trait with a larger state.
+
+use crate::geometry::Vector;
+
+/// The velocity saturation of eq. (sat_control):
+/// `sat(u) = u` if `|u| <= u_max`, else `u_max u / |u|`.
+#[inline]
+pub fn saturate<const D: usize>(u: Vector<D>, max_speed: f64) -> Vector<D> {
+    let n2 = u.norm_squared();
+    if n2 <= max_speed * max_speed {
+        u
+    } else {
+        u * (max_speed / n2.sqrt())
+    }
+}
+
+/// One agent's motion under a held velocity command.
+pub trait AgentDynamics<const D: usize>: Sync {
+    /// Full agent state (position and any internal states).
+    type State: Copy + Send + Sync + std::fmt::Debug;
+
+    /// A state at rest at `position` (m).
+    fn at_rest(&self, position: Vector<D>) -> Self::State;
+
+    /// The agent's position (m).
+    fn position(&self, state: &Self::State) -> Vector<D>;
+
+    /// The command the vehicle accepts for a requested velocity (m/s).
+    fn saturate(&self, command: Vector<D>) -> Vector<D>;
+
+    /// Advances `state` by `dt` (s) with `command` (already saturated) held.
+    fn advance(&self, state: &mut Self::State, command: Vector<D>, dt: f64);
+}
+
+/// `dx/dt = sat(u, u_max)`: a holonomic point with a speed limit, eq. (sys_model).
+///
+/// The held-command update `x(t + dt) = x(t) + u dt` is exact.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SingleIntegrator {
+    /// Speed bound u_max (m/s), > 0.
+    pub max_speed: f64,
+}
+
+impl<const D: usize> AgentDynamics<D> for SingleIntegrator {
+    type State = Vector<D>;
+
+    #[inline]
+    fn at_rest(&self, position: Vector<D>) -> Vector<D> {
+        position
+    }
+
+    #[inline(always)]
+    fn position(&self, state: &Vector<D>) -> Vector<D> {
+        *state
+    }
+
+    #[inline(always)]
+    fn saturate(&self, command: Vector<D>) -> Vector<D> {
+        saturate(command, self.max_speed)
+    }
+
+    #[inline(always)]
+    fn advance(&self, state: &mut Vector<D>, command: Vector<D>, dt: f64) {
+        *state += command * dt;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Vec2;
+
+    #[test]
+    fn saturation_caps_magnitude_and_keeps_direction() {
+        let u = Vec2::new(30.0, 40.0);
+        let s = saturate(u, 3.0);
+        assert!((s.norm() - 3.0).abs() < 1e-12);
+        assert!((s.normalize() - u.normalize()).norm() < 1e-12);
+        let small = Vec2::new(0.1, -0.2);
+        assert_eq!(saturate(small, 3.0), small);
+    }
+}

@@ -1,0 +1,460 @@
+//! Formations: agents with standoff radii and an undirected graph whose
+//! edges carry a desired distance and lower and upper bounds.
+//!
+//! A [`Formation`] is immutable once built and validated. Each agent's
+//! neighbours are stored as a compressed adjacency list (CSR): the half-edges
+//! of agent `k` are `half_edges()[offsets[k]..offsets[k + 1]]`, so visiting
+//! every agent's neighbourhood costs O(N + E).
+
+use thiserror::Error;
+
+/// Desired distance and bounds of one edge (all in m), with
+/// `0 < lower < desired < upper`.
+///
+/// The paper writes them `r_ij`, `underline r_ij` and `overline r_ij`; the
+/// bounds may be asymmetric about the desired distance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EdgeBounds {
+    /// Desired distance r (m).
+    pub desired: f64,
+    /// Lower bound r_lo (m), > 0.
+    pub lower: f64,
+    /// Upper bound r_hi (m).
+    pub upper: f64,
+}
+
+impl EdgeBounds {
+    /// Checks `0 < lower < desired < upper`, all finite.
+    pub fn new(desired: f64, lower: f64, upper: f64) -> Result<Self, BoundsError> {
+        if !(desired.is_finite() && lower.is_finite() && upper.is_finite()) {
+            return Err(BoundsError::NonFinite);
+        }
+        if lower <= 0.0 {
+            return Err(BoundsError::LowerNotPositive { lower });
+        }
+        if lower >= desired {
+            return Err(BoundsError::LowerNotBelowDesired { lower, desired });
+        }
+        if desired >= upper {
+            return Err(BoundsError::DesiredNotBelowUpper { desired, upper });
+        }
+        Ok(Self {
+            desired,
+            lower,
+            upper,
+        })
+    }
+
+    /// Least operating margin `min(r - r_lo, r_hi - r)` (m).
+    pub fn margin(&self) -> f64 {
+        (self.desired - self.lower).min(self.upper - self.desired)
+    }
+
+    /// Whether `lower < distance < upper` (the BLF's open domain).
+    #[inline]
+    pub fn contains(&self, distance: f64) -> bool {
+        self.lower < distance && distance < self.upper
+    }
+
+    /// Signed distance to the nearest bound: positive inside, negative outside (m).
+    #[inline]
+    pub fn margin_at(&self, distance: f64) -> f64 {
+        (distance - self.lower).min(self.upper - distance)
+    }
+}
+
+/// Why a set of edge bounds is invalid.
+#[derive(Clone, Debug, Error, PartialEq)]
+pub enum BoundsError {
+    /// A bound or the desired distance is NaN or infinite.
+    #[error("bounds must be finite numbers")]
+    NonFinite,
+    /// `lower <= 0`.
+    #[error("lower = {lower} must be > 0")]
+    LowerNotPositive {
+        /// The offending lower bound (m).
+        lower: f64,
+    },
+    /// `lower >= desired`.
+    #[error("lower = {lower} must be < desired = {desired}")]
+    LowerNotBelowDesired {
+        /// Lower bound (m).
+        lower: f64,
+        /// Desired distance (m).
+        desired: f64,
+    },
+    /// `desired >= upper`.
+    #[error("desired = {desired} must be < upper = {upper}")]
+    DesiredNotBelowUpper {
+        /// Desired distance (m).
+        desired: f64,
+        /// Upper bound (m).
+        upper: f64,
+    },
+}
+
+/// One undirected edge between agents `a` and `b` (indices, `a != b`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Edge {
+    /// First agent index.
+    pub a: usize,
+    /// Second agent index.
+    pub b: usize,
+    /// Desired distance and bounds.
+    pub bounds: EdgeBounds,
+}
+
+/// One direction of an edge as seen from the agent that owns it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct HalfEdge {
+    /// The neighbour's agent index.
+    pub neighbour: u32,
+    /// The index of the undirected edge in [`Formation::edges`].
+    pub edge: u32,
+}
+
+/// Why a formation is invalid. Indices refer to the order agents and edges
+/// were given in.
+#[derive(Clone, Debug, Error, PartialEq)]
+pub enum FormationError {
+    /// There are no agents.
+    #[error("a formation needs at least one agent")]
+    NoAgents,
+    /// A standoff radius is not a finite positive number.
+    #[error("agent {agent}: standoff = {standoff} must be a finite number > 0")]
+    BadStandoff {
+        /// Agent index.
+        agent: usize,
+        /// The offending radius (m).
+        standoff: f64,
+    },
+    /// An edge names an agent index that does not exist.
+    #[error("edge {edge}: agent index {agent} does not exist (there are {agents} agents)")]
+    UnknownAgent {
+        /// Edge index.
+        edge: usize,
+        /// The bad agent index.
+        agent: usize,
+        /// Number of agents.
+        agents: usize,
+    },
+    /// An edge joins an agent to itself.
+    #[error("edge {edge}: joins agent {agent} to itself")]
+    SelfLoop {
+        /// Edge index.
+        edge: usize,
+        /// Agent index.
+        agent: usize,
+    },
+    /// The same unordered pair appears twice.
+    #[error("edge {edge}: repeats edge {first} (each pair at most once)")]
+    DuplicateEdge {
+        /// Edge index of the repeat.
+        edge: usize,
+        /// Edge index of the first occurrence.
+        first: usize,
+    },
+    /// More agents or edges than the `u32` indices of the adjacency list hold.
+    #[error("too many agents or edges (at most {} each)", u32::MAX)]
+    TooLarge,
+}
+
+/// Agents (standoff radii) and their undirected, bounded-distance graph.
+#[derive(Clone, Debug)]
+pub struct Formation {
+    standoff: Vec<f64>,
+    edges: Vec<Edge>,
+    offsets: Vec<usize>,
+    half_edges: Vec<HalfEdge>,
+    triangles: Vec<[u32; 3]>,
+    components: usize,
+}
+
+impl Formation {
+    /// Builds and validates a formation from standoff radii `R_k` (m) and
+    /// edges. Cost O(N + E) plus the triangle enumeration, O(E^1.5).
+    pub fn new(standoff: Vec<f64>, edges: Vec<Edge>) -> Result<Self, FormationError> {
+        let n = standoff.len();
+        if n == 0 {
+            return Err(FormationError::NoAgents);
+        }
+        if n > u32::MAX as usize || edges.len() > u32::MAX as usize {
+            return Err(FormationError::TooLarge);
+        }
+        for (agent, &r) in standoff.iter().enumerate() {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(FormationError::BadStandoff { agent, standoff: r });
+            }
+        }
+        let mut degree = vec![0usize; n];
+        for (i, e) in edges.iter().enumerate() {
+            for agent in [e.a, e.b] {
+                if agent >= n {
+                    return Err(FormationError::UnknownAgent {
+                        edge: i,
+                        agent,
+                        agents: n,
+                    });
+                }
+            }
+            if e.a == e.b {
+                return Err(FormationError::SelfLoop { edge: i, agent: e.a });
+            }
+            degree[e.a] += 1;
+            degree[e.b] += 1;
+        }
+        let mut offsets = Vec::with_capacity(n + 1);
+        offsets.push(0);
+        for d in &degree {
+            offsets.push(offsets.last().unwrap() + d);
+        }
+        let mut fill = offsets[..n].to_vec();
+        let mut half_edges = vec![
+            HalfEdge {
+                neighbour: 0,
+                edge: 0
+            };
+            2 * edges.len()
+        ];
+        for (i, e) in edges.iter().enumerate() {
+            half_edges[fill[e.a]] = HalfEdge {
+                neighbour: e.b as u32,
+                edge: i as u32,
+            };
+            fill[e.a] += 1;
+            half_edges[fill[e.b]] = HalfEdge {
+                neighbour: e.a as u32,
+                edge: i as u32,
+            };
+            fill[e.b] += 1;
+        }
+        // Sort each neighbourhood by neighbour index: duplicate detection and
+        // triangle enumeration by merging.
+        for k in 0..n {
+            half_edges[offsets[k]..offsets[k + 1]].sort_unstable_by_key(|h| (h.neighbour, h.edge));
+            for w in half_edges[offsets[k]..offsets[k + 1]].windows(2) {
+                if w[0].neighbour == w[1].neighbour {
+                    let (first, edge) = (w[0].edge.min(w[1].edge), w[0].edge.max(w[1].edge));
+                    return Err(FormationError::DuplicateEdge {
+                        edge: edge as usize,
+                        first: first as usize,
+                    });
+                }
+            }
+        }
+        let mut f = Self {
+            standoff,
+            edges,
+            offsets,
+            half_edges,
+            triangles: Vec::new(),
+            components: 0,
+        };
+        f.triangles = f.find_triangles();
+        f.components = f.count_components();
+        Ok(f)
+    }
+
+    /// Number of agents N.
+    pub fn len(&self) -> usize {
+        self.standoff.len()
+    }
+
+    /// Always false: a formation has at least one agent.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Standoff radii R_k (m).
+    pub fn standoffs(&self) -> &[f64] {
+        &self.standoff
+    }
+
+    /// The edges in the order given.
+    pub fn edges(&self) -> &[Edge] {
+        &self.edges
+    }
+
+    /// Agent `k`'s half-edges, sorted by neighbour index.
+    #[inline]
+    pub fn neighbours(&self, k: usize) -> &[HalfEdge] {
+        &self.half_edges[self.offsets[k]..self.offsets[k + 1]]
+    }
+
+    /// CSR offsets, N + 1 entries.
+    pub fn offsets(&self) -> &[usize] {
+        &self.offsets
+    }
+
+    /// All half-edges, 2E entries, grouped by owning agent.
+    pub fn half_edges(&self) -> &[HalfEdge] {
+        &self.half_edges
+    }
+
+    /// Every triangle of the graph (three agents pairwise joined), as agent
+    /// indices `i < j < k`.
+    pub fn triangles(&self) -> &[[u32; 3]] {
+        &self.triangles
+    }
+
+    /// Number of connected components of the graph (1 when connected).
+    pub fn components(&self) -> usize {
+        self.components
+    }
+
+    /// Whether the graph is connected, as Theorem 1 assumes.
+    pub fn is_connected(&self) -> bool {
+        self.components == 1
+    }
+
+    /// The least operating margin over all edges, `min_(i,j) min(r - r_lo,
+    /// r_hi - r)` (m); `None` without edges.
+    pub fn least_margin(&self) -> Option<f64> {
+        self.edges
+            .iter()
+            .map(|e| e.bounds.margin())
+            .min_by(|a, b| a.total_cmp(b))
+    }
+
+    fn find_triangles(&self) -> Vec<[u32; 3]> {
+        let mut out = Vec::new();
+        for i in 0..self.len() {
+            let ni = self.neighbours(i);
+            for h in ni.iter().filter(|h| h.neighbour as usize > i) {
+                let j = h.neighbour as usize;
+                let nj = self.neighbours(j);
+                // Merge the two sorted lists for common neighbours k > j.
+                let (mut p, mut q) = (0, 0);
+                while p < ni.len() && q < nj.len() {
+                    let (a, b) = (ni[p].neighbour, nj[q].neighbour);
+                    if a < b {
+                        p += 1;
+                    } else if b < a {
+                        q += 1;
+                    } else {
+                        if a as usize > j {
+                            out.push([i as u32, j as u32, a]);
+                        }
+                        p += 1;
+                        q += 1;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    fn count_components(&self) -> usize {
+        let n = self.len();
+        let mut seen = vec![false; n];
+        let mut stack = Vec::new();
+        let mut count = 0;
+        for s in 0..n {
+            if seen[s] {
+                continue;
+            }
+            count += 1;
+            seen[s] = true;
+            stack.push(s);
+            while let Some(k) = stack.pop() {
+                for h in self.neighbours(k) {
+                    let j = h.neighbour as usize;
+                    if !seen[j] {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        count
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn b(d: f64) -> EdgeBounds {
+        EdgeBounds::new(d, d * 0.9, d * 1.1).unwrap()
+    }
+
+    fn e(a: usize, bb: usize) -> Edge {
+        Edge {
+            a,
+            b: bb,
+            bounds: b(1.0),
+        }
+    }
+
+    #[test]
+    fn bounds_reject_each_broken_ordering() {
+        assert!(matches!(
+            EdgeBounds::new(2.0, 0.0, 3.0),
+            Err(BoundsError::LowerNotPositive { .. })
+        ));
+        assert!(matches!(
+            EdgeBounds::new(2.0, 2.0, 3.0),
+            Err(BoundsError::LowerNotBelowDesired { .. })
+        ));
+        assert!(matches!(
+            EdgeBounds::new(3.0, 2.0, 3.0),
+            Err(BoundsError::DesiredNotBelowUpper { .. })
+        ));
+        assert!(matches!(
+            EdgeBounds::new(f64::NAN, 2.0, 3.0),
+            Err(BoundsError::NonFinite)
+        ));
+        let ok = EdgeBounds::new(2.0, 1.8, 2.3).unwrap();
+        assert!((ok.margin() - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn csr_lists_each_edge_from_both_ends() {
+        let f = Formation::new(vec![1.0; 4], vec![e(0, 1), e(1, 2), e(2, 0), e(2, 3)]).unwrap();
+        assert_eq!(f.half_edges().len(), 8);
+        let n2: Vec<u32> = f.neighbours(2).iter().map(|h| h.neighbour).collect();
+        assert_eq!(n2, vec![0, 1, 3]);
+        assert_eq!(f.neighbours(3)[0].edge, 3);
+        assert_eq!(f.triangles(), &[[0, 1, 2]]);
+        assert!(f.is_connected());
+    }
+
+    #[test]
+    fn formation_rejects_self_loops_duplicates_and_unknown_agents() {
+        assert_eq!(
+            Formation::new(vec![1.0; 2], vec![e(0, 0)]).unwrap_err(),
+            FormationError::SelfLoop { edge: 0, agent: 0 }
+        );
+        assert_eq!(
+            Formation::new(vec![1.0; 3], vec![e(0, 1), e(1, 2), e(1, 0)]).unwrap_err(),
+            FormationError::DuplicateEdge { edge: 2, first: 0 }
+        );
+        assert!(matches!(
+            Formation::new(vec![1.0; 2], vec![e(0, 2)]).unwrap_err(),
+            FormationError::UnknownAgent { agent: 2, .. }
+        ));
+        assert!(matches!(
+            Formation::new(vec![1.0, -1.0], vec![]).unwrap_err(),
+            FormationError::BadStandoff { agent: 1, .. }
+        ));
+        assert_eq!(Formation::new(vec![], vec![]).unwrap_err(), FormationError::NoAgents);
+    }
+
+    #[test]
+    fn disconnected_graph_is_allowed_and_counted() {
+        let f = Formation::new(vec![1.0; 4], vec![e(0, 1), e(2, 3)]).unwrap();
+        assert_eq!(f.components(), 2);
+        assert!(!f.is_connected());
+        assert!(f.triangles().is_empty());
+    }
+
+    #[test]
+    fn complete_graph_on_four_agents_has_four_triangles() {
+        let f = Formation::new(
+            vec![1.0; 4],
+            vec![e(0, 1), e(0, 2), e(0, 3), e(1, 2), e(1, 3), e(2, 3)],
+        )
+        .unwrap();
+        assert_eq!(f.triangles().len(), 4);
+    }
+}

@@ -1,0 +1,247 @@
+//! Control laws: one agent's command from that agent's local observation.
+//!
+//! A [`Law`] sees only an [`Observation`]: the agent's measured position
+//! relative to the target, its estimate of the target velocity, its own
+//! standoff radius, and its measured position relative to each graph
+//! neighbour with that edge's bounds. It never sees global state, so the
+//! same code runs in the simulator and on board a vehicle fed by its sensors.
+//!
+//! The laws return the *unsaturated* command; the agent model saturates it
+//! (eq. (sat_control), [`crate::dynamics`]).
+
+use crate::formation::EdgeBounds;
+use crate::geometry::Vector;
+use crate::lyapunov::{
+    barrier_scale_unchecked, quadratic_gradient, squares, target_gradient, FormationPotential,
+    Lyapunov,
+};
+
+/// What agent k measured about one neighbour j.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NeighbourObservation<const D: usize> {
+    /// Measured `x_k - x_j` (m): from the neighbour to this agent.
+    pub offset: Vector<D>,
+    /// The edge's desired distance and bounds (m).
+    pub bounds: EdgeBounds,
+}
+
+/// Everything agent k knows when it decides.
+#[derive(Clone, Copy, Debug)]
+pub struct Observation<'a, const D: usize> {
+    /// Measured `x_kT = x_k - x_T` (m): from the target to this agent.
+    pub to_target: Vector<D>,
+    /// Estimated target velocity v_T (m/s).
+    pub target_velocity: Vector<D>,
+    /// This agent's standoff radius R_k (m).
+    pub standoff: f64,
+    /// One entry per graph neighbour.
+    pub neighbours: &'a [NeighbourObservation<D>],
+}
+
+/// A decentralised control law.
+pub trait Law<const D: usize>: Sync + Send {
+    /// The unsaturated velocity command u_k (m/s) for this observation.
+    fn command(&self, obs: &Observation<'_, D>) -> Vector<D>;
+
+    /// The Lyapunov function `W` this law descends, if it has one (used by
+    /// metrics, never by the law itself).
+    fn lyapunov(&self) -> Option<Lyapunov>;
+
+    /// A short name ("blf", "qlf").
+    fn name(&self) -> &'static str;
+}
+
+/// The barrier Lyapunov function law, eq. (blf_control):
+///
+/// ```text
+/// u_k = v_T - K_T (d_k² - R_k²) x_kT
+///           - K Σ_j a (2b - a (r_hi² - 2 d_kj² + r_lo²)) / b² · x_kj
+/// a = d_kj² - r_kj²,  b = (r_hi² - d_kj²)(d_kj² - r_lo²)
+/// ```
+///
+/// (the paper writes `d x̂` for `x`; the two are equal). With exact
+/// measurements and no saturation this is `u_k = v_T - ∂W/∂x_k` and gives
+/// `dW/dt = -Σ_k |u_k - v_T|²` (Theorem 1).
+///
+/// **Domain.** The barrier term is defined for `r_lo < d_kj < r_hi`. A
+/// *measured* distance can fall outside (noise, sampling, saturation). Then
+/// the law evaluates the term at the squared distance clamped into
+/// `[r_lo² + ε, r_hi² - ε]`, with `ε = clamp · (r_hi² - r_lo²)`, along the
+/// measured direction. The result is finite, never NaN, and keeps the sign
+/// that pushes back into the domain: repulsive (away from the neighbour)
+/// at or below the lower bound, attractive at or above the upper bound, and
+/// its magnitude is that of the barrier just inside the bound, which
+/// saturation then caps at `u_max`. A measured offset of exactly zero gives
+/// no direction and contributes nothing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Blf {
+    /// K_T (1/(m² s)), > 0.
+    pub target_gain: f64,
+    /// K (m²/s), > 0.
+    pub formation_gain: f64,
+    /// Fraction ε / (r_hi² - r_lo²) of the clamp at the bounds, in (0, 0.5).
+    pub clamp: f64,
+}
+
+impl Blf {
+    /// Default clamp fraction of the domain policy.
+    pub const DEFAULT_CLAMP: f64 = 1e-3;
+
+    /// A BLF law with the default clamp.
+    pub fn new(target_gain: f64, formation_gain: f64) -> Self {
+        Self {
+            target_gain,
+            formation_gain,
+            clamp: Self::DEFAULT_CLAMP,
+        }
+    }
+
+    /// `∇_{x_kj} V_kj` under the domain policy: finite for every input.
+    #[inline]
+    pub fn edge_gradient<const D: usize>(&self, offset: &Vector<D>, bounds: &EdgeBounds) -> Vector<D> {
+        let (lo2, hi2, r2) = squares(bounds);
+        let eps = self.clamp * (hi2 - lo2);
+        let s = offset.norm_squared().clamp(lo2 + eps, hi2 - eps);
+        offset * barrier_scale_unchecked(s, lo2, hi2, r2)
+    }
+}
+
+impl<const D: usize> Law<D> for Blf {
+    #[inline]
+    fn command(&self, obs: &Observation<'_, D>) -> Vector<D> {
+        let mut g = target_gradient(&obs.to_target, obs.standoff) * self.target_gain;
+        let mut f = Vector::<D>::zeros();
+        for n in obs.neighbours {
+            f += self.edge_gradient(&n.offset, &n.bounds);
+        }
+        g += f * self.formation_gain;
+        obs.target_velocity - g
+    }
+
+    fn lyapunov(&self) -> Option<Lyapunov> {
+        Some(Lyapunov {
+            target_gain: self.target_gain,
+            formation_gain: self.formation_gain,
+            potential: FormationPotential::Barrier,
+        })
+    }
+
+    fn name(&self) -> &'static str {
+        "blf"
+    }
+}
+
+/// The quadratic Lyapunov function law, eq. (qlf_control):
+///
+/// ```text
+/// u_k = v_T - K_T (d_k² - R_k²) x_kT - K Σ_j (d_kj² - r_kj²) x_kj
+/// ```
+///
+/// Defined everywhere; the bounds play no part, so agents may swap places
+/// and collide.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Qlf {
+    /// K_T (1/(m² s)), > 0.
+    pub target_gain: f64,
+    /// K (1/(m² s)), > 0.
+    pub formation_gain: f64,
+}
+
+impl<const D: usize> Law<D> for Qlf {
+    #[inline]
+    fn command(&self, obs: &Observation<'_, D>) -> Vector<D> {
+        let mut g = target_gradient(&obs.to_target, obs.standoff) * self.target_gain;
+        let mut f = Vector::<D>::zeros();
+        for n in obs.neighbours {
+            f += quadratic_gradient(&n.offset, &n.bounds);
+        }
+        g += f * self.formation_gain;
+        obs.target_velocity - g
+    }
+
+    fn lyapunov(&self) -> Option<Lyapunov> {
+        Some(Lyapunov {
+            target_gain: self.target_gain,
+            formation_gain: self.formation_gain,
+            potential: FormationPotential::Quadratic,
+        })
+    }
+
+    fn name(&self) -> &'static str {
+        "qlf"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lyapunov::barrier_gradient;
+    use crate::Vec2;
+    use proptest::prelude::*;
+
+    fn bounds() -> EdgeBounds {
+        EdgeBounds::new(2.0, 1.8, 2.2).unwrap()
+    }
+
+    #[test]
+    fn blf_edge_term_equals_exact_gradient_inside_the_clamp() {
+        let law = Blf::new(0.03, 0.01);
+        let x = Vec2::new(1.9, 0.3);
+        let exact = barrier_gradient(&x, &bounds()).unwrap();
+        assert_eq!(law.edge_gradient(&x, &bounds()), exact);
+    }
+
+    #[test]
+    fn blf_at_agent_on_standoff_with_desired_neighbour_commands_target_velocity() {
+        let law = Blf::new(0.03, 0.01);
+        let nb = [NeighbourObservation {
+            offset: Vec2::new(0.0, 2.0),
+            bounds: bounds(),
+        }];
+        let obs = Observation {
+            to_target: Vec2::new(2.0, 0.0),
+            target_velocity: Vec2::new(0.2, 0.2),
+            standoff: 2.0,
+            neighbours: &nb,
+        };
+        let u = Law::<2>::command(&law, &obs);
+        assert!((u - Vec2::new(0.2, 0.2)).norm() < 1e-12);
+    }
+
+    proptest! {
+        /// Domain policy: whatever distance is measured, the barrier term is
+        /// finite and points back into the domain.
+        #[test]
+        fn blf_measured_distance_outside_bounds_gives_finite_restoring_command(
+            d in 0.0f64..10.0, th in -3.2f64..3.2
+        ) {
+            let law = Blf::new(0.03, 0.01);
+            let b = bounds();
+            let x = Vec2::new(d * th.cos(), d * th.sin());
+            let g = law.edge_gradient(&x, &b);
+            prop_assert!(g[0].is_finite() && g[1].is_finite());
+            // The command contribution is -K g; its radial part (along x) is
+            // positive (push away) below r, negative (pull in) above r.
+            let radial = -(g.dot(&x));
+            if d > 0.0 && d <= b.lower {
+                prop_assert!(radial > 0.0, "d = {d}: radial = {radial}");
+            }
+            if d >= b.upper {
+                prop_assert!(radial < 0.0, "d = {d}: radial = {radial}");
+            }
+            if d == 0.0 {
+                prop_assert_eq!(g, Vec2::zeros());
+            }
+        }
+    }
+
+    #[test]
+    fn blf_beyond_bound_is_as_strong_as_just_inside_it() {
+        let law = Blf::new(0.03, 0.01);
+        let b = bounds();
+        let far = law.edge_gradient(&Vec2::new(3.0, 0.0), &b).norm() / 3.0;
+        let near = law.edge_gradient(&Vec2::new(2.19, 0.0), &b).norm() / 2.19;
+        assert!(far > near, "clamped scale {far} should exceed {near}");
+        assert!(far.is_finite());
+    }
+}

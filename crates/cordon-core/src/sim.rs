@@ -1,0 +1,511 @@
+//! The simulator: the sense, decide, hold-and-advance, observe loop.
+//!
+//! A [`System`] is immutable: formation, target motion, law, measurement
+//! model and agent dynamics. Everything that changes during a run (agent
+//! states, commands, random streams, scratch) lives in a [`Simulator`],
+//! allocated once in [`Simulator::new`]; the step loop allocates nothing.
+//!
+//! Sampled-data mode ([`Timing::Sampled`]), with `dt = 1 / rate` and
+//! `steps = round(duration · rate)`:
+//!
+//! ```text
+//! for n in 0..=steps:
+//!     t_n = n dt
+//!     sense:   obs_k = measure_k(x(t_n), x_T(t_n), v_T(t_n))      every agent k
+//!     decide:  u_k = sat(law(obs_k), u_max)                       every agent k
+//!     observe: metrics and recorder see (t_n, x(t_n), u, ...)     (recorder every n-th)
+//!     if n < steps:
+//!         hold and advance: x_k(t_{n+1}) = x_k(t_n) + u_k dt      exact for the single integrator
+//! ```
+//!
+//! The last instant's command is computed (and shown to recorders) but not
+//! applied. Continuous-time mode ([`Timing::Continuous`]) integrates the
+//! noise-free closed loop `dx_k/dt = sat(law(obs_k(t, x)))` with
+//! [`crate::integrate::Dopri5`] and observes every accepted step.
+//!
+//! Cost per step is O(N + E): each agent visits its own CSR neighbour list.
+
+use std::time::Instant;
+
+use thiserror::Error;
+
+use crate::dynamics::{AgentDynamics, SingleIntegrator};
+use crate::formation::Formation;
+use crate::geometry::Vector;
+use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
+use crate::law::{Law, NeighbourObservation, Observation};
+use crate::lyapunov::Lyapunov;
+use crate::metrics::{Frame, Metrics};
+use crate::sensing::{MeasurementModel, Perfect};
+use crate::target::TargetMotion;
+
+/// Everything that does not change during a run.
+pub struct System<'a, const D: usize, T, L, M, Y> {
+    /// Agents and graph.
+    pub formation: &'a Formation,
+    /// Target motion.
+    pub target: &'a T,
+    /// Control law, the same for every agent.
+    pub law: &'a L,
+    /// Measurement model, the same for every agent (each with its own stream).
+    pub sensing: &'a M,
+    /// Agent dynamics.
+    pub dynamics: &'a Y,
+}
+
+impl<const D: usize, T, L, M, Y> Clone for System<'_, D, T, L, M, Y> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<const D: usize, T, L, M, Y> Copy for System<'_, D, T, L, M, Y> {}
+
+/// How time advances.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Timing {
+    /// Sampled-data control at `rate` Hz with zero-order hold.
+    Sampled {
+        /// Control rate (Hz), > 0.
+        rate: f64,
+    },
+    /// Continuous-time closed loop, adaptive Dormand-Prince 5(4).
+    Continuous {
+        /// Relative tolerance.
+        rtol: f64,
+        /// Absolute tolerance (m).
+        atol: f64,
+        /// Largest step (s).
+        max_step: f64,
+    },
+}
+
+/// What to run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunOptions {
+    /// Simulated time (s), > 0.
+    pub duration: f64,
+    /// Sampled or continuous.
+    pub timing: Timing,
+    /// Hand every n-th evaluated instant to the recorder (the first and the
+    /// last are always handed), ≥ 1.
+    pub record_every: usize,
+}
+
+/// An error a recorder reports; the run stops there.
+#[derive(Debug, Error)]
+#[error(transparent)]
+pub struct RecordError(#[from] pub Box<dyn std::error::Error + Send + Sync>);
+
+/// Something that sees recorded instants (time series writers, plot traces).
+pub trait Recorder<const D: usize> {
+    /// Sees one recorded instant.
+    fn record(&mut self, frame: &Frame<'_, D>) -> Result<(), RecordError>;
+}
+
+/// Records nothing.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoRecorder;
+
+impl<const D: usize> Recorder<D> for NoRecorder {
+    fn record(&mut self, _: &Frame<'_, D>) -> Result<(), RecordError> {
+        Ok(())
+    }
+}
+
+impl<const D: usize, A: Recorder<D>, B: Recorder<D>> Recorder<D> for (A, B) {
+    fn record(&mut self, frame: &Frame<'_, D>) -> Result<(), RecordError> {
+        self.0.record(frame)?;
+        self.1.record(frame)
+    }
+}
+
+impl<const D: usize, R: Recorder<D> + ?Sized> Recorder<D> for &mut R {
+    fn record(&mut self, frame: &Frame<'_, D>) -> Result<(), RecordError> {
+        (**self).record(frame)
+    }
+}
+
+/// Why a run could not complete.
+#[derive(Debug, Error)]
+pub enum SimError {
+    /// The initial positions do not match the formation.
+    #[error("expected {expected} initial positions, got {got}")]
+    InitialPositions {
+        /// Agents in the formation.
+        expected: usize,
+        /// Positions given.
+        got: usize,
+    },
+    /// A recorder failed.
+    #[error("recording failed: {0}")]
+    Record(#[from] RecordError),
+    /// The integrator failed (continuous mode).
+    #[error("integration failed: {0}")]
+    Integration(#[from] IntegrationError),
+}
+
+/// The result of a completed run.
+#[derive(Clone, Debug)]
+pub struct Report<const D: usize> {
+    /// Control samples (sampled) or accepted solver steps (continuous).
+    pub steps: usize,
+    /// Time spent simulating, first step to last, excluding the time spent
+    /// inside recorders (s).
+    pub wall_seconds: f64,
+    /// Metrics of the run.
+    pub metrics: Metrics,
+    /// Final true positions (m).
+    pub final_positions: Vec<Vector<D>>,
+    /// Solver statistics (continuous mode only).
+    pub solver: Option<Stats>,
+}
+
+/// The mutable state of a run.
+pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentDynamics<D>> {
+    sys: System<'a, D, T, L, M, Y>,
+    states: Vec<Y::State>,
+    positions: Vec<Vector<D>>,
+    commands: Vec<Vector<D>>,
+    streams: Vec<M::Stream>,
+    scratch: Vec<NeighbourObservation<D>>,
+    edge_distances: Vec<f64>,
+    target_distances: Vec<f64>,
+    lyapunov: Option<Lyapunov>,
+}
+
+impl<'a, const D: usize, T, L, M, Y> Simulator<'a, D, T, L, M, Y>
+where
+    T: TargetMotion<D>,
+    L: Law<D>,
+    M: MeasurementModel<D>,
+    Y: AgentDynamics<D>,
+{
+    /// Allocates the run's state with agents at rest at `initial` (m).
+    pub fn new(sys: System<'a, D, T, L, M, Y>, initial: &[Vector<D>]) -> Result<Self, SimError> {
+        let n = sys.formation.len();
+        if initial.len() != n {
+            return Err(SimError::InitialPositions {
+                expected: n,
+                got: initial.len(),
+            });
+        }
+        let max_degree = (0..n).map(|k| sys.formation.neighbours(k).len()).max().unwrap_or(0);
+        Ok(Self {
+            states: initial.iter().map(|&p| sys.dynamics.at_rest(p)).collect(),
+            positions: initial.to_vec(),
+            commands: vec![Vector::zeros(); n],
+            streams: (0..n).map(|k| sys.sensing.stream(k)).collect(),
+            scratch: vec![
+                NeighbourObservation {
+                    offset: Vector::zeros(),
+                    bounds: crate::formation::EdgeBounds {
+                        desired: 1.0,
+                        lower: 0.5,
+                        upper: 2.0
+                    },
+                };
+                max_degree
+            ],
+            edge_distances: vec![0.0; sys.formation.edges().len()],
+            target_distances: vec![0.0; n],
+            lyapunov: sys.law.lyapunov(),
+            sys,
+        })
+    }
+
+    /// True agent positions (m).
+    pub fn positions(&self) -> &[Vector<D>] {
+        &self.positions
+    }
+
+    /// The commands of the last [`Self::decide`] (m/s).
+    pub fn commands(&self) -> &[Vector<D>] {
+        &self.commands
+    }
+
+    /// Steps 1 and 2 at time `t` (s): every agent measures and decides.
+    #[inline]
+    pub fn decide(&mut self, t: f64) {
+        let sys = self.sys;
+        let xt = sys.target.position(t);
+        let vt = sys.target.velocity(t);
+        let edges = sys.formation.edges();
+        let standoffs = sys.formation.standoffs();
+        for k in 0..self.positions.len() {
+            let p = self.positions[k];
+            let stream = &mut self.streams[k];
+            let to_target = sys.sensing.relative(stream, p - xt);
+            let target_velocity = sys.sensing.target_velocity(stream, vt);
+            let nbrs = sys.formation.neighbours(k);
+            for (slot, h) in self.scratch.iter_mut().zip(nbrs) {
+                *slot = NeighbourObservation {
+                    offset: sys
+                        .sensing
+                        .relative(stream, p - self.positions[h.neighbour as usize]),
+                    bounds: edges[h.edge as usize].bounds,
+                };
+            }
+            let obs = Observation {
+                to_target,
+                target_velocity,
+                standoff: standoffs[k],
+                neighbours: &self.scratch[..nbrs.len()],
+            };
+            self.commands[k] = sys.dynamics.saturate(sys.law.command(&obs));
+        }
+    }
+
+    /// Step 3: holds the commands for `dt` (s) and advances every agent.
+    #[inline]
+    pub fn advance(&mut self, dt: f64) {
+        let dynamics = self.sys.dynamics;
+        for ((s, p), &u) in self
+            .states
+            .iter_mut()
+            .zip(self.positions.iter_mut())
+            .zip(&self.commands)
+        {
+            dynamics.advance(s, u, dt);
+            *p = dynamics.position(s);
+        }
+    }
+
+    /// Evaluates the true distances at time `t` (s) for metrics and recorders.
+    #[inline]
+    fn evaluate(&mut self, t: f64) -> (Vector<D>, Vector<D>, Option<f64>) {
+        evaluate_into(
+            self.sys.formation,
+            self.sys.target,
+            self.lyapunov.as_ref(),
+            t,
+            &self.positions,
+            &mut self.edge_distances,
+            &mut self.target_distances,
+        )
+    }
+
+    /// Runs the sampled-data loop of the module docs from t = 0.
+    pub fn run_sampled(
+        &mut self,
+        rate: f64,
+        duration: f64,
+        record_every: usize,
+        recorder: &mut impl Recorder<D>,
+    ) -> Result<Report<D>, SimError> {
+        let steps = (duration * rate).round() as usize;
+        let dt = 1.0 / rate;
+        let every = record_every.max(1);
+        let mut metrics = Metrics::new(self.sys.formation);
+        let start = Instant::now();
+        let mut in_recorder = 0.0;
+        for n in 0..=steps {
+            let t = n as f64 * dt;
+            self.decide(t);
+            let (xt, vt, w) = self.evaluate(t);
+            let frame = Frame {
+                t,
+                positions: &self.positions,
+                commands: &self.commands,
+                target_position: xt,
+                target_velocity: vt,
+                edge_distances: &self.edge_distances,
+                target_distances: &self.target_distances,
+                lyapunov: w,
+                applied: n < steps,
+            };
+            metrics.observe(self.sys.formation, &frame);
+            if n % every == 0 || n == steps {
+                let r0 = Instant::now();
+                recorder.record(&frame)?;
+                in_recorder += r0.elapsed().as_secs_f64();
+            }
+            if n < steps {
+                self.advance(dt);
+            }
+        }
+        let wall_seconds = (start.elapsed().as_secs_f64() - in_recorder).max(0.0);
+        Ok(Report {
+            steps,
+            wall_seconds,
+            metrics,
+            final_positions: self.positions.clone(),
+            solver: None,
+        })
+    }
+}
+
+#[inline]
+fn evaluate_into<const D: usize, T: TargetMotion<D>>(
+    formation: &Formation,
+    target: &T,
+    lyapunov: Option<&Lyapunov>,
+    t: f64,
+    positions: &[Vector<D>],
+    edge_distances: &mut [f64],
+    target_distances: &mut [f64],
+) -> (Vector<D>, Vector<D>, Option<f64>) {
+    let xt = target.position(t);
+    let vt = target.velocity(t);
+    for (d, e) in edge_distances.iter_mut().zip(formation.edges()) {
+        *d = (positions[e.a] - positions[e.b]).norm();
+    }
+    for (d, p) in target_distances.iter_mut().zip(positions) {
+        *d = (p - xt).norm();
+    }
+    let w = lyapunov.and_then(|l| l.value(formation, positions, &xt));
+    (xt, vt, w)
+}
+
+/// The noise-free closed loop `dx_k/dt = sat(law(obs_k(t, x)), u_max)` of
+/// single integrators, as an ODE on the flat positions `[x_0, x_1, ...]`.
+pub struct ClosedLoop<'a, const D: usize, T, L> {
+    formation: &'a Formation,
+    target: &'a T,
+    law: &'a L,
+    dynamics: SingleIntegrator,
+    positions: Vec<Vector<D>>,
+    scratch: Vec<NeighbourObservation<D>>,
+}
+
+impl<'a, const D: usize, T: TargetMotion<D>, L: Law<D>> ClosedLoop<'a, D, T, L> {
+    /// The closed loop of `formation` under `law`, tracking `target`.
+    pub fn new(formation: &'a Formation, target: &'a T, law: &'a L, dynamics: SingleIntegrator) -> Self {
+        let n = formation.len();
+        let max_degree = (0..n).map(|k| formation.neighbours(k).len()).max().unwrap_or(0);
+        let nb = NeighbourObservation {
+            offset: Vector::zeros(),
+            bounds: crate::formation::EdgeBounds {
+                desired: 1.0,
+                lower: 0.5,
+                upper: 2.0,
+            },
+        };
+        Self {
+            formation,
+            target,
+            law,
+            dynamics,
+            positions: vec![Vector::zeros(); n],
+            scratch: vec![nb; max_degree],
+        }
+    }
+}
+
+fn unflatten<const D: usize>(y: &[f64], out: &mut [Vector<D>]) {
+    for (p, c) in out.iter_mut().zip(y.chunks_exact(D)) {
+        *p = Vector::from_column_slice(c);
+    }
+}
+
+impl<const D: usize, T: TargetMotion<D>, L: Law<D>> OdeSystem for ClosedLoop<'_, D, T, L> {
+    fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) {
+        unflatten(y, &mut self.positions);
+        let xt = self.target.position(t);
+        let vt = self.target.velocity(t);
+        let edges = self.formation.edges();
+        for k in 0..self.positions.len() {
+            let p = self.positions[k];
+            let nbrs = self.formation.neighbours(k);
+            for (slot, h) in self.scratch.iter_mut().zip(nbrs) {
+                *slot = NeighbourObservation {
+                    offset: Perfect.relative(&mut (), p - self.positions[h.neighbour as usize]),
+                    bounds: edges[h.edge as usize].bounds,
+                };
+            }
+            let obs = Observation {
+                to_target: p - xt,
+                target_velocity: vt,
+                standoff: self.formation.standoffs()[k],
+                neighbours: &self.scratch[..nbrs.len()],
+            };
+            let u = AgentDynamics::<D>::saturate(&self.dynamics, self.law.command(&obs));
+            dy[k * D..(k + 1) * D].copy_from_slice(u.as_slice());
+        }
+    }
+}
+
+/// Runs the continuous-time closed loop of single integrators with exact
+/// measurements from `initial` (m) for `duration` (s).
+#[allow(clippy::too_many_arguments)]
+pub fn run_continuous<const D: usize, T: TargetMotion<D>, L: Law<D>>(
+    formation: &Formation,
+    target: &T,
+    law: &L,
+    dynamics: SingleIntegrator,
+    initial: &[Vector<D>],
+    duration: f64,
+    (rtol, atol, max_step): (f64, f64, f64),
+    record_every: usize,
+    recorder: &mut impl Recorder<D>,
+) -> Result<Report<D>, SimError> {
+    let n = formation.len();
+    if initial.len() != n {
+        return Err(SimError::InitialPositions {
+            expected: n,
+            got: initial.len(),
+        });
+    }
+    let mut sys = ClosedLoop::new(formation, target, law, dynamics);
+    let mut y: Vec<f64> = initial.iter().flat_map(|p| p.iter().copied()).collect();
+    let mut stepper = Dopri5::new(y.len(), rtol, atol);
+    stepper.max_step = max_step;
+    let lyapunov = law.lyapunov();
+    let mut metrics = Metrics::new(formation);
+    let mut positions = vec![Vector::<D>::zeros(); n];
+    let mut commands = vec![Vector::<D>::zeros(); n];
+    let mut edge_d = vec![0.0; formation.edges().len()];
+    let mut target_d = vec![0.0; n];
+    let every = record_every.max(1);
+    let mut count = 0usize;
+    let mut record_error = None;
+    let mut in_recorder = 0.0;
+    let start = Instant::now();
+    let result = stepper.integrate(&mut sys, 0.0, duration, &mut y, |t, y, dy| {
+        unflatten(y, &mut positions);
+        unflatten(dy, &mut commands);
+        let (xt, vt, w) = evaluate_into(
+            formation,
+            target,
+            lyapunov.as_ref(),
+            t,
+            &positions,
+            &mut edge_d,
+            &mut target_d,
+        );
+        let last = t >= duration;
+        let frame = Frame {
+            t,
+            positions: &positions,
+            commands: &commands,
+            target_position: xt,
+            target_velocity: vt,
+            edge_distances: &edge_d,
+            target_distances: &target_d,
+            lyapunov: w,
+            applied: !last,
+        };
+        metrics.observe(formation, &frame);
+        if count % every == 0 || last {
+            let r0 = Instant::now();
+            if let Err(e) = recorder.record(&frame) {
+                record_error = Some(e);
+                return false;
+            }
+            in_recorder += r0.elapsed().as_secs_f64();
+        }
+        count += 1;
+        true
+    });
+    let wall_seconds = (start.elapsed().as_secs_f64() - in_recorder).max(0.0);
+    if let Some(e) = record_error {
+        return Err(SimError::Record(e));
+    }
+    let stats = result?;
+    Ok(Report {
+        steps: stats.accepted,
+        wall_seconds,
+        metrics,
+        final_positions: positions,
+        solver: Some(stats),
+    })
+}
