@@ -9,13 +9,16 @@ use crate::geometry::Vector;
 
 /// The velocity saturation of eq. (sat_control):
 /// `sat(u) = u` if `|u| <= u_max`, else `u_max u / |u|`.
+///
+/// The scaled vector is shrunk by a further 4 ulp so that its computed norm
+/// never exceeds `u_max` through rounding.
 #[inline]
 pub fn saturate<const D: usize>(u: Vector<D>, max_speed: f64) -> Vector<D> {
     let n2 = u.norm_squared();
     if n2 <= max_speed * max_speed {
         u
     } else {
-        u * (max_speed / n2.sqrt())
+        u * (max_speed / n2.sqrt() * (1.0 - 4.0 * f64::EPSILON))
     }
 }
 
@@ -80,6 +83,11 @@ mod tests {
         let u = Vec2::new(30.0, 40.0);
         let s = saturate(u, 3.0);
         assert!((s.norm() - 3.0).abs() < 1e-12);
+        assert!(s.norm() <= 3.0);
+        for k in 1..1000 {
+            let u = Vec2::new(k as f64 * 0.731, -(k as f64).sqrt() * 3.3);
+            assert!(saturate(u, 3.0).norm() <= 3.0, "{u}");
+        }
         assert!((s.normalize() - u.normalize()).norm() < 1e-12);
         let small = Vec2::new(0.1, -0.2);
         assert_eq!(saturate(small, 3.0), small);

@@ -139,11 +139,11 @@ fn commands_never_exceed_max_speed_with_either_law() {
             )
         };
         for (r, t) in [(r1, t1), (r2, t2)] {
-            assert!(r.metrics.max_command_norm() <= U_MAX * (1.0 + 1e-12));
+            assert!(r.metrics.max_command_norm() <= U_MAX);
             // Saturation is active early on: the bound is reached, not just respected.
             assert!(r.metrics.max_command_norm() > U_MAX * 0.999);
             for c in t.commands.iter().flatten() {
-                assert!(c.norm() <= U_MAX * (1.0 + 1e-12));
+                assert!(c.norm() <= U_MAX);
             }
         }
     }

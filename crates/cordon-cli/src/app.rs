@@ -1,0 +1,417 @@
+//! The commands of `cordon`: each reads and validates its input completely
+//! before it runs anything or writes a file.
+
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use cordon_core::sim::{Report, Timing};
+use cordon_core::target::{Target, TargetMotion};
+
+use crate::output::{summary_json, CsvRecorder, PlotTrace, Staging};
+use crate::plot::{self, Figure, Run};
+use crate::presets;
+use crate::runner;
+use crate::scenario::{self, LawKind, Overrides, Scenario, ScenarioError};
+
+/// An error with its exit status: 2 for bad input, 1 for everything else.
+#[derive(Debug)]
+pub enum AppError {
+    /// The input is invalid (exit status 2).
+    Input(String),
+    /// Running or writing failed (exit status 1).
+    Failed(anyhow::Error),
+}
+
+impl AppError {
+    /// The process exit status.
+    pub fn status(&self) -> i32 {
+        match self {
+            AppError::Input(_) => 2,
+            AppError::Failed(_) => 1,
+        }
+    }
+}
+
+impl std::fmt::Display for AppError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            AppError::Input(m) => write!(f, "{m}"),
+            AppError::Failed(e) => write!(f, "{e:#}"),
+        }
+    }
+}
+
+impl From<anyhow::Error> for AppError {
+    fn from(e: anyhow::Error) -> Self {
+        AppError::Failed(e)
+    }
+}
+
+impl From<ScenarioError> for AppError {
+    fn from(e: ScenarioError) -> Self {
+        AppError::Input(e.to_string())
+    }
+}
+
+/// Reads a scenario from a file, or a built-in preset by name.
+pub fn read_source(arg: &str) -> Result<(String, String), AppError> {
+    let path = Path::new(arg);
+    if path.exists() {
+        let bytes = std::fs::read(path).map_err(|e| AppError::Input(format!("{arg}: cannot read: {e}")))?;
+        let text = String::from_utf8(bytes).map_err(|_| AppError::Input(format!("{arg}: is not UTF-8 text")))?;
+        return Ok((text, arg.to_string()));
+    }
+    if let Some(text) = presets::find(arg) {
+        return Ok((text.to_string(), format!("{arg}.toml")));
+    }
+    let names: Vec<&str> = presets::PRESETS.iter().map(|p| p.0).collect();
+    Err(AppError::Input(format!(
+        "{arg}: no such file, and not a built-in preset (presets: {})",
+        names.join(", ")
+    )))
+}
+
+/// Loads and validates a scenario argument with overrides.
+pub fn load(arg: &str, overrides: &Overrides) -> Result<Scenario, AppError> {
+    let (text, name) = read_source(arg)?;
+    Ok(scenario::load(&text, &name, overrides)?)
+}
+
+/// Prints a warning about a disconnected graph (allowed, reported).
+fn report_graph(sc: &Scenario, quiet: bool) {
+    if !quiet && !sc.formation.is_connected() {
+        eprintln!(
+            "warning: the graph has {} connected components; Theorem 1 assumes a connected graph",
+            sc.formation.components()
+        );
+    }
+}
+
+fn mode_text(sc: &Scenario) -> String {
+    match sc.timing {
+        Timing::Sampled { rate } => format!("sampled at {rate} Hz"),
+        Timing::Continuous { rtol, atol, .. } => format!("continuous time, rtol {rtol:e}, atol {atol:e}"),
+    }
+}
+
+/// Options of `cordon run`.
+pub struct RunArgs {
+    /// Scenario file or preset.
+    pub scenario: String,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Law override.
+    pub law: Option<LawKind>,
+    /// Seed override.
+    pub seed: Option<u64>,
+    /// Also write an animated GIF.
+    pub animate: bool,
+    /// Print nothing but errors.
+    pub quiet: bool,
+}
+
+/// Runs one scenario and writes its outputs into `stage`, returning the report.
+fn run_into(sc: &Scenario, stage: &mut Staging, animate: bool, title: &str) -> Result<(Report<2>, PlotTrace)> {
+    let mut trace = PlotTrace::new(sc);
+    let want_trace = sc.output.plots || animate;
+    let report = if sc.output.timeseries {
+        let w = stage.create("timeseries.csv")?;
+        let mut csv = CsvRecorder::new(w, sc)?;
+        let report = if want_trace {
+            runner::simulate(sc, &mut (&mut csv, &mut trace))
+        } else {
+            runner::simulate(sc, &mut csv)
+        }
+        .context("the simulation stopped")?;
+        let mut inner = csv.finish()?;
+        inner.flush().context("cannot write timeseries.csv")?;
+        report
+    } else if want_trace {
+        runner::simulate(sc, &mut trace).context("the simulation stopped")?
+    } else {
+        runner::simulate(sc, &mut cordon_core::sim::NoRecorder).context("the simulation stopped")?
+    };
+    trace.finish();
+    stage.write("summary.json", summary_json(sc, &report).as_bytes())?;
+    if sc.output.plots {
+        let run = Run { title: title.to_string(), scenario: sc, trace: &trace };
+        for fig in [Figure::Distances, Figure::Trajectories, Figure::Controls] {
+            let p = stage.path(&format!("{}.png", fig.name()));
+            plot::write_png(&p, fig, std::slice::from_ref(&run))?;
+        }
+    }
+    if animate {
+        let run = Run { title: title.to_string(), scenario: sc, trace: &trace };
+        let p = stage.path("animation.gif");
+        plot::write_gif(&p, &run, 120, 8)?;
+    }
+    Ok((report, trace))
+}
+
+fn verdict(report: &Report<2>) -> String {
+    let m = &report.metrics;
+    format!(
+        "bounds {}, cyclic order {}, max |u| = {:.4} m/s",
+        if m.bounds_violated() { "VIOLATED" } else { "kept" },
+        if m.cyclic_order_preserved() { "preserved" } else { "CHANGED" },
+        m.max_command_norm()
+    )
+}
+
+/// `cordon run`.
+pub fn run(args: &RunArgs) -> Result<(), AppError> {
+    let overrides = Overrides { law: args.law, seed: args.seed, set: Vec::new() };
+    let sc = load(&args.scenario, &overrides)?;
+    report_graph(&sc, args.quiet);
+    let mut stage = Staging::new(&args.out)?;
+    let title = format!("{} ({})", sc.name, sc.law.as_str().to_uppercase());
+    let (report, _) = run_into(&sc, &mut stage, args.animate, &title)?;
+    let written = stage.commit()?;
+    if !args.quiet {
+        println!(
+            "{}: {} law, {}, {} steps in {:.6} s simulated time {} s",
+            sc.name,
+            sc.law.as_str(),
+            mode_text(&sc),
+            report.steps,
+            report.wall_seconds,
+            sc.duration
+        );
+        println!("  {}", verdict(&report));
+        print!("{}", edge_table(&sc, &report));
+        let names: Vec<String> = written
+            .iter()
+            .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .collect();
+        println!("  wrote {}: {}", args.out.display(), names.join(", "));
+    }
+    Ok(())
+}
+
+fn edge_table(sc: &Scenario, report: &Report<2>) -> String {
+    let mut s = String::new();
+    let edges = sc.formation.edges();
+    let show = edges.len().min(12);
+    for (e, st) in edges.iter().zip(report.metrics.edges()).take(show) {
+        let [a, b] = sc.edge_ids(e);
+        let _ = writeln!(
+            s,
+            "  {a}-{b}: min {:.4} max {:.4} final {:.4} in ({}, {}){}",
+            st.min,
+            st.max,
+            st.final_distance,
+            e.bounds.lower,
+            e.bounds.upper,
+            if st.violated() { format!("  violated for {:.2} s", st.time_outside) } else { String::new() }
+        );
+    }
+    if edges.len() > show {
+        let violated = report.metrics.edges().iter().filter(|e| e.violated()).count();
+        let _ = writeln!(
+            s,
+            "  ... {} more edges; {violated} of {} violated; smallest margin {:.4} m",
+            edges.len() - show,
+            edges.len(),
+            report.metrics.min_margin().unwrap_or(f64::NAN)
+        );
+    }
+    s
+}
+
+/// Options of `cordon compare`.
+pub struct CompareArgs {
+    /// Scenario file or preset.
+    pub scenario: String,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Seed override.
+    pub seed: Option<u64>,
+    /// Also write animated GIFs.
+    pub animate: bool,
+}
+
+fn yes_no(b: bool) -> &'static str {
+    if b {
+        "yes"
+    } else {
+        "no"
+    }
+}
+
+/// The comparison table as Markdown.
+pub fn compare_table(runs: &[(&Scenario, &Report<2>)]) -> String {
+    let mut s = String::new();
+    let (sc0, _) = runs[0];
+    let _ = writeln!(s, "# {}: BLF and QLF compared\n", sc0.name);
+    let _ = writeln!(s, "{}, {} s, {} agents, {} edges.\n", mode_text(sc0), sc0.duration, sc0.formation.len(), sc0.formation.edges().len());
+    let _ = write!(s, "| quantity |");
+    for (sc, _) in runs {
+        let _ = write!(s, " {} |", sc.law.as_str().to_uppercase());
+    }
+    let _ = writeln!(s);
+    let _ = writeln!(s, "|---|{}", "---|".repeat(runs.len()));
+    let row = |s: &mut String, name: &str, f: &dyn Fn(&Scenario, &Report<2>) -> String| {
+        let _ = write!(s, "| {name} |");
+        for (sc, r) in runs {
+            let _ = write!(s, " {} |", f(sc, r));
+        }
+        let _ = writeln!(s);
+    };
+    row(&mut s, "bounds kept", &|_, r| yes_no(!r.metrics.bounds_violated()).into());
+    row(&mut s, "cyclic order preserved", &|_, r| yes_no(r.metrics.cyclic_order_preserved()).into());
+    for (i, e) in sc0.formation.edges().iter().enumerate().take(PLOT_TABLE_EDGES) {
+        let [a, b] = sc0.edge_ids(e);
+        row(&mut s, &format!("{a}-{b} min / max (bounds {} / {})", e.bounds.lower, e.bounds.upper), &|_, r| {
+            let st = &r.metrics.edges()[i];
+            let mark = if st.violated() { " (violated)" } else { "" };
+            format!("{:.4} / {:.4}{mark}", st.min, st.max)
+        });
+    }
+    row(&mut s, "smallest margin to a bound (m)", &|_, r| format!("{:.4}", r.metrics.min_margin().unwrap_or(f64::NAN)));
+    for (k, id) in sc0.agent_ids.iter().enumerate().take(PLOT_TABLE_EDGES) {
+        row(&mut s, &format!("{id} final standoff error (m)"), &|_, r| {
+            format!("{:+.4}", r.metrics.agents()[k].final_standoff_error)
+        });
+    }
+    row(&mut s, "peak command (m/s)", &|_, r| format!("{:.4}", r.metrics.max_command_norm()));
+    row(&mut s, "W initial / final", &|_, r| {
+        let f = |v: Option<f64>| v.map_or("undefined".to_string(), |v| format!("{v:.4e}"));
+        format!("{} / {}", f(r.metrics.lyapunov_initial()), f(r.metrics.lyapunov_final()))
+    });
+    row(&mut s, "wall time (s)", &|_, r| format!("{:.6}", r.wall_seconds));
+    s
+}
+
+const PLOT_TABLE_EDGES: usize = 24;
+
+/// `cordon compare`.
+pub fn compare(args: &CompareArgs) -> Result<(), AppError> {
+    // Validate both laws before anything is written.
+    let mut scenarios = Vec::new();
+    for law in [LawKind::Blf, LawKind::Qlf] {
+        let o = Overrides { law: Some(law), seed: args.seed, set: Vec::new() };
+        scenarios.push(load(&args.scenario, &o)?);
+    }
+    report_graph(&scenarios[0], false);
+    let mut stage = Staging::new(&args.out)?;
+    let mut results = Vec::new();
+    for sc in &scenarios {
+        let sub = args.out.join(sc.law.as_str());
+        let mut sub_stage = Staging::new(&sub)?;
+        let title = format!("{} ({})", sc.name, sc.law.as_str().to_uppercase());
+        let (report, trace) = run_into(sc, &mut sub_stage, args.animate, &title)?;
+        results.push((sc, report, trace, sub_stage, title));
+    }
+    let runs: Vec<Run<'_>> = results
+        .iter()
+        .map(|(sc, _, trace, _, title)| Run { title: title.clone(), scenario: sc, trace })
+        .collect();
+    for fig in [Figure::Distances, Figure::Trajectories, Figure::Controls] {
+        let p = stage.path(&format!("compare-{}.png", fig.name()));
+        plot::write_png(&p, fig, &runs)?;
+    }
+    let pairs: Vec<(&Scenario, &Report<2>)> = results.iter().map(|(sc, r, ..)| (*sc, r)).collect();
+    let table = compare_table(&pairs);
+    stage.write("compare.md", table.as_bytes())?;
+    drop(runs);
+    for (_, _, _, sub_stage, _) in results {
+        sub_stage.commit()?;
+    }
+    stage.commit()?;
+    print!("{table}");
+    println!(
+        "\nwrote {0}/compare.md, {0}/compare-distances.png, {0}/compare-trajectories.png, {0}/compare-controls.png, and each law's run in {0}/blf and {0}/qlf",
+        args.out.display()
+    );
+    Ok(())
+}
+
+/// `cordon check`: what the scenario describes, without running it.
+pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
+    let sc = load(arg, &Overrides { law, seed: None, set: Vec::new() })?;
+    let mut s = String::new();
+    let _ = writeln!(s, "scenario {}: valid", sc.name);
+    let _ = writeln!(s, "  law {}, {}, duration {} s{}", sc.law.as_str(), mode_text(&sc), sc.duration, match sc.steps() {
+        Some(n) => format!(", {n} steps"),
+        None => String::new(),
+    });
+    let c = &sc.control;
+    let _ = writeln!(s, "  gains K_T = {}, K = {}, u_max = {} m/s", c.target_gain, c.formation_gain, c.max_speed);
+    let target = match sc.target {
+        Target::Stationary { position } => format!("stationary at ({}, {})", position[0], position[1]),
+        Target::Straight { position, velocity } => format!(
+            "straight from ({}, {}) at ({}, {}) m/s",
+            position[0], position[1], velocity[0], velocity[1]
+        ),
+        Target::Circle { center, radius, speed, .. } => {
+            format!("circle about ({}, {}), radius {radius} m, {speed} m/s", center[0], center[1])
+        }
+    };
+    let _ = writeln!(s, "  target {target}; peak speed {:.4} m/s", sc.target.max_speed());
+    let n = sc.formation.len();
+    let _ = writeln!(s, "  {} agents, {} edges, {} triangles, {} connected component(s)", n, sc.formation.edges().len(), sc.formation.triangles().len(), sc.formation.components());
+    for (k, id) in sc.agent_ids.iter().enumerate().take(12) {
+        let p = sc.initial[k];
+        let d = (p - sc.target.position(0.0)).norm();
+        let _ = writeln!(s, "    {id}: at ({}, {}), standoff {} m, {:.4} m from the target", p[0], p[1], sc.formation.standoffs()[k], d);
+    }
+    if n > 12 {
+        let _ = writeln!(s, "    ... {} more agents", n - 12);
+    }
+    for e in sc.formation.edges().iter().take(12) {
+        let [a, b] = sc.edge_ids(e);
+        let d = (sc.initial[e.a] - sc.initial[e.b]).norm();
+        let _ = writeln!(
+            s,
+            "    {a}-{b}: desired {} in ({}, {}), margins {:.4} below / {:.4} above, initial {:.4} ({})",
+            e.bounds.desired,
+            e.bounds.lower,
+            e.bounds.upper,
+            e.bounds.desired - e.bounds.lower,
+            e.bounds.upper - e.bounds.desired,
+            d,
+            if e.bounds.contains(d) { "inside" } else { "OUTSIDE" }
+        );
+    }
+    if sc.formation.edges().len() > 12 {
+        let _ = writeln!(s, "    ... {} more edges", sc.formation.edges().len() - 12);
+    }
+    match sc.formation.least_margin() {
+        Some(m) => {
+            let _ = write!(s, "  least operating margin {m:.4} m");
+            match (sc.noise, sc.gamma()) {
+                (Some(nz), Some(g)) => {
+                    let _ = writeln!(s, "; distance noise {} m, gamma = {g:.2} (eq. dist-bnd-sel)", nz.distance);
+                }
+                _ => {
+                    let _ = writeln!(s, "; no distance noise, gamma undefined");
+                }
+            }
+        }
+        None => {
+            let _ = writeln!(s, "  no edges");
+        }
+    }
+    if let Some(nz) = sc.noise {
+        let _ = writeln!(s, "  noise: seed {}, distance {} m, bearing {} rad, target velocity {} m/s", nz.seed, nz.distance, nz.bearing, nz.target_velocity);
+    }
+    let inside = sc.formation.edges().iter().all(|e| e.bounds.contains((sc.initial[e.a] - sc.initial[e.b]).norm()));
+    let slow = sc.target.max_speed() < c.max_speed;
+    let _ = writeln!(s, "  Theorem 1 preconditions:");
+    let _ = writeln!(s, "    [{}] graph connected", if sc.formation.is_connected() { "x" } else { " " });
+    let _ = writeln!(s, "    [{}] every edge starts inside (lower, upper)", if inside { "x" } else { " " });
+    let _ = writeln!(s, "    [{}] target speed < u_max", if slow { "x" } else { " " });
+    let _ = writeln!(s, "    [{}] exact measurements (no noise)", if sc.noise.is_none() { "x" } else { " " });
+    let _ = writeln!(s, "    [{}] continuous-time control (sampled-data control is not covered)", if matches!(sc.timing, Timing::Continuous { .. }) { "x" } else { " " });
+    print!("{s}");
+    Ok(())
+}
+
+/// `cordon presets`.
+pub fn list_presets() {
+    for (name, what, _) in presets::PRESETS {
+        println!("{name:20} {what}");
+    }
+}

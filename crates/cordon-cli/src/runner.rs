@@ -1,0 +1,65 @@
+//! Runs a validated scenario: picks the concrete law, measurement model and
+//! timing, so the step loop is monomorphised for each combination.
+
+use cordon_core::dynamics::SingleIntegrator;
+use cordon_core::law::{Law, Qlf};
+use cordon_core::sensing::{MeasurementModel, Perfect};
+use cordon_core::sim::{run_continuous, Recorder, Report, SimError, Simulator, System, Timing};
+
+use crate::scenario::{LawKind, Scenario};
+
+/// Runs `scenario` with its own law, handing recorded instants to `recorder`.
+pub fn simulate(scenario: &Scenario, recorder: &mut impl Recorder<2>) -> Result<Report<2>, SimError> {
+    match scenario.law {
+        LawKind::Blf => with_law(scenario, &scenario.blf(), recorder),
+        LawKind::Qlf => with_law(
+            scenario,
+            &Qlf {
+                target_gain: scenario.control.target_gain,
+                formation_gain: scenario.control.formation_gain,
+            },
+            recorder,
+        ),
+    }
+}
+
+fn with_law<L: Law<2>>(scenario: &Scenario, law: &L, recorder: &mut impl Recorder<2>) -> Result<Report<2>, SimError> {
+    let dynamics = SingleIntegrator {
+        max_speed: scenario.control.max_speed,
+    };
+    match scenario.timing {
+        Timing::Sampled { rate } => match &scenario.noise {
+            Some(noise) => sampled(scenario, law, noise, &dynamics, rate, recorder),
+            None => sampled(scenario, law, &Perfect, &dynamics, rate, recorder),
+        },
+        Timing::Continuous { rtol, atol, max_step } => run_continuous(
+            &scenario.formation,
+            &scenario.target,
+            law,
+            dynamics,
+            &scenario.initial,
+            scenario.duration,
+            (rtol, atol, max_step),
+            scenario.output.every,
+            recorder,
+        ),
+    }
+}
+
+fn sampled<L: Law<2>, M: MeasurementModel<2>>(
+    scenario: &Scenario,
+    law: &L,
+    sensing: &M,
+    dynamics: &SingleIntegrator,
+    rate: f64,
+    recorder: &mut impl Recorder<2>,
+) -> Result<Report<2>, SimError> {
+    let sys = System {
+        formation: &scenario.formation,
+        target: &scenario.target,
+        law,
+        sensing,
+        dynamics,
+    };
+    Simulator::new(sys, &scenario.initial)?.run_sampled(rate, scenario.duration, scenario.output.every, recorder)
+}

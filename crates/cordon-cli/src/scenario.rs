@@ -1,0 +1,826 @@
+//! Scenario files (TOML, contract `scenario-v1`): raw parsing, overrides,
+//! and validation into the library's types before anything runs.
+//!
+//! Every rule of the contract's validation list gives a [`ScenarioError`]
+//! that names the field (`edges[1].lower`) and, where the TOML text has it,
+//! the line. Nothing here panics on any input.
+
+use std::fmt;
+
+use cordon_core::formation::{BoundsError, Edge, EdgeBounds, Formation, FormationError};
+use cordon_core::law::Blf;
+use cordon_core::sensing::GaussianNoise;
+use cordon_core::sim::Timing;
+use cordon_core::target::{Direction, Target, TargetMotion};
+use cordon_core::Vec2;
+use serde::Deserialize;
+
+use crate::generate::{self, RawGenerator};
+
+/// A scenario error: which field, what is wrong, and where.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenarioError {
+    /// Dotted path of the field (`control.rate`, `edges[2].upper`), or empty.
+    pub field: String,
+    /// What is wrong.
+    pub message: String,
+    /// 1-based line in the scenario text, when known.
+    pub line: Option<usize>,
+    /// 1-based column, when known.
+    pub column: Option<usize>,
+    /// Name of the file, for messages.
+    pub source_name: String,
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.source_name)?;
+        if let Some(l) = self.line {
+            write!(f, ":{l}")?;
+            if let Some(c) = self.column {
+                write!(f, ":{c}")?;
+            }
+        }
+        if self.field.is_empty() {
+            write!(f, ": {}", self.message)
+        } else {
+            write!(f, ": {}: {}", self.field, self.message)
+        }
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+/// Which law runs.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum LawKind {
+    /// Barrier Lyapunov function law, eq. (blf_control).
+    Blf,
+    /// Quadratic Lyapunov function law, eq. (qlf_control).
+    Qlf,
+}
+
+impl LawKind {
+    /// "blf" or "qlf".
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LawKind::Blf => "blf",
+            LawKind::Qlf => "qlf",
+        }
+    }
+
+    /// Parses "blf" or "qlf".
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "blf" => Some(LawKind::Blf),
+            "qlf" => Some(LawKind::Qlf),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+enum RawMotion {
+    Stationary,
+    Straight,
+    Circle,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+enum RawDirection {
+    Ccw,
+    Cw,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScenario {
+    name: Option<String>,
+    duration: f64,
+    #[serde(default)]
+    law: Option<LawKind>,
+    control: RawControl,
+    target: RawTarget,
+    #[serde(default)]
+    agents: Vec<RawAgent>,
+    #[serde(default)]
+    edges: Vec<RawEdge>,
+    formation: Option<RawGenerator>,
+    noise: Option<RawNoise>,
+    output: Option<RawOutput>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawControl {
+    target_gain: f64,
+    formation_gain: f64,
+    max_speed: f64,
+    rate: Option<f64>,
+    rtol: Option<f64>,
+    atol: Option<f64>,
+    max_step: Option<f64>,
+    barrier_clamp: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTarget {
+    motion: RawMotion,
+    position: Option<[f64; 2]>,
+    velocity: Option<[f64; 2]>,
+    center: Option<[f64; 2]>,
+    radius: Option<f64>,
+    speed: Option<f64>,
+    phase: Option<f64>,
+    direction: Option<RawDirection>,
+    allow_fast: Option<bool>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawAgent {
+    id: String,
+    position: [f64; 2],
+    standoff: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEdge {
+    between: [String; 2],
+    desired: f64,
+    lower: f64,
+    upper: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawNoise {
+    seed: Option<u64>,
+    target_velocity: Option<f64>,
+    distance: Option<f64>,
+    bearing: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawOutput {
+    every: Option<u64>,
+    timeseries: Option<bool>,
+    plots: Option<bool>,
+}
+
+/// Control parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Control {
+    /// K_T (1/(m² s)).
+    pub target_gain: f64,
+    /// K (m²/s for BLF, 1/(m² s) for QLF).
+    pub formation_gain: f64,
+    /// u_max (m/s).
+    pub max_speed: f64,
+    /// BLF domain-policy clamp fraction (see [`Blf`]).
+    pub barrier_clamp: f64,
+}
+
+/// Output options.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OutputOptions {
+    /// Record every n-th instant.
+    pub every: usize,
+    /// Write the time series.
+    pub timeseries: bool,
+    /// Write the PNG plots.
+    pub plots: bool,
+}
+
+/// A validated scenario: everything needed to run, in library types.
+#[derive(Clone, Debug)]
+pub struct Scenario {
+    /// Free-text name (defaults to the file stem).
+    pub name: String,
+    /// Simulated time (s).
+    pub duration: f64,
+    /// The law that runs.
+    pub law: LawKind,
+    /// Gains and speed bound.
+    pub control: Control,
+    /// Sampled or continuous.
+    pub timing: Timing,
+    /// Target motion.
+    pub target: Target<2>,
+    /// Agent ids, in order.
+    pub agent_ids: Vec<String>,
+    /// Initial positions (m).
+    pub initial: Vec<Vec2>,
+    /// Agents and graph.
+    pub formation: Formation,
+    /// Measurement noise, if any.
+    pub noise: Option<GaussianNoise>,
+    /// Output options.
+    pub output: OutputOptions,
+    /// Whether the target speed may reach u_max.
+    pub allow_fast_target: bool,
+}
+
+impl Scenario {
+    /// Number of control samples or `None` in continuous mode.
+    pub fn steps(&self) -> Option<usize> {
+        match self.timing {
+            Timing::Sampled { rate } => Some((self.duration * rate).round() as usize),
+            Timing::Continuous { .. } => None,
+        }
+    }
+
+    /// The edge's two agent ids.
+    pub fn edge_ids(&self, e: &Edge) -> [&str; 2] {
+        [&self.agent_ids[e.a], &self.agent_ids[e.b]]
+    }
+
+    /// The BLF law of this scenario.
+    pub fn blf(&self) -> Blf {
+        Blf {
+            target_gain: self.control.target_gain,
+            formation_gain: self.control.formation_gain,
+            clamp: self.control.barrier_clamp,
+        }
+    }
+
+    /// γ = least operating margin / distance-noise std, eq. (dist-bnd-sel);
+    /// `None` without edges or without distance noise.
+    pub fn gamma(&self) -> Option<f64> {
+        let sd = self.noise.map(|n| n.distance).filter(|&s| s > 0.0)?;
+        Some(self.formation.least_margin()? / sd)
+    }
+}
+
+/// Changes applied to the scenario before validation.
+#[derive(Clone, Debug, Default)]
+pub struct Overrides {
+    /// `--law`.
+    pub law: Option<LawKind>,
+    /// `--seed`: replaces `noise.seed`.
+    pub seed: Option<u64>,
+    /// `--vary KEY=VALUE` assignments, as (dotted key, TOML value text).
+    pub set: Vec<(String, String)>,
+}
+
+impl Overrides {
+    fn is_empty(&self) -> bool {
+        self.law.is_none() && self.seed.is_none() && self.set.is_empty()
+    }
+}
+
+struct Ctx<'a> {
+    text: &'a str,
+    source_name: &'a str,
+    spans: Option<toml::Spanned<toml::de::DeTable<'a>>>,
+}
+
+impl<'a> Ctx<'a> {
+    fn new(text: &'a str, source_name: &'a str) -> Self {
+        Self {
+            text,
+            source_name,
+            spans: toml::de::DeTable::parse(text).ok(),
+        }
+    }
+
+    fn err(&self, field: impl Into<String>, message: impl Into<String>) -> ScenarioError {
+        let field = field.into();
+        let (line, column) = self
+            .locate(&field)
+            .map(|o| line_col(self.text, o))
+            .map_or((None, None), |(l, c)| (Some(l), Some(c)));
+        ScenarioError {
+            field,
+            message: message.into(),
+            line,
+            column,
+            source_name: self.source_name.to_string(),
+        }
+    }
+
+    /// Byte offset of the deepest part of `field` found in the text.
+    fn locate(&self, field: &str) -> Option<usize> {
+        let root = self.spans.as_ref()?;
+        let mut table = root.get_ref();
+        let mut best = None;
+        let parts = split_path(field);
+        let mut i = 0;
+        while i < parts.len() {
+            let (key, index) = &parts[i];
+            let (k, v) = table.get_key_value(key.as_str())?;
+            best = Some(k.span().start);
+            let mut value = v;
+            if let Some(ix) = index {
+                match value.get_ref() {
+                    toml::de::DeValue::Array(items) => {
+                        let item = items.get(*ix)?;
+                        best = Some(item.span().start);
+                        value = item;
+                    }
+                    _ => return best,
+                }
+            }
+            match value.get_ref() {
+                toml::de::DeValue::Table(t) => table = t,
+                _ => return best,
+            }
+            i += 1;
+        }
+        best
+    }
+}
+
+fn split_path(field: &str) -> Vec<(String, Option<usize>)> {
+    field
+        .split('.')
+        .map(|p| match p.find('[') {
+            Some(b) => (
+                p[..b].to_string(),
+                p[b + 1..].trim_end_matches(']').parse().ok(),
+            ),
+            None => (p.to_string(), None),
+        })
+        .collect()
+}
+
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rfind('\n').map_or(offset, |p| offset - p - 1) + 1;
+    (line, col)
+}
+
+fn toml_error(e: &toml::de::Error, text: &str, source_name: &str) -> ScenarioError {
+    let (line, column) = e
+        .span()
+        .map(|s| line_col(text, s.start))
+        .map_or((None, None), |(l, c)| (Some(l), Some(c)));
+    ScenarioError {
+        field: String::new(),
+        message: e.message().trim().to_string(),
+        line,
+        column,
+        source_name: source_name.to_string(),
+    }
+}
+
+/// Applies `key = value` on a TOML table by dotted path; `edges.0.upper`
+/// indexes arrays.
+fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(format!("`{key}` is not a dotted key"));
+    }
+    let mut cur = table;
+    for (i, part) in parts.iter().enumerate() {
+        let last = i + 1 == parts.len();
+        if last {
+            cur.insert(part.to_string(), value);
+            return Ok(());
+        }
+        let next_is_index = parts[i + 1].parse::<usize>().is_ok();
+        let entry = cur
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if next_is_index {
+            let ix: usize = parts[i + 1].parse().unwrap_or(0);
+            let arr = entry
+                .as_array_mut()
+                .ok_or_else(|| format!("`{}` is not an array", parts[..=i].join(".")))?;
+            let len = arr.len();
+            let item = arr.get_mut(ix).ok_or_else(|| {
+                format!("`{}` has {len} entries, no index {ix}", parts[..=i].join("."))
+            })?;
+            if i + 2 == parts.len() {
+                *item = value;
+                return Ok(());
+            }
+            // Skip the index part.
+            let rest = parts[i + 2..].join(".");
+            let t = item
+                .as_table_mut()
+                .ok_or_else(|| format!("`{}` is not a table", parts[..=i + 1].join(".")))?;
+            return set_path(t, &rest, value);
+        }
+        cur = entry
+            .as_table_mut()
+            .ok_or_else(|| format!("`{}` is not a table", parts[..=i].join(".")))?;
+    }
+    Ok(())
+}
+
+/// Parses a `--vary`/override value as TOML (`0.01`, `true`, `"cw"`, `[1, 2]`);
+/// a bare word becomes a string.
+pub fn parse_value(text: &str) -> Result<toml::Value, String> {
+    let doc = format!("v = {text}");
+    match toml::from_str::<toml::Table>(&doc) {
+        Ok(mut t) => t.remove("v").ok_or_else(|| "empty value".to_string()),
+        Err(_) if !text.is_empty() && text.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') => {
+            Ok(toml::Value::String(text.to_string()))
+        }
+        Err(e) => Err(format!("`{text}` is not a TOML value: {}", e.message().trim())),
+    }
+}
+
+/// Parses and validates scenario `text`; `source_name` names it in errors
+/// and gives the default name.
+pub fn load(text: &str, source_name: &str, overrides: &Overrides) -> Result<Scenario, ScenarioError> {
+    let raw: RawScenario = match toml::from_str(text) {
+        Ok(r) => r,
+        Err(e) => return Err(toml_error(&e, text, source_name)),
+    };
+    let raw = if overrides.is_empty() {
+        raw
+    } else {
+        let mut table: toml::Table =
+            toml::from_str(text).map_err(|e| toml_error(&e, text, source_name))?;
+        if let Some(law) = overrides.law {
+            table.insert("law".into(), toml::Value::String(law.as_str().into()));
+        }
+        if let Some(seed) = overrides.seed {
+            let seed = i64::try_from(seed).map_err(|_| ScenarioError {
+                field: "noise.seed".into(),
+                message: format!("--seed {seed} is above the TOML integer range"),
+                line: None,
+                column: None,
+                source_name: source_name.into(),
+            })?;
+            set_path(&mut table, "noise.seed", toml::Value::Integer(seed)).map_err(|m| {
+                ScenarioError {
+                    field: "noise.seed".into(),
+                    message: m,
+                    line: None,
+                    column: None,
+                    source_name: source_name.into(),
+                }
+            })?;
+        }
+        for (key, value) in &overrides.set {
+            let v = parse_value(value).map_err(|m| ScenarioError {
+                field: key.clone(),
+                message: m,
+                line: None,
+                column: None,
+                source_name: source_name.into(),
+            })?;
+            set_path(&mut table, key, v).map_err(|m| ScenarioError {
+                field: key.clone(),
+                message: m,
+                line: None,
+                column: None,
+                source_name: source_name.into(),
+            })?;
+        }
+        RawScenario::deserialize(toml::Value::Table(table)).map_err(|e| ScenarioError {
+            field: String::new(),
+            message: format!("after overrides: {}", e.message().trim()),
+            line: None,
+            column: None,
+            source_name: source_name.into(),
+        })?
+    };
+    let ctx = Ctx::new(text, source_name);
+    validate(raw, &ctx)
+}
+
+fn finite(ctx: &Ctx, field: &str, v: f64) -> Result<f64, ScenarioError> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(ctx.err(field, format!("must be a finite number, got {v}")))
+    }
+}
+
+fn positive(ctx: &Ctx, field: &str, v: f64) -> Result<f64, ScenarioError> {
+    finite(ctx, field, v)?;
+    if v > 0.0 {
+        Ok(v)
+    } else {
+        Err(ctx.err(field, format!("must be > 0, got {v}")))
+    }
+}
+
+fn non_negative(ctx: &Ctx, field: &str, v: f64) -> Result<f64, ScenarioError> {
+    finite(ctx, field, v)?;
+    if v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(ctx.err(field, format!("must be >= 0, got {v}")))
+    }
+}
+
+fn vec2(ctx: &Ctx, field: &str, v: [f64; 2]) -> Result<Vec2, ScenarioError> {
+    for (i, c) in v.iter().enumerate() {
+        finite(ctx, &format!("{field}[{i}]"), *c)?;
+    }
+    Ok(Vec2::new(v[0], v[1]))
+}
+
+fn required<T>(ctx: &Ctx, field: &str, v: Option<T>, motion: &str) -> Result<T, ScenarioError> {
+    v.ok_or_else(|| ctx.err(field, format!("is required for motion = \"{motion}\"")))
+}
+
+fn not_for<T>(ctx: &Ctx, field: &str, v: &Option<T>, motion: &str) -> Result<(), ScenarioError> {
+    if v.is_some() {
+        Err(ctx.err(field, format!("does not apply to motion = \"{motion}\"")))
+    } else {
+        Ok(())
+    }
+}
+
+fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
+    let duration = positive(ctx, "duration", raw.duration)?;
+    let law = raw.law.unwrap_or(LawKind::Blf);
+    let c = &raw.control;
+    let control = Control {
+        target_gain: positive(ctx, "control.target_gain", c.target_gain)?,
+        formation_gain: positive(ctx, "control.formation_gain", c.formation_gain)?,
+        max_speed: positive(ctx, "control.max_speed", c.max_speed)?,
+        barrier_clamp: match c.barrier_clamp {
+            None => Blf::DEFAULT_CLAMP,
+            Some(v) => {
+                finite(ctx, "control.barrier_clamp", v)?;
+                if !(v > 0.0 && v < 0.5) {
+                    return Err(ctx.err("control.barrier_clamp", format!("must be in (0, 0.5), got {v}")));
+                }
+                v
+            }
+        },
+    };
+    let timing = match c.rate {
+        Some(rate) => {
+            let rate = positive(ctx, "control.rate", rate)?;
+            for (name, v) in [("control.rtol", c.rtol), ("control.atol", c.atol), ("control.max_step", c.max_step)] {
+                if v.is_some() {
+                    return Err(ctx.err(name, "applies only to continuous-time runs (without control.rate)"));
+                }
+            }
+            if (duration * rate).round() < 1.0 {
+                return Err(ctx.err("control.rate", format!("duration * rate = {} gives no control step", duration * rate)));
+            }
+            if (duration * rate).round() > 1e12 {
+                return Err(ctx.err("control.rate", "duration * rate is more than 10^12 steps"));
+            }
+            Timing::Sampled { rate }
+        }
+        None => Timing::Continuous {
+            rtol: match c.rtol {
+                Some(v) => positive(ctx, "control.rtol", v)?,
+                None => 1e-8,
+            },
+            atol: match c.atol {
+                Some(v) => positive(ctx, "control.atol", v)?,
+                None => 1e-10,
+            },
+            max_step: match c.max_step {
+                Some(v) => positive(ctx, "control.max_step", v)?,
+                None => (duration / 1000.0).min(0.1),
+            },
+        },
+    };
+
+    let t = &raw.target;
+    let target = match t.motion {
+        RawMotion::Stationary => {
+            for (f, present) in [
+                ("target.velocity", t.velocity.is_some()),
+                ("target.center", t.center.is_some()),
+                ("target.radius", t.radius.is_some()),
+                ("target.speed", t.speed.is_some()),
+                ("target.phase", t.phase.is_some()),
+                ("target.direction", t.direction.is_some()),
+            ] {
+                if present {
+                    return Err(ctx.err(f, "does not apply to motion = \"stationary\""));
+                }
+            }
+            Target::Stationary {
+                position: vec2(ctx, "target.position", required(ctx, "target.position", t.position, "stationary")?)?,
+            }
+        }
+        RawMotion::Straight => {
+            for (f, present) in [
+                ("target.center", t.center.is_some()),
+                ("target.radius", t.radius.is_some()),
+                ("target.speed", t.speed.is_some()),
+                ("target.phase", t.phase.is_some()),
+                ("target.direction", t.direction.is_some()),
+            ] {
+                if present {
+                    return Err(ctx.err(f, "does not apply to motion = \"straight\""));
+                }
+            }
+            Target::Straight {
+                position: vec2(ctx, "target.position", required(ctx, "target.position", t.position, "straight")?)?,
+                velocity: vec2(ctx, "target.velocity", required(ctx, "target.velocity", t.velocity, "straight")?)?,
+            }
+        }
+        RawMotion::Circle => {
+            not_for(ctx, "target.position", &t.position, "circle")?;
+            not_for(ctx, "target.velocity", &t.velocity, "circle")?;
+            Target::Circle {
+                center: vec2(ctx, "target.center", required(ctx, "target.center", t.center, "circle")?)?,
+                radius: positive(ctx, "target.radius", required(ctx, "target.radius", t.radius, "circle")?)?,
+                speed: positive(ctx, "target.speed", required(ctx, "target.speed", t.speed, "circle")?)?,
+                phase: finite(ctx, "target.phase", t.phase.unwrap_or(0.0))?,
+                direction: match t.direction.unwrap_or(RawDirection::Ccw) {
+                    RawDirection::Ccw => Direction::Ccw,
+                    RawDirection::Cw => Direction::Cw,
+                },
+            }
+        }
+    };
+    let allow_fast_target = t.allow_fast.unwrap_or(false);
+    let target_speed = target.max_speed();
+    if target_speed >= control.max_speed && !allow_fast_target {
+        let field = if t.motion == RawMotion::Circle { "target.speed" } else { "target.velocity" };
+        return Err(ctx.err(
+            field,
+            format!(
+                "target speed {target_speed} m/s is at or above control.max_speed = {} m/s, so the agents cannot keep up \
+                 (Theorem 1 needs |v_T| < u_max); set target.allow_fast = true to run it anyway",
+                control.max_speed
+            ),
+        ));
+    }
+
+    // Agents and edges: explicit lists, or a generator.
+    let (agent_ids, initial, standoffs, edges) = match &raw.formation {
+        Some(g) => {
+            if !raw.agents.is_empty() {
+                return Err(ctx.err("agents", "give either [[agents]] and [[edges]] or a [formation] generator, not both"));
+            }
+            if !raw.edges.is_empty() {
+                return Err(ctx.err("edges", "give either [[agents]] and [[edges]] or a [formation] generator, not both"));
+            }
+            let center = target.position(0.0);
+            generate::build(g, center).map_err(|(field, msg)| ctx.err(format!("formation.{field}"), msg))?
+        }
+        None => explicit(ctx, &raw)?,
+    };
+    let formation = Formation::new(standoffs, edges).map_err(|e| formation_error(ctx, &raw, e))?;
+
+    let noise = match &raw.noise {
+        None => None,
+        Some(n) => {
+            if c.rate.is_none() {
+                return Err(ctx.err("noise", "measurement noise needs sampled-data control: set control.rate"));
+            }
+            Some(GaussianNoise {
+                seed: n.seed.unwrap_or(0),
+                distance: non_negative(ctx, "noise.distance", n.distance.unwrap_or(0.0))?,
+                bearing: non_negative(ctx, "noise.bearing", n.bearing.unwrap_or(0.0))?,
+                target_velocity: non_negative(ctx, "noise.target_velocity", n.target_velocity.unwrap_or(0.0))?,
+            })
+        }
+    };
+
+    if law == LawKind::Blf {
+        for (i, e) in formation.edges().iter().enumerate() {
+            let d = (initial[e.a] - initial[e.b]).norm();
+            if !e.bounds.contains(d) {
+                let field = if raw.formation.is_some() { "formation".to_string() } else { format!("edges[{i}]") };
+                return Err(ctx.err(
+                    field,
+                    format!(
+                        "initial distance {d:.6} m between {} and {} is outside (lower, upper) = ({}, {}); \
+                         the BLF law needs every edge to start inside its bounds (Theorem 1)",
+                        agent_ids[e.a], agent_ids[e.b], e.bounds.lower, e.bounds.upper
+                    ),
+                ));
+            }
+        }
+    }
+
+    let output = match &raw.output {
+        None => OutputOptions { every: 1, timeseries: true, plots: true },
+        Some(o) => OutputOptions {
+            every: match o.every {
+                None => 1,
+                Some(0) => return Err(ctx.err("output.every", "must be >= 1, got 0")),
+                Some(v) => usize::try_from(v).map_err(|_| ctx.err("output.every", "is too large"))?,
+            },
+            timeseries: o.timeseries.unwrap_or(true),
+            plots: o.plots.unwrap_or(true),
+        },
+    };
+
+    let name = match raw.name {
+        Some(n) => n,
+        None => std::path::Path::new(ctx.source_name)
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "scenario".into()),
+    };
+    Ok(Scenario {
+        name,
+        duration,
+        law,
+        control,
+        timing,
+        target,
+        agent_ids,
+        initial,
+        formation,
+        noise,
+        output,
+        allow_fast_target,
+    })
+}
+
+type Parts = (Vec<String>, Vec<Vec2>, Vec<f64>, Vec<Edge>);
+
+fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
+    if raw.agents.is_empty() {
+        return Err(ctx.err("agents", "at least one [[agents]] entry (or a [formation] generator) is required"));
+    }
+    let mut index = std::collections::HashMap::with_capacity(raw.agents.len());
+    let mut ids = Vec::with_capacity(raw.agents.len());
+    let mut initial = Vec::with_capacity(raw.agents.len());
+    let mut standoffs = Vec::with_capacity(raw.agents.len());
+    for (i, a) in raw.agents.iter().enumerate() {
+        if a.id.trim().is_empty() {
+            return Err(ctx.err(format!("agents[{i}].id"), "must not be empty"));
+        }
+        if let Some(first) = index.insert(a.id.as_str(), i) {
+            return Err(ctx.err(format!("agents[{i}].id"), format!("\"{}\" is already the id of agents[{first}]", a.id)));
+        }
+        ids.push(a.id.clone());
+        initial.push(vec2(ctx, &format!("agents[{i}].position"), a.position)?);
+        standoffs.push(positive(ctx, &format!("agents[{i}].standoff"), a.standoff)?);
+    }
+    let mut edges = Vec::with_capacity(raw.edges.len());
+    for (i, e) in raw.edges.iter().enumerate() {
+        let mut ends = [0usize; 2];
+        for (j, id) in e.between.iter().enumerate() {
+            ends[j] = *index.get(id.as_str()).ok_or_else(|| {
+                ctx.err(format!("edges[{i}].between"), format!("names unknown agent \"{id}\""))
+            })?;
+        }
+        if ends[0] == ends[1] {
+            return Err(ctx.err(format!("edges[{i}].between"), format!("names agent \"{}\" twice", e.between[0])));
+        }
+        let f = |name: &str| format!("edges[{i}].{name}");
+        finite(ctx, &f("desired"), e.desired)?;
+        finite(ctx, &f("lower"), e.lower)?;
+        finite(ctx, &f("upper"), e.upper)?;
+        let bounds = EdgeBounds::new(e.desired, e.lower, e.upper).map_err(|b| match b {
+            BoundsError::NonFinite => ctx.err(f("desired"), "must be finite"),
+            BoundsError::LowerNotPositive { .. } => ctx.err(f("lower"), b.to_string()),
+            BoundsError::LowerNotBelowDesired { .. } => ctx.err(f("lower"), b.to_string()),
+            BoundsError::DesiredNotBelowUpper { .. } => ctx.err(f("desired"), b.to_string()),
+        })?;
+        edges.push(Edge { a: ends[0], b: ends[1], bounds });
+    }
+    Ok((ids, initial, standoffs, edges))
+}
+
+fn formation_error(ctx: &Ctx, raw: &RawScenario, e: FormationError) -> ScenarioError {
+    let generated = raw.formation.is_some();
+    match e {
+        FormationError::DuplicateEdge { edge, first } if !generated => ctx.err(
+            format!("edges[{edge}].between"),
+            format!("repeats the pair of edges[{first}] (each unordered pair at most once)"),
+        ),
+        FormationError::SelfLoop { edge, .. } if !generated => ctx.err(format!("edges[{edge}].between"), e.to_string()),
+        FormationError::BadStandoff { agent, .. } if !generated => ctx.err(format!("agents[{agent}].standoff"), e.to_string()),
+        other => ctx.err(if generated { "formation" } else { "agents" }, other.to_string()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_and_column_count_from_one() {
+        assert_eq!(line_col("ab\ncd", 0), (1, 1));
+        assert_eq!(line_col("ab\ncd", 4), (2, 2));
+    }
+
+    #[test]
+    fn set_path_reaches_into_arrays_of_tables() {
+        let mut t: toml::Table = toml::from_str("[[edges]]\nupper = 1.0\n[[edges]]\nupper = 2.0\n").unwrap();
+        set_path(&mut t, "edges.1.upper", toml::Value::Float(3.0)).unwrap();
+        assert_eq!(t["edges"][1]["upper"].as_float(), Some(3.0));
+        assert!(set_path(&mut t, "edges.5.upper", toml::Value::Float(3.0)).is_err());
+        set_path(&mut t, "control.formation_gain", toml::Value::Float(0.5)).unwrap();
+        assert_eq!(t["control"]["formation_gain"].as_float(), Some(0.5));
+    }
+
+    #[test]
+    fn values_parse_as_toml_and_bare_words_as_strings() {
+        assert_eq!(parse_value("0.5").unwrap(), toml::Value::Float(0.5));
+        assert_eq!(parse_value("3").unwrap(), toml::Value::Integer(3));
+        assert_eq!(parse_value("cw").unwrap(), toml::Value::String("cw".into()));
+        assert!(parse_value("[1,").is_err());
+    }
+}
