@@ -60,7 +60,8 @@ pub fn read_source(arg: &str) -> Result<(String, String), AppError> {
     let path = Path::new(arg);
     if path.exists() {
         let bytes = std::fs::read(path).map_err(|e| AppError::Input(format!("{arg}: cannot read: {e}")))?;
-        let text = String::from_utf8(bytes).map_err(|_| AppError::Input(format!("{arg}: is not UTF-8 text")))?;
+        let text =
+            String::from_utf8(bytes).map_err(|_| AppError::Input(format!("{arg}: is not UTF-8 text")))?;
         return Ok((text, arg.to_string()));
     }
     if let Some(text) = presets::find(arg) {
@@ -80,8 +81,8 @@ pub fn load(arg: &str, overrides: &Overrides) -> Result<Scenario, AppError> {
 }
 
 /// Prints a warning about a disconnected graph (allowed, reported).
-fn report_graph(sc: &Scenario, quiet: bool) {
-    if !quiet && !sc.formation.is_connected() {
+fn report_graph(sc: &Scenario) {
+    if !sc.formation.is_connected() {
         eprintln!(
             "warning: the graph has {} connected components; Theorem 1 assumes a connected graph",
             sc.formation.components()
@@ -108,12 +109,17 @@ pub struct RunArgs {
     pub seed: Option<u64>,
     /// Also write an animated GIF.
     pub animate: bool,
-    /// Print nothing but errors.
+    /// Print nothing on standard output (warnings and errors still go to standard error).
     pub quiet: bool,
 }
 
 /// Runs one scenario and writes its outputs into `stage`, returning the report.
-fn run_into(sc: &Scenario, stage: &mut Staging, animate: bool, title: &str) -> Result<(Report<2>, PlotTrace)> {
+fn run_into(
+    sc: &Scenario,
+    stage: &mut Staging,
+    animate: bool,
+    title: &str,
+) -> Result<(Report<2>, PlotTrace)> {
     let mut trace = PlotTrace::new(sc);
     let want_trace = sc.output.plots || animate;
     let report = if sc.output.timeseries {
@@ -136,14 +142,22 @@ fn run_into(sc: &Scenario, stage: &mut Staging, animate: bool, title: &str) -> R
     trace.finish();
     stage.write("summary.json", summary_json(sc, &report).as_bytes())?;
     if sc.output.plots {
-        let run = Run { title: title.to_string(), scenario: sc, trace: &trace };
+        let run = Run {
+            title: title.to_string(),
+            scenario: sc,
+            trace: &trace,
+        };
         for fig in [Figure::Distances, Figure::Trajectories, Figure::Controls] {
             let p = stage.path(&format!("{}.png", fig.name()));
             plot::write_png(&p, fig, std::slice::from_ref(&run))?;
         }
     }
     if animate {
-        let run = Run { title: title.to_string(), scenario: sc, trace: &trace };
+        let run = Run {
+            title: title.to_string(),
+            scenario: sc,
+            trace: &trace,
+        };
         let p = stage.path("animation.gif");
         plot::write_gif(&p, &run, 120, 8)?;
     }
@@ -155,16 +169,24 @@ fn verdict(report: &Report<2>) -> String {
     format!(
         "bounds {}, cyclic order {}, max |u| = {:.4} m/s",
         if m.bounds_violated() { "VIOLATED" } else { "kept" },
-        if m.cyclic_order_preserved() { "preserved" } else { "CHANGED" },
+        if m.cyclic_order_preserved() {
+            "preserved"
+        } else {
+            "CHANGED"
+        },
         m.max_command_norm()
     )
 }
 
 /// `cordon run`.
 pub fn run(args: &RunArgs) -> Result<(), AppError> {
-    let overrides = Overrides { law: args.law, seed: args.seed, set: Vec::new() };
+    let overrides = Overrides {
+        law: args.law,
+        seed: args.seed,
+        set: Vec::new(),
+    };
     let sc = load(&args.scenario, &overrides)?;
-    report_graph(&sc, args.quiet);
+    report_graph(&sc);
     let mut stage = Staging::new(&args.out)?;
     let title = format!("{} ({})", sc.name, sc.law.as_str().to_uppercase());
     let (report, _) = run_into(&sc, &mut stage, args.animate, &title)?;
@@ -204,7 +226,11 @@ fn edge_table(sc: &Scenario, report: &Report<2>) -> String {
             st.final_distance,
             e.bounds.lower,
             e.bounds.upper,
-            if st.violated() { format!("  violated for {:.2} s", st.time_outside) } else { String::new() }
+            if st.violated() {
+                format!("  violated for {:.2} s", st.time_outside)
+            } else {
+                String::new()
+            }
         );
     }
     if edges.len() > show {
@@ -245,7 +271,14 @@ pub fn compare_table(runs: &[(&Scenario, &Report<2>)]) -> String {
     let mut s = String::new();
     let (sc0, _) = runs[0];
     let _ = writeln!(s, "# {}: BLF and QLF compared\n", sc0.name);
-    let _ = writeln!(s, "{}, {} s, {} agents, {} edges.\n", mode_text(sc0), sc0.duration, sc0.formation.len(), sc0.formation.edges().len());
+    let _ = writeln!(
+        s,
+        "{}, {} s, {} agents, {} edges.\n",
+        mode_text(sc0),
+        sc0.duration,
+        sc0.formation.len(),
+        sc0.formation.edges().len()
+    );
     let _ = write!(s, "| quantity |");
     for (sc, _) in runs {
         let _ = write!(s, " {} |", sc.law.as_str().to_uppercase());
@@ -259,26 +292,45 @@ pub fn compare_table(runs: &[(&Scenario, &Report<2>)]) -> String {
         }
         let _ = writeln!(s);
     };
-    row(&mut s, "bounds kept", &|_, r| yes_no(!r.metrics.bounds_violated()).into());
-    row(&mut s, "cyclic order preserved", &|_, r| yes_no(r.metrics.cyclic_order_preserved()).into());
+    row(&mut s, "bounds kept", &|_, r| {
+        yes_no(!r.metrics.bounds_violated()).into()
+    });
+    row(&mut s, "cyclic order preserved", &|_, r| {
+        yes_no(r.metrics.cyclic_order_preserved()).into()
+    });
     for (i, e) in sc0.formation.edges().iter().enumerate().take(PLOT_TABLE_EDGES) {
         let [a, b] = sc0.edge_ids(e);
-        row(&mut s, &format!("{a}-{b} min / max (bounds {} / {})", e.bounds.lower, e.bounds.upper), &|_, r| {
-            let st = &r.metrics.edges()[i];
-            let mark = if st.violated() { " (violated)" } else { "" };
-            format!("{:.4} / {:.4}{mark}", st.min, st.max)
-        });
+        row(
+            &mut s,
+            &format!(
+                "{a}-{b} min / max (bounds {} / {})",
+                e.bounds.lower, e.bounds.upper
+            ),
+            &|_, r| {
+                let st = &r.metrics.edges()[i];
+                let mark = if st.violated() { " (violated)" } else { "" };
+                format!("{:.4} / {:.4}{mark}", st.min, st.max)
+            },
+        );
     }
-    row(&mut s, "smallest margin to a bound (m)", &|_, r| format!("{:.4}", r.metrics.min_margin().unwrap_or(f64::NAN)));
+    row(&mut s, "smallest margin to a bound (m)", &|_, r| {
+        format!("{:.4}", r.metrics.min_margin().unwrap_or(f64::NAN))
+    });
     for (k, id) in sc0.agent_ids.iter().enumerate().take(PLOT_TABLE_EDGES) {
         row(&mut s, &format!("{id} final standoff error (m)"), &|_, r| {
             format!("{:+.4}", r.metrics.agents()[k].final_standoff_error)
         });
     }
-    row(&mut s, "peak command (m/s)", &|_, r| format!("{:.4}", r.metrics.max_command_norm()));
+    row(&mut s, "peak command (m/s)", &|_, r| {
+        format!("{:.4}", r.metrics.max_command_norm())
+    });
     row(&mut s, "W initial / final", &|_, r| {
         let f = |v: Option<f64>| v.map_or("undefined".to_string(), |v| format!("{v:.4e}"));
-        format!("{} / {}", f(r.metrics.lyapunov_initial()), f(r.metrics.lyapunov_final()))
+        format!(
+            "{} / {}",
+            f(r.metrics.lyapunov_initial()),
+            f(r.metrics.lyapunov_final())
+        )
     });
     row(&mut s, "wall time (s)", &|_, r| format!("{:.6}", r.wall_seconds));
     s
@@ -291,10 +343,14 @@ pub fn compare(args: &CompareArgs) -> Result<(), AppError> {
     // Validate both laws before anything is written.
     let mut scenarios = Vec::new();
     for law in [LawKind::Blf, LawKind::Qlf] {
-        let o = Overrides { law: Some(law), seed: args.seed, set: Vec::new() };
+        let o = Overrides {
+            law: Some(law),
+            seed: args.seed,
+            set: Vec::new(),
+        };
         scenarios.push(load(&args.scenario, &o)?);
     }
-    report_graph(&scenarios[0], false);
+    report_graph(&scenarios[0]);
     let mut stage = Staging::new(&args.out)?;
     let mut results = Vec::new();
     for sc in &scenarios {
@@ -306,7 +362,11 @@ pub fn compare(args: &CompareArgs) -> Result<(), AppError> {
     }
     let runs: Vec<Run<'_>> = results
         .iter()
-        .map(|(sc, _, trace, _, title)| Run { title: title.clone(), scenario: sc, trace })
+        .map(|(sc, _, trace, _, title)| Run {
+            title: title.clone(),
+            scenario: sc,
+            trace,
+        })
         .collect();
     for fig in [Figure::Distances, Figure::Trajectories, Figure::Controls] {
         let p = stage.path(&format!("compare-{}.png", fig.name()));
@@ -330,32 +390,76 @@ pub fn compare(args: &CompareArgs) -> Result<(), AppError> {
 
 /// `cordon check`: what the scenario describes, without running it.
 pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
-    let sc = load(arg, &Overrides { law, seed: None, set: Vec::new() })?;
+    let sc = load(
+        arg,
+        &Overrides {
+            law,
+            seed: None,
+            set: Vec::new(),
+        },
+    )?;
     let mut s = String::new();
     let _ = writeln!(s, "scenario {}: valid", sc.name);
-    let _ = writeln!(s, "  law {}, {}, duration {} s{}", sc.law.as_str(), mode_text(&sc), sc.duration, match sc.steps() {
-        Some(n) => format!(", {n} steps"),
-        None => String::new(),
-    });
+    let _ = writeln!(
+        s,
+        "  law {}, {}, duration {} s{}",
+        sc.law.as_str(),
+        mode_text(&sc),
+        sc.duration,
+        match sc.steps() {
+            Some(n) => format!(", {n} steps"),
+            None => String::new(),
+        }
+    );
     let c = &sc.control;
-    let _ = writeln!(s, "  gains K_T = {}, K = {}, u_max = {} m/s", c.target_gain, c.formation_gain, c.max_speed);
+    let _ = writeln!(
+        s,
+        "  gains K_T = {}, K = {}, u_max = {} m/s",
+        c.target_gain, c.formation_gain, c.max_speed
+    );
     let target = match sc.target {
         Target::Stationary { position } => format!("stationary at ({}, {})", position[0], position[1]),
         Target::Straight { position, velocity } => format!(
             "straight from ({}, {}) at ({}, {}) m/s",
             position[0], position[1], velocity[0], velocity[1]
         ),
-        Target::Circle { center, radius, speed, .. } => {
-            format!("circle about ({}, {}), radius {radius} m, {speed} m/s", center[0], center[1])
+        Target::Circle {
+            center,
+            radius,
+            speed,
+            ..
+        } => {
+            format!(
+                "circle about ({}, {}), radius {radius} m, {speed} m/s",
+                center[0], center[1]
+            )
         }
     };
-    let _ = writeln!(s, "  target {target}; peak speed {:.4} m/s", sc.target.max_speed());
+    let _ = writeln!(
+        s,
+        "  target {target}; peak speed {:.4} m/s",
+        sc.target.max_speed()
+    );
     let n = sc.formation.len();
-    let _ = writeln!(s, "  {} agents, {} edges, {} triangles, {} connected component(s)", n, sc.formation.edges().len(), sc.formation.triangles().len(), sc.formation.components());
+    let _ = writeln!(
+        s,
+        "  {} agents, {} edges, {} triangles, {} connected component(s)",
+        n,
+        sc.formation.edges().len(),
+        sc.formation.triangles().len(),
+        sc.formation.components()
+    );
     for (k, id) in sc.agent_ids.iter().enumerate().take(12) {
         let p = sc.initial[k];
         let d = (p - sc.target.position(0.0)).norm();
-        let _ = writeln!(s, "    {id}: at ({}, {}), standoff {} m, {:.4} m from the target", p[0], p[1], sc.formation.standoffs()[k], d);
+        let _ = writeln!(
+            s,
+            "    {id}: at ({}, {}), standoff {} m, {:.4} m from the target",
+            p[0],
+            p[1],
+            sc.formation.standoffs()[k],
+            d
+        );
     }
     if n > 12 {
         let _ = writeln!(s, "    ... {} more agents", n - 12);
@@ -383,7 +487,11 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             let _ = write!(s, "  least operating margin {m:.4} m");
             match (sc.noise, sc.gamma()) {
                 (Some(nz), Some(g)) => {
-                    let _ = writeln!(s, "; distance noise {} m, gamma = {g:.2} (eq. dist-bnd-sel)", nz.distance);
+                    let _ = writeln!(
+                        s,
+                        "; distance noise {} m, gamma = {g:.2} (eq. dist-bnd-sel)",
+                        nz.distance
+                    );
                 }
                 _ => {
                     let _ = writeln!(s, "; no distance noise, gamma undefined");
@@ -395,16 +503,44 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
         }
     }
     if let Some(nz) = sc.noise {
-        let _ = writeln!(s, "  noise: seed {}, distance {} m, bearing {} rad, target velocity {} m/s", nz.seed, nz.distance, nz.bearing, nz.target_velocity);
+        let _ = writeln!(
+            s,
+            "  noise: seed {}, distance {} m, bearing {} rad, target velocity {} m/s",
+            nz.seed, nz.distance, nz.bearing, nz.target_velocity
+        );
     }
-    let inside = sc.formation.edges().iter().all(|e| e.bounds.contains((sc.initial[e.a] - sc.initial[e.b]).norm()));
+    let inside = sc
+        .formation
+        .edges()
+        .iter()
+        .all(|e| e.bounds.contains((sc.initial[e.a] - sc.initial[e.b]).norm()));
     let slow = sc.target.max_speed() < c.max_speed;
     let _ = writeln!(s, "  Theorem 1 preconditions:");
-    let _ = writeln!(s, "    [{}] graph connected", if sc.formation.is_connected() { "x" } else { " " });
-    let _ = writeln!(s, "    [{}] every edge starts inside (lower, upper)", if inside { "x" } else { " " });
+    let _ = writeln!(
+        s,
+        "    [{}] graph connected",
+        if sc.formation.is_connected() { "x" } else { " " }
+    );
+    let _ = writeln!(
+        s,
+        "    [{}] every edge starts inside (lower, upper)",
+        if inside { "x" } else { " " }
+    );
     let _ = writeln!(s, "    [{}] target speed < u_max", if slow { "x" } else { " " });
-    let _ = writeln!(s, "    [{}] exact measurements (no noise)", if sc.noise.is_none() { "x" } else { " " });
-    let _ = writeln!(s, "    [{}] continuous-time control (sampled-data control is not covered)", if matches!(sc.timing, Timing::Continuous { .. }) { "x" } else { " " });
+    let _ = writeln!(
+        s,
+        "    [{}] exact measurements (no noise)",
+        if sc.noise.is_none() { "x" } else { " " }
+    );
+    let _ = writeln!(
+        s,
+        "    [{}] continuous-time control (sampled-data control is not covered)",
+        if matches!(sc.timing, Timing::Continuous { .. }) {
+            "x"
+        } else {
+            " "
+        }
+    );
     print!("{s}");
     Ok(())
 }

@@ -57,15 +57,26 @@ fn err(field: &str, msg: impl Into<String>) -> GenError {
 /// Builds agent ids, initial positions, standoffs and edges about `center`.
 pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
     if g.agents == 0 || g.agents > MAX_AGENTS {
-        return Err(err("agents", format!("must be in 1..={MAX_AGENTS}, got {}", g.agents)));
+        return Err(err(
+            "agents",
+            format!("must be in 1..={MAX_AGENTS}, got {}", g.agents),
+        ));
     }
     let n = g.agents as usize;
     let spacing = g.spacing.unwrap_or(1.0);
     if !(spacing.is_finite() && spacing > 0.0) {
-        return Err(err("spacing", format!("must be a finite number > 0, got {spacing}")));
+        return Err(err(
+            "spacing",
+            format!("must be a finite number > 0, got {spacing}"),
+        ));
     }
     let bound = match (g.bounds, g.margin) {
-        (Some(_), Some(_)) => return Err(err("margin", "give either bounds (a fraction) or margin (m), not both")),
+        (Some(_), Some(_)) => {
+            return Err(err(
+                "margin",
+                "give either bounds (a fraction) or margin (m), not both",
+            ))
+        }
         (Some(f), None) if f.is_finite() && f > 0.0 && f < 1.0 => Bound::Fraction(f),
         (Some(f), None) => return Err(err("bounds", format!("must be in (0, 1), got {f}"))),
         (None, Some(m)) if m.is_finite() && m > 0.0 => Bound::Margin(m),
@@ -86,7 +97,10 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
         Kind::Ring => ring(n, k, spacing)?,
         Kind::Lattice => {
             if g.neighbours.is_some() {
-                return Err(err("neighbours", "does not apply to kind = \"lattice\" (each agent links to its 6 lattice neighbours)"));
+                return Err(err(
+                    "neighbours",
+                    "does not apply to kind = \"lattice\" (each agent links to its 6 lattice neighbours)",
+                ));
             }
             lattice(n, spacing)
         }
@@ -105,7 +119,11 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
         };
         let bounds = EdgeBounds::new(d, lo, hi).map_err(|e| {
             err(
-                if matches!(bound, Bound::Margin(_)) { "margin" } else { "bounds" },
+                if matches!(bound, Bound::Margin(_)) {
+                    "margin"
+                } else {
+                    "bounds"
+                },
                 format!("edge between agents {a} and {b} (distance {d} m): {e}"),
             )
         })?;
@@ -113,7 +131,10 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
     }
     let standoffs = positions
         .iter()
-        .map(|p| g.standoff.unwrap_or_else(|| (p - center).norm().max(0.5 * spacing)))
+        .map(|p| {
+            g.standoff
+                .unwrap_or_else(|| (p - center).norm().max(0.5 * spacing))
+        })
         .collect();
     let ids = (0..n).map(|i| format!("A{}", i + 1)).collect();
     Ok((ids, positions, standoffs, edges))
@@ -135,7 +156,13 @@ pub fn ring(n: usize, k: u64, spacing: f64) -> Result<Geometry, GenError> {
     }
     let k = k as usize;
     if k == 0 || 2 * k >= n {
-        return Err(err("neighbours", format!("must be in 1..{} for {n} agents (offsets 1..k must not meet around the ring)", n.div_ceil(2))));
+        return Err(err(
+            "neighbours",
+            format!(
+                "must be in 1..{} for {n} agents (offsets 1..k must not meet around the ring)",
+                n.div_ceil(2)
+            ),
+        ));
     }
     let radius = n as f64 * spacing / std::f64::consts::TAU;
     let positions = (0..n)
@@ -198,7 +225,10 @@ pub fn lattice(n: usize, spacing: f64) -> Geometry {
 /// with a uniform grid in O(N + E).
 pub fn disc(n: usize, k: u64, spacing: f64, seed: u64) -> Result<Geometry, GenError> {
     if k == 0 {
-        return Err(err("neighbours", "must be >= 1 (link radius = neighbours * spacing)"));
+        return Err(err(
+            "neighbours",
+            "must be >= 1 (link radius = neighbours * spacing)",
+        ));
     }
     let link = k as f64 * spacing;
     let radius = (n as f64 / std::f64::consts::PI).sqrt() * spacing;

@@ -8,7 +8,11 @@ use cordon_cli::app::{self, AppError, CompareArgs, RunArgs};
 use cordon_cli::scenario::LawKind;
 
 #[derive(Parser)]
-#[command(name = "cordon", version, about = "Bounded-distance formation control (BLF/QLF) for drones tracking a target")]
+#[command(
+    name = "cordon",
+    version,
+    about = "Bounded-distance formation control (BLF/QLF) for drones tracking a target"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -82,7 +86,14 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: Result<(), AppError> = match cli.command {
-        Command::Run { scenario, out, law, seed, animate, quiet } => app::run(&RunArgs {
+        Command::Run {
+            scenario,
+            out,
+            law,
+            seed,
+            animate,
+            quiet,
+        } => app::run(&RunArgs {
             scenario,
             out,
             law: law.map(Into::into),
@@ -90,7 +101,17 @@ fn main() -> ExitCode {
             animate,
             quiet,
         }),
-        Command::Compare { scenario, out, seed, animate } => app::compare(&CompareArgs { scenario, out, seed, animate }),
+        Command::Compare {
+            scenario,
+            out,
+            seed,
+            animate,
+        } => app::compare(&CompareArgs {
+            scenario,
+            out,
+            seed,
+            animate,
+        }),
         Command::Check { scenario, law } => app::check(&scenario, law.map(Into::into)),
         Command::Presets => {
             app::list_presets();

@@ -25,7 +25,8 @@ pub struct Staging {
 impl Staging {
     /// Creates `dir` (and parents) if missing.
     pub fn new(dir: &Path) -> Result<Self> {
-        fs::create_dir_all(dir).with_context(|| format!("cannot create output directory {}", dir.display()))?;
+        fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create output directory {}", dir.display()))?;
         Ok(Self {
             dir: dir.to_path_buf(),
             files: Vec::new(),
@@ -98,7 +99,9 @@ pub struct CsvRecorder<W: Write> {
 impl<W: Write> CsvRecorder<W> {
     /// Writes the header for `scenario`.
     pub fn new(inner: W, scenario: &Scenario) -> Result<Self> {
-        let mut w = csv::WriterBuilder::new().buffer_capacity(1 << 16).from_writer(inner);
+        let mut w = csv::WriterBuilder::new()
+            .buffer_capacity(1 << 16)
+            .from_writer(inner);
         let mut header = vec!["t".to_string(), "target_x".into(), "target_y".into()];
         for id in &scenario.agent_ids {
             for s in ["x", "y", "ux", "uy", "dT"] {
@@ -111,7 +114,10 @@ impl<W: Write> CsvRecorder<W> {
         }
         header.push("W".into());
         w.write_record(&header)?;
-        Ok(Self { w, buf: ryu::Buffer::new() })
+        Ok(Self {
+            w,
+            buf: ryu::Buffer::new(),
+        })
     }
 
     fn num(&mut self, v: f64) -> csv::Result<()> {
@@ -125,7 +131,9 @@ impl<W: Write> CsvRecorder<W> {
 
     /// Flushes and returns the inner writer.
     pub fn finish(self) -> Result<W> {
-        self.w.into_inner().map_err(|e| anyhow::anyhow!("cannot finish the time series: {}", e.error()))
+        self.w
+            .into_inner()
+            .map_err(|e| anyhow::anyhow!("cannot finish the time series: {}", e.error()))
     }
 }
 

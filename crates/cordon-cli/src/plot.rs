@@ -156,7 +156,12 @@ pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
         for bound in [e.bounds.lower, e.bounds.upper] {
             chart
-                .draw_series(DashedLineSeries::new(vec![(t0, bound), (t1, bound)], 10, 6, c.stroke_width(1)))
+                .draw_series(DashedLineSeries::new(
+                    vec![(t0, bound), (t1, bound)],
+                    10,
+                    6,
+                    c.stroke_width(1),
+                ))
                 .map_err(perr)?;
         }
     }
@@ -164,11 +169,19 @@ pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
         .draw_series(std::iter::once(PathElement::new(vec![], BLACK)))
         .map_err(perr)?
         .label(if many {
-            format!("dashed: bounds (first {PLOT_EDGES} of {} edges)", sc.formation.edges().len())
+            format!(
+                "dashed: bounds (first {PLOT_EDGES} of {} edges)",
+                sc.formation.edges().len()
+            )
         } else {
             "dashed: lower/upper bounds".to_string()
         })
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 5, y), (x + 10, y + 0), (x + 15, y)], BLACK.stroke_width(1)));
+        .legend(|(x, y)| {
+            PathElement::new(
+                vec![(x, y), (x + 15, y)],
+                BLACK.stroke_width(1),
+            )
+        });
     draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
 
     // Agent-target distances with standoff radii.
@@ -210,7 +223,12 @@ pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
         let r = sc.formation.standoffs()[k];
         chart
-            .draw_series(DashedLineSeries::new(vec![(t0, r), (t1, r)], 10, 6, c.stroke_width(1)))
+            .draw_series(DashedLineSeries::new(
+                vec![(t0, r), (t1, r)],
+                10,
+                6,
+                c.stroke_width(1),
+            ))
             .map_err(perr)?;
     }
     draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
@@ -219,7 +237,8 @@ pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
 
 /// Equal-aspect ranges covering `pts` for an area of `w` x `h` pixels.
 fn equal_aspect(pts: impl Iterator<Item = Vec2>, w: f64, h: f64) -> ((f64, f64), (f64, f64)) {
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut x0, mut x1, mut y0, mut y1) =
+        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
     for p in pts.filter(|p| p[0].is_finite() && p[1].is_finite()) {
         x0 = x0.min(p[0]);
         x1 = x1.max(p[0]);
@@ -283,8 +302,16 @@ pub fn draw_trajectories(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
         .flat_map(|p| p.positions.iter().copied().chain(std::iter::once(p.target)))
         .chain(tr.initial.iter().copied())
         .chain(tr.last.iter().copied())
-        .chain(circle_points(start_target, r_max).into_iter().map(|(x, y)| Vec2::new(x, y)))
-        .chain(circle_points(tr.last_target, r_max).into_iter().map(|(x, y)| Vec2::new(x, y)));
+        .chain(
+            circle_points(start_target, r_max)
+                .into_iter()
+                .map(|(x, y)| Vec2::new(x, y)),
+        )
+        .chain(
+            circle_points(tr.last_target, r_max)
+                .into_iter()
+                .map(|(x, y)| Vec2::new(x, y)),
+        );
     let (w, h) = area.dim_in_pixel();
     let ((x0, x1), (y0, y1)) = equal_aspect(pts, (w as f64 - 90.0).max(10.0), (h as f64 - 100.0).max(10.0));
     let mut chart = ChartBuilder::on(area)
@@ -316,10 +343,18 @@ pub fn draw_trajectories(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
         .label("target T path")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], TARGET.stroke_width(2)));
     chart
-        .draw_series(DashedLineSeries::new(circle_points(start_target, r_max), 6, 5, TARGET.stroke_width(1)))
+        .draw_series(DashedLineSeries::new(
+            circle_points(start_target, r_max),
+            6,
+            5,
+            TARGET.stroke_width(1),
+        ))
         .map_err(perr)?;
     chart
-        .draw_series(LineSeries::new(circle_points(tr.last_target, r_max), TARGET.stroke_width(1)))
+        .draw_series(LineSeries::new(
+            circle_points(tr.last_target, r_max),
+            TARGET.stroke_width(1),
+        ))
         .map_err(perr)?
         .label(format!("standoff circle R = {r_max} m (start dashed)"))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], TARGET.stroke_width(1)));
@@ -353,8 +388,14 @@ pub fn draw_trajectories(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
         .label("formation: initial dashed, final solid")
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], grey.stroke_width(2)));
     let snap = [
-        Snapshot { positions: &tr.initial, target: start_target },
-        Snapshot { positions: &tr.last, target: tr.last_target },
+        Snapshot {
+            positions: &tr.initial,
+            target: start_target,
+        },
+        Snapshot {
+            positions: &tr.last,
+            target: tr.last_target,
+        },
     ];
     for (i, s) in snap.iter().enumerate() {
         let filled = i == 1;
@@ -362,22 +403,33 @@ pub fn draw_trajectories(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
         chart
             .draw_series(s.positions[..n_draw].iter().enumerate().map(|(k, p)| {
                 let c = if k < na { colour(k) } else { grey };
-                Circle::new((p[0], p[1]), 5, if filled { c.filled() } else { c.stroke_width(2) })
+                Circle::new(
+                    (p[0], p[1]),
+                    5,
+                    if filled { c.filled() } else { c.stroke_width(2) },
+                )
             }))
             .map_err(perr)?;
         chart
             .draw_series(std::iter::once(TriangleMarker::new(
                 (s.target[0], s.target[1]),
                 8,
-                if filled { TARGET.filled() } else { TARGET.stroke_width(2) },
+                if filled {
+                    TARGET.filled()
+                } else {
+                    TARGET.stroke_width(2)
+                },
             )))
             .map_err(perr)?;
     }
     if sc.formation.len() <= 12 {
         chart
-            .draw_series(tr.last.iter().zip(&sc.agent_ids).map(|(p, id)| {
-                Text::new(id.clone(), (p[0], p[1]), (FONT, 15).into_font().color(&BLACK))
-            }))
+            .draw_series(
+                tr.last
+                    .iter()
+                    .zip(&sc.agent_ids)
+                    .map(|(p, id)| Text::new(id.clone(), (p[0], p[1]), (FONT, 15).into_font().color(&BLACK))),
+            )
             .map_err(perr)?;
     }
     draw_labels(&mut chart, SeriesLabelPosition::UpperLeft)?;
@@ -422,7 +474,10 @@ pub fn draw_controls(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
         let c = colour(k);
         let id = &sc.agent_ids[k];
         chart
-            .draw_series(LineSeries::new(applied.iter().map(|p| (p.t, p.commands[k][0])), c.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                applied.iter().map(|p| (p.t, p.commands[k][0])),
+                c.stroke_width(2),
+            ))
             .map_err(perr)?
             .label(format!("{id} u_x"))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
@@ -471,13 +526,21 @@ pub fn draw_controls(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
     for k in 0..na {
         let c = colour(k);
         chart
-            .draw_series(LineSeries::new(applied.iter().map(|p| (p.t, p.commands[k].norm())), c.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                applied.iter().map(|p| (p.t, p.commands[k].norm())),
+                c.stroke_width(2),
+            ))
             .map_err(perr)?
             .label(format!("|u| {}", sc.agent_ids[k]))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
     }
     chart
-        .draw_series(DashedLineSeries::new(vec![(t0, umax), (t1, umax)], 10, 6, RED.stroke_width(2)))
+        .draw_series(DashedLineSeries::new(
+            vec![(t0, umax), (t1, umax)],
+            10,
+            6,
+            RED.stroke_width(2),
+        ))
         .map_err(perr)?
         .label(format!("u_max = {umax} m/s"))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], RED.stroke_width(2)));
@@ -559,15 +622,18 @@ pub fn write_gif(path: &Path, run: &Run<'_>, frames: usize, delay_ms: u32) -> Re
         .points
         .iter()
         .flat_map(|p| {
-            p.positions
-                .iter()
-                .copied()
-                .chain(circle_points(p.target, r_max).into_iter().map(|(x, y)| Vec2::new(x, y)))
+            p.positions.iter().copied().chain(
+                circle_points(p.target, r_max)
+                    .into_iter()
+                    .map(|(x, y)| Vec2::new(x, y)),
+            )
         })
         .chain(tr.initial.iter().copied())
         .chain(tr.last.iter().copied());
     let ((x0, x1), (y0, y1)) = equal_aspect(pts, w as f64 - 80.0, h as f64 - 90.0);
-    let root = BitMapBackend::gif(path, (w, h), delay_ms).map_err(perr)?.into_drawing_area();
+    let root = BitMapBackend::gif(path, (w, h), delay_ms)
+        .map_err(perr)?
+        .into_drawing_area();
     let n = tr.points.len();
     let frames = frames.clamp(1, n);
     let grey = RGBColor(90, 90, 90);
@@ -580,13 +646,17 @@ pub fn write_gif(path: &Path, run: &Run<'_>, frames: usize, delay_ms: u32) -> Re
         .map(|e| (e.a, e.b))
         .collect();
     for f in 0..frames {
-        let i = if frames == 1 { n - 1 } else { f * (n - 1) / (frames - 1) };
+        let i = if frames == 1 {
+            n - 1
+        } else {
+            f * (n - 1) / (frames - 1)
+        };
         let p = &tr.points[i];
         root.fill(&WHITE).map_err(perr)?;
         let mut chart = ChartBuilder::on(&root)
             .caption(format!("{}   t = {:.1} s", run.title, p.t), (FONT, 22))
             .margin(12)
-        .margin_right(36)
+            .margin_right(36)
             .x_label_area_size(36)
             .y_label_area_size(52)
             .build_cartesian_2d(x0..x1, y0..y1)
@@ -600,17 +670,27 @@ pub fn write_gif(path: &Path, run: &Run<'_>, frames: usize, delay_ms: u32) -> Re
             .draw()
             .map_err(perr)?;
         chart
-            .draw_series(LineSeries::new(tr.points[..=i].iter().map(|q| (q.target[0], q.target[1])), TARGET.mix(0.5)))
+            .draw_series(LineSeries::new(
+                tr.points[..=i].iter().map(|q| (q.target[0], q.target[1])),
+                TARGET.mix(0.5),
+            ))
             .map_err(perr)?;
         chart
-            .draw_series(DashedLineSeries::new(circle_points(p.target, r_max), 6, 4, TARGET.stroke_width(1)))
+            .draw_series(DashedLineSeries::new(
+                circle_points(p.target, r_max),
+                6,
+                4,
+                TARGET.stroke_width(1),
+            ))
             .map_err(perr)?;
         for k in 0..na {
             let c = colour(k);
             let from = i.saturating_sub(n / 8);
             chart
                 .draw_series(LineSeries::new(
-                    tr.points[from..=i].iter().map(|q| (q.positions[k][0], q.positions[k][1])),
+                    tr.points[from..=i]
+                        .iter()
+                        .map(|q| (q.positions[k][0], q.positions[k][1])),
                     c.mix(0.6).stroke_width(2),
                 ))
                 .map_err(perr)?;
@@ -618,19 +698,27 @@ pub fn write_gif(path: &Path, run: &Run<'_>, frames: usize, delay_ms: u32) -> Re
         for &(a, b) in &drawn_edges {
             chart
                 .draw_series(LineSeries::new(
-                    vec![(p.positions[a][0], p.positions[a][1]), (p.positions[b][0], p.positions[b][1])],
+                    vec![
+                        (p.positions[a][0], p.positions[a][1]),
+                        (p.positions[b][0], p.positions[b][1]),
+                    ],
                     grey.stroke_width(1),
                 ))
                 .map_err(perr)?;
         }
         chart
-            .draw_series((0..na).map(|k| Circle::new((p.positions[k][0], p.positions[k][1]), 6, colour(k).filled())))
+            .draw_series(
+                (0..na).map(|k| Circle::new((p.positions[k][0], p.positions[k][1]), 6, colour(k).filled())),
+            )
             .map_err(perr)?;
         chart
-            .draw_series(std::iter::once(TriangleMarker::new((p.target[0], p.target[1]), 9, TARGET.filled())))
+            .draw_series(std::iter::once(TriangleMarker::new(
+                (p.target[0], p.target[1]),
+                9,
+                TARGET.filled(),
+            )))
             .map_err(perr)?;
         root.present().map_err(perr)?;
     }
     Ok(())
 }
-

@@ -23,7 +23,11 @@ pub fn simulate(scenario: &Scenario, recorder: &mut impl Recorder<2>) -> Result<
     }
 }
 
-fn with_law<L: Law<2>>(scenario: &Scenario, law: &L, recorder: &mut impl Recorder<2>) -> Result<Report<2>, SimError> {
+fn with_law<L: Law<2>>(
+    scenario: &Scenario,
+    law: &L,
+    recorder: &mut impl Recorder<2>,
+) -> Result<Report<2>, SimError> {
     let dynamics = SingleIntegrator {
         max_speed: scenario.control.max_speed,
     };
@@ -61,5 +65,10 @@ fn sampled<L: Law<2>, M: MeasurementModel<2>>(
         sensing,
         dynamics,
     };
-    Simulator::new(sys, &scenario.initial)?.run_sampled(rate, scenario.duration, scenario.output.every, recorder)
+    Simulator::new(sys, &scenario.initial)?.run_sampled(
+        rate,
+        scenario.duration,
+        scenario.output.every,
+        recorder,
+    )
 }

@@ -341,10 +341,7 @@ fn split_path(field: &str) -> Vec<(String, Option<usize>)> {
     field
         .split('.')
         .map(|p| match p.find('[') {
-            Some(b) => (
-                p[..b].to_string(),
-                p[b + 1..].trim_end_matches(']').parse().ok(),
-            ),
+            Some(b) => (p[..b].to_string(), p[b + 1..].trim_end_matches(']').parse().ok()),
             None => (p.to_string(), None),
         })
         .collect()
@@ -358,13 +355,47 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
     (line, col)
 }
 
+/// The dotted field written on 1-based `line` of `text` (`control.rate`,
+/// `agents[2].position`), from the table headers above it.
+fn field_at(text: &str, line: usize) -> Option<String> {
+    let mut table = String::new();
+    let mut counts: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
+    let mut key = None;
+    for (i, l) in text.lines().enumerate().take(line) {
+        let t = l.trim();
+        if let Some(h) = t.strip_prefix("[[").and_then(|r| r.split("]]").next()) {
+            let h = h.trim().to_string();
+            let n = counts.entry(h.clone()).or_insert(0);
+            table = format!("{h}[{n}]");
+            *n += 1;
+            key = None;
+        } else if let Some(h) = t.strip_prefix('[').and_then(|r| r.split(']').next()) {
+            table = h.trim().to_string();
+            key = None;
+        } else if let Some((k, _)) = t.split_once('=') {
+            if i + 1 == line {
+                let k = k.trim().trim_matches('"');
+                if !k.is_empty() && !k.starts_with('#') {
+                    key = Some(k.to_string());
+                }
+            }
+        }
+    }
+    match key {
+        Some(k) if table.is_empty() => Some(k),
+        Some(k) => Some(format!("{table}.{k}")),
+        None if !table.is_empty() => Some(table),
+        None => None,
+    }
+}
+
 fn toml_error(e: &toml::de::Error, text: &str, source_name: &str) -> ScenarioError {
     let (line, column) = e
         .span()
         .map(|s| line_col(text, s.start))
         .map_or((None, None), |(l, c)| (Some(l), Some(c)));
     ScenarioError {
-        field: String::new(),
+        field: line.and_then(|l| field_at(text, l)).unwrap_or_default(),
         message: e.message().trim().to_string(),
         line,
         column,
@@ -396,9 +427,9 @@ fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<()
                 .as_array_mut()
                 .ok_or_else(|| format!("`{}` is not an array", parts[..=i].join(".")))?;
             let len = arr.len();
-            let item = arr.get_mut(ix).ok_or_else(|| {
-                format!("`{}` has {len} entries, no index {ix}", parts[..=i].join("."))
-            })?;
+            let item = arr
+                .get_mut(ix)
+                .ok_or_else(|| format!("`{}` has {len} entries, no index {ix}", parts[..=i].join(".")))?;
             if i + 2 == parts.len() {
                 *item = value;
                 return Ok(());
@@ -423,7 +454,12 @@ pub fn parse_value(text: &str) -> Result<toml::Value, String> {
     let doc = format!("v = {text}");
     match toml::from_str::<toml::Table>(&doc) {
         Ok(mut t) => t.remove("v").ok_or_else(|| "empty value".to_string()),
-        Err(_) if !text.is_empty() && text.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') => {
+        Err(_)
+            if !text.is_empty()
+                && text
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') =>
+        {
             Ok(toml::Value::String(text.to_string()))
         }
         Err(e) => Err(format!("`{text}` is not a TOML value: {}", e.message().trim())),
@@ -440,8 +476,7 @@ pub fn load(text: &str, source_name: &str, overrides: &Overrides) -> Result<Scen
     let raw = if overrides.is_empty() {
         raw
     } else {
-        let mut table: toml::Table =
-            toml::from_str(text).map_err(|e| toml_error(&e, text, source_name))?;
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| toml_error(&e, text, source_name))?;
         if let Some(law) = overrides.law {
             table.insert("law".into(), toml::Value::String(law.as_str().into()));
         }
@@ -453,14 +488,12 @@ pub fn load(text: &str, source_name: &str, overrides: &Overrides) -> Result<Scen
                 column: None,
                 source_name: source_name.into(),
             })?;
-            set_path(&mut table, "noise.seed", toml::Value::Integer(seed)).map_err(|m| {
-                ScenarioError {
-                    field: "noise.seed".into(),
-                    message: m,
-                    line: None,
-                    column: None,
-                    source_name: source_name.into(),
-                }
+            set_path(&mut table, "noise.seed", toml::Value::Integer(seed)).map_err(|m| ScenarioError {
+                field: "noise.seed".into(),
+                message: m,
+                line: None,
+                column: None,
+                source_name: source_name.into(),
             })?;
         }
         for (key, value) in &overrides.set {
@@ -558,13 +591,23 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     let timing = match c.rate {
         Some(rate) => {
             let rate = positive(ctx, "control.rate", rate)?;
-            for (name, v) in [("control.rtol", c.rtol), ("control.atol", c.atol), ("control.max_step", c.max_step)] {
+            for (name, v) in [
+                ("control.rtol", c.rtol),
+                ("control.atol", c.atol),
+                ("control.max_step", c.max_step),
+            ] {
                 if v.is_some() {
-                    return Err(ctx.err(name, "applies only to continuous-time runs (without control.rate)"));
+                    return Err(ctx.err(
+                        name,
+                        "applies only to continuous-time runs (without control.rate)",
+                    ));
                 }
             }
             if (duration * rate).round() < 1.0 {
-                return Err(ctx.err("control.rate", format!("duration * rate = {} gives no control step", duration * rate)));
+                return Err(ctx.err(
+                    "control.rate",
+                    format!("duration * rate = {} gives no control step", duration * rate),
+                ));
             }
             if (duration * rate).round() > 1e12 {
                 return Err(ctx.err("control.rate", "duration * rate is more than 10^12 steps"));
@@ -603,7 +646,11 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
                 }
             }
             Target::Stationary {
-                position: vec2(ctx, "target.position", required(ctx, "target.position", t.position, "stationary")?)?,
+                position: vec2(
+                    ctx,
+                    "target.position",
+                    required(ctx, "target.position", t.position, "stationary")?,
+                )?,
             }
         }
         RawMotion::Straight => {
@@ -619,17 +666,37 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
                 }
             }
             Target::Straight {
-                position: vec2(ctx, "target.position", required(ctx, "target.position", t.position, "straight")?)?,
-                velocity: vec2(ctx, "target.velocity", required(ctx, "target.velocity", t.velocity, "straight")?)?,
+                position: vec2(
+                    ctx,
+                    "target.position",
+                    required(ctx, "target.position", t.position, "straight")?,
+                )?,
+                velocity: vec2(
+                    ctx,
+                    "target.velocity",
+                    required(ctx, "target.velocity", t.velocity, "straight")?,
+                )?,
             }
         }
         RawMotion::Circle => {
             not_for(ctx, "target.position", &t.position, "circle")?;
             not_for(ctx, "target.velocity", &t.velocity, "circle")?;
             Target::Circle {
-                center: vec2(ctx, "target.center", required(ctx, "target.center", t.center, "circle")?)?,
-                radius: positive(ctx, "target.radius", required(ctx, "target.radius", t.radius, "circle")?)?,
-                speed: positive(ctx, "target.speed", required(ctx, "target.speed", t.speed, "circle")?)?,
+                center: vec2(
+                    ctx,
+                    "target.center",
+                    required(ctx, "target.center", t.center, "circle")?,
+                )?,
+                radius: positive(
+                    ctx,
+                    "target.radius",
+                    required(ctx, "target.radius", t.radius, "circle")?,
+                )?,
+                speed: positive(
+                    ctx,
+                    "target.speed",
+                    required(ctx, "target.speed", t.speed, "circle")?,
+                )?,
                 phase: finite(ctx, "target.phase", t.phase.unwrap_or(0.0))?,
                 direction: match t.direction.unwrap_or(RawDirection::Ccw) {
                     RawDirection::Ccw => Direction::Ccw,
@@ -641,7 +708,11 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     let allow_fast_target = t.allow_fast.unwrap_or(false);
     let target_speed = target.max_speed();
     if target_speed >= control.max_speed && !allow_fast_target {
-        let field = if t.motion == RawMotion::Circle { "target.speed" } else { "target.velocity" };
+        let field = if t.motion == RawMotion::Circle {
+            "target.speed"
+        } else {
+            "target.velocity"
+        };
         return Err(ctx.err(
             field,
             format!(
@@ -656,10 +727,16 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     let (agent_ids, initial, standoffs, edges) = match &raw.formation {
         Some(g) => {
             if !raw.agents.is_empty() {
-                return Err(ctx.err("agents", "give either [[agents]] and [[edges]] or a [formation] generator, not both"));
+                return Err(ctx.err(
+                    "agents",
+                    "give either [[agents]] and [[edges]] or a [formation] generator, not both",
+                ));
             }
             if !raw.edges.is_empty() {
-                return Err(ctx.err("edges", "give either [[agents]] and [[edges]] or a [formation] generator, not both"));
+                return Err(ctx.err(
+                    "edges",
+                    "give either [[agents]] and [[edges]] or a [formation] generator, not both",
+                ));
             }
             let center = target.position(0.0);
             generate::build(g, center).map_err(|(field, msg)| ctx.err(format!("formation.{field}"), msg))?
@@ -672,13 +749,20 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
         None => None,
         Some(n) => {
             if c.rate.is_none() {
-                return Err(ctx.err("noise", "measurement noise needs sampled-data control: set control.rate"));
+                return Err(ctx.err(
+                    "noise",
+                    "measurement noise needs sampled-data control: set control.rate",
+                ));
             }
             Some(GaussianNoise {
                 seed: n.seed.unwrap_or(0),
                 distance: non_negative(ctx, "noise.distance", n.distance.unwrap_or(0.0))?,
                 bearing: non_negative(ctx, "noise.bearing", n.bearing.unwrap_or(0.0))?,
-                target_velocity: non_negative(ctx, "noise.target_velocity", n.target_velocity.unwrap_or(0.0))?,
+                target_velocity: non_negative(
+                    ctx,
+                    "noise.target_velocity",
+                    n.target_velocity.unwrap_or(0.0),
+                )?,
             })
         }
     };
@@ -687,7 +771,11 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
         for (i, e) in formation.edges().iter().enumerate() {
             let d = (initial[e.a] - initial[e.b]).norm();
             if !e.bounds.contains(d) {
-                let field = if raw.formation.is_some() { "formation".to_string() } else { format!("edges[{i}]") };
+                let field = if raw.formation.is_some() {
+                    "formation".to_string()
+                } else {
+                    format!("edges[{i}]")
+                };
                 return Err(ctx.err(
                     field,
                     format!(
@@ -701,7 +789,11 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     }
 
     let output = match &raw.output {
-        None => OutputOptions { every: 1, timeseries: true, plots: true },
+        None => OutputOptions {
+            every: 1,
+            timeseries: true,
+            plots: true,
+        },
         Some(o) => OutputOptions {
             every: match o.every {
                 None => 1,
@@ -740,7 +832,10 @@ type Parts = (Vec<String>, Vec<Vec2>, Vec<f64>, Vec<Edge>);
 
 fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
     if raw.agents.is_empty() {
-        return Err(ctx.err("agents", "at least one [[agents]] entry (or a [formation] generator) is required"));
+        return Err(ctx.err(
+            "agents",
+            "at least one [[agents]] entry (or a [formation] generator) is required",
+        ));
     }
     let mut index = std::collections::HashMap::with_capacity(raw.agents.len());
     let mut ids = Vec::with_capacity(raw.agents.len());
@@ -751,7 +846,10 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
             return Err(ctx.err(format!("agents[{i}].id"), "must not be empty"));
         }
         if let Some(first) = index.insert(a.id.as_str(), i) {
-            return Err(ctx.err(format!("agents[{i}].id"), format!("\"{}\" is already the id of agents[{first}]", a.id)));
+            return Err(ctx.err(
+                format!("agents[{i}].id"),
+                format!("\"{}\" is already the id of agents[{first}]", a.id),
+            ));
         }
         ids.push(a.id.clone());
         initial.push(vec2(ctx, &format!("agents[{i}].position"), a.position)?);
@@ -762,11 +860,17 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
         let mut ends = [0usize; 2];
         for (j, id) in e.between.iter().enumerate() {
             ends[j] = *index.get(id.as_str()).ok_or_else(|| {
-                ctx.err(format!("edges[{i}].between"), format!("names unknown agent \"{id}\""))
+                ctx.err(
+                    format!("edges[{i}].between"),
+                    format!("names unknown agent \"{id}\""),
+                )
             })?;
         }
         if ends[0] == ends[1] {
-            return Err(ctx.err(format!("edges[{i}].between"), format!("names agent \"{}\" twice", e.between[0])));
+            return Err(ctx.err(
+                format!("edges[{i}].between"),
+                format!("names agent \"{}\" twice", e.between[0]),
+            ));
         }
         let f = |name: &str| format!("edges[{i}].{name}");
         finite(ctx, &f("desired"), e.desired)?;
@@ -778,7 +882,11 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
             BoundsError::LowerNotBelowDesired { .. } => ctx.err(f("lower"), b.to_string()),
             BoundsError::DesiredNotBelowUpper { .. } => ctx.err(f("desired"), b.to_string()),
         })?;
-        edges.push(Edge { a: ends[0], b: ends[1], bounds });
+        edges.push(Edge {
+            a: ends[0],
+            b: ends[1],
+            bounds,
+        });
     }
     Ok((ids, initial, standoffs, edges))
 }
@@ -790,8 +898,12 @@ fn formation_error(ctx: &Ctx, raw: &RawScenario, e: FormationError) -> ScenarioE
             format!("edges[{edge}].between"),
             format!("repeats the pair of edges[{first}] (each unordered pair at most once)"),
         ),
-        FormationError::SelfLoop { edge, .. } if !generated => ctx.err(format!("edges[{edge}].between"), e.to_string()),
-        FormationError::BadStandoff { agent, .. } if !generated => ctx.err(format!("agents[{agent}].standoff"), e.to_string()),
+        FormationError::SelfLoop { edge, .. } if !generated => {
+            ctx.err(format!("edges[{edge}].between"), e.to_string())
+        }
+        FormationError::BadStandoff { agent, .. } if !generated => {
+            ctx.err(format!("agents[{agent}].standoff"), e.to_string())
+        }
         other => ctx.err(if generated { "formation" } else { "agents" }, other.to_string()),
     }
 }
@@ -799,6 +911,15 @@ fn formation_error(ctx: &Ctx, raw: &RawScenario, e: FormationError) -> ScenarioE
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn field_at_names_tables_and_array_entries() {
+        let t = "a = 1\n[control]\nrate = 2\n[[agents]]\nid = 1\n[[agents]]\nid = 2\n";
+        assert_eq!(field_at(t, 1).as_deref(), Some("a"));
+        assert_eq!(field_at(t, 3).as_deref(), Some("control.rate"));
+        assert_eq!(field_at(t, 7).as_deref(), Some("agents[1].id"));
+        assert_eq!(field_at(t, 6).as_deref(), Some("agents[1]"));
+    }
 
     #[test]
     fn line_and_column_count_from_one() {

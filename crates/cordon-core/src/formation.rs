@@ -437,7 +437,10 @@ mod tests {
             Formation::new(vec![1.0, -1.0], vec![]).unwrap_err(),
             FormationError::BadStandoff { agent: 1, .. }
         ));
-        assert_eq!(Formation::new(vec![], vec![]).unwrap_err(), FormationError::NoAgents);
+        assert_eq!(
+            Formation::new(vec![], vec![]).unwrap_err(),
+            FormationError::NoAgents
+        );
     }
 
     #[test]

@@ -11,6 +11,9 @@
 //! step accepted when `err <= 1`, next step `h · min(5, max(0.2, 0.9 err^-1/5))`
 //! (no growth right after a rejection).
 
+// Index loops mirror the Butcher tableau, stage by stage.
+#![allow(clippy::needless_range_loop)]
+
 use thiserror::Error;
 
 /// `dy/dt = f(t, y)`.
@@ -136,7 +139,11 @@ impl Dopri5 {
             .sum::<f64>()
             / n)
             .sqrt();
-        let h0 = if d0 < 1e-5 || d1 < 1e-5 { 1e-6 } else { 0.01 * d0 / d1 };
+        let h0 = if d0 < 1e-5 || d1 < 1e-5 {
+            1e-6
+        } else {
+            0.01 * d0 / d1
+        };
         let h0 = h0.min(span).min(self.max_step);
         for i in 0..y.len() {
             self.ytmp[i] = y[i] + h0 * self.k[0][i];
@@ -209,7 +216,11 @@ impl Dopri5 {
             for i in 0..n {
                 let k = &self.k;
                 let e = h
-                    * (E1 * k[0][i] + E3 * k[2][i] + E4 * k[3][i] + E5 * k[4][i] + E6 * k[5][i]
+                    * (E1 * k[0][i]
+                        + E3 * k[2][i]
+                        + E4 * k[3][i]
+                        + E5 * k[4][i]
+                        + E6 * k[5][i]
                         + E7 * k[6][i]);
                 let sc = self.atol + self.rtol * y[i].abs().max(self.ynew[i].abs());
                 err += (e / sc) * (e / sc);
@@ -310,7 +321,9 @@ mod tests {
     fn exponential_decay_matches_closed_form_within_tolerance() {
         let mut y = [1.0];
         let mut s = Dopri5::new(1, 1e-10, 1e-12);
-        let stats = s.integrate(&mut Decay(2.0), 0.0, 3.0, &mut y, |_, _, _| true).unwrap();
+        let stats = s
+            .integrate(&mut Decay(2.0), 0.0, 3.0, &mut y, |_, _, _| true)
+            .unwrap();
         assert!((y[0] - (-6.0f64).exp()).abs() < 1e-10, "{}", y[0]);
         assert!(stats.accepted > 5);
     }
@@ -319,8 +332,14 @@ mod tests {
     fn harmonic_oscillator_returns_after_one_period() {
         let mut y = [1.0, 0.0];
         let mut s = Dopri5::new(2, 1e-10, 1e-12);
-        s.integrate(&mut Oscillator, 0.0, 2.0 * std::f64::consts::PI, &mut y, |_, _, _| true)
-            .unwrap();
+        s.integrate(
+            &mut Oscillator,
+            0.0,
+            2.0 * std::f64::consts::PI,
+            &mut y,
+            |_, _, _| true,
+        )
+        .unwrap();
         assert!((y[0] - 1.0).abs() < 1e-8 && y[1].abs() < 1e-8, "{y:?}");
     }
 
@@ -350,8 +369,13 @@ mod tests {
         let run = |tol: f64| {
             let mut y = [1.0, 0.0];
             let mut s = Dopri5::new(2, tol, tol);
-            let st = s.integrate(&mut Oscillator, 0.0, 20.0, &mut y, |_, _, _| true).unwrap();
-            (st.accepted, (y[0] - 20.0f64.cos()).abs().max((y[1] + 20.0f64.sin()).abs()))
+            let st = s
+                .integrate(&mut Oscillator, 0.0, 20.0, &mut y, |_, _, _| true)
+                .unwrap();
+            (
+                st.accepted,
+                (y[0] - 20.0f64.cos()).abs().max((y[1] + 20.0f64.sin()).abs()),
+            )
         };
         let (n_loose, e_loose) = run(1e-5);
         let (n_tight, e_tight) = run(1e-10);

@@ -12,8 +12,7 @@
 use crate::formation::EdgeBounds;
 use crate::geometry::Vector;
 use crate::lyapunov::{
-    barrier_scale_unchecked, quadratic_gradient, squares, target_gradient, FormationPotential,
-    Lyapunov,
+    barrier_scale_unchecked, quadratic_gradient, squares, target_gradient, FormationPotential, Lyapunov,
 };
 
 /// What agent k measured about one neighbour j.

@@ -82,10 +82,7 @@ pub fn barrier_potential<const D: usize>(offset: &Vector<D>, bounds: &EdgeBounds
 
 /// `∇_{x_ij} V_ij` (1/m); `None` outside the domain.
 #[inline]
-pub fn barrier_gradient<const D: usize>(
-    offset: &Vector<D>,
-    bounds: &EdgeBounds,
-) -> Option<Vector<D>> {
+pub fn barrier_gradient<const D: usize>(offset: &Vector<D>, bounds: &EdgeBounds) -> Option<Vector<D>> {
     barrier_gradient_scale_sq(offset.norm_squared(), bounds).map(|g| offset * g)
 }
 
@@ -282,7 +279,11 @@ mod tests {
             ],
         )
         .unwrap();
-        let x = [Vec2::new(0.05, -0.02), Vec2::new(1.0, s3 + 0.03), Vec2::new(3.97, 0.01)];
+        let x = [
+            Vec2::new(0.05, -0.02),
+            Vec2::new(1.0, s3 + 0.03),
+            Vec2::new(3.97, 0.01),
+        ];
         let t = Vec2::new(6.0, 4.0);
         for potential in [FormationPotential::Barrier, FormationPotential::Quadratic] {
             let w = Lyapunov {
@@ -301,7 +302,12 @@ mod tests {
                     },
                     &x[k],
                 );
-                assert!(close(&g[k], &fd, 1e-6), "{potential:?} agent {k}: {} vs {}", g[k], fd);
+                assert!(
+                    close(&g[k], &fd, 1e-6),
+                    "{potential:?} agent {k}: {} vs {}",
+                    g[k],
+                    fd
+                );
             }
         }
     }

@@ -25,6 +25,9 @@
 //!
 //! Cost per step is O(N + E): each agent visits its own CSR neighbour list.
 
+// Agent index k addresses several parallel arrays at once.
+#![allow(clippy::needless_range_loop)]
+
 use std::time::Instant;
 
 use thiserror::Error;
@@ -189,7 +192,10 @@ where
                 got: initial.len(),
             });
         }
-        let max_degree = (0..n).map(|k| sys.formation.neighbours(k).len()).max().unwrap_or(0);
+        let max_degree = (0..n)
+            .map(|k| sys.formation.neighbours(k).len())
+            .max()
+            .unwrap_or(0);
         Ok(Self {
             states: initial.iter().map(|&p| sys.dynamics.at_rest(p)).collect(),
             positions: initial.to_vec(),

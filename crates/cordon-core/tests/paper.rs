@@ -21,13 +21,21 @@ fn paper_formation() -> Formation {
     };
     Formation::new(
         vec![2.0; 3],
-        vec![e(0, 1, 2.0, 1.8, 2.2), e(1, 2, 2.0 * s3, 3.2, 3.6), e(2, 0, 4.0, 3.8, 4.2)],
+        vec![
+            e(0, 1, 2.0, 1.8, 2.2),
+            e(1, 2, 2.0 * s3, 3.2, 3.6),
+            e(2, 0, 4.0, 3.8, 4.2),
+        ],
     )
     .unwrap()
 }
 
 fn paper_initial() -> [Vec2; 3] {
-    [Vec2::new(0.0, 0.0), Vec2::new(1.0, 3.0_f64.sqrt()), Vec2::new(4.0, 0.0)]
+    [
+        Vec2::new(0.0, 0.0),
+        Vec2::new(1.0, 3.0_f64.sqrt()),
+        Vec2::new(4.0, 0.0),
+    ]
 }
 
 fn straight() -> Target<2> {
@@ -106,7 +114,16 @@ fn blf_keeps_bounds_and_cyclic_order_on_paper_straight() {
 #[test]
 fn qlf_reorders_agents_and_violates_bounds_on_paper_straight() {
     let mut trace = Trace::default();
-    let r = sampled(&Qlf { target_gain: 0.03, formation_gain: 0.01 }, &straight(), &Perfect, 100.0, &mut trace);
+    let r = sampled(
+        &Qlf {
+            target_gain: 0.03,
+            formation_gain: 0.01,
+        },
+        &straight(),
+        &Perfect,
+        100.0,
+        &mut trace,
+    );
     assert!(r.metrics.bounds_violated());
     assert!(!r.metrics.cyclic_order_preserved());
     // Agent 2 crosses the line joining agents 1 and 3.
@@ -130,12 +147,30 @@ fn commands_never_exceed_max_speed_with_either_law() {
         let (r1, r2) = if noisy {
             (
                 sampled(&Blf::new(0.03, 0.01), &circle(), &noise, 60.0, &mut t1),
-                sampled(&Qlf { target_gain: 0.03, formation_gain: 0.01 }, &circle(), &noise, 60.0, &mut t2),
+                sampled(
+                    &Qlf {
+                        target_gain: 0.03,
+                        formation_gain: 0.01,
+                    },
+                    &circle(),
+                    &noise,
+                    60.0,
+                    &mut t2,
+                ),
             )
         } else {
             (
                 sampled(&Blf::new(0.03, 0.01), &straight(), &Perfect, 100.0, &mut t1),
-                sampled(&Qlf { target_gain: 0.03, formation_gain: 0.01 }, &straight(), &Perfect, 100.0, &mut t2),
+                sampled(
+                    &Qlf {
+                        target_gain: 0.03,
+                        formation_gain: 0.01,
+                    },
+                    &straight(),
+                    &Perfect,
+                    100.0,
+                    &mut t2,
+                ),
             )
         };
         for (r, t) in [(r1, t1), (r2, t2)] {
@@ -182,7 +217,12 @@ fn w_decreases_along_noise_free_continuous_blf_run() {
     assert!(r.steps >= 1000);
     let w: Vec<f64> = trace.w.iter().map(|w| w.unwrap()).collect();
     for pair in w.windows(2) {
-        assert!(pair[1] <= pair[0] + 1e-9 * (1.0 + pair[0]), "W rose: {} -> {}", pair[0], pair[1]);
+        assert!(
+            pair[1] <= pair[0] + 1e-9 * (1.0 + pair[0]),
+            "W rose: {} -> {}",
+            pair[0],
+            pair[1]
+        );
     }
     assert!(w.last().unwrap() < &(w[0] * 1e-2));
     assert!(!r.metrics.bounds_violated());
@@ -198,33 +238,66 @@ fn theorem_1_dw_dt_equals_minus_sum_of_squared_velocity_errors() {
     let vt = Vec2::new(0.2, -0.1);
     for (law_name, lyap) in [("blf", 0), ("qlf", 1)] {
         let blf = Blf::new(0.03, 0.01);
-        let qlf = Qlf { target_gain: 0.03, formation_gain: 0.01 };
-        let w: Lyapunov = if lyap == 0 { Law::<2>::lyapunov(&blf).unwrap() } else { Law::<2>::lyapunov(&qlf).unwrap() };
+        let qlf = Qlf {
+            target_gain: 0.03,
+            formation_gain: 0.01,
+        };
+        let w: Lyapunov = if lyap == 0 {
+            Law::<2>::lyapunov(&blf).unwrap()
+        } else {
+            Law::<2>::lyapunov(&qlf).unwrap()
+        };
         // States near the standoff circles so no command saturates.
         let s3 = 3.0_f64.sqrt();
         let xt = Vec2::new(2.0, 0.6);
         let cases = [
-            [Vec2::new(0.05, 0.02), Vec2::new(1.02, s3 - 0.03), Vec2::new(3.96, 0.03)],
-            [Vec2::new(0.2, 0.0), Vec2::new(1.2, s3 + 0.1), Vec2::new(4.1, -0.05)],
+            [
+                Vec2::new(0.05, 0.02),
+                Vec2::new(1.02, s3 - 0.03),
+                Vec2::new(3.96, 0.03),
+            ],
+            [
+                Vec2::new(0.2, 0.0),
+                Vec2::new(1.2, s3 + 0.1),
+                Vec2::new(4.1, -0.05),
+            ],
             [Vec2::new(-0.05, 0.2), Vec2::new(0.8, 1.9), Vec2::new(3.85, 0.4)],
         ];
         for x in cases {
-            let target = Target::Straight { position: xt, velocity: vt };
+            let target = Target::Straight {
+                position: xt,
+                velocity: vt,
+            };
             let dynamics = SingleIntegrator { max_speed: 1e9 };
             let mut u = [Vec2::zeros(); 3];
             if law_name == "blf" {
-                let sys = System { formation: &f, target: &target, law: &blf, sensing: &Perfect, dynamics: &dynamics };
+                let sys = System {
+                    formation: &f,
+                    target: &target,
+                    law: &blf,
+                    sensing: &Perfect,
+                    dynamics: &dynamics,
+                };
                 let mut s = Simulator::new(sys, &x).unwrap();
                 s.decide(0.0);
                 u.copy_from_slice(s.commands());
             } else {
-                let sys = System { formation: &f, target: &target, law: &qlf, sensing: &Perfect, dynamics: &dynamics };
+                let sys = System {
+                    formation: &f,
+                    target: &target,
+                    law: &qlf,
+                    sensing: &Perfect,
+                    dynamics: &dynamics,
+                };
                 let mut s = Simulator::new(sys, &x).unwrap();
                 s.decide(0.0);
                 u.copy_from_slice(s.commands());
             }
             for uk in &u {
-                assert!(uk.norm() < 3.0, "{law_name}: state is saturated, choose another: {u:?}");
+                assert!(
+                    uk.norm() < 3.0,
+                    "{law_name}: state is saturated, choose another: {u:?}"
+                );
             }
             let h = 1e-6;
             let at = |s: f64| {
@@ -233,7 +306,10 @@ fn theorem_1_dw_dt_equals_minus_sum_of_squared_velocity_errors() {
             };
             let dw = (at(h) - at(-h)) / (2.0 * h);
             let expected: f64 = -u.iter().map(|uk| (uk - vt).norm_squared()).sum::<f64>();
-            assert!(expected < -1e-4, "{law_name}: the state should be off equilibrium");
+            assert!(
+                expected < -1e-4,
+                "{law_name}: the state should be off equilibrium"
+            );
             assert!(
                 (dw - expected).abs() <= 1e-6 * expected.abs(),
                 "{law_name}: dW/dt = {dw}, -sum |u - vT|^2 = {expected}"
@@ -245,15 +321,26 @@ fn theorem_1_dw_dt_equals_minus_sum_of_squared_velocity_errors() {
 #[test]
 fn same_seed_twice_gives_bit_identical_runs_and_other_seed_differs() {
     let run = |seed| {
-        let noise = GaussianNoise { seed, distance: 0.02, bearing: 0.01, target_velocity: 0.02 };
+        let noise = GaussianNoise {
+            seed,
+            distance: 0.02,
+            bearing: 0.01,
+            target_velocity: 0.02,
+        };
         sampled(&Blf::new(0.03, 0.01), &circle(), &noise, 20.0, &mut NoRecorder)
     };
     let bits = |r: &Report<2>| -> Vec<u64> {
-        r.final_positions.iter().flat_map(|p| p.iter().map(|v| v.to_bits())).collect()
+        r.final_positions
+            .iter()
+            .flat_map(|p| p.iter().map(|v| v.to_bits()))
+            .collect()
     };
     let (a, b, c) = (run(7), run(7), run(8));
     assert_eq!(bits(&a), bits(&b));
-    assert_eq!(a.metrics.edges()[0].min.to_bits(), b.metrics.edges()[0].min.to_bits());
+    assert_eq!(
+        a.metrics.edges()[0].min.to_bits(),
+        b.metrics.edges()[0].min.to_bits()
+    );
     assert_ne!(bits(&a), bits(&c));
 }
 
@@ -264,7 +351,12 @@ fn blf_keeps_bounds_on_paper_circle_with_paper_noise_for_most_seeds() {
     let mut kept = 0;
     let seeds = 10;
     for seed in 0..seeds {
-        let noise = GaussianNoise { seed, distance: 0.02, bearing: 0.0, target_velocity: 0.02 };
+        let noise = GaussianNoise {
+            seed,
+            distance: 0.02,
+            bearing: 0.0,
+            target_velocity: 0.02,
+        };
         let r = sampled(&Blf::new(0.03, 0.01), &circle(), &noise, 60.0, &mut NoRecorder);
         assert!(r.metrics.cyclic_order_preserved(), "seed {seed}");
         if !r.metrics.bounds_violated() {

@@ -1,0 +1,261 @@
+//! `cordon run`, `compare` and `check` end to end: the files the contract
+//! promises, their contents, and reproducibility.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn cordon() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_cordon"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("cordon-run-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn run_ok(args: &[&str]) -> String {
+    let o = cordon().args(args).output().unwrap();
+    assert!(
+        o.status.success(),
+        "cordon {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn json(path: &PathBuf) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn is_png(p: &PathBuf) -> bool {
+    std::fs::read(p)
+        .map(|b| b.starts_with(b"\x89PNG\r\n\x1a\n") && b.len() > 10_000)
+        .unwrap_or(false)
+}
+
+#[test]
+fn run_writes_the_contract_summary_timeseries_and_plots() {
+    let out = scratch("straight");
+    let stdout = run_ok(&[
+        "run",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/paper-straight.toml"),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(stdout.contains("bounds kept"), "{stdout}");
+    let s = json(&out.join("summary.json"));
+    for key in [
+        "scenario",
+        "law",
+        "duration",
+        "steps",
+        "wall_seconds",
+        "bounds_violated",
+        "cyclic_order_preserved",
+        "max_control_norm",
+        "edges",
+        "agents",
+        "lyapunov",
+    ] {
+        assert!(s.get(key).is_some(), "summary.json lacks {key}");
+    }
+    assert_eq!(s["scenario"], "paper-straight");
+    assert_eq!(s["law"], "blf");
+    assert_eq!(s["steps"], 10_000);
+    assert_eq!(s["bounds_violated"], false);
+    assert_eq!(s["cyclic_order_preserved"], true);
+    assert!(s["max_control_norm"].as_f64().unwrap() <= 3.0);
+    let e0 = &s["edges"][0];
+    assert_eq!(e0["between"], serde_json::json!(["A1", "A2"]));
+    for key in [
+        "desired",
+        "lower",
+        "upper",
+        "min",
+        "max",
+        "final",
+        "violated",
+        "time_outside",
+    ] {
+        assert!(e0.get(key).is_some(), "edge lacks {key}");
+    }
+    let a0 = &s["agents"][0];
+    for key in [
+        "id",
+        "standoff",
+        "final_position",
+        "final_standoff_error",
+        "max_control_norm",
+    ] {
+        assert!(a0.get(key).is_some(), "agent lacks {key}");
+    }
+    let w0 = s["lyapunov"]["initial"].as_f64().unwrap();
+    let w1 = s["lyapunov"]["final"].as_f64().unwrap();
+    assert!(w1 < w0 * 1e-3, "W {w0} -> {w1}");
+    // Time series: header and one row per sample plus the last.
+    let ts = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let mut lines = ts.lines();
+    let header = lines.next().unwrap();
+    assert!(header.starts_with("t,target_x,target_y,A1_x,A1_y,A1_ux,A1_uy,A1_dT"));
+    assert!(header.ends_with("d_A1-A2,d_A2-A3,d_A3-A1,W"));
+    assert_eq!(lines.count(), 10_001);
+    for f in ["distances.png", "trajectories.png", "controls.png"] {
+        assert!(is_png(&out.join(f)), "{f}");
+    }
+    // No partial files are left behind.
+    let leftovers: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".partial"))
+        .collect();
+    assert!(leftovers.is_empty());
+}
+
+#[test]
+fn output_every_decimates_and_keeps_the_last_state() {
+    let dir = scratch("every");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = include_str!("../../../scenarios/paper-straight.toml").to_string()
+        + "\n[output]\nevery = 7\nplots = false\n";
+    let f = dir.join("s.toml");
+    std::fs::write(&f, text).unwrap();
+    let out = dir.join("out");
+    run_ok(&["run", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"]);
+    let ts = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let rows: Vec<&str> = ts.lines().skip(1).collect();
+    // Samples 0, 7, 14, ..., 9996 and the last, 10000.
+    assert_eq!(rows.len(), 10_000 / 7 + 1 + 1);
+    assert!(
+        rows.last().unwrap().starts_with("100"),
+        "{}",
+        rows.last().unwrap()
+    );
+    assert!(!out.join("distances.png").exists());
+}
+
+#[test]
+fn same_seed_gives_identical_outputs_and_seed_flag_changes_them() {
+    let a = scratch("seed-a");
+    let b = scratch("seed-b");
+    let c = scratch("seed-c");
+    for (d, seed) in [(&a, "11"), (&b, "11"), (&c, "12")] {
+        run_ok(&[
+            "run",
+            "paper-circle-noisy",
+            "--out",
+            d.to_str().unwrap(),
+            "--seed",
+            seed,
+            "-q",
+        ]);
+    }
+    let ts = |d: &PathBuf| std::fs::read(d.join("timeseries.csv")).unwrap();
+    assert_eq!(ts(&a), ts(&b));
+    assert_ne!(ts(&a), ts(&c));
+    let strip = |d: &PathBuf| {
+        let mut v = json(&d.join("summary.json"));
+        v.as_object_mut().unwrap().remove("wall_seconds");
+        v
+    };
+    assert_eq!(strip(&a), strip(&b));
+    assert_eq!(strip(&a)["seed"], 11);
+}
+
+#[test]
+fn law_flag_runs_qlf_which_breaks_the_paper_straight_formation() {
+    let out = scratch("qlf");
+    run_ok(&[
+        "run",
+        "paper-straight",
+        "--out",
+        out.to_str().unwrap(),
+        "--law",
+        "qlf",
+        "-q",
+    ]);
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["law"], "qlf");
+    assert_eq!(s["bounds_violated"], true);
+    assert_eq!(s["cyclic_order_preserved"], false);
+    assert!(s["edges"][0]["time_outside"].as_f64().unwrap() > 1.0);
+}
+
+#[test]
+fn animate_writes_a_gif() {
+    let dir = scratch("gif");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text =
+        include_str!("../../../scenarios/stationary.toml").replace("duration = 200.0", "duration = 20.0");
+    let f = dir.join("s.toml");
+    std::fs::write(&f, text).unwrap();
+    let out = dir.join("out");
+    run_ok(&[
+        "run",
+        f.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--animate",
+        "-q",
+    ]);
+    let g = std::fs::read(out.join("animation.gif")).unwrap();
+    assert!(g.starts_with(b"GIF89a") && g.len() > 50_000, "{} bytes", g.len());
+}
+
+#[test]
+fn compare_writes_side_by_side_plots_and_a_table() {
+    let out = scratch("compare");
+    let stdout = run_ok(&["compare", "paper-straight", "--out", out.to_str().unwrap()]);
+    assert!(stdout.contains("| bounds kept | yes | no |"), "{stdout}");
+    assert!(
+        stdout.contains("| cyclic order preserved | yes | no |"),
+        "{stdout}"
+    );
+    let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
+    assert!(md.contains("A1-A2 min / max"));
+    for f in [
+        "compare-distances.png",
+        "compare-trajectories.png",
+        "compare-controls.png",
+    ] {
+        assert!(is_png(&out.join(f)), "{f}");
+    }
+    assert_eq!(json(&out.join("blf/summary.json"))["law"], "blf");
+    assert_eq!(json(&out.join("qlf/summary.json"))["law"], "qlf");
+}
+
+#[test]
+fn check_prints_gamma_and_theorem_preconditions() {
+    let out = run_ok(&["check", "paper-circle-noisy"]);
+    assert!(out.contains("gamma = 6.79"), "{out}");
+    assert!(out.contains("[x] every edge starts inside"), "{out}");
+    assert!(out.contains("[ ] exact measurements"), "{out}");
+    let out = run_ok(&["check", "paper-straight"]);
+    assert!(out.contains("gamma undefined"), "{out}");
+}
+
+#[test]
+fn continuous_mode_runs_and_reports_solver_steps() {
+    let dir = scratch("continuous");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = include_str!("../../../scenarios/paper-straight.toml")
+        .replace("rate = 100.0", "rtol = 1e-7\natol = 1e-9");
+    let f = dir.join("s.toml");
+    std::fs::write(&f, text).unwrap();
+    let out = dir.join("out");
+    run_ok(&["run", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"]);
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["mode"], "continuous");
+    assert!(s["steps"].as_u64().unwrap() >= 1000);
+    assert_eq!(s["bounds_violated"], false);
+    assert!(s["lyapunov"]["max_increase"].as_f64().unwrap() < 1e-6);
+}
+
+#[test]
+fn every_preset_validates() {
+    let list = run_ok(&["presets"]);
+    for name in list.lines().filter_map(|l| l.split_whitespace().next()) {
+        run_ok(&["check", name]);
+    }
+    assert!(list.lines().count() >= 4);
+}

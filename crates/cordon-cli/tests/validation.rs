@@ -1,0 +1,339 @@
+//! Every rule of the contract's validation list: exit status 2, one clear
+//! message naming the field, and nothing written.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const STRAIGHT: &str = include_str!("../../../scenarios/paper-straight.toml");
+
+fn cordon() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_cordon"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("cordon-validation-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs `cordon run` on `text`; asserts exit 2, no output dir, and that
+/// stderr mentions every `needle`. Returns stderr.
+fn rejects(name: &str, text: &str, needles: &[&str]) -> String {
+    let dir = scratch(name);
+    let file = dir.join("s.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = dir.join("out");
+    let o = cordon()
+        .arg("run")
+        .arg(&file)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert_eq!(o.status.code(), Some(2), "{name}: expected exit 2, stderr: {err}");
+    assert!(!out.exists(), "{name}: output directory was created");
+    for n in needles {
+        assert!(err.contains(n), "{name}: stderr lacks {n:?}: {err}");
+    }
+    assert!(!err.contains("panicked"), "{name}: {err}");
+    assert_eq!(err.lines().count(), 1, "{name}: one message expected: {err}");
+    err
+}
+
+fn replace(from: &str, to: &str) -> String {
+    assert!(STRAIGHT.contains(from), "preset lacks {from:?}");
+    STRAIGHT.replacen(from, to, 1)
+}
+
+#[test]
+fn valid_preset_runs_so_the_mutations_below_are_what_fails() {
+    let dir = scratch("valid");
+    let file = dir.join("s.toml");
+    std::fs::write(&file, STRAIGHT.replace("rate = 100.0", "rate = 10.0")).unwrap();
+    let o = cordon().arg("check").arg(&file).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn unknown_key_is_rejected_with_its_line() {
+    let e = rejects(
+        "unknown",
+        &replace("max_speed = 3.0", "max_speed = 3.0\nmax_sped = 2.0"),
+        &["control.max_sped"],
+    );
+    assert!(e.contains("s.toml:12:"), "{e}");
+    rejects("unknown-top", &format!("colour = 1\n{STRAIGHT}"), &["colour"]);
+}
+
+#[test]
+fn missing_required_keys_are_named() {
+    rejects("no-duration", &replace("duration = 100.0\n", ""), &["duration"]);
+    rejects("no-gain", &replace("target_gain = 0.03\n", ""), &["target_gain"]);
+    rejects(
+        "no-velocity",
+        &replace("velocity = [0.2, 0.2]\n", ""),
+        &["target.velocity"],
+    );
+    let no_agents: String = STRAIGHT.split("[[agents]]").next().unwrap().to_string();
+    rejects("no-agents", &no_agents, &["agents"]);
+}
+
+#[test]
+fn non_finite_numbers_are_rejected() {
+    rejects(
+        "nan-gain",
+        &replace("formation_gain = 0.01", "formation_gain = nan"),
+        &["control.formation_gain", "finite"],
+    );
+    rejects(
+        "inf-position",
+        &replace("position = [4.0, 0.0]", "position = [inf, 0.0]"),
+        &["agents[2].position[0]", "finite"],
+    );
+    rejects(
+        "inf-duration",
+        &replace("duration = 100.0", "duration = inf"),
+        &["duration"],
+    );
+}
+
+#[test]
+fn duplicate_and_empty_ids_are_rejected() {
+    let e = rejects(
+        "dup-id",
+        &replace("id = \"A3\"", "id = \"A1\""),
+        &["agents[2].id", "already"],
+    );
+    assert!(e.contains(":"), "{e}");
+    rejects(
+        "empty-id",
+        &replace("id = \"A2\"", "id = \"\""),
+        &["agents[1].id", "empty"],
+    );
+}
+
+#[test]
+fn bad_edges_are_rejected() {
+    rejects(
+        "unknown-agent",
+        &replace("between = [\"A2\", \"A3\"]", "between = [\"A2\", \"A9\"]"),
+        &["edges[1].between", "A9"],
+    );
+    rejects(
+        "self-edge",
+        &replace("between = [\"A2\", \"A3\"]", "between = [\"A2\", \"A2\"]"),
+        &["edges[1].between", "twice"],
+    );
+    rejects(
+        "repeated-edge",
+        &replace("between = [\"A3\", \"A1\"]", "between = [\"A2\", \"A1\"]"),
+        &["edges[2].between", "repeats"],
+    );
+}
+
+#[test]
+fn bound_ordering_rules_are_enforced() {
+    rejects(
+        "lower-ge-desired",
+        &replace("lower = 1.8", "lower = 2.0"),
+        &["edges[0].lower", "< desired"],
+    );
+    rejects(
+        "desired-ge-upper",
+        &replace("upper = 2.2", "upper = 2.0"),
+        &["edges[0].desired", "< upper"],
+    );
+    rejects(
+        "lower-nonpositive",
+        &replace("lower = 1.8", "lower = 0.0"),
+        &["edges[0].lower", "> 0"],
+    );
+}
+
+#[test]
+fn non_positive_parameters_are_rejected() {
+    rejects(
+        "gain",
+        &replace("target_gain = 0.03", "target_gain = 0.0"),
+        &["control.target_gain", "> 0"],
+    );
+    rejects(
+        "kgain",
+        &replace("formation_gain = 0.01", "formation_gain = -0.01"),
+        &["control.formation_gain"],
+    );
+    rejects(
+        "speed",
+        &replace("max_speed = 3.0", "max_speed = 0.0"),
+        &["control.max_speed"],
+    );
+    rejects(
+        "standoff",
+        &replace("standoff = 2.0", "standoff = -2.0"),
+        &["agents[0].standoff"],
+    );
+    rejects(
+        "duration",
+        &replace("duration = 100.0", "duration = 0.0"),
+        &["duration"],
+    );
+    rejects("rate", &replace("rate = 100.0", "rate = 0.0"), &["control.rate"]);
+}
+
+#[test]
+fn noise_without_rate_is_rejected() {
+    let t = replace("rate = 100.0\n", "").replacen("[[agents]]", "[noise]\ndistance = 0.02\n\n[[agents]]", 1);
+    rejects("noise-no-rate", &t, &["noise", "control.rate"]);
+}
+
+#[test]
+fn blf_needs_initial_distances_inside_bounds_qlf_does_not() {
+    let t = replace("position = [4.0, 0.0]", "position = [4.5, 0.0]");
+    let e = rejects("outside", &t, &["edges[", "outside"]);
+    assert!(e.contains("A3"), "{e}");
+    // The same file is fine for QLF.
+    let dir = scratch("outside-qlf");
+    let file = dir.join("s.toml");
+    std::fs::write(&file, t.replace("rate = 100.0", "rate = 5.0")).unwrap();
+    let o = cordon()
+        .args(["check", "--law", "qlf"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn fast_target_is_an_error_unless_allowed() {
+    let fast = replace("velocity = [0.2, 0.2]", "velocity = [3.0, 0.0]");
+    rejects("fast", &fast, &["target.velocity", "allow_fast"]);
+    let dir = scratch("fast-ok");
+    let file = dir.join("s.toml");
+    std::fs::write(
+        &file,
+        fast.replace(
+            "velocity = [3.0, 0.0]",
+            "velocity = [3.0, 0.0]\nallow_fast = true",
+        ),
+    )
+    .unwrap();
+    let o = cordon().arg("check").arg(&file).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn disconnected_graph_is_allowed_and_reported() {
+    // Drop the edges touching A3: A3 is alone.
+    let cut = STRAIGHT.find("[[edges]]\nbetween = [\"A2\", \"A3\"]").unwrap();
+    let t = STRAIGHT[..cut].to_string()
+        + "[[edges]]\nbetween = [\"A1\", \"A2\"]\ndesired = 2.0\nlower = 1.8\nupper = 2.2\n";
+    let t = t
+        .replacen(
+            "[[edges]]\nbetween = [\"A1\", \"A2\"]\ndesired = 2.0\nlower = 1.8\nupper = 2.2\n",
+            "",
+            1,
+        )
+        .replace("rate = 100.0", "rate = 2.0");
+    let dir = scratch("disconnected");
+    let file = dir.join("s.toml");
+    std::fs::write(&file, t).unwrap();
+    let o = cordon().arg("check").arg(&file).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("2 connected component"), "{out}");
+    assert!(out.contains("[ ] graph connected"), "{out}");
+    let o = cordon()
+        .arg("run")
+        .arg(&file)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .arg("-q")
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("connected components"));
+}
+
+#[test]
+fn syntax_errors_give_line_and_column() {
+    let e = rejects(
+        "syntax",
+        &replace("duration = 100.0", "duration = = 100.0"),
+        &["s.toml:"],
+    );
+    assert!(e.contains("s.toml:5:"), "{e}");
+}
+
+#[test]
+fn wrong_types_are_named() {
+    rejects(
+        "type",
+        &replace("duration = 100.0", "duration = \"long\""),
+        &["s.toml:5", "duration"],
+    );
+    rejects(
+        "type-in-array",
+        &replace("id = \"A3\"", "id = 3"),
+        &["agents[2].id"],
+    );
+    rejects(
+        "type-in-array",
+        &replace(
+            "standoff = 2.0\n\n[[agents]]\nid = \"A3\"",
+            "standoff = 2.0\n\n[[agents]]\nid = 3",
+        ),
+        &["agents[2].id"],
+    );
+    rejects("law", &replace("law = \"blf\"", "law = \"pid\""), &["pid"]);
+    rejects(
+        "motion",
+        &replace("motion = \"straight\"", "motion = \"zigzag\""),
+        &["zigzag"],
+    );
+}
+
+#[test]
+fn misplaced_target_keys_are_rejected() {
+    rejects(
+        "radius-on-straight",
+        &replace("velocity = [0.2, 0.2]", "velocity = [0.2, 0.2]\nradius = 3.0"),
+        &["target.radius", "straight"],
+    );
+}
+
+#[test]
+fn missing_file_and_non_toml_give_exit_2() {
+    let o = cordon()
+        .args(["run", "no/such/file.toml", "--out"])
+        .arg(std::env::temp_dir().join("cordon-nothing"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no such file"));
+    let dir = scratch("binary");
+    let f = dir.join("b.toml");
+    std::fs::write(&f, [0xffu8, 0xfe, 0x00, 0x12]).unwrap();
+    let o = cordon().arg("check").arg(&f).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn rtol_with_rate_and_zero_every_are_rejected() {
+    rejects(
+        "rtol",
+        &replace("rate = 100.0", "rate = 100.0\nrtol = 1e-6"),
+        &["control.rtol"],
+    );
+    rejects(
+        "every",
+        &format!("{STRAIGHT}\n[output]\nevery = 0\n"),
+        &["output.every"],
+    );
+}
+
+#[allow(dead_code)]
+fn exists(p: &Path) -> bool {
+    p.exists()
+}
