@@ -176,12 +176,7 @@ pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
         } else {
             "dashed: lower/upper bounds".to_string()
         })
-        .legend(|(x, y)| {
-            PathElement::new(
-                vec![(x, y), (x + 15, y)],
-                BLACK.stroke_width(1),
-            )
-        });
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLACK.stroke_width(1)));
     draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
 
     // Agent-target distances with standoff radii.

@@ -1,1 +1,159 @@
-fn main() {}
+//! Simulator benchmarks (divan): one step and whole runs of the paper's
+//! presets, and one step of large rings. `cargo bench -p cordon-core`.
+//! `bench/compare.py` puts the whole-run figures beside NumPy's.
+
+use cordon_core::dynamics::SingleIntegrator;
+use cordon_core::formation::{Edge, EdgeBounds, Formation};
+use cordon_core::generate::ring;
+use cordon_core::law::Blf;
+use cordon_core::sensing::{GaussianNoise, Perfect};
+use cordon_core::sim::{NoRecorder, Simulator, System};
+use cordon_core::target::{Direction, Target};
+use cordon_core::Vec2;
+use divan::Bencher;
+
+fn main() {
+    divan::main();
+}
+
+fn paper() -> (Formation, Vec<Vec2>) {
+    let s3 = 3.0_f64.sqrt();
+    let e = |a, b, d, lo, hi| Edge {
+        a,
+        b,
+        bounds: EdgeBounds::new(d, lo, hi).unwrap(),
+    };
+    let f = Formation::new(
+        vec![2.0; 3],
+        vec![
+            e(0, 1, 2.0, 1.8, 2.2),
+            e(1, 2, 2.0 * s3, 3.2, 3.6),
+            e(2, 0, 4.0, 3.8, 4.2),
+        ],
+    )
+    .unwrap();
+    (
+        f,
+        vec![Vec2::new(0.0, 0.0), Vec2::new(1.0, s3), Vec2::new(4.0, 0.0)],
+    )
+}
+
+const STRAIGHT: Target<2> = Target::Straight {
+    position: Vec2::new(6.0, 4.0),
+    velocity: Vec2::new(0.2, 0.2),
+};
+
+const CIRCLE: Target<2> = Target::Circle {
+    center: Vec2::new(6.0, 9.0),
+    radius: 5.0,
+    speed: 1.0,
+    phase: -std::f64::consts::FRAC_PI_2,
+    direction: Direction::Ccw,
+};
+
+const NOISE: GaussianNoise = GaussianNoise {
+    seed: 7,
+    distance: 0.02,
+    bearing: 0.0,
+    target_velocity: 0.02,
+};
+
+const DYN: SingleIntegrator = SingleIntegrator { max_speed: 3.0 };
+
+/// One sense-decide-advance step of the paper's three agents.
+#[divan::bench]
+fn paper_step(b: Bencher) {
+    let (f, x0) = paper();
+    let law = Blf::new(0.03, 0.01);
+    let sys = System {
+        formation: &f,
+        target: &STRAIGHT,
+        law: &law,
+        sensing: &Perfect,
+        dynamics: &DYN,
+    };
+    let mut s = Simulator::new(sys, &x0).unwrap();
+    b.bench_local(|| {
+        s.decide(divan::black_box(1.0));
+        s.advance(0.01);
+    });
+}
+
+/// The whole `paper-straight` preset: 10,000 steps with metrics, no output.
+#[divan::bench]
+fn paper_straight_run(b: Bencher) {
+    let (f, x0) = paper();
+    let law = Blf::new(0.03, 0.01);
+    b.bench_local(|| {
+        let sys = System {
+            formation: &f,
+            target: &STRAIGHT,
+            law: &law,
+            sensing: &Perfect,
+            dynamics: &DYN,
+        };
+        Simulator::new(sys, &x0)
+            .unwrap()
+            .run_sampled(100.0, 100.0, 1_000_000, &mut NoRecorder)
+            .unwrap()
+    });
+}
+
+/// The whole `paper-circle-noisy` preset: 6,000 steps with noise and metrics.
+#[divan::bench]
+fn paper_circle_noisy_run(b: Bencher) {
+    let (f, x0) = paper();
+    let law = Blf::new(0.03, 0.01);
+    b.bench_local(|| {
+        let sys = System {
+            formation: &f,
+            target: &CIRCLE,
+            law: &law,
+            sensing: &NOISE,
+            dynamics: &DYN,
+        };
+        Simulator::new(sys, &x0)
+            .unwrap()
+            .run_sampled(100.0, 60.0, 1_000_000, &mut NoRecorder)
+            .unwrap()
+    });
+}
+
+fn ring_formation(n: usize) -> (Formation, Vec<Vec2>) {
+    let (p, pairs) = ring(n, 2, 1.0).unwrap();
+    let edges = pairs
+        .into_iter()
+        .map(|(a, b)| {
+            let d = (p[a] - p[b]).norm();
+            Edge {
+                a,
+                b,
+                bounds: EdgeBounds::new(d, 0.9 * d, 1.1 * d).unwrap(),
+            }
+        })
+        .collect();
+    let r = p[0].norm();
+    (Formation::new(vec![r; n], edges).unwrap(), p)
+}
+
+/// One step (decide, advance) of a ring with k = 2, in parallel.
+#[divan::bench(args = [10_000, 100_000, 1_000_000], sample_count = 20)]
+fn ring_step(b: Bencher, n: usize) {
+    let (f, x0) = ring_formation(n);
+    let target = Target::Stationary {
+        position: Vec2::zeros(),
+    };
+    let law = Blf::new(0.03, 0.01);
+    let sys = System {
+        formation: &f,
+        target: &target,
+        law: &law,
+        sensing: &Perfect,
+        dynamics: &DYN,
+    };
+    let mut s = Simulator::new(sys, &x0).unwrap();
+    b.counter(divan::counter::ItemsCount::new(n)).bench_local(|| {
+        s.decide(0.0);
+        s.advance(0.01);
+    });
+}

@@ -23,6 +23,7 @@
 
 pub mod dynamics;
 pub mod formation;
+pub mod generate;
 pub mod geometry;
 pub mod integrate;
 pub mod law;

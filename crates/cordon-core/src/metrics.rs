@@ -1,8 +1,21 @@
 //! Metrics computed while a run goes: they see each evaluated instant and
 //! never feed back into the loop.
+//!
+//! Per-edge statistics are updated at every instant; W is taken at the
+//! instants where it was evaluated (the first, the last and every recorded
+//! one). Large formations are processed in parallel chunks whose results do
+//! not depend on the chunking, so metrics are bit-identical for any thread
+//! count.
 
-use crate::formation::Formation;
+use rayon::prelude::*;
+
+use crate::formation::{EdgeBounds, Formation};
 use crate::geometry::{orientation_sign, signed_area2, Vector};
+
+/// Formations with at least this many edges (or agents) update their
+/// metrics in parallel.
+pub const PARALLEL_MIN: usize = 8192;
+const CHUNK: usize = 2048;
 
 /// One evaluated instant of a run, as metrics and recorders see it.
 #[derive(Clone, Copy, Debug)]
@@ -20,10 +33,14 @@ pub struct Frame<'a, const D: usize> {
     pub target_velocity: Vector<D>,
     /// True distance of every edge, in edge order (m).
     pub edge_distances: &'a [f64],
-    /// True distance of every agent to the target (m).
+    /// True distance of every agent to the target (m); valid when `full`.
     pub target_distances: &'a [f64],
-    /// W of the law that runs, from true states; `None` if undefined.
+    /// W of the law that runs, from true states; `None` if undefined (or
+    /// not evaluated: see `full`).
     pub lyapunov: Option<f64>,
+    /// Whether `target_distances` and `lyapunov` were evaluated at this
+    /// instant (always true for the instants handed to recorders).
+    pub full: bool,
     /// Whether `commands` are applied after this instant (false at the end).
     pub applied: bool,
 }
@@ -51,6 +68,19 @@ impl EdgeStats {
     pub fn violated(&self) -> bool {
         self.first_violation.is_some()
     }
+
+    #[inline(always)]
+    fn update(&mut self, bounds: &EdgeBounds, d: f64, t: f64, dt: f64) {
+        self.min = self.min.min(d);
+        self.max = self.max.max(d);
+        self.final_distance = d;
+        let m = bounds.margin_at(d);
+        self.min_margin = self.min_margin.min(m);
+        if m <= 0.0 {
+            self.time_outside += dt;
+            self.first_violation.get_or_insert(t);
+        }
+    }
 }
 
 /// Per-agent results.
@@ -60,7 +90,7 @@ pub struct AgentStats {
     pub max_command_norm: f64,
     /// Final distance to the target minus the standoff R_k (m).
     pub final_standoff_error: f64,
-    /// Final position (m).
+    /// Final position (m), first three axes.
     pub final_position: [f64; 3],
 }
 
@@ -68,7 +98,10 @@ pub struct AgentStats {
 #[derive(Clone, Debug)]
 pub struct Metrics {
     edges: Vec<EdgeStats>,
-    agents: Vec<AgentStats>,
+    bounds: Vec<EdgeBounds>,
+    max_command2: Vec<f64>,
+    final_standoff_error: Vec<f64>,
+    final_position: Vec<[f64; 3]>,
     triangle_sign: Vec<i8>,
     order_changed_at: Option<f64>,
     lyapunov_initial: Option<f64>,
@@ -82,6 +115,7 @@ pub struct Metrics {
 impl Metrics {
     /// Empty metrics for `formation`.
     pub fn new(formation: &Formation) -> Self {
+        let n = formation.len();
         Self {
             edges: vec![
                 EdgeStats {
@@ -94,15 +128,11 @@ impl Metrics {
                 };
                 formation.edges().len()
             ],
-            agents: vec![
-                AgentStats {
-                    max_command_norm: 0.0,
-                    final_standoff_error: f64::NAN,
-                    final_position: [f64::NAN; 3],
-                };
-                formation.len()
-            ],
-            triangle_sign: Vec::with_capacity(formation.triangles().len()),
+            bounds: formation.edges().iter().map(|e| e.bounds).collect(),
+            max_command2: vec![0.0; n],
+            final_standoff_error: vec![f64::NAN; n],
+            final_position: vec![[f64::NAN; 3]; n],
+            triangle_sign: vec![0; formation.triangles().len()],
             order_changed_at: None,
             lyapunov_initial: None,
             lyapunov_final: None,
@@ -115,63 +145,87 @@ impl Metrics {
 
     /// Takes one evaluated instant into account. O(N + E + triangles).
     pub fn observe<const D: usize>(&mut self, formation: &Formation, frame: &Frame<'_, D>) {
-        let dt = self.last_t.map_or(0.0, |t0| frame.t - t0);
-        for ((s, e), &d) in self
-            .edges
-            .iter_mut()
-            .zip(formation.edges())
-            .zip(frame.edge_distances)
-        {
-            s.min = s.min.min(d);
-            s.max = s.max.max(d);
-            s.final_distance = d;
-            let m = e.bounds.margin_at(d);
-            s.min_margin = s.min_margin.min(m);
-            if m <= 0.0 {
-                s.time_outside += dt;
-                s.first_violation.get_or_insert(frame.t);
+        let t = frame.t;
+        let dt = self.last_t.map_or(0.0, |t0| t - t0);
+        if self.edges.len() >= PARALLEL_MIN {
+            self.edges
+                .par_chunks_mut(CHUNK)
+                .zip(self.bounds.par_chunks(CHUNK))
+                .zip(frame.edge_distances.par_chunks(CHUNK))
+                .for_each(|((s, b), d)| {
+                    for ((s, b), &d) in s.iter_mut().zip(b).zip(d) {
+                        s.update(b, d, t, dt);
+                    }
+                });
+        } else {
+            for ((s, b), &d) in self.edges.iter_mut().zip(&self.bounds).zip(frame.edge_distances) {
+                s.update(b, d, t, dt);
             }
         }
         let tri = formation.triangles();
+        let sign = |&[i, j, k]: &[u32; 3]| {
+            orientation_sign(signed_area2(
+                &frame.positions[i as usize],
+                &frame.positions[j as usize],
+                &frame.positions[k as usize],
+            ))
+        };
         if self.instants == 0 {
-            self.triangle_sign.extend(tri.iter().map(|&[i, j, k]| {
-                orientation_sign(signed_area2(
-                    &frame.positions[i as usize],
-                    &frame.positions[j as usize],
-                    &frame.positions[k as usize],
-                ))
-            }));
-        } else if self.order_changed_at.is_none() {
-            for (&[i, j, k], &s0) in tri.iter().zip(&self.triangle_sign) {
-                let s = orientation_sign(signed_area2(
-                    &frame.positions[i as usize],
-                    &frame.positions[j as usize],
-                    &frame.positions[k as usize],
-                ));
-                if s != s0 {
-                    self.order_changed_at = Some(frame.t);
-                    break;
+            if tri.len() >= PARALLEL_MIN {
+                self.triangle_sign
+                    .par_iter_mut()
+                    .zip(tri)
+                    .for_each(|(s, t)| *s = sign(t));
+            } else {
+                for (s, t) in self.triangle_sign.iter_mut().zip(tri) {
+                    *s = sign(t);
                 }
             }
-        }
-        for (k, a) in self.agents.iter_mut().enumerate() {
-            if frame.applied {
-                a.max_command_norm = a.max_command_norm.max(frame.commands[k].norm());
+        } else if self.order_changed_at.is_none() {
+            let changed = if tri.len() >= PARALLEL_MIN {
+                tri.par_iter()
+                    .zip(&self.triangle_sign)
+                    .any(|(t, &s0)| sign(t) != s0)
+            } else {
+                tri.iter().zip(&self.triangle_sign).any(|(t, &s0)| sign(t) != s0)
+            };
+            if changed {
+                self.order_changed_at = Some(t);
             }
-            a.final_standoff_error = frame.target_distances[k] - formation.standoffs()[k];
-            for (i, p) in a.final_position.iter_mut().enumerate().take(D.min(3)) {
-                *p = frame.positions[k][i];
+        }
+        if frame.applied {
+            let update = |m: &mut f64, u: &Vector<D>| *m = m.max(u.norm_squared());
+            if self.max_command2.len() >= PARALLEL_MIN {
+                self.max_command2
+                    .par_chunks_mut(CHUNK)
+                    .zip(frame.commands.par_chunks(CHUNK))
+                    .for_each(|(m, u)| m.iter_mut().zip(u).for_each(|(m, u)| update(m, u)));
+            } else {
+                self.max_command2
+                    .iter_mut()
+                    .zip(frame.commands)
+                    .for_each(|(m, u)| update(m, u));
+            }
+        } else {
+            // The last instant: final positions and standoff errors.
+            for (k, p) in frame.positions.iter().enumerate() {
+                for (i, v) in self.final_position[k].iter_mut().enumerate().take(D.min(3)) {
+                    *v = p[i];
+                }
+                self.final_standoff_error[k] = frame.target_distances[k] - formation.standoffs()[k];
             }
         }
-        if self.instants == 0 {
-            self.lyapunov_initial = frame.lyapunov;
+        if frame.full {
+            if self.instants == 0 {
+                self.lyapunov_initial = frame.lyapunov;
+            }
+            if let (Some(prev), Some(w)) = (self.last_lyapunov, frame.lyapunov) {
+                self.lyapunov_max_increase = self.lyapunov_max_increase.max(w - prev);
+            }
+            self.last_lyapunov = frame.lyapunov;
+            self.lyapunov_final = frame.lyapunov;
         }
-        if let (Some(prev), Some(w)) = (self.last_lyapunov, frame.lyapunov) {
-            self.lyapunov_max_increase = self.lyapunov_max_increase.max(w - prev);
-        }
-        self.last_lyapunov = frame.lyapunov;
-        self.lyapunov_final = frame.lyapunov;
-        self.last_t = Some(frame.t);
+        self.last_t = Some(t);
         self.instants += 1;
     }
 
@@ -181,8 +235,14 @@ impl Metrics {
     }
 
     /// Per-agent results, in agent order.
-    pub fn agents(&self) -> &[AgentStats] {
-        &self.agents
+    pub fn agents(&self) -> Vec<AgentStats> {
+        (0..self.max_command2.len())
+            .map(|k| AgentStats {
+                max_command_norm: self.max_command2[k].sqrt(),
+                final_standoff_error: self.final_standoff_error[k],
+                final_position: self.final_position[k],
+            })
+            .collect()
     }
 
     /// Whether any edge reached or crossed a bound.
@@ -202,7 +262,7 @@ impl Metrics {
 
     /// Largest applied command norm over all agents (m/s).
     pub fn max_command_norm(&self) -> f64 {
-        self.agents.iter().map(|a| a.max_command_norm).fold(0.0, f64::max)
+        self.max_command2.iter().copied().fold(0.0, f64::max).sqrt()
     }
 
     /// Smallest signed margin to a bound over all edges (m); `None` without edges.
@@ -212,9 +272,9 @@ impl Metrics {
 
     /// Largest |final standoff error| over all agents (m).
     pub fn max_final_standoff_error(&self) -> f64 {
-        self.agents
+        self.final_standoff_error
             .iter()
-            .map(|a| a.final_standoff_error.abs())
+            .map(|e| e.abs())
             .fold(0.0, f64::max)
     }
 
@@ -228,8 +288,8 @@ impl Metrics {
         self.lyapunov_final
     }
 
-    /// Largest increase of W between consecutive instants where both were
-    /// defined (0 if W never increased).
+    /// Largest increase of W between consecutive evaluated instants where
+    /// both were defined (0 if W never increased).
     pub fn lyapunov_max_increase(&self) -> f64 {
         self.lyapunov_max_increase
     }

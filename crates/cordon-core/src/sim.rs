@@ -30,6 +30,8 @@
 
 use std::time::Instant;
 
+use rayon::prelude::*;
+
 use thiserror::Error;
 
 use crate::dynamics::{AgentDynamics, SingleIntegrator};
@@ -163,17 +165,62 @@ pub struct Report<const D: usize> {
     pub solver: Option<Stats>,
 }
 
+/// Formations with at least this many agents step in parallel (rayon).
+pub const PARALLEL_MIN_AGENTS: usize = 4096;
+/// Agents per parallel task.
+const CHUNK: usize = 1024;
+
 /// The mutable state of a run.
+///
+/// Stepping is per agent: agent k's command depends only on the positions
+/// at `t_n`, its own random stream and its own scratch, so splitting the
+/// agents over threads gives the same bits for any thread count.
 pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentDynamics<D>> {
     sys: System<'a, D, T, L, M, Y>,
     states: Vec<Y::State>,
     positions: Vec<Vector<D>>,
     commands: Vec<Vector<D>>,
     streams: Vec<M::Stream>,
-    scratch: Vec<NeighbourObservation<D>>,
+    /// One scratch list per chunk of agents, each as long as the largest degree.
+    scratch: Vec<Vec<NeighbourObservation<D>>>,
     edge_distances: Vec<f64>,
     target_distances: Vec<f64>,
     lyapunov: Option<Lyapunov>,
+    parallel: bool,
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn decide_agent<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynamics<D>>(
+    formation: &Formation,
+    law: &L,
+    sensing: &M,
+    dynamics: &Y,
+    positions: &[Vector<D>],
+    k: usize,
+    xt: Vector<D>,
+    vt: Vector<D>,
+    stream: &mut M::Stream,
+    scratch: &mut [NeighbourObservation<D>],
+) -> Vector<D> {
+    let p = positions[k];
+    let to_target = sensing.relative(stream, p - xt);
+    let target_velocity = sensing.target_velocity(stream, vt);
+    let nbrs = formation.neighbours(k);
+    let edges = formation.edges();
+    for (slot, h) in scratch.iter_mut().zip(nbrs) {
+        *slot = NeighbourObservation {
+            offset: sensing.relative(stream, p - positions[h.neighbour as usize]),
+            bounds: edges[h.edge as usize].bounds,
+        };
+    }
+    let obs = Observation {
+        to_target,
+        target_velocity,
+        standoff: formation.standoffs()[k],
+        neighbours: &scratch[..nbrs.len()],
+    };
+    dynamics.saturate(law.command(&obs))
 }
 
 impl<'a, const D: usize, T, L, M, Y> Simulator<'a, D, T, L, M, Y>
@@ -181,9 +228,11 @@ where
     T: TargetMotion<D>,
     L: Law<D>,
     M: MeasurementModel<D>,
+    M::Stream: Send,
     Y: AgentDynamics<D>,
 {
     /// Allocates the run's state with agents at rest at `initial` (m).
+    /// Large formations step in parallel ([`PARALLEL_MIN_AGENTS`]).
     pub fn new(sys: System<'a, D, T, L, M, Y>, initial: &[Vector<D>]) -> Result<Self, SimError> {
         let n = sys.formation.len();
         if initial.len() != n {
@@ -196,27 +245,32 @@ where
             .map(|k| sys.formation.neighbours(k).len())
             .max()
             .unwrap_or(0);
+        let blank = NeighbourObservation {
+            offset: Vector::zeros(),
+            bounds: crate::formation::EdgeBounds {
+                desired: 1.0,
+                lower: 0.5,
+                upper: 2.0,
+            },
+        };
         Ok(Self {
             states: initial.iter().map(|&p| sys.dynamics.at_rest(p)).collect(),
             positions: initial.to_vec(),
             commands: vec![Vector::zeros(); n],
             streams: (0..n).map(|k| sys.sensing.stream(k)).collect(),
-            scratch: vec![
-                NeighbourObservation {
-                    offset: Vector::zeros(),
-                    bounds: crate::formation::EdgeBounds {
-                        desired: 1.0,
-                        lower: 0.5,
-                        upper: 2.0
-                    },
-                };
-                max_degree
-            ],
+            scratch: vec![vec![blank; max_degree]; n.div_ceil(CHUNK).max(1)],
             edge_distances: vec![0.0; sys.formation.edges().len()],
             target_distances: vec![0.0; n],
             lyapunov: sys.law.lyapunov(),
+            parallel: n >= PARALLEL_MIN_AGENTS,
             sys,
         })
+    }
+
+    /// Forces serial (`false`) or parallel (`true`) stepping; the results
+    /// are the same bits either way.
+    pub fn set_parallel(&mut self, parallel: bool) {
+        self.parallel = parallel;
     }
 
     /// True agent positions (m).
@@ -232,32 +286,52 @@ where
     /// Steps 1 and 2 at time `t` (s): every agent measures and decides.
     #[inline]
     pub fn decide(&mut self, t: f64) {
+        let (xt, vt) = self.sys.target.state(t);
+        self.decide_with(xt, vt);
+    }
+
+    #[inline]
+    fn decide_with(&mut self, xt: Vector<D>, vt: Vector<D>) {
         let sys = self.sys;
-        let xt = sys.target.position(t);
-        let vt = sys.target.velocity(t);
-        let edges = sys.formation.edges();
-        let standoffs = sys.formation.standoffs();
-        for k in 0..self.positions.len() {
-            let p = self.positions[k];
-            let stream = &mut self.streams[k];
-            let to_target = sys.sensing.relative(stream, p - xt);
-            let target_velocity = sys.sensing.target_velocity(stream, vt);
-            let nbrs = sys.formation.neighbours(k);
-            for (slot, h) in self.scratch.iter_mut().zip(nbrs) {
-                *slot = NeighbourObservation {
-                    offset: sys
-                        .sensing
-                        .relative(stream, p - self.positions[h.neighbour as usize]),
-                    bounds: edges[h.edge as usize].bounds,
-                };
+        let positions = &self.positions;
+        if self.parallel {
+            self.commands
+                .par_chunks_mut(CHUNK)
+                .zip(self.streams.par_chunks_mut(CHUNK))
+                .zip(self.scratch.par_iter_mut())
+                .enumerate()
+                .for_each(|(c, ((cmds, streams), scratch))| {
+                    for (i, (u, stream)) in cmds.iter_mut().zip(streams.iter_mut()).enumerate() {
+                        *u = decide_agent(
+                            sys.formation,
+                            sys.law,
+                            sys.sensing,
+                            sys.dynamics,
+                            positions,
+                            c * CHUNK + i,
+                            xt,
+                            vt,
+                            stream,
+                            scratch,
+                        );
+                    }
+                });
+        } else {
+            let scratch = &mut self.scratch[0];
+            for (k, (u, stream)) in self.commands.iter_mut().zip(self.streams.iter_mut()).enumerate() {
+                *u = decide_agent(
+                    sys.formation,
+                    sys.law,
+                    sys.sensing,
+                    sys.dynamics,
+                    positions,
+                    k,
+                    xt,
+                    vt,
+                    stream,
+                    scratch,
+                );
             }
-            let obs = Observation {
-                to_target,
-                target_velocity,
-                standoff: standoffs[k],
-                neighbours: &self.scratch[..nbrs.len()],
-            };
-            self.commands[k] = sys.dynamics.saturate(sys.law.command(&obs));
         }
     }
 
@@ -265,29 +339,30 @@ where
     #[inline]
     pub fn advance(&mut self, dt: f64) {
         let dynamics = self.sys.dynamics;
-        for ((s, p), &u) in self
-            .states
-            .iter_mut()
-            .zip(self.positions.iter_mut())
-            .zip(&self.commands)
-        {
-            dynamics.advance(s, u, dt);
+        let step = |s: &mut Y::State, p: &mut Vector<D>, u: &Vector<D>| {
+            dynamics.advance(s, *u, dt);
             *p = dynamics.position(s);
+        };
+        if self.parallel {
+            self.states
+                .par_chunks_mut(CHUNK)
+                .zip(self.positions.par_chunks_mut(CHUNK))
+                .zip(self.commands.par_chunks(CHUNK))
+                .for_each(|((s, p), u)| {
+                    for ((s, p), u) in s.iter_mut().zip(p.iter_mut()).zip(u) {
+                        step(s, p, u);
+                    }
+                });
+        } else {
+            for ((s, p), u) in self
+                .states
+                .iter_mut()
+                .zip(self.positions.iter_mut())
+                .zip(&self.commands)
+            {
+                step(s, p, u);
+            }
         }
-    }
-
-    /// Evaluates the true distances at time `t` (s) for metrics and recorders.
-    #[inline]
-    fn evaluate(&mut self, t: f64) -> (Vector<D>, Vector<D>, Option<f64>) {
-        evaluate_into(
-            self.sys.formation,
-            self.sys.target,
-            self.lyapunov.as_ref(),
-            t,
-            &self.positions,
-            &mut self.edge_distances,
-            &mut self.target_distances,
-        )
     }
 
     /// Runs the sampled-data loop of the module docs from t = 0.
@@ -306,8 +381,18 @@ where
         let mut in_recorder = 0.0;
         for n in 0..=steps {
             let t = n as f64 * dt;
-            self.decide(t);
-            let (xt, vt, w) = self.evaluate(t);
+            let (xt, vt) = self.sys.target.state(t);
+            self.decide_with(xt, vt);
+            let record = n % every == 0 || n == steps;
+            let w = evaluate_into(
+                self.sys.formation,
+                self.lyapunov.as_ref().filter(|_| record),
+                xt,
+                &self.positions,
+                &mut self.edge_distances,
+                record.then_some(&mut self.target_distances[..]),
+                self.parallel,
+            );
             let frame = Frame {
                 t,
                 positions: &self.positions,
@@ -317,10 +402,11 @@ where
                 edge_distances: &self.edge_distances,
                 target_distances: &self.target_distances,
                 lyapunov: w,
+                full: record,
                 applied: n < steps,
             };
             metrics.observe(self.sys.formation, &frame);
-            if n % every == 0 || n == steps {
+            if record {
                 let r0 = Instant::now();
                 recorder.record(&frame)?;
                 in_recorder += r0.elapsed().as_secs_f64();
@@ -340,26 +426,38 @@ where
     }
 }
 
+/// True edge distances (always), target distances and W (when asked).
 #[inline]
-fn evaluate_into<const D: usize, T: TargetMotion<D>>(
+fn evaluate_into<const D: usize>(
     formation: &Formation,
-    target: &T,
     lyapunov: Option<&Lyapunov>,
-    t: f64,
+    xt: Vector<D>,
     positions: &[Vector<D>],
     edge_distances: &mut [f64],
-    target_distances: &mut [f64],
-) -> (Vector<D>, Vector<D>, Option<f64>) {
-    let xt = target.position(t);
-    let vt = target.velocity(t);
-    for (d, e) in edge_distances.iter_mut().zip(formation.edges()) {
-        *d = (positions[e.a] - positions[e.b]).norm();
+    target_distances: Option<&mut [f64]>,
+    parallel: bool,
+) -> Option<f64> {
+    let edges = formation.edges();
+    if parallel {
+        edge_distances
+            .par_chunks_mut(CHUNK * 2)
+            .zip(edges.par_chunks(CHUNK * 2))
+            .for_each(|(d, e)| {
+                for (d, e) in d.iter_mut().zip(e) {
+                    *d = (positions[e.a] - positions[e.b]).norm();
+                }
+            });
+    } else {
+        for (d, e) in edge_distances.iter_mut().zip(edges) {
+            *d = (positions[e.a] - positions[e.b]).norm();
+        }
     }
-    for (d, p) in target_distances.iter_mut().zip(positions) {
-        *d = (p - xt).norm();
+    if let Some(td) = target_distances {
+        for (d, p) in td.iter_mut().zip(positions) {
+            *d = (p - xt).norm();
+        }
     }
-    let w = lyapunov.and_then(|l| l.value(formation, positions, &xt));
-    (xt, vt, w)
+    lyapunov.and_then(|l| l.value(formation, positions, &xt))
 }
 
 /// The noise-free closed loop `dx_k/dt = sat(law(obs_k(t, x)), u_max)` of
@@ -406,8 +504,7 @@ fn unflatten<const D: usize>(y: &[f64], out: &mut [Vector<D>]) {
 impl<const D: usize, T: TargetMotion<D>, L: Law<D>> OdeSystem for ClosedLoop<'_, D, T, L> {
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) {
         unflatten(y, &mut self.positions);
-        let xt = self.target.position(t);
-        let vt = self.target.velocity(t);
+        let (xt, vt) = self.target.state(t);
         let edges = self.formation.edges();
         for k in 0..self.positions.len() {
             let p = self.positions[k];
@@ -469,14 +566,15 @@ pub fn run_continuous<const D: usize, T: TargetMotion<D>, L: Law<D>>(
     let result = stepper.integrate(&mut sys, 0.0, duration, &mut y, |t, y, dy| {
         unflatten(y, &mut positions);
         unflatten(dy, &mut commands);
-        let (xt, vt, w) = evaluate_into(
+        let (xt, vt) = target.state(t);
+        let w = evaluate_into(
             formation,
-            target,
             lyapunov.as_ref(),
-            t,
+            xt,
             &positions,
             &mut edge_d,
-            &mut target_d,
+            Some(&mut target_d[..]),
+            false,
         );
         let last = t >= duration;
         let frame = Frame {
@@ -488,6 +586,7 @@ pub fn run_continuous<const D: usize, T: TargetMotion<D>, L: Law<D>>(
             edge_distances: &edge_d,
             target_distances: &target_d,
             lyapunov: w,
+            full: true,
             applied: !last,
         };
         metrics.observe(formation, &frame);

@@ -13,6 +13,13 @@ pub trait TargetMotion<const D: usize>: Sync {
     fn velocity(&self, t: f64) -> Vector<D>;
     /// The largest speed the target ever has (m/s).
     fn max_speed(&self) -> f64;
+
+    /// Position (m) and velocity (m/s) together; implementations override it
+    /// when the two share work.
+    #[inline]
+    fn state(&self, t: f64) -> (Vector<D>, Vector<D>) {
+        (self.position(t), self.velocity(t))
+    }
 }
 
 /// Direction of travel on a circle.
@@ -119,6 +126,35 @@ impl<const D: usize> TargetMotion<D> for Target<D> {
         }
     }
 
+    #[inline]
+    fn state(&self, t: f64) -> (Vector<D>, Vector<D>) {
+        match *self {
+            Target::Circle {
+                center,
+                radius,
+                speed,
+                phase,
+                direction,
+            } => {
+                let sign = match direction {
+                    Direction::Ccw => 1.0,
+                    Direction::Cw => -1.0,
+                };
+                let th = Self::circle_angle(radius, speed, phase, direction, t);
+                let (mut p, mut v) = (center, Vector::zeros());
+                if D >= 2 {
+                    let (s, c) = th.sin_cos();
+                    p[0] += radius * c;
+                    p[1] += radius * s;
+                    v[0] = -sign * speed * s;
+                    v[1] = sign * speed * c;
+                }
+                (p, v)
+            }
+            _ => (self.position(t), self.velocity(t)),
+        }
+    }
+
     fn max_speed(&self) -> f64 {
         match *self {
             Target::Stationary { .. } => 0.0,
@@ -163,6 +199,7 @@ mod tests {
                 let h = 1e-6;
                 let fd = (m.position(t + h) - m.position(t - h)) / (2.0 * h);
                 assert!((fd - m.velocity(t)).norm() < 1e-7, "{m:?} at t = {t}");
+                assert_eq!(m.state(t), (m.position(t), m.velocity(t)));
             }
         }
     }

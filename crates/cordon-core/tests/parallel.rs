@@ -1,0 +1,117 @@
+//! Parallel stepping gives the same bits as serial stepping, for any thread
+//! count, with and without noise.
+
+use cordon_core::dynamics::SingleIntegrator;
+use cordon_core::formation::{Edge, EdgeBounds, Formation};
+use cordon_core::law::Blf;
+use cordon_core::sensing::{GaussianNoise, MeasurementModel, Perfect};
+use cordon_core::sim::{NoRecorder, Report, Simulator, System, PARALLEL_MIN_AGENTS};
+use cordon_core::target::Target;
+use cordon_core::Vec2;
+
+/// A ring of `n` agents, 1 m apart, each linked to 2 neighbours on each side.
+fn ring(n: usize) -> (Formation, Vec<Vec2>) {
+    let radius = n as f64 / std::f64::consts::TAU;
+    let pos: Vec<Vec2> = (0..n)
+        .map(|i| {
+            let th = std::f64::consts::TAU * i as f64 / n as f64;
+            Vec2::new(radius * th.cos(), radius * th.sin())
+        })
+        .collect();
+    let mut edges = Vec::new();
+    for i in 0..n {
+        for o in 1..=2 {
+            let j = (i + o) % n;
+            let d = (pos[i] - pos[j]).norm();
+            edges.push(Edge {
+                a: i,
+                b: j,
+                bounds: EdgeBounds::new(d, 0.9 * d, 1.1 * d).unwrap(),
+            });
+        }
+    }
+    (Formation::new(vec![radius; n], edges).unwrap(), pos)
+}
+
+fn run<M: MeasurementModel<2>>(
+    f: &Formation,
+    x0: &[Vec2],
+    sensing: &M,
+    parallel: bool,
+    threads: usize,
+) -> Report<2>
+where
+    M::Stream: Send,
+{
+    let target = Target::Straight {
+        position: Vec2::new(0.0, 0.0),
+        velocity: Vec2::new(0.1, 0.0),
+    };
+    // K_T scaled with the ring radius so the target term is well damped.
+    let radius = x0[0].norm();
+    let law = Blf::new(0.03 * 4.0 / (radius * radius), 0.01);
+    let dynamics = SingleIntegrator { max_speed: 3.0 };
+    let sys = System {
+        formation: f,
+        target: &target,
+        law: &law,
+        sensing,
+        dynamics: &dynamics,
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let mut s = Simulator::new(sys, x0).unwrap();
+        s.set_parallel(parallel);
+        s.run_sampled(100.0, 0.5, 10, &mut NoRecorder).unwrap()
+    })
+}
+
+fn bits(r: &Report<2>) -> Vec<u64> {
+    let mut v: Vec<u64> = r
+        .final_positions
+        .iter()
+        .flat_map(|p| [p[0].to_bits(), p[1].to_bits()])
+        .collect();
+    v.extend(
+        r.metrics
+            .edges()
+            .iter()
+            .flat_map(|e| [e.min.to_bits(), e.max.to_bits(), e.time_outside.to_bits()]),
+    );
+    v.extend(r.metrics.agents().iter().map(|a| a.max_command_norm.to_bits()));
+    v.push(r.metrics.lyapunov_final().unwrap_or(f64::NAN).to_bits());
+    v
+}
+
+#[test]
+fn parallel_stepping_is_bit_identical_to_serial_for_any_thread_count() {
+    let n = PARALLEL_MIN_AGENTS + 1500;
+    let (f, x0) = ring(n);
+    let noise = GaussianNoise {
+        seed: 99,
+        distance: 0.01,
+        bearing: 0.005,
+        target_velocity: 0.01,
+    };
+    let serial = bits(&run(&f, &x0, &noise, false, 1));
+    for threads in [1, 2, 3] {
+        assert_eq!(
+            serial,
+            bits(&run(&f, &x0, &noise, true, threads)),
+            "{threads} threads, noisy"
+        );
+    }
+    let serial = bits(&run(&f, &x0, &Perfect, false, 1));
+    assert_eq!(serial, bits(&run(&f, &x0, &Perfect, true, 2)), "noise-free");
+}
+
+#[test]
+fn large_ring_keeps_its_bounds_under_blf() {
+    let (f, x0) = ring(PARALLEL_MIN_AGENTS * 2);
+    let r = run(&f, &x0, &Perfect, true, 2);
+    assert!(!r.metrics.bounds_violated());
+    assert!(r.metrics.cyclic_order_preserved());
+}
