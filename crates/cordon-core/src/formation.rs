@@ -166,6 +166,7 @@ pub struct Formation {
     edges: Vec<Edge>,
     offsets: Vec<usize>,
     half_edges: Vec<HalfEdge>,
+    half_edge_bounds: Vec<EdgeBounds>,
     triangles: Vec<[u32; 3]>,
     components: usize,
 }
@@ -242,10 +243,12 @@ impl Formation {
                 }
             }
         }
+        let half_edge_bounds = half_edges.iter().map(|h| edges[h.edge as usize].bounds).collect();
         let mut f = Self {
             standoff,
             edges,
             offsets,
+            half_edge_bounds,
             half_edges,
             triangles: Vec::new(),
             components: 0,
@@ -279,6 +282,13 @@ impl Formation {
     #[inline]
     pub fn neighbours(&self, k: usize) -> &[HalfEdge] {
         &self.half_edges[self.offsets[k]..self.offsets[k + 1]]
+    }
+
+    /// The bounds of agent `k`'s half-edges, aligned with [`Self::neighbours`]
+    /// (a contiguous copy, so the step loop reads them in order).
+    #[inline]
+    pub fn neighbour_bounds(&self, k: usize) -> &[EdgeBounds] {
+        &self.half_edge_bounds[self.offsets[k]..self.offsets[k + 1]]
     }
 
     /// CSR offsets, N + 1 entries.

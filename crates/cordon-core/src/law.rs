@@ -100,7 +100,11 @@ impl Blf {
     pub fn edge_gradient<const D: usize>(&self, offset: &Vector<D>, bounds: &EdgeBounds) -> Vector<D> {
         let (lo2, hi2, r2) = squares(bounds);
         let eps = self.clamp * (hi2 - lo2);
-        let s = offset.norm_squared().clamp(lo2 + eps, hi2 - eps);
+        let (s_min, s_max) = (lo2 + eps, hi2 - eps);
+        let s = offset.norm_squared();
+        // Inside the clamp (the usual case) the branch is predicted and
+        // keeps the min/max off the dependency chain.
+        let s = if s > s_min && s < s_max { s } else { s.max(s_min).min(s_max) };
         offset * barrier_scale_unchecked(s, lo2, hi2, r2)
     }
 }

@@ -62,7 +62,8 @@ pub fn barrier_gradient_scale_sq(s: f64, bounds: &EdgeBounds) -> Option<f64> {
 pub(crate) fn barrier_scale_unchecked(s: f64, lo2: f64, hi2: f64, r2: f64) -> f64 {
     let b = (hi2 - s) * (s - lo2);
     let a = s - r2;
-    a * (2.0 * b - a * (hi2 - 2.0 * s + lo2)) / (b * b)
+    let c = (-2.0f64).mul_add(s, hi2 + lo2);
+    a * (-a).mul_add(c, 2.0 * b) / (b * b)
 }
 
 #[inline(always)]

@@ -207,11 +207,11 @@ fn decide_agent<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
     let to_target = sensing.relative(stream, p - xt);
     let target_velocity = sensing.target_velocity(stream, vt);
     let nbrs = formation.neighbours(k);
-    let edges = formation.edges();
-    for (slot, h) in scratch.iter_mut().zip(nbrs) {
+    let bounds = formation.neighbour_bounds(k);
+    for ((slot, h), b) in scratch.iter_mut().zip(nbrs).zip(bounds) {
         *slot = NeighbourObservation {
             offset: sensing.relative(stream, p - positions[h.neighbour as usize]),
-            bounds: edges[h.edge as usize].bounds,
+            bounds: *b,
         };
     }
     let obs = Observation {
