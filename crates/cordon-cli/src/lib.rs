@@ -11,3 +11,4 @@ pub mod plot;
 pub mod presets;
 pub mod runner;
 pub mod scenario;
+pub mod sweep;

@@ -6,6 +6,9 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand, ValueEnum};
 use cordon_cli::app::{self, AppError, CompareArgs, RunArgs};
 use cordon_cli::scenario::LawKind;
+use cordon_cli::sweep::{sweep, SweepArgs};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 #[derive(Parser)]
 #[command(
@@ -79,6 +82,31 @@ enum Command {
         #[arg(long, value_enum)]
         law: Option<LawArg>,
     },
+    /// Run a scenario many times in parallel over noise seeds and a grid of
+    /// parameter values: runs.csv, sweep.json and plots in DIR.
+    Sweep {
+        /// Scenario file or preset name.
+        scenario: String,
+        /// Output directory (created if missing).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Noise seeds per grid point: noise.seed + i for i = 0..N-1.
+        #[arg(long, value_name = "N", default_value_t = 100)]
+        runs: usize,
+        /// Override the scenario's law.
+        #[arg(long, value_enum)]
+        law: Option<LawArg>,
+        /// KEY=V1,V2,...: a dotted scenario key (control.formation_gain,
+        /// edges.0.upper) and its values; repeat for a grid.
+        #[arg(long, value_name = "KEY=V1,V2,...")]
+        vary: Vec<String>,
+        /// Worker threads (default: one per core).
+        #[arg(long, value_name = "N")]
+        threads: Option<usize>,
+        /// Print nothing on standard output.
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// List the built-in presets.
     Presets,
 }
@@ -113,6 +141,37 @@ fn main() -> ExitCode {
             animate,
         }),
         Command::Check { scenario, law } => app::check(&scenario, law.map(Into::into)),
+        Command::Sweep {
+            scenario,
+            out,
+            runs,
+            law,
+            vary,
+            threads,
+            quiet,
+        } => {
+            let stop = Arc::new(AtomicBool::new(false));
+            let flag = stop.clone();
+            // Ctrl-C stops starting new runs; finished rows are kept.
+            let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+            let args = SweepArgs {
+                scenario,
+                out,
+                runs,
+                law: law.map(Into::into),
+                vary,
+                threads,
+                quiet,
+            };
+            match sweep(&args, stop) {
+                Ok(true) => {
+                    eprintln!("interrupted: the runs finished so far are written");
+                    return ExitCode::from(130);
+                }
+                Ok(false) => Ok(()),
+                Err(e) => Err(e),
+            }
+        }
         Command::Presets => {
             app::list_presets();
             Ok(())

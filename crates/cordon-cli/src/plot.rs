@@ -596,8 +596,7 @@ pub fn write_png(path: &Path, figure: Figure, runs: &[Run<'_>]) -> Result<()> {
         }
         root.present().map_err(perr)?;
     }
-    image::save_buffer_with_format(path, &buf, w, h, image::ColorType::Rgb8, image::ImageFormat::Png)
-        .map_err(|e| anyhow!("cannot write {}: {e}", path.display()))
+    save_rgb(path, &buf, w, h)
 }
 
 /// Writes an animated GIF of the formation moving: agents, their recent
@@ -716,4 +715,282 @@ pub fn write_gif(path: &Path, run: &Run<'_>, frames: usize, delay_ms: u32) -> Re
         root.present().map_err(perr)?;
     }
     Ok(())
+}
+
+/// A short tick label: at most six decimals, trailing zeros trimmed.
+fn tick(x: f64) -> String {
+    let s = format!("{x:.6}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.to_string()
+    }
+}
+
+fn save_rgb(path: &Path, buf: &[u8], w: u32, h: u32) -> Result<()> {
+    image::save_buffer_with_format(path, buf, w, h, image::ColorType::Rgb8, image::ImageFormat::Png)
+        .map_err(|e| anyhow!("cannot write {}: {e}", path.display()))
+}
+
+/// x positions of sweep values: the numbers themselves when every value is
+/// a number, else 0, 1, 2, ... with the values as labels.
+fn sweep_positions(values: &[String]) -> (Vec<f64>, bool) {
+    let nums: Option<Vec<f64>> = values
+        .iter()
+        .map(|v| v.parse::<f64>().ok().filter(|x| x.is_finite()))
+        .collect();
+    match nums {
+        Some(n) if n.len() > 1 && n.windows(2).all(|w| w[0] != w[1]) => (n, true),
+        _ => ((0..values.len()).map(|i| i as f64).collect(), false),
+    }
+}
+
+/// One-parameter sweep: violation and order-change rates, and the worst and
+/// median margins, against the parameter. `rates[i] = (violation rate,
+/// order-changed rate, worst margin)`.
+pub fn write_sweep_line(
+    path: &Path,
+    name: &str,
+    key: &str,
+    values: &[String],
+    rates: &[(f64, f64, f64)],
+    medians: &[f64],
+    runs: usize,
+) -> Result<()> {
+    register_font();
+    let (w, h) = (1100u32, 900u32);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(perr)?;
+        let (top, bottom) = root.split_vertically(h / 2);
+        let (xs, numeric) = sweep_positions(values);
+        let (x0, x1) = range(xs.iter().copied(), 0.05);
+        let labels = values.to_vec();
+        let fmt = move |x: &f64| -> String {
+            if numeric {
+                tick(*x)
+            } else {
+                let i = x.round();
+                if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < labels.len() {
+                    labels[i as usize].clone()
+                } else {
+                    String::new()
+                }
+            }
+        };
+        let mut order: Vec<usize> = (0..xs.len()).collect();
+        order.sort_by(|&a, &b| xs[a].total_cmp(&xs[b]));
+        let mut chart = ChartBuilder::on(&top)
+            .caption(format!("{name}: {runs} seeds per value"), (FONT, 22))
+            .margin(14)
+            .margin_right(36)
+            .x_label_area_size(44)
+            .y_label_area_size(64)
+            .build_cartesian_2d(x0..x1, -0.02..1.05)
+            .map_err(perr)?;
+        chart
+            .configure_mesh()
+            .x_desc(key)
+            .y_desc("fraction of runs")
+            .x_label_formatter(&fmt)
+            .label_style((FONT, 15))
+            .axis_desc_style((FONT, 17))
+            .light_line_style(BLACK.mix(0.06))
+            .draw()
+            .map_err(perr)?;
+        let series: [(&str, RGBColor, Box<dyn Fn(usize) -> f64>); 2] = [
+            ("bounds violated", PALETTE[3], Box::new(|i| rates[i].0)),
+            ("cyclic order changed", PALETTE[0], Box::new(|i| rates[i].1)),
+        ];
+        for (label, c, f) in series.iter() {
+            let c = *c;
+            let pts: Vec<(f64, f64)> = order.iter().map(|&i| (xs[i], f(i))).collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+                .map_err(perr)?
+                .label(*label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
+            chart
+                .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, c.filled())))
+                .map_err(perr)?;
+        }
+        draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
+        let (y0, y1) = range(
+            rates
+                .iter()
+                .map(|r| r.2)
+                .chain(medians.iter().copied())
+                .chain([0.0]),
+            0.08,
+        );
+        let mut chart = ChartBuilder::on(&bottom)
+            .caption(format!("{name}: margin to the nearest bound"), (FONT, 22))
+            .margin(14)
+            .margin_right(36)
+            .x_label_area_size(44)
+            .y_label_area_size(64)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(perr)?;
+        chart
+            .configure_mesh()
+            .x_desc(key)
+            .y_desc("margin (m)")
+            .x_label_formatter(&fmt)
+            .label_style((FONT, 15))
+            .axis_desc_style((FONT, 17))
+            .light_line_style(BLACK.mix(0.06))
+            .draw()
+            .map_err(perr)?;
+        chart
+            .draw_series(DashedLineSeries::new(
+                vec![(x0, 0.0), (x1, 0.0)],
+                10,
+                6,
+                RED.stroke_width(1),
+            ))
+            .map_err(perr)?
+            .label("a bound (margin 0)")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], RED.stroke_width(1)));
+        for (label, c, vals) in [
+            (
+                "worst run",
+                PALETTE[3],
+                rates.iter().map(|r| r.2).collect::<Vec<_>>(),
+            ),
+            ("median run", PALETTE[2], medians.to_vec()),
+        ] {
+            let pts: Vec<(f64, f64)> = order.iter().map(|&i| (xs[i], vals[i])).collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+                .map_err(perr)?
+                .label(label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
+            chart
+                .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, c.filled())))
+                .map_err(perr)?;
+        }
+        draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
+        root.present().map_err(perr)?;
+    }
+    save_rgb(path, &buf, w, h)
+}
+
+fn heat(v: f64, lo: f64, hi: f64) -> RGBColor {
+    if !v.is_finite() {
+        return RGBColor(220, 220, 220);
+    }
+    let x = if hi > lo {
+        ((v - lo) / (hi - lo)).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    // white-yellow-red
+    let (r, g, b) = if x < 0.5 {
+        (255.0, 255.0, 255.0 * (1.0 - 2.0 * x) + 120.0 * 2.0 * x)
+    } else {
+        (
+            255.0 - 75.0 * (2.0 * x - 1.0),
+            255.0 * (1.0 - (2.0 * x - 1.0)) + 40.0 * (2.0 * x - 1.0),
+            120.0 * (2.0 - 2.0 * x),
+        )
+    };
+    RGBColor(r as u8, g as u8, b as u8)
+}
+
+/// Two-parameter sweep: heat maps of the violation rate and of the worst
+/// margin over the grid (rows: the first key, columns: the second).
+pub fn write_sweep_heatmap(
+    path: &Path,
+    name: &str,
+    (rows, cols): (&crate::sweep::Axis, &crate::sweep::Axis),
+    rates: &[(f64, f64, f64)],
+    runs: usize,
+) -> Result<()> {
+    register_font();
+    let (w, h) = (1500u32, 720u32);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(perr)?;
+        let panels = root.split_evenly((1, 2));
+        let (nr, nc) = (rows.values.len(), cols.values.len());
+        let margins: Vec<f64> = rates.iter().map(|r| r.2).collect();
+        let (mlo, mhi) = range(margins.iter().copied(), 0.0);
+        let maps: [(&str, Vec<f64>, f64, f64, bool); 2] = [
+            (
+                "bounds-violation rate",
+                rates.iter().map(|r| r.0).collect(),
+                0.0,
+                1.0,
+                false,
+            ),
+            ("worst margin to a bound (m)", margins.clone(), mlo, mhi, true),
+        ];
+        for (area, (title, vals, lo, hi, invert)) in panels.iter().zip(maps.iter()) {
+            let rl = rows.values.clone();
+            let cl = cols.values.clone();
+            let mut chart = ChartBuilder::on(area)
+                .caption(format!("{name}: {title}, {runs} seeds per cell"), (FONT, 20))
+                .margin(16)
+                .x_label_area_size(50)
+                .y_label_area_size(90)
+                .build_cartesian_2d(-0.5..nc as f64 - 0.5, -0.5..nr as f64 - 0.5)
+                .map_err(perr)?;
+            let xf = move |x: &f64| cl.get(x.round() as usize).cloned().unwrap_or_default();
+            let yf = move |y: &f64| rl.get(y.round() as usize).cloned().unwrap_or_default();
+            chart
+                .configure_mesh()
+                .disable_mesh()
+                .x_labels(nc.max(2))
+                .y_labels(nr.max(2))
+                .x_desc(cols.key.as_str())
+                .y_desc(rows.key.as_str())
+                .x_label_formatter(&xf)
+                .y_label_formatter(&yf)
+                .label_style((FONT, 15))
+                .axis_desc_style((FONT, 17))
+                .draw()
+                .map_err(perr)?;
+            for r in 0..nr {
+                for c in 0..nc {
+                    let v = vals[r * nc + c];
+                    // Margins: small (dangerous) is hot.
+                    let col = if *invert {
+                        heat(hi - v + lo, *lo, *hi)
+                    } else {
+                        heat(v, *lo, *hi)
+                    };
+                    let (x, y) = (c as f64, r as f64);
+                    chart
+                        .draw_series(std::iter::once(Rectangle::new(
+                            [(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)],
+                            col.filled(),
+                        )))
+                        .map_err(perr)?;
+                    chart
+                        .draw_series(std::iter::once(Rectangle::new(
+                            [(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)],
+                            WHITE.stroke_width(1),
+                        )))
+                        .map_err(perr)?;
+                    let text = if *invert {
+                        format!("{v:.3}")
+                    } else {
+                        format!("{:.0}%", 100.0 * v)
+                    };
+                    chart
+                        .draw_series(std::iter::once(Text::new(
+                            text,
+                            (x - 0.18, y + 0.05),
+                            (FONT, 16).into_font().color(&BLACK),
+                        )))
+                        .map_err(perr)?;
+                }
+            }
+        }
+        root.present().map_err(perr)?;
+    }
+    save_rgb(path, &buf, w, h)
 }

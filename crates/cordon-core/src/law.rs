@@ -104,7 +104,11 @@ impl Blf {
         let s = offset.norm_squared();
         // Inside the clamp (the usual case) the branch is predicted and
         // keeps the min/max off the dependency chain.
-        let s = if s > s_min && s < s_max { s } else { s.max(s_min).min(s_max) };
+        let s = if s > s_min && s < s_max {
+            s
+        } else {
+            s.max(s_min).min(s_max)
+        };
         offset * barrier_scale_unchecked(s, lo2, hi2, r2)
     }
 }

@@ -1,0 +1,233 @@
+//! `cordon sweep`: the contract's files, the grid, determinism across thread
+//! counts, validation before running, and Ctrl-C keeping finished rows.
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+
+fn cordon() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_cordon"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("cordon-sweep-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// A short noisy circle so debug-build sweeps stay quick.
+fn short_circle(dir: &PathBuf, duration: f64) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let text = include_str!("../../../scenarios/paper-circle-noisy.toml")
+        .replace("duration = 60.0", &format!("duration = {duration}"));
+    let f = dir.join("circle.toml");
+    std::fs::write(&f, text).unwrap();
+    f
+}
+
+fn rows_without_wall(csv: &str) -> Vec<String> {
+    csv.lines()
+        .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string())
+        .collect()
+}
+
+#[test]
+fn sweep_writes_runs_csv_and_sweep_json_for_the_whole_grid() {
+    let dir = scratch("grid");
+    let f = short_circle(&dir, 3.0);
+    let out = dir.join("out");
+    let o = cordon()
+        .args([
+            "sweep",
+            f.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--runs",
+            "4",
+        ])
+        .args([
+            "--vary",
+            "control.formation_gain=0.01,0.02,0.04",
+            "--vary",
+            "edges.0.upper=2.1,2.2",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header = lines.next().unwrap();
+    for col in [
+        "index",
+        "seed",
+        "control.formation_gain",
+        "edges.0.upper",
+        "bounds_violated",
+        "cyclic_order_preserved",
+        "max_control_norm",
+        "min_margin",
+        "max_final_standoff_error",
+    ] {
+        assert!(
+            header.split(',').any(|c| c == col),
+            "runs.csv lacks {col}: {header}"
+        );
+    }
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 3 * 2 * 4);
+    // Index 5 is grid point 1 (gain 0.01, upper 2.2), seed 7 + 1.
+    let r5: Vec<&str> = rows[5].split(',').collect();
+    assert_eq!(&r5[..4], &["5", "8", "0.01", "2.2"]);
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(j["runs"], 24);
+    for k in ["wall_seconds", "bounds_violated_runs", "order_changed_runs"] {
+        assert!(j.get(k).is_some(), "sweep.json lacks {k}");
+    }
+    let violated = rows
+        .iter()
+        .filter(|r| r.split(',').nth(4) == Some("true"))
+        .count();
+    assert_eq!(j["bounds_violated_runs"], violated as u64);
+    assert_eq!(j["points"].as_array().unwrap().len(), 6);
+    let png = std::fs::read(out.join("sweep-heatmap.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG"));
+}
+
+#[test]
+fn sweep_results_do_not_depend_on_the_thread_count() {
+    let dir = scratch("threads");
+    let f = short_circle(&dir, 2.0);
+    let mut outputs = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.join(format!("out{threads}"));
+        let o = cordon()
+            .args([
+                "sweep",
+                f.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--runs",
+                "12",
+                "-q",
+            ])
+            .args(["--threads", threads, "--vary", "noise.distance=0.01,0.05"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        outputs.push(rows_without_wall(
+            &std::fs::read_to_string(out.join("runs.csv")).unwrap(),
+        ));
+    }
+    assert_eq!(outputs[0], outputs[1]);
+    // Different seeds do give different runs.
+    let margins: std::collections::HashSet<&str> = outputs[0][1..]
+        .iter()
+        .map(|r| r.split(',').nth(6).unwrap())
+        .collect();
+    assert!(margins.len() > 6);
+}
+
+#[test]
+fn one_key_sweep_plots_rates_against_the_value() {
+    let dir = scratch("line");
+    let f = short_circle(&dir, 2.0);
+    let out = dir.join("out");
+    let o = cordon()
+        .args([
+            "sweep",
+            f.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--runs",
+            "3",
+            "-q",
+        ])
+        .args(["--vary", "noise.distance=0.0,0.02,0.04"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read(out.join("sweep.png"))
+        .unwrap()
+        .starts_with(b"\x89PNG"));
+}
+
+#[test]
+fn invalid_grid_point_is_rejected_before_anything_runs() {
+    let dir = scratch("invalid");
+    let f = short_circle(&dir, 2.0);
+    let out = dir.join("out");
+    let o = cordon()
+        .args([
+            "sweep",
+            f.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--runs",
+            "3",
+        ])
+        .args(["--vary", "edges.0.upper=2.3,1.9"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("edges[0]") && err.contains("edges.0.upper=1.9"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    let o = cordon()
+        .args([
+            "sweep",
+            f.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--vary",
+            "control.no_such=1",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no_such"));
+    assert!(!out.exists());
+}
+
+#[test]
+fn ctrl_c_stops_cleanly_and_keeps_finished_rows() {
+    let dir = scratch("interrupt");
+    let f = short_circle(&dir, 20.0);
+    let out = dir.join("out");
+    let mut child = cordon()
+        .args([
+            "sweep",
+            f.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--runs",
+            "100000",
+            "-q",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    let rows = csv.lines().count() - 1;
+    assert!(rows > 0 && rows < 100_000, "{rows} rows");
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(j["interrupted"], true);
+    assert_eq!(j["runs"], rows as u64);
+}
