@@ -318,6 +318,55 @@ def simulate_loop(case: Case, law: str = "blf", record: bool = False):
 
 
 # --------------------------------------------------------------------------
+# (a') small N, written plainly: a loop over agents and neighbours per step
+# --------------------------------------------------------------------------
+
+
+def simulate_plain(case: Case, law: str = "blf"):
+    """The loop as a first NumPy translation of the equations would be:
+    per step, per agent, a 2-vector for each term, neighbours from an
+    adjacency list. Noise as in `simulate_loop`. Returns (final positions,
+    wall seconds)."""
+    scale = LAWS[law]
+    n_agents = len(case.x0)
+    nbrs = [[] for _ in range(n_agents)]
+    for e, (a, b) in enumerate(case.edges):
+        for k, j in ((a, b), (b, a)):
+            nbrs[k].append((j, case.desired[e] ** 2, case.lower[e] ** 2, case.upper[e] ** 2))
+    for lst in nbrs:
+        lst.sort(key=lambda q: q[0])
+    dt = 1.0 / case.rate
+    noise = case.noise
+    rng = np.random.default_rng(noise.seed) if noise else None
+
+    def measure(v):
+        if not noise:
+            return v
+        d = np.linalg.norm(v)
+        return v * (max(0.0, d + noise.sd * rng.standard_normal()) / d) if d > 0 else v
+
+    x = case.x0.copy()
+    start = time.perf_counter()
+    for n in range(case.steps):
+        t = n * dt
+        xT, vT = case.target.at(t)
+        u = np.zeros_like(x)
+        for k in range(n_agents):
+            x_kT = measure(x[k] - xT)
+            v_T = vT + noise.sv * rng.standard_normal(2) if noise else vT
+            uk = v_T - K_T * (x_kT @ x_kT - case.standoff[k] ** 2) * x_kT
+            for j, r2, lo2, hi2 in nbrs[k]:
+                x_kj = measure(x[k] - x[j])
+                uk = uk - K_F * scale(x_kj @ x_kj, lo2, hi2, r2) * x_kj
+            speed = np.linalg.norm(uk)
+            if speed > U_MAX:
+                uk = uk * (U_MAX / speed)
+            u[k] = uk
+        x = x + u * dt
+    return x, time.perf_counter() - start
+
+
+# --------------------------------------------------------------------------
 # (b) large N: every step fully vectorised over agents and edges
 # --------------------------------------------------------------------------
 
@@ -417,6 +466,8 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0, help="circle-noisy: noise seed")
     p.add_argument("--check", action="store_true", help="straight/circle-noisy: bounds and ordering report")
     p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--impl", choices=["auto", "loop", "plain"], default="auto",
+                   help="straight/circle-noisy: edge-vectorised loop (default) or the plain per-agent loop")
     a = p.parse_args(argv)
     if a.repeat < 1:
         p.error("--repeat must be >= 1")
@@ -436,6 +487,8 @@ def main(argv=None) -> int:
     for _ in range(a.repeat):
         if a.case == "ring":
             x, wall = simulate_vectorised(case, a.law)
+        elif a.impl == "plain":
+            x, wall = simulate_plain(case, a.law)
         else:
             x, wall, _ = simulate_loop(case, a.law)
         walls.append(wall)
@@ -444,7 +497,7 @@ def main(argv=None) -> int:
     best = min(walls)
     out = dict(
         case=case.name,
-        implementation="vectorised" if a.case == "ring" else "loop",
+        implementation="vectorised" if a.case == "ring" else ("plain" if a.impl == "plain" else "loop"),
         law=a.law,
         agents=n_agents,
         edges=n_edges,

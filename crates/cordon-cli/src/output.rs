@@ -342,10 +342,12 @@ struct Summary<'a> {
 /// `summary.json` of a run, per the contract plus additions.
 pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
     let m: &Metrics = &report.metrics;
+    let lists = scenario.output.summary_lists;
     let edges = scenario
         .formation
         .edges()
         .iter()
+        .take(if lists { usize::MAX } else { 0 })
         .zip(m.edges())
         .map(|(e, s)| EdgeSummary {
             between: scenario.edge_ids(e),
@@ -364,6 +366,7 @@ pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
     let agents = scenario
         .agent_ids
         .iter()
+        .take(if lists { usize::MAX } else { 0 })
         .zip(m.agents())
         .zip(scenario.formation.standoffs())
         .map(|((id, a), &r)| AgentSummary {

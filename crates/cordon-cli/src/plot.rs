@@ -800,13 +800,13 @@ pub fn write_sweep_line(
             .light_line_style(BLACK.mix(0.06))
             .draw()
             .map_err(perr)?;
-        let series: [(&str, RGBColor, Box<dyn Fn(usize) -> f64>); 2] = [
-            ("bounds violated", PALETTE[3], Box::new(|i| rates[i].0)),
-            ("cyclic order changed", PALETTE[0], Box::new(|i| rates[i].1)),
+        let series = [
+            ("bounds violated", PALETTE[3], rates.iter().map(|r| r.0).collect::<Vec<_>>()),
+            ("cyclic order changed", PALETTE[0], rates.iter().map(|r| r.1).collect::<Vec<_>>()),
         ];
-        for (label, c, f) in series.iter() {
+        for (label, c, vals) in series.iter() {
             let c = *c;
-            let pts: Vec<(f64, f64)> = order.iter().map(|&i| (xs[i], f(i))).collect();
+            let pts: Vec<(f64, f64)> = order.iter().map(|&i| (xs[i], vals[i])).collect();
             chart
                 .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
                 .map_err(perr)?

@@ -172,6 +172,7 @@ struct RawOutput {
     every: Option<u64>,
     timeseries: Option<bool>,
     plots: Option<bool>,
+    summary_lists: Option<bool>,
 }
 
 /// Control parameters.
@@ -196,6 +197,9 @@ pub struct OutputOptions {
     pub timeseries: bool,
     /// Write the PNG plots.
     pub plots: bool,
+    /// List every edge and agent in `summary.json` (default true; turn off
+    /// for formations of millions of agents).
+    pub summary_lists: bool,
 }
 
 /// A validated scenario: everything needed to run, in library types.
@@ -793,6 +797,7 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
             every: 1,
             timeseries: true,
             plots: true,
+            summary_lists: true,
         },
         Some(o) => OutputOptions {
             every: match o.every {
@@ -802,6 +807,7 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
             },
             timeseries: o.timeseries.unwrap_or(true),
             plots: o.plots.unwrap_or(true),
+            summary_lists: o.summary_lists.unwrap_or(true),
         },
     };
 

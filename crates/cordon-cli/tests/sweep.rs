@@ -196,7 +196,7 @@ fn ctrl_c_stops_cleanly_and_keeps_finished_rows() {
     let dir = scratch("interrupt");
     let f = short_circle(&dir, 20.0);
     let out = dir.join("out");
-    let mut child = cordon()
+    let child = cordon()
         .args([
             "sweep",
             f.to_str().unwrap(),
