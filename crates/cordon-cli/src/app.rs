@@ -192,7 +192,7 @@ pub fn run(args: &RunArgs) -> Result<(), AppError> {
     let (report, _) = run_into(&sc, &mut stage, args.animate, &title)?;
     let written = stage.commit()?;
     if !args.quiet {
-        println!(
+        outln!(
             "{}: {} law, {}, {} steps in {:.6} s simulated time {} s",
             sc.name,
             sc.law.as_str(),
@@ -201,13 +201,13 @@ pub fn run(args: &RunArgs) -> Result<(), AppError> {
             report.wall_seconds,
             sc.duration
         );
-        println!("  {}", verdict(&report));
-        print!("{}", edge_table(&sc, &report));
+        outln!("  {}", verdict(&report));
+        out!("{}", edge_table(&sc, &report));
         let names: Vec<String> = written
             .iter()
             .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
             .collect();
-        println!("  wrote {}: {}", args.out.display(), names.join(", "));
+        outln!("  wrote {}: {}", args.out.display(), names.join(", "));
     }
     Ok(())
 }
@@ -380,8 +380,8 @@ pub fn compare(args: &CompareArgs) -> Result<(), AppError> {
         sub_stage.commit()?;
     }
     stage.commit()?;
-    print!("{table}");
-    println!(
+    out!("{table}");
+    outln!(
         "\nwrote {0}/compare.md, {0}/compare-distances.png, {0}/compare-trajectories.png, {0}/compare-controls.png, and each law's run in {0}/blf and {0}/qlf",
         args.out.display()
     );
@@ -541,13 +541,13 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             " "
         }
     );
-    print!("{s}");
+    out!("{s}");
     Ok(())
 }
 
 /// `cordon presets`.
 pub fn list_presets() {
     for (name, what, _) in presets::PRESETS {
-        println!("{name:20} {what}");
+        outln!("{name:20} {what}");
     }
 }

@@ -110,8 +110,19 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
     }
     let positions: Vec<Vec2> = positions.into_iter().map(|p| p + center).collect();
     let mut edges = Vec::with_capacity(pairs.len());
+    let ring_radius = n as f64 * spacing / std::f64::consts::TAU;
     for (a, b) in pairs {
-        let d = (positions[a] - positions[b]).norm();
+        // Exact desired distances where the geometry has them (every ring
+        // edge at offset o is the chord 2 R sin(pi o / N); lattice edges are
+        // one pitch), so edges share bounds bit for bit.
+        let d = match g.kind {
+            Kind::Ring => {
+                let o = (b + n - a) % n;
+                2.0 * ring_radius * (std::f64::consts::PI * o as f64 / n as f64).sin()
+            }
+            Kind::Lattice => spacing,
+            Kind::Disc => (positions[a] - positions[b]).norm(),
+        };
         let (lo, hi) = match bound {
             Bound::Fraction(f) => (d * (1.0 - f), d * (1.0 + f)),
             Bound::Margin(m) => (d - m, d + m),

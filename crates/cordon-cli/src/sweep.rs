@@ -456,7 +456,7 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
             .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
             .collect();
         let _ = writeln!(s, "  wrote {}: {}", args.out.display(), names.join(", "));
-        print!("{s}");
+        out!("{s}");
     }
     Ok(interrupted)
 }

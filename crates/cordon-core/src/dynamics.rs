@@ -23,21 +23,23 @@ pub fn saturate<const D: usize>(u: Vector<D>, max_speed: f64) -> Vector<D> {
 }
 
 /// One agent's motion under a held velocity command.
+///
+/// The simulator keeps every agent's position in one contiguous array and
+/// whatever else the model needs (velocity, attitude, controller integrators)
+/// in a second one of [`AgentDynamics::Extra`]; the single integrator has
+/// none, so its second array takes no memory.
 pub trait AgentDynamics<const D: usize>: Sync {
-    /// Full agent state (position and any internal states).
-    type State: Copy + Send + Sync + std::fmt::Debug;
+    /// Internal state beyond the position.
+    type Extra: Copy + Send + Sync + std::fmt::Debug;
 
-    /// A state at rest at `position` (m).
-    fn at_rest(&self, position: Vector<D>) -> Self::State;
-
-    /// The agent's position (m).
-    fn position(&self, state: &Self::State) -> Vector<D>;
+    /// The internal state of an agent at rest at `position` (m).
+    fn at_rest(&self, position: Vector<D>) -> Self::Extra;
 
     /// The command the vehicle accepts for a requested velocity (m/s).
     fn saturate(&self, command: Vector<D>) -> Vector<D>;
 
-    /// Advances `state` by `dt` (s) with `command` (already saturated) held.
-    fn advance(&self, state: &mut Self::State, command: Vector<D>, dt: f64);
+    /// Advances one agent by `dt` (s) with `command` (already saturated) held.
+    fn advance(&self, position: &mut Vector<D>, extra: &mut Self::Extra, command: Vector<D>, dt: f64);
 }
 
 /// `dx/dt = sat(u, u_max)`: a holonomic point with a speed limit, eq. (sys_model).
@@ -50,17 +52,10 @@ pub struct SingleIntegrator {
 }
 
 impl<const D: usize> AgentDynamics<D> for SingleIntegrator {
-    type State = Vector<D>;
+    type Extra = ();
 
     #[inline]
-    fn at_rest(&self, position: Vector<D>) -> Vector<D> {
-        position
-    }
-
-    #[inline(always)]
-    fn position(&self, state: &Vector<D>) -> Vector<D> {
-        *state
-    }
+    fn at_rest(&self, _position: Vector<D>) {}
 
     #[inline(always)]
     fn saturate(&self, command: Vector<D>) -> Vector<D> {
@@ -68,8 +63,8 @@ impl<const D: usize> AgentDynamics<D> for SingleIntegrator {
     }
 
     #[inline(always)]
-    fn advance(&self, state: &mut Vector<D>, command: Vector<D>, dt: f64) {
-        *state += command * dt;
+    fn advance(&self, position: &mut Vector<D>, _extra: &mut (), command: Vector<D>, dt: f64) {
+        *position += command * dt;
     }
 }
 

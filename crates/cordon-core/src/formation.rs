@@ -13,7 +13,11 @@ use thiserror::Error;
 ///
 /// The paper writes them `r_ij`, `underline r_ij` and `overline r_ij`; the
 /// bounds may be asymmetric about the desired distance.
+///
+/// Aligned to 32 bytes so that copying it into an observation is one store
+/// the law's loads forward from (a split copy stalls store forwarding).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(32))]
 pub struct EdgeBounds {
     /// Desired distance r (m).
     pub desired: f64,
@@ -166,7 +170,16 @@ pub struct Formation {
     edges: Vec<Edge>,
     offsets: Vec<usize>,
     half_edges: Vec<HalfEdge>,
-    half_edge_bounds: Vec<EdgeBounds>,
+    /// Neighbour index of each half-edge (the hot loop's copy of `half_edges`).
+    half_neighbour: Vec<u32>,
+    /// Index into `bound_table` of each half-edge.
+    half_bound: Vec<u32>,
+    /// Index into `bound_table` of each edge.
+    edge_bound: Vec<u32>,
+    /// The distinct bounds of the formation.
+    bound_table: Vec<EdgeBounds>,
+    /// Endpoints of each edge, compact.
+    endpoints: Vec<[u32; 2]>,
     triangles: Vec<[u32; 3]>,
     components: usize,
 }
@@ -243,13 +256,33 @@ impl Formation {
                 }
             }
         }
-        let half_edge_bounds = half_edges.iter().map(|h| edges[h.edge as usize].bounds).collect();
+        // Deduplicate bounds (exact bit patterns): generated formations share a
+        // handful, so the step loop reads a small table that stays in cache.
+        let mut bound_table: Vec<EdgeBounds> = Vec::new();
+        let mut seen = std::collections::HashMap::new();
+        let edge_bound: Vec<u32> = edges
+            .iter()
+            .map(|e| {
+                let key = (e.bounds.desired.to_bits(), e.bounds.lower.to_bits(), e.bounds.upper.to_bits());
+                *seen.entry(key).or_insert_with(|| {
+                    bound_table.push(e.bounds);
+                    (bound_table.len() - 1) as u32
+                })
+            })
+            .collect();
+        let half_neighbour = half_edges.iter().map(|h| h.neighbour).collect();
+        let half_bound = half_edges.iter().map(|h| edge_bound[h.edge as usize]).collect();
+        let endpoints = edges.iter().map(|e| [e.a as u32, e.b as u32]).collect();
         let mut f = Self {
             standoff,
             edges,
             offsets,
-            half_edge_bounds,
             half_edges,
+            half_neighbour,
+            half_bound,
+            edge_bound,
+            bound_table,
+            endpoints,
             triangles: Vec::new(),
             components: 0,
         };
@@ -284,11 +317,46 @@ impl Formation {
         &self.half_edges[self.offsets[k]..self.offsets[k + 1]]
     }
 
-    /// The bounds of agent `k`'s half-edges, aligned with [`Self::neighbours`]
-    /// (a contiguous copy, so the step loop reads them in order).
+    /// Agent `k`'s neighbour indices, aligned with [`Self::neighbours`].
     #[inline]
-    pub fn neighbour_bounds(&self, k: usize) -> &[EdgeBounds] {
-        &self.half_edge_bounds[self.offsets[k]..self.offsets[k + 1]]
+    pub fn neighbour_ids(&self, k: usize) -> &[u32] {
+        &self.half_neighbour[self.offsets[k]..self.offsets[k + 1]]
+    }
+
+    /// Indices into [`Self::bound_table`] of agent `k`'s half-edges,
+    /// aligned with [`Self::neighbours`].
+    #[inline]
+    pub fn neighbour_bound_ids(&self, k: usize) -> &[u32] {
+        &self.half_bound[self.offsets[k]..self.offsets[k + 1]]
+    }
+
+    /// The distinct edge bounds of the formation.
+    #[inline]
+    pub fn bound_table(&self) -> &[EdgeBounds] {
+        &self.bound_table
+    }
+
+    /// Index into [`Self::bound_table`] of every edge.
+    #[inline]
+    pub fn edge_bound_ids(&self) -> &[u32] {
+        &self.edge_bound
+    }
+
+    /// Endpoints of every edge, in edge order.
+    #[inline]
+    pub fn endpoints(&self) -> &[[u32; 2]] {
+        &self.endpoints
+    }
+
+    /// Bytes of memory held (agents, edges, adjacency, triangles).
+    pub fn memory_bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.standoff.len() * size_of::<f64>()
+            + self.edges.len() * (size_of::<Edge>() + size_of::<[u32; 2]>() + size_of::<u32>())
+            + self.offsets.len() * size_of::<usize>()
+            + self.half_edges.len() * (size_of::<HalfEdge>() + 2 * size_of::<u32>())
+            + self.bound_table.len() * size_of::<EdgeBounds>()
+            + self.triangles.len() * size_of::<[u32; 3]>()
     }
 
     /// CSR offsets, N + 1 entries.
@@ -426,6 +494,11 @@ mod tests {
         assert_eq!(n2, vec![0, 1, 3]);
         assert_eq!(f.neighbours(3)[0].edge, 3);
         assert_eq!(f.triangles(), &[[0, 1, 2]]);
+        // All four edges share one bound: the table has one entry.
+        assert_eq!(f.bound_table().len(), 1);
+        assert_eq!(f.neighbour_ids(2), &[0, 1, 3]);
+        assert!(f.neighbour_bound_ids(2).iter().all(|&b| b == 0));
+        assert_eq!(f.endpoints()[3], [2, 3]);
         assert!(f.is_connected());
     }
 

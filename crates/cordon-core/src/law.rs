@@ -17,11 +17,12 @@ use crate::lyapunov::{
 
 /// What agent k measured about one neighbour j.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct NeighbourObservation<const D: usize> {
+pub struct NeighbourObservation<'a, const D: usize> {
     /// Measured `x_k - x_j` (m): from the neighbour to this agent.
     pub offset: Vector<D>,
-    /// The edge's desired distance and bounds (m).
-    pub bounds: EdgeBounds,
+    /// The edge's desired distance and bounds (m), from the agent's
+    /// configuration.
+    pub bounds: &'a EdgeBounds,
 }
 
 /// Everything agent k knows when it decides.
@@ -34,7 +35,7 @@ pub struct Observation<'a, const D: usize> {
     /// This agent's standoff radius R_k (m).
     pub standoff: f64,
     /// One entry per graph neighbour.
-    pub neighbours: &'a [NeighbourObservation<D>],
+    pub neighbours: &'a [NeighbourObservation<'a, D>],
 }
 
 /// A decentralised control law.
@@ -119,7 +120,7 @@ impl<const D: usize> Law<D> for Blf {
         let mut g = target_gradient(&obs.to_target, obs.standoff) * self.target_gain;
         let mut f = Vector::<D>::zeros();
         for n in obs.neighbours {
-            f += self.edge_gradient(&n.offset, &n.bounds);
+            f += self.edge_gradient(&n.offset, n.bounds);
         }
         g += f * self.formation_gain;
         obs.target_velocity - g
@@ -160,7 +161,7 @@ impl<const D: usize> Law<D> for Qlf {
         let mut g = target_gradient(&obs.to_target, obs.standoff) * self.target_gain;
         let mut f = Vector::<D>::zeros();
         for n in obs.neighbours {
-            f += quadratic_gradient(&n.offset, &n.bounds);
+            f += quadratic_gradient(&n.offset, n.bounds);
         }
         g += f * self.formation_gain;
         obs.target_velocity - g
@@ -201,9 +202,10 @@ mod tests {
     #[test]
     fn blf_at_agent_on_standoff_with_desired_neighbour_commands_target_velocity() {
         let law = Blf::new(0.03, 0.01);
+        let b = bounds();
         let nb = [NeighbourObservation {
             offset: Vec2::new(0.0, 2.0),
-            bounds: bounds(),
+            bounds: &b,
         }];
         let obs = Observation {
             to_target: Vec2::new(2.0, 0.0),

@@ -68,17 +68,31 @@ impl EdgeStats {
     pub fn violated(&self) -> bool {
         self.first_violation.is_some()
     }
+}
 
-    #[inline(always)]
-    fn update(&mut self, bounds: &EdgeBounds, d: f64, t: f64, dt: f64) {
-        self.min = self.min.min(d);
-        self.max = self.max.max(d);
-        self.final_distance = d;
-        let m = bounds.margin_at(d);
-        self.min_margin = self.min_margin.min(m);
-        if m <= 0.0 {
-            self.time_outside += dt;
-            self.first_violation.get_or_insert(t);
+/// What the step loop reads and writes per edge every instant: 16 bytes.
+#[derive(Clone, Copy, Debug)]
+struct EdgeAcc {
+    min: f64,
+    max: f64,
+}
+
+/// Per-edge violation record, touched only at instants the edge is outside.
+#[derive(Clone, Copy, Debug)]
+struct Outside {
+    time: f64,
+    /// NaN until the first violation.
+    first: f64,
+}
+
+#[inline(always)]
+fn update_edge(acc: &mut EdgeAcc, out: &mut Outside, b: &EdgeBounds, d: f64, t: f64, dt: f64) {
+    acc.min = acc.min.min(d);
+    acc.max = acc.max.max(d);
+    if d <= b.lower || d >= b.upper {
+        out.time += dt;
+        if out.first.is_nan() {
+            out.first = t;
         }
     }
 }
@@ -97,8 +111,11 @@ pub struct AgentStats {
 /// Accumulates the run's metrics.
 #[derive(Clone, Debug)]
 pub struct Metrics {
-    edges: Vec<EdgeStats>,
-    bounds: Vec<EdgeBounds>,
+    edges: Vec<EdgeAcc>,
+    outside: Vec<Outside>,
+    bound_table: Vec<EdgeBounds>,
+    bound_ids: Vec<u32>,
+    final_distance: Vec<f64>,
     max_command2: Vec<f64>,
     final_standoff_error: Vec<f64>,
     final_position: Vec<[f64; 3]>,
@@ -112,23 +129,43 @@ pub struct Metrics {
     instants: usize,
 }
 
+/// Updates the statistics of the edges `acc`/`out` (with endpoints `ends`
+/// and bound ids `ids`) from the true positions.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn update_edges<const D: usize>(
+    acc: &mut [EdgeAcc],
+    out: &mut [Outside],
+    ends: &[[u32; 2]],
+    ids: &[u32],
+    table: &[EdgeBounds],
+    positions: &[Vector<D>],
+    t: f64,
+    dt: f64,
+) {
+    for (((a, o), &[i, j]), &b) in acc.iter_mut().zip(out.iter_mut()).zip(ends).zip(ids) {
+        let d = (positions[i as usize] - positions[j as usize]).norm();
+        update_edge(a, o, &table[b as usize], d, t, dt);
+    }
+}
+
 impl Metrics {
     /// Empty metrics for `formation`.
     pub fn new(formation: &Formation) -> Self {
         let n = formation.len();
+        let e = formation.edges().len();
         Self {
             edges: vec![
-                EdgeStats {
+                EdgeAcc {
                     min: f64::INFINITY,
                     max: f64::NEG_INFINITY,
-                    final_distance: f64::NAN,
-                    time_outside: 0.0,
-                    first_violation: None,
-                    min_margin: f64::INFINITY,
                 };
-                formation.edges().len()
+                e
             ],
-            bounds: formation.edges().iter().map(|e| e.bounds).collect(),
+            outside: vec![Outside { time: 0.0, first: f64::NAN }; e],
+            bound_table: formation.bound_table().to_vec(),
+            bound_ids: formation.edge_bound_ids().to_vec(),
+            final_distance: vec![f64::NAN; e],
             max_command2: vec![0.0; n],
             final_standoff_error: vec![f64::NAN; n],
             final_position: vec![[f64::NAN; 3]; n],
@@ -143,39 +180,36 @@ impl Metrics {
         }
     }
 
-    /// Takes one evaluated instant into account. O(N + E + triangles).
+    /// Takes one evaluated instant into account: every edge's true distance
+    /// (from `frame.positions`; `frame.edge_distances` is not read), the
+    /// triangles' orientation, command norms, and, at full instants, W.
+    /// O(N + E + triangles).
     pub fn observe<const D: usize>(&mut self, formation: &Formation, frame: &Frame<'_, D>) {
         let t = frame.t;
         let dt = self.last_t.map_or(0.0, |t0| t - t0);
+        let (ends, ids, table) = (formation.endpoints(), formation.edge_bound_ids(), formation.bound_table());
+        let positions = frame.positions;
         if self.edges.len() >= PARALLEL_MIN {
             self.edges
                 .par_chunks_mut(CHUNK)
-                .zip(self.bounds.par_chunks(CHUNK))
-                .zip(frame.edge_distances.par_chunks(CHUNK))
-                .for_each(|((s, b), d)| {
-                    for ((s, b), &d) in s.iter_mut().zip(b).zip(d) {
-                        s.update(b, d, t, dt);
-                    }
-                });
+                .zip(self.outside.par_chunks_mut(CHUNK))
+                .zip(ends.par_chunks(CHUNK))
+                .zip(ids.par_chunks(CHUNK))
+                .for_each(|(((acc, out), ends), ids)| update_edges(acc, out, ends, ids, table, positions, t, dt));
         } else {
-            for ((s, b), &d) in self.edges.iter_mut().zip(&self.bounds).zip(frame.edge_distances) {
-                s.update(b, d, t, dt);
-            }
+            update_edges(&mut self.edges, &mut self.outside, ends, ids, table, positions, t, dt);
         }
         let tri = formation.triangles();
         let sign = |&[i, j, k]: &[u32; 3]| {
             orientation_sign(signed_area2(
-                &frame.positions[i as usize],
-                &frame.positions[j as usize],
-                &frame.positions[k as usize],
+                &positions[i as usize],
+                &positions[j as usize],
+                &positions[k as usize],
             ))
         };
         if self.instants == 0 {
             if tri.len() >= PARALLEL_MIN {
-                self.triangle_sign
-                    .par_iter_mut()
-                    .zip(tri)
-                    .for_each(|(s, t)| *s = sign(t));
+                self.triangle_sign.par_iter_mut().zip(tri).for_each(|(s, t)| *s = sign(t));
             } else {
                 for (s, t) in self.triangle_sign.iter_mut().zip(tri) {
                     *s = sign(t);
@@ -183,9 +217,7 @@ impl Metrics {
             }
         } else if self.order_changed_at.is_none() {
             let changed = if tri.len() >= PARALLEL_MIN {
-                tri.par_iter()
-                    .zip(&self.triangle_sign)
-                    .any(|(t, &s0)| sign(t) != s0)
+                tri.par_iter().zip(&self.triangle_sign).any(|(t, &s0)| sign(t) != s0)
             } else {
                 tri.iter().zip(&self.triangle_sign).any(|(t, &s0)| sign(t) != s0)
             };
@@ -201,14 +233,14 @@ impl Metrics {
                     .zip(frame.commands.par_chunks(CHUNK))
                     .for_each(|(m, u)| m.iter_mut().zip(u).for_each(|(m, u)| update(m, u)));
             } else {
-                self.max_command2
-                    .iter_mut()
-                    .zip(frame.commands)
-                    .for_each(|(m, u)| update(m, u));
+                self.max_command2.iter_mut().zip(frame.commands).for_each(|(m, u)| update(m, u));
             }
         } else {
-            // The last instant: final positions and standoff errors.
-            for (k, p) in frame.positions.iter().enumerate() {
+            // The last instant: final distances, positions and standoff errors.
+            for (d, &[i, j]) in self.final_distance.iter_mut().zip(ends) {
+                *d = (positions[i as usize] - positions[j as usize]).norm();
+            }
+            for (k, p) in positions.iter().enumerate() {
                 for (i, v) in self.final_position[k].iter_mut().enumerate().take(D.min(3)) {
                     *v = p[i];
                 }
@@ -230,8 +262,21 @@ impl Metrics {
     }
 
     /// Per-edge results, in edge order.
-    pub fn edges(&self) -> &[EdgeStats] {
-        &self.edges
+    pub fn edges(&self) -> Vec<EdgeStats> {
+        self.edges
+            .iter()
+            .zip(&self.outside)
+            .zip(self.bound_ids.iter().map(|&i| &self.bound_table[i as usize]))
+            .zip(&self.final_distance)
+            .map(|(((a, o), b), &f)| EdgeStats {
+                min: a.min,
+                max: a.max,
+                final_distance: f,
+                time_outside: o.time,
+                first_violation: (!o.first.is_nan()).then_some(o.first),
+                min_margin: (a.min - b.lower).min(b.upper - a.max),
+            })
+            .collect()
     }
 
     /// Per-agent results, in agent order.
@@ -247,7 +292,7 @@ impl Metrics {
 
     /// Whether any edge reached or crossed a bound.
     pub fn bounds_violated(&self) -> bool {
-        self.edges.iter().any(EdgeStats::violated)
+        self.outside.iter().any(|o| !o.first.is_nan())
     }
 
     /// Whether every triangle kept its orientation (true without triangles).
@@ -267,7 +312,11 @@ impl Metrics {
 
     /// Smallest signed margin to a bound over all edges (m); `None` without edges.
     pub fn min_margin(&self) -> Option<f64> {
-        self.edges.iter().map(|e| e.min_margin).reduce(f64::min)
+        self.edges
+            .iter()
+            .zip(self.bound_ids.iter().map(|&i| &self.bound_table[i as usize]))
+            .map(|(a, b)| (a.min - b.lower).min(b.upper - a.max))
+            .reduce(f64::min)
     }
 
     /// Largest |final standoff error| over all agents (m).
@@ -292,6 +341,14 @@ impl Metrics {
     /// both were defined (0 if W never increased).
     pub fn lyapunov_max_increase(&self) -> f64 {
         self.lyapunov_max_increase
+    }
+
+    /// Bytes of memory held.
+    pub fn memory_bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.edges.len() * (size_of::<EdgeAcc>() + size_of::<Outside>() + size_of::<u32>() + size_of::<f64>())
+            + self.max_command2.len() * (2 * size_of::<f64>() + size_of::<[f64; 3]>())
+            + self.triangle_sign.len()
     }
 
     /// Number of instants observed.

@@ -105,6 +105,12 @@ pub struct RecordError(#[from] pub Box<dyn std::error::Error + Send + Sync>);
 pub trait Recorder<const D: usize> {
     /// Sees one recorded instant.
     fn record(&mut self, frame: &Frame<'_, D>) -> Result<(), RecordError>;
+
+    /// Whether this recorder wants any instants but the first and the last
+    /// (false lets the loop skip evaluating them).
+    fn wants_frames(&self) -> bool {
+        true
+    }
 }
 
 /// Records nothing.
@@ -115,6 +121,10 @@ impl<const D: usize> Recorder<D> for NoRecorder {
     fn record(&mut self, _: &Frame<'_, D>) -> Result<(), RecordError> {
         Ok(())
     }
+
+    fn wants_frames(&self) -> bool {
+        false
+    }
 }
 
 impl<const D: usize, A: Recorder<D>, B: Recorder<D>> Recorder<D> for (A, B) {
@@ -122,11 +132,19 @@ impl<const D: usize, A: Recorder<D>, B: Recorder<D>> Recorder<D> for (A, B) {
         self.0.record(frame)?;
         self.1.record(frame)
     }
+
+    fn wants_frames(&self) -> bool {
+        self.0.wants_frames() || self.1.wants_frames()
+    }
 }
 
 impl<const D: usize, R: Recorder<D> + ?Sized> Recorder<D> for &mut R {
     fn record(&mut self, frame: &Frame<'_, D>) -> Result<(), RecordError> {
         (**self).record(frame)
+    }
+
+    fn wants_frames(&self) -> bool {
+        (**self).wants_frames()
     }
 }
 
@@ -165,6 +183,13 @@ pub struct Report<const D: usize> {
     pub solver: Option<Stats>,
 }
 
+/// Placeholder bounds of unused scratch slots (never read by a law).
+static BLANK_BOUNDS: crate::formation::EdgeBounds = crate::formation::EdgeBounds {
+    desired: 1.0,
+    lower: 0.5,
+    upper: 2.0,
+};
+
 /// Formations with at least this many agents step in parallel (rayon).
 pub const PARALLEL_MIN_AGENTS: usize = 4096;
 /// Agents per parallel task.
@@ -177,12 +202,12 @@ const CHUNK: usize = 1024;
 /// agents over threads gives the same bits for any thread count.
 pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentDynamics<D>> {
     sys: System<'a, D, T, L, M, Y>,
-    states: Vec<Y::State>,
+    extra: Vec<Y::Extra>,
     positions: Vec<Vector<D>>,
     commands: Vec<Vector<D>>,
     streams: Vec<M::Stream>,
     /// One scratch list per chunk of agents, each as long as the largest degree.
-    scratch: Vec<Vec<NeighbourObservation<D>>>,
+    scratch: Vec<Vec<NeighbourObservation<'a, D>>>,
     edge_distances: Vec<f64>,
     target_distances: Vec<f64>,
     lyapunov: Option<Lyapunov>,
@@ -191,8 +216,8 @@ pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentD
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn decide_agent<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynamics<D>>(
-    formation: &Formation,
+fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynamics<D>>(
+    formation: &'a Formation,
     law: &L,
     sensing: &M,
     dynamics: &Y,
@@ -201,17 +226,18 @@ fn decide_agent<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
     xt: Vector<D>,
     vt: Vector<D>,
     stream: &mut M::Stream,
-    scratch: &mut [NeighbourObservation<D>],
+    scratch: &mut [NeighbourObservation<'a, D>],
 ) -> Vector<D> {
     let p = positions[k];
     let to_target = sensing.relative(stream, p - xt);
     let target_velocity = sensing.target_velocity(stream, vt);
-    let nbrs = formation.neighbours(k);
-    let bounds = formation.neighbour_bounds(k);
-    for ((slot, h), b) in scratch.iter_mut().zip(nbrs).zip(bounds) {
+    let nbrs = formation.neighbour_ids(k);
+    let bound_ids = formation.neighbour_bound_ids(k);
+    let table = formation.bound_table();
+    for ((slot, &j), &b) in scratch.iter_mut().zip(nbrs).zip(bound_ids) {
         *slot = NeighbourObservation {
-            offset: sensing.relative(stream, p - positions[h.neighbour as usize]),
-            bounds: *b,
+            offset: sensing.relative(stream, p - positions[j as usize]),
+            bounds: &table[b as usize],
         };
     }
     let obs = Observation {
@@ -247,14 +273,10 @@ where
             .unwrap_or(0);
         let blank = NeighbourObservation {
             offset: Vector::zeros(),
-            bounds: crate::formation::EdgeBounds {
-                desired: 1.0,
-                lower: 0.5,
-                upper: 2.0,
-            },
+            bounds: &BLANK_BOUNDS,
         };
         Ok(Self {
-            states: initial.iter().map(|&p| sys.dynamics.at_rest(p)).collect(),
+            extra: initial.iter().map(|&p| sys.dynamics.at_rest(p)).collect(),
             positions: initial.to_vec(),
             commands: vec![Vector::zeros(); n],
             streams: (0..n).map(|k| sys.sensing.stream(k)).collect(),
@@ -339,28 +361,19 @@ where
     #[inline]
     pub fn advance(&mut self, dt: f64) {
         let dynamics = self.sys.dynamics;
-        let step = |s: &mut Y::State, p: &mut Vector<D>, u: &Vector<D>| {
-            dynamics.advance(s, *u, dt);
-            *p = dynamics.position(s);
-        };
         if self.parallel {
-            self.states
+            self.positions
                 .par_chunks_mut(CHUNK)
-                .zip(self.positions.par_chunks_mut(CHUNK))
+                .zip(self.extra.par_chunks_mut(CHUNK))
                 .zip(self.commands.par_chunks(CHUNK))
-                .for_each(|((s, p), u)| {
-                    for ((s, p), u) in s.iter_mut().zip(p.iter_mut()).zip(u) {
-                        step(s, p, u);
+                .for_each(|((p, x), u)| {
+                    for ((p, x), u) in p.iter_mut().zip(x.iter_mut()).zip(u) {
+                        dynamics.advance(p, x, *u, dt);
                     }
                 });
         } else {
-            for ((s, p), u) in self
-                .states
-                .iter_mut()
-                .zip(self.positions.iter_mut())
-                .zip(&self.commands)
-            {
-                step(s, p, u);
+            for ((p, x), u) in self.positions.iter_mut().zip(self.extra.iter_mut()).zip(&self.commands) {
+                dynamics.advance(p, x, *u, dt);
             }
         }
     }
@@ -376,6 +389,7 @@ where
         let steps = (duration * rate).round() as usize;
         let dt = 1.0 / rate;
         let every = record_every.max(1);
+        let wants = recorder.wants_frames();
         let mut metrics = Metrics::new(self.sys.formation);
         let start = Instant::now();
         let mut in_recorder = 0.0;
@@ -383,16 +397,22 @@ where
             let t = n as f64 * dt;
             let (xt, vt) = self.sys.target.state(t);
             self.decide_with(xt, vt);
-            let record = n % every == 0 || n == steps;
-            let w = evaluate_into(
-                self.sys.formation,
-                self.lyapunov.as_ref().filter(|_| record),
-                xt,
-                &self.positions,
-                &mut self.edge_distances,
-                record.then_some(&mut self.target_distances[..]),
-                self.parallel,
-            );
+            let record = (wants && n % every == 0) || n == 0 || n == steps;
+            // Metrics compute edge distances themselves; recorders get them
+            // (and target distances and W) at recorded instants only.
+            let w = if record {
+                evaluate_into(
+                    self.sys.formation,
+                    self.lyapunov.as_ref(),
+                    xt,
+                    &self.positions,
+                    &mut self.edge_distances,
+                    &mut self.target_distances,
+                    self.parallel,
+                )
+            } else {
+                None
+            };
             let frame = Frame {
                 t,
                 positions: &self.positions,
@@ -434,7 +454,7 @@ fn evaluate_into<const D: usize>(
     xt: Vector<D>,
     positions: &[Vector<D>],
     edge_distances: &mut [f64],
-    target_distances: Option<&mut [f64]>,
+    target_distances: &mut [f64],
     parallel: bool,
 ) -> Option<f64> {
     let edges = formation.edges();
@@ -452,10 +472,8 @@ fn evaluate_into<const D: usize>(
             *d = (positions[e.a] - positions[e.b]).norm();
         }
     }
-    if let Some(td) = target_distances {
-        for (d, p) in td.iter_mut().zip(positions) {
-            *d = (p - xt).norm();
-        }
+    for (d, p) in target_distances.iter_mut().zip(positions) {
+        *d = (p - xt).norm();
     }
     lyapunov.and_then(|l| l.value(formation, positions, &xt))
 }
@@ -468,7 +486,7 @@ pub struct ClosedLoop<'a, const D: usize, T, L> {
     law: &'a L,
     dynamics: SingleIntegrator,
     positions: Vec<Vector<D>>,
-    scratch: Vec<NeighbourObservation<D>>,
+    scratch: Vec<NeighbourObservation<'a, D>>,
 }
 
 impl<'a, const D: usize, T: TargetMotion<D>, L: Law<D>> ClosedLoop<'a, D, T, L> {
@@ -478,11 +496,7 @@ impl<'a, const D: usize, T: TargetMotion<D>, L: Law<D>> ClosedLoop<'a, D, T, L> 
         let max_degree = (0..n).map(|k| formation.neighbours(k).len()).max().unwrap_or(0);
         let nb = NeighbourObservation {
             offset: Vector::zeros(),
-            bounds: crate::formation::EdgeBounds {
-                desired: 1.0,
-                lower: 0.5,
-                upper: 2.0,
-            },
+            bounds: &BLANK_BOUNDS,
         };
         Self {
             formation,
@@ -505,14 +519,15 @@ impl<const D: usize, T: TargetMotion<D>, L: Law<D>> OdeSystem for ClosedLoop<'_,
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) {
         unflatten(y, &mut self.positions);
         let (xt, vt) = self.target.state(t);
-        let edges = self.formation.edges();
+        let table = self.formation.bound_table();
         for k in 0..self.positions.len() {
             let p = self.positions[k];
-            let nbrs = self.formation.neighbours(k);
-            for (slot, h) in self.scratch.iter_mut().zip(nbrs) {
+            let nbrs = self.formation.neighbour_ids(k);
+            let ids = self.formation.neighbour_bound_ids(k);
+            for ((slot, &j), &b) in self.scratch.iter_mut().zip(nbrs).zip(ids) {
                 *slot = NeighbourObservation {
-                    offset: Perfect.relative(&mut (), p - self.positions[h.neighbour as usize]),
-                    bounds: edges[h.edge as usize].bounds,
+                    offset: Perfect.relative(&mut (), p - self.positions[j as usize]),
+                    bounds: &table[b as usize],
                 };
             }
             let obs = Observation {
@@ -573,7 +588,7 @@ pub fn run_continuous<const D: usize, T: TargetMotion<D>, L: Law<D>>(
             xt,
             &positions,
             &mut edge_d,
-            Some(&mut target_d[..]),
+            &mut target_d,
             false,
         );
         let last = t >= duration;
