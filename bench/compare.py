@@ -1,0 +1,207 @@
+#!/usr/bin/env python3
+"""cordon beside plain NumPy, on the same machine, in one command.
+
+    python3 bench/compare.py            # full comparison (a few minutes)
+    python3 bench/compare.py --quick    # fewer repeats, no 10^6 ring
+
+Builds cordon in release mode, makes a virtual environment with NumPy in
+bench/.venv if there is none, then times:
+
+* paper-straight (3 agents, 10,000 steps) and paper-circle-noisy (3 agents,
+  6,000 steps, noise): `cordon run` with outputs off, its `wall_seconds`,
+  against the NumPy loop (`numpy_baseline.py`, edge-vectorised and plain
+  per-agent versions), each the best of several runs;
+* `cordon sweep paper-circle-noisy --runs 10000`: wall time per run against
+  one run of each NumPy loop;
+* rings of N = 10^4, 10^5 (and 10^6) agents with k = 2, 100 steps at 100 Hz,
+  outputs off: agent-steps per second against the vectorised NumPy version.
+
+Prints a table of ratios and writes it to bench/out/results.json. Only the
+simulating is timed on either side (cordon's `wall_seconds`, NumPy's stepping
+loop), never parsing, set-up or output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import venv
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BENCH = ROOT / "bench"
+VENV = BENCH / ".venv"
+CORDON = ROOT / "target" / "release" / "cordon"
+
+
+def sh(cmd, **kw) -> str:
+    r = subprocess.run(cmd, check=True, capture_output=True, text=True, **kw)
+    return r.stdout
+
+
+def numpy_python() -> str:
+    py = VENV / "bin" / "python"
+    if not py.exists():
+        print("creating bench/.venv with NumPy ...", file=sys.stderr)
+        venv.create(VENV, with_pip=True)
+        sh([str(py), "-m", "pip", "install", "-q", "-r", str(BENCH / "requirements.txt")])
+    return str(py)
+
+
+def numpy_env() -> dict:
+    # Older OpenBLAS workarounds slow a current NumPy; unset them for timing.
+    env = dict(os.environ)
+    env.pop("OPENBLAS_CORETYPE", None)
+    env.pop("OPENBLAS_L2_SIZE", None)
+    return env
+
+
+def run_numpy(py: str, *args: str) -> dict:
+    out = sh([py, str(BENCH / "numpy_baseline.py"), *args, "--json"], env=numpy_env())
+    return json.loads(out)
+
+
+def cordon_run(scenario_text: str, repeat: int, tmp: Path) -> dict:
+    f = tmp / "scenario.toml"
+    f.write_text(scenario_text)
+    best = None
+    for _ in range(repeat):
+        out = tmp / "out"
+        sh([str(CORDON), "run", str(f), "--out", str(out), "-q"])
+        s = json.loads((out / "summary.json").read_text())
+        if best is None or s["wall_seconds"] < best["wall_seconds"]:
+            best = s
+    return best
+
+
+def outputs_off(text: str) -> str:
+    return text + "\n[output]\ntimeseries = false\nplots = false\n"
+
+
+RING = """name = "ring-bench"
+duration = 1.0
+[control]
+target_gain = 0.03
+formation_gain = 0.01
+max_speed = 3.0
+rate = 100.0
+[target]
+motion = "stationary"
+position = [0.0, 0.0]
+[formation]
+kind = "ring"
+agents = {n}
+spacing = 1.0
+neighbours = 2
+bounds = 0.1
+[output]
+every = 1000
+timeseries = false
+plots = false
+summary_lists = false
+"""
+
+
+def machine() -> str:
+    cpu = "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} logical cores, {platform.system()} {platform.release()}"
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="fewer repeats and no 10^6-agent ring")
+    p.add_argument("--no-build", action="store_true", help="use the existing release build")
+    a = p.parse_args()
+    repeat = 3 if a.quick else 7
+    if not a.no_build:
+        print("building cordon (release) ...", file=sys.stderr)
+        subprocess.run(["cargo", "build", "--release", "-q", "-p", "cordon-cli"], cwd=ROOT, check=True)
+    py = numpy_python()
+    rows = []
+    tmp = Path(tempfile.mkdtemp(prefix="cordon-bench-"))
+    try:
+        straight = (ROOT / "scenarios" / "paper-straight.toml").read_text()
+        circle = (ROOT / "scenarios" / "paper-circle-noisy.toml").read_text()
+
+        print("paper-straight ...", file=sys.stderr)
+        c = cordon_run(outputs_off(straight), repeat, tmp)
+        nl = run_numpy(py, "straight", "--repeat", str(repeat))
+        npl = run_numpy(py, "straight", "--impl", "plain", "--repeat", str(max(2, repeat // 2)))
+        rows.append(dict(case="paper-straight run (10,000 steps)", cordon_s=c["wall_seconds"],
+                         numpy_loop_s=nl["wall_seconds_best"], numpy_plain_s=npl["wall_seconds_best"]))
+
+        print("paper-circle-noisy ...", file=sys.stderr)
+        c = cordon_run(outputs_off(circle), repeat, tmp)
+        cl = run_numpy(py, "circle-noisy", "--repeat", str(repeat))
+        cpl = run_numpy(py, "circle-noisy", "--impl", "plain", "--repeat", str(max(2, repeat // 2)))
+        rows.append(dict(case="paper-circle-noisy run (6,000 steps, noise)", cordon_s=c["wall_seconds"],
+                         numpy_loop_s=cl["wall_seconds_best"], numpy_plain_s=cpl["wall_seconds_best"]))
+
+        print("sweep of 10,000 noisy runs ...", file=sys.stderr)
+        sweep_runs = 2000 if a.quick else 10000
+        out = tmp / "sweep"
+        sh([str(CORDON), "sweep", str(ROOT / "scenarios" / "paper-circle-noisy.toml"), "--out", str(out),
+            "--runs", str(sweep_runs), "-q"])
+        sj = json.loads((out / "sweep.json").read_text())
+        per_run = sj["wall_seconds"] / sj["runs"]
+        rows.append(dict(case=f"sweep paper-circle-noisy, per run ({sj['runs']} runs in "
+                              f"{sj['wall_seconds']:.2f} s, {sj['threads']} threads)",
+                         cordon_s=per_run, numpy_loop_s=cl["wall_seconds_best"],
+                         numpy_plain_s=cpl["wall_seconds_best"]))
+
+        ring_rows = []
+        sizes = [10_000, 100_000] if a.quick else [10_000, 100_000, 1_000_000]
+        for n in sizes:
+            print(f"ring of {n} agents ...", file=sys.stderr)
+            c = cordon_run(RING.format(n=n), 3 if n < 1_000_000 else 2, tmp)
+            nv = run_numpy(py, "ring", "--n", str(n), "--k", "2", "--steps", "100",
+                           "--repeat", "3" if n < 1_000_000 else "1")
+            steps = c["steps"]
+            ring_rows.append(dict(agents=n, steps=steps,
+                                  cordon_agent_steps_per_s=n * steps / c["wall_seconds"],
+                                  cordon_ns_per_agent_step=1e9 * c["wall_seconds"] / (n * steps),
+                                  numpy_agent_steps_per_s=nv["agent_steps_per_second"]))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    print(f"\nmachine: {machine()}")
+    print(f"NumPy {nl['numpy']}, Python {nl['python']}\n")
+    print("| case | cordon (s) | NumPy loop (s) | ratio | NumPy plain (s) | ratio |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        r["ratio_loop"] = r["numpy_loop_s"] / r["cordon_s"]
+        r["ratio_plain"] = r["numpy_plain_s"] / r["cordon_s"]
+        print(f"| {r['case']} | {r['cordon_s']:.6f} | {r['numpy_loop_s']:.4f} | {r['ratio_loop']:.0f}x "
+              f"| {r['numpy_plain_s']:.4f} | {r['ratio_plain']:.0f}x |")
+    print("\n| ring, k = 2, 100 steps | cordon agent-steps/s | ns per agent-step | NumPy vectorised agent-steps/s | ratio |")
+    print("|---|---|---|---|---|")
+    for r in ring_rows:
+        r["ratio"] = r["cordon_agent_steps_per_s"] / r["numpy_agent_steps_per_s"]
+        print(f"| {r['agents']:,} agents | {r['cordon_agent_steps_per_s']:.3g} | {r['cordon_ns_per_agent_step']:.1f} "
+              f"| {r['numpy_agent_steps_per_s']:.3g} | {r['ratio']:.1f}x |")
+    if len(ring_rows) >= 2:
+        lo, hi = ring_rows[0], ring_rows[-1]
+        print(f"\ntime per agent-step, {hi['agents']:,} vs {lo['agents']:,} agents: "
+              f"{hi['cordon_ns_per_agent_step'] / lo['cordon_ns_per_agent_step']:.2f}x")
+    res = dict(machine=machine(), numpy=nl["numpy"], python=nl["python"], runs=rows, rings=ring_rows)
+    (BENCH / "out").mkdir(exist_ok=True)
+    (BENCH / "out" / "results.json").write_text(json.dumps(res, indent=2) + "\n")
+    print("\nwrote bench/out/results.json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
