@@ -509,6 +509,14 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             nz.seed, nz.distance, nz.bearing, nz.target_velocity
         );
     }
+    let bytes = runner::memory_bytes(&sc);
+    let _ = writeln!(
+        s,
+        "  memory while stepping: {:.3} MB for {} agents and {} edges",
+        bytes as f64 / 1e6,
+        n,
+        sc.formation.edges().len()
+    );
     let inside = sc
         .formation
         .edges()

@@ -118,6 +118,57 @@ pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
     let edges = &sc.formation.edges()[..sc.formation.edges().len().min(PLOT_EDGES)];
     let many = sc.formation.edges().len() > PLOT_EDGES;
 
+    if many {
+        // Too many edges to tell apart: the smallest margin to a bound over
+        // all of them, against the bound itself.
+        let (y0, y1) = range(tr.points.iter().map(|p| p.min_margin).chain([0.0]), 0.08);
+        let mut chart = ChartBuilder::on(&top)
+            .caption(
+                format!(
+                    "{}: smallest margin to a bound over all {} edges",
+                    run.title,
+                    sc.formation.edges().len()
+                ),
+                (FONT, 22),
+            )
+            .margin(12)
+            .margin_right(36)
+            .x_label_area_size(40)
+            .y_label_area_size(64)
+            .build_cartesian_2d(t0..t1, y0..y1)
+            .map_err(perr)?;
+        chart
+            .configure_mesh()
+            .x_desc("t (s)")
+            .y_desc("margin (m)")
+            .label_style((FONT, 15))
+            .axis_desc_style((FONT, 17))
+            .light_line_style(BLACK.mix(0.06))
+            .draw()
+            .map_err(perr)?;
+        let c = colour(0);
+        chart
+            .draw_series(LineSeries::new(
+                tr.points.iter().map(|p| (p.t, p.min_margin)),
+                c.stroke_width(2),
+            ))
+            .map_err(perr)?
+            .label("min over edges of min(d - lower, upper - d)")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
+        chart
+            .draw_series(DashedLineSeries::new(
+                vec![(t0, 0.0), (t1, 0.0)],
+                10,
+                6,
+                RED.stroke_width(2),
+            ))
+            .map_err(perr)?
+            .label("a bound")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], RED.stroke_width(2)));
+        draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
+        return draw_target_distances(&bottom, run, t0, t1);
+    }
+
     // Inter-agent distances with bounds.
     let (y0, y1) = range(
         tr.points
@@ -178,7 +229,17 @@ pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
         })
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLACK.stroke_width(1)));
     draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
+    draw_target_distances(&bottom, run, t0, t1)
+}
 
+/// Whether a formation is too large for per-agent legends and markers.
+fn crowded(sc: &Scenario) -> bool {
+    sc.formation.len() > 12
+}
+
+fn draw_target_distances(bottom: &Area<'_>, run: &Run<'_>, t0: f64, t1: f64) -> Result<()> {
+    let sc = run.scenario;
+    let tr = run.trace;
     // Agent-target distances with standoff radii.
     let na = sc.formation.len().min(PLOT_AGENTS);
     let (y0, y1) = range(
@@ -186,11 +247,21 @@ pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
             .iter()
             .flat_map(|p| p.target_distances.iter().copied())
             .chain(sc.formation.standoffs()[..na].iter().copied())
-            .chain(std::iter::once(0.0)),
+            // Show the target itself (0) unless the radii dwarf the motion.
+            .chain(
+                (sc.formation.standoffs()[..na].iter().copied().fold(0.0, f64::max) < 50.0).then_some(0.0),
+            ),
         0.05,
     );
-    let mut chart = ChartBuilder::on(&bottom)
-        .caption(format!("{}: agent-target distances", run.title), (FONT, 22))
+    let mut chart = ChartBuilder::on(bottom)
+        .caption(
+            if crowded(sc) {
+                format!("{}: agent-target distances (first {na} agents)", run.title)
+            } else {
+                format!("{}: agent-target distances", run.title)
+            },
+            (FONT, 22),
+        )
         .margin(12)
         .margin_right(36)
         .x_label_area_size(40)
@@ -208,14 +279,17 @@ pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
         .map_err(perr)?;
     for k in 0..na {
         let c = colour(k);
-        chart
+        let series = chart
             .draw_series(LineSeries::new(
                 tr.points.iter().map(|p| (p.t, p.target_distances[k])),
                 c.stroke_width(2),
             ))
-            .map_err(perr)?
-            .label(format!("d {}-T", sc.agent_ids[k]))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
+            .map_err(perr)?;
+        if !crowded(sc) {
+            series
+                .label(format!("d {}-T", sc.agent_ids[k]))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
+        }
         let r = sc.formation.standoffs()[k];
         chart
             .draw_series(DashedLineSeries::new(
@@ -226,7 +300,9 @@ pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
             ))
             .map_err(perr)?;
     }
-    draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
+    if !crowded(sc) {
+        draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
+    }
     Ok(())
 }
 
@@ -351,22 +427,44 @@ pub fn draw_trajectories(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
             TARGET.stroke_width(1),
         ))
         .map_err(perr)?
-        .label(format!("standoff circle R = {r_max} m (start dashed)"))
+        .label(format!("standoff circle R = {} m (start dashed)", tick(r_max)))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], TARGET.stroke_width(1)));
     // Agent paths.
     for k in 0..na {
         let c = colour(k);
-        chart
+        let series = chart
             .draw_series(LineSeries::new(
                 tr.points.iter().map(|p| (p.positions[k][0], p.positions[k][1])),
                 c.mix(0.85).stroke_width(2),
             ))
+            .map_err(perr)?;
+        if !crowded(sc) {
+            series
+                .label(sc.agent_ids[k].clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
+        }
+    }
+    let grey = RGBColor(60, 60, 60);
+    if sc.formation.len() > 200 {
+        // Large formations: every agent as a dot, initial light, final dark.
+        let light = RGBColor(170, 170, 170);
+        for (pos, c) in [(&tr.initial, light), (&tr.last, grey)] {
+            chart
+                .draw_series(pos.iter().take(200_000).map(|p| Pixel::new((p[0], p[1]), c)))
+                .map_err(perr)?;
+        }
+        chart
+            .draw_series(std::iter::once(PathElement::new(vec![], grey)))
             .map_err(perr)?
-            .label(sc.agent_ids[k].clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
+            .label(format!(
+                "{} agents: initial light, final dark",
+                sc.formation.len()
+            ))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], grey.stroke_width(2)));
+        draw_labels(&mut chart, SeriesLabelPosition::UpperLeft)?;
+        return Ok(());
     }
     // Initial formation dashed, final solid.
-    let grey = RGBColor(60, 60, 60);
     for seg in formation_lines(sc, &tr.initial) {
         chart
             .draw_series(DashedLineSeries::new(seg.to_vec(), 6, 4, grey.stroke_width(1)))
@@ -468,24 +566,28 @@ pub fn draw_controls(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
     for k in 0..na {
         let c = colour(k);
         let id = &sc.agent_ids[k];
-        chart
+        let sx = chart
             .draw_series(LineSeries::new(
                 applied.iter().map(|p| (p.t, p.commands[k][0])),
                 c.stroke_width(2),
             ))
-            .map_err(perr)?
-            .label(format!("{id} u_x"))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
-        chart
+            .map_err(perr)?;
+        if !crowded(sc) {
+            sx.label(format!("{id} u_x"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
+        }
+        let sy = chart
             .draw_series(DashedLineSeries::new(
                 applied.iter().map(|p| (p.t, p.commands[k][1])),
                 8,
                 4,
                 c.stroke_width(2),
             ))
-            .map_err(perr)?
-            .label(format!("{id} u_y (dashed)"))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 8, y)], c.stroke_width(2)));
+            .map_err(perr)?;
+        if !crowded(sc) {
+            sy.label(format!("{id} u_y (dashed)"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 8, y)], c.stroke_width(2)));
+        }
     }
     for (axis, name) in [(0usize, "x"), (1, "y")] {
         chart
@@ -520,14 +622,16 @@ pub fn draw_controls(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
         .map_err(perr)?;
     for k in 0..na {
         let c = colour(k);
-        chart
+        let sm = chart
             .draw_series(LineSeries::new(
                 applied.iter().map(|p| (p.t, p.commands[k].norm())),
                 c.stroke_width(2),
             ))
-            .map_err(perr)?
-            .label(format!("|u| {}", sc.agent_ids[k]))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
+            .map_err(perr)?;
+        if !crowded(sc) {
+            sm.label(format!("|u| {}", sc.agent_ids[k]))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
+        }
     }
     chart
         .draw_series(DashedLineSeries::new(
@@ -719,7 +823,11 @@ pub fn write_gif(path: &Path, run: &Run<'_>, frames: usize, delay_ms: u32) -> Re
 
 /// A short tick label: at most six decimals, trailing zeros trimmed.
 fn tick(x: f64) -> String {
-    let s = format!("{x:.6}");
+    let s = if x.abs() >= 100.0 {
+        format!("{x:.1}")
+    } else {
+        format!("{x:.6}")
+    };
     let s = s.trim_end_matches('0').trim_end_matches('.');
     if s == "-0" {
         "0".into()
@@ -801,8 +909,16 @@ pub fn write_sweep_line(
             .draw()
             .map_err(perr)?;
         let series = [
-            ("bounds violated", PALETTE[3], rates.iter().map(|r| r.0).collect::<Vec<_>>()),
-            ("cyclic order changed", PALETTE[0], rates.iter().map(|r| r.1).collect::<Vec<_>>()),
+            (
+                "bounds violated",
+                PALETTE[3],
+                rates.iter().map(|r| r.0).collect::<Vec<_>>(),
+            ),
+            (
+                "cyclic order changed",
+                PALETTE[0],
+                rates.iter().map(|r| r.1).collect::<Vec<_>>(),
+            ),
         ];
         for (label, c, vals) in series.iter() {
             let c = *c;

@@ -72,3 +72,31 @@ fn sampled<L: Law<2>, M: MeasurementModel<2>>(
         recorder,
     )
 }
+
+/// Bytes the run of `scenario` holds while stepping: formation, metrics and
+/// simulator state (allocated here, O(N + E), then dropped).
+pub fn memory_bytes(scenario: &Scenario) -> usize {
+    fn sim_bytes<L: Law<2>, M: MeasurementModel<2>>(sc: &Scenario, law: &L, sensing: &M) -> usize {
+        let dynamics = SingleIntegrator {
+            max_speed: sc.control.max_speed,
+        };
+        let sys = System {
+            formation: &sc.formation,
+            target: &sc.target,
+            law,
+            sensing,
+            dynamics: &dynamics,
+        };
+        Simulator::new(sys, &sc.initial)
+            .map(|s| s.memory_bytes())
+            .unwrap_or(0)
+    }
+    let law = scenario.blf();
+    let state = match &scenario.noise {
+        Some(n) => sim_bytes(scenario, &law, n),
+        None => sim_bytes(scenario, &law, &Perfect),
+    };
+    scenario.formation.memory_bytes()
+        + cordon_core::metrics::Metrics::new(&scenario.formation).memory_bytes()
+        + state
+}

@@ -263,7 +263,11 @@ impl Formation {
         let edge_bound: Vec<u32> = edges
             .iter()
             .map(|e| {
-                let key = (e.bounds.desired.to_bits(), e.bounds.lower.to_bits(), e.bounds.upper.to_bits());
+                let key = (
+                    e.bounds.desired.to_bits(),
+                    e.bounds.lower.to_bits(),
+                    e.bounds.upper.to_bits(),
+                );
                 *seen.entry(key).or_insert_with(|| {
                     bound_table.push(e.bounds);
                     (bound_table.len() - 1) as u32

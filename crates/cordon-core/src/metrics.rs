@@ -162,7 +162,13 @@ impl Metrics {
                 };
                 e
             ],
-            outside: vec![Outside { time: 0.0, first: f64::NAN }; e],
+            outside: vec![
+                Outside {
+                    time: 0.0,
+                    first: f64::NAN
+                };
+                e
+            ],
             bound_table: formation.bound_table().to_vec(),
             bound_ids: formation.edge_bound_ids().to_vec(),
             final_distance: vec![f64::NAN; e],
@@ -187,7 +193,11 @@ impl Metrics {
     pub fn observe<const D: usize>(&mut self, formation: &Formation, frame: &Frame<'_, D>) {
         let t = frame.t;
         let dt = self.last_t.map_or(0.0, |t0| t - t0);
-        let (ends, ids, table) = (formation.endpoints(), formation.edge_bound_ids(), formation.bound_table());
+        let (ends, ids, table) = (
+            formation.endpoints(),
+            formation.edge_bound_ids(),
+            formation.bound_table(),
+        );
         let positions = frame.positions;
         if self.edges.len() >= PARALLEL_MIN {
             self.edges
@@ -195,9 +205,20 @@ impl Metrics {
                 .zip(self.outside.par_chunks_mut(CHUNK))
                 .zip(ends.par_chunks(CHUNK))
                 .zip(ids.par_chunks(CHUNK))
-                .for_each(|(((acc, out), ends), ids)| update_edges(acc, out, ends, ids, table, positions, t, dt));
+                .for_each(|(((acc, out), ends), ids)| {
+                    update_edges(acc, out, ends, ids, table, positions, t, dt)
+                });
         } else {
-            update_edges(&mut self.edges, &mut self.outside, ends, ids, table, positions, t, dt);
+            update_edges(
+                &mut self.edges,
+                &mut self.outside,
+                ends,
+                ids,
+                table,
+                positions,
+                t,
+                dt,
+            );
         }
         let tri = formation.triangles();
         let sign = |&[i, j, k]: &[u32; 3]| {
@@ -209,7 +230,10 @@ impl Metrics {
         };
         if self.instants == 0 {
             if tri.len() >= PARALLEL_MIN {
-                self.triangle_sign.par_iter_mut().zip(tri).for_each(|(s, t)| *s = sign(t));
+                self.triangle_sign
+                    .par_iter_mut()
+                    .zip(tri)
+                    .for_each(|(s, t)| *s = sign(t));
             } else {
                 for (s, t) in self.triangle_sign.iter_mut().zip(tri) {
                     *s = sign(t);
@@ -217,7 +241,9 @@ impl Metrics {
             }
         } else if self.order_changed_at.is_none() {
             let changed = if tri.len() >= PARALLEL_MIN {
-                tri.par_iter().zip(&self.triangle_sign).any(|(t, &s0)| sign(t) != s0)
+                tri.par_iter()
+                    .zip(&self.triangle_sign)
+                    .any(|(t, &s0)| sign(t) != s0)
             } else {
                 tri.iter().zip(&self.triangle_sign).any(|(t, &s0)| sign(t) != s0)
             };
@@ -233,7 +259,10 @@ impl Metrics {
                     .zip(frame.commands.par_chunks(CHUNK))
                     .for_each(|(m, u)| m.iter_mut().zip(u).for_each(|(m, u)| update(m, u)));
             } else {
-                self.max_command2.iter_mut().zip(frame.commands).for_each(|(m, u)| update(m, u));
+                self.max_command2
+                    .iter_mut()
+                    .zip(frame.commands)
+                    .for_each(|(m, u)| update(m, u));
             }
         } else {
             // The last instant: final distances, positions and standoff errors.

@@ -300,6 +300,21 @@ where
         &self.positions
     }
 
+    /// Bytes of memory this run's state holds, beyond the formation and the
+    /// metrics: positions, extra dynamics state, commands, random streams,
+    /// scratch and the recording buffers.
+    pub fn memory_bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.positions.len()
+            * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + size_of::<M::Stream>() + 8)
+            + self.edge_distances.len() * 8
+            + self
+                .scratch
+                .iter()
+                .map(|s| s.len() * size_of::<NeighbourObservation<'_, D>>())
+                .sum::<usize>()
+    }
+
     /// The commands of the last [`Self::decide`] (m/s).
     pub fn commands(&self) -> &[Vector<D>] {
         &self.commands
@@ -372,7 +387,12 @@ where
                     }
                 });
         } else {
-            for ((p, x), u) in self.positions.iter_mut().zip(self.extra.iter_mut()).zip(&self.commands) {
+            for ((p, x), u) in self
+                .positions
+                .iter_mut()
+                .zip(self.extra.iter_mut())
+                .zip(&self.commands)
+            {
                 dynamics.advance(p, x, *u, dt);
             }
         }
