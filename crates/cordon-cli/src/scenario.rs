@@ -282,16 +282,11 @@ impl Overrides {
 struct Ctx<'a> {
     text: &'a str,
     source_name: &'a str,
-    spans: Option<toml::Spanned<toml::de::DeTable<'a>>>,
 }
 
 impl<'a> Ctx<'a> {
     fn new(text: &'a str, source_name: &'a str) -> Self {
-        Self {
-            text,
-            source_name,
-            spans: toml::de::DeTable::parse(text).ok(),
-        }
+        Self { text, source_name }
     }
 
     fn err(&self, field: impl Into<String>, message: impl Into<String>) -> ScenarioError {
@@ -309,9 +304,10 @@ impl<'a> Ctx<'a> {
         }
     }
 
-    /// Byte offset of the deepest part of `field` found in the text.
+    /// Byte offset of the deepest part of `field` found in the text. The
+    /// spanned parse happens here, on the error path only.
     fn locate(&self, field: &str) -> Option<usize> {
-        let root = self.spans.as_ref()?;
+        let root = toml::de::DeTable::parse(self.text).ok()?;
         let mut table = root.get_ref();
         let mut best = None;
         let parts = split_path(field);
