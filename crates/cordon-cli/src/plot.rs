@@ -55,6 +55,8 @@ const PALETTE: [RGBColor; 10] = [
     RGBColor(23, 190, 207),
 ];
 const TARGET: RGBColor = RGBColor(200, 0, 160);
+// Data series are drawn one pixel wide: plotters renders thicker lines as
+// polygons that spike on steep, noisy segments.
 
 fn colour(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
@@ -90,8 +92,8 @@ fn time_range(trace: &PlotTrace) -> (f64, f64) {
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 
-fn draw_labels<'a, X, Y>(
-    chart: &mut ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>,
+fn draw_labels<'a, 'b: 'a, X, Y>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, Cartesian2d<X, Y>>,
     pos: SeriesLabelPosition,
 ) -> Result<()>
 where
@@ -108,6 +110,40 @@ where
         .map_err(perr)
 }
 
+type TimeChart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// A chart against time with the common style: caption, t axis in s, `y_desc`.
+fn time_chart<'a, 'b>(
+    area: &'a Area<'b>,
+    caption: String,
+    (t0, t1): (f64, f64),
+    (y0, y1): (f64, f64),
+    y_desc: &str,
+) -> Result<TimeChart<'a, 'b>> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, (FONT, 22))
+        .margin(12)
+        .margin_right(36)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(t0..t1, y0..y1)
+        .map_err(perr)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc(y_desc)
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .light_line_style(BLACK.mix(0.06))
+        .draw()
+        .map_err(perr)?;
+    Ok(chart)
+}
+
 /// Draws the distances panels of one run into `area`.
 pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
     register_font();
@@ -122,49 +158,36 @@ pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
         // Too many edges to tell apart: the smallest margin to a bound over
         // all of them, against the bound itself.
         let (y0, y1) = range(tr.points.iter().map(|p| p.min_margin).chain([0.0]), 0.08);
-        let mut chart = ChartBuilder::on(&top)
-            .caption(
-                format!(
-                    "{}: smallest margin to a bound over all {} edges",
-                    run.title,
-                    sc.formation.edges().len()
-                ),
-                (FONT, 22),
-            )
-            .margin(12)
-            .margin_right(36)
-            .x_label_area_size(40)
-            .y_label_area_size(64)
-            .build_cartesian_2d(t0..t1, y0..y1)
-            .map_err(perr)?;
-        chart
-            .configure_mesh()
-            .x_desc("t (s)")
-            .y_desc("margin (m)")
-            .label_style((FONT, 15))
-            .axis_desc_style((FONT, 17))
-            .light_line_style(BLACK.mix(0.06))
-            .draw()
-            .map_err(perr)?;
+        let mut chart = time_chart(
+            &top,
+            format!(
+                "{}: smallest margin to a bound over all {} edges",
+                run.title,
+                sc.formation.edges().len()
+            ),
+            (t0, t1),
+            (y0, y1),
+            "margin (m)",
+        )?;
         let c = colour(0);
         chart
             .draw_series(LineSeries::new(
                 tr.points.iter().map(|p| (p.t, p.min_margin)),
-                c.stroke_width(2),
+                c.stroke_width(1),
             ))
             .map_err(perr)?
             .label("min over edges of min(d - lower, upper - d)")
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(1)));
         chart
             .draw_series(DashedLineSeries::new(
                 vec![(t0, 0.0), (t1, 0.0)],
                 10,
                 6,
-                RED.stroke_width(2),
+                RED.stroke_width(1),
             ))
             .map_err(perr)?
             .label("a bound")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], RED.stroke_width(2)));
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], RED.stroke_width(1)));
         draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
         return draw_target_distances(&bottom, run, t0, t1);
     }
@@ -177,34 +200,24 @@ pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
             .chain(edges.iter().flat_map(|e| [e.bounds.lower, e.bounds.upper])),
         0.05,
     );
-    let mut chart = ChartBuilder::on(&top)
-        .caption(format!("{}: inter-agent distances", run.title), (FONT, 22))
-        .margin(12)
-        .margin_right(36)
-        .x_label_area_size(40)
-        .y_label_area_size(64)
-        .build_cartesian_2d(t0..t1, y0..y1)
-        .map_err(perr)?;
-    chart
-        .configure_mesh()
-        .x_desc("t (s)")
-        .y_desc("distance (m)")
-        .label_style((FONT, 15))
-        .axis_desc_style((FONT, 17))
-        .light_line_style(BLACK.mix(0.06))
-        .draw()
-        .map_err(perr)?;
+    let mut chart = time_chart(
+        &top,
+        format!("{}: inter-agent distances", run.title),
+        (t0, t1),
+        (y0, y1),
+        "distance (m)",
+    )?;
     for (i, e) in edges.iter().enumerate() {
         let c = colour(i);
         let [a, b] = sc.edge_ids(e);
         chart
             .draw_series(LineSeries::new(
                 tr.points.iter().map(|p| (p.t, p.edge_distances[i])),
-                c.stroke_width(2),
+                c.stroke_width(1),
             ))
             .map_err(perr)?
             .label(format!("d {a}-{b}"))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(1)));
         for bound in [e.bounds.lower, e.bounds.upper] {
             chart
                 .draw_series(DashedLineSeries::new(
@@ -253,36 +266,23 @@ fn draw_target_distances(bottom: &Area<'_>, run: &Run<'_>, t0: f64, t1: f64) -> 
             ),
         0.05,
     );
-    let mut chart = ChartBuilder::on(bottom)
-        .caption(
-            if crowded(sc) {
-                format!("{}: agent-target distances (first {na} agents)", run.title)
-            } else {
-                format!("{}: agent-target distances", run.title)
-            },
-            (FONT, 22),
-        )
-        .margin(12)
-        .margin_right(36)
-        .x_label_area_size(40)
-        .y_label_area_size(64)
-        .build_cartesian_2d(t0..t1, y0..y1)
-        .map_err(perr)?;
-    chart
-        .configure_mesh()
-        .x_desc("t (s)")
-        .y_desc("distance to target (m)")
-        .label_style((FONT, 15))
-        .axis_desc_style((FONT, 17))
-        .light_line_style(BLACK.mix(0.06))
-        .draw()
-        .map_err(perr)?;
+    let mut chart = time_chart(
+        bottom,
+        if crowded(sc) {
+            format!("{}: agent-target distances (first {na} agents)", run.title)
+        } else {
+            format!("{}: agent-target distances", run.title)
+        },
+        (t0, t1),
+        (y0, y1),
+        "distance to target (m)",
+    )?;
     for k in 0..na {
         let c = colour(k);
         let series = chart
             .draw_series(LineSeries::new(
                 tr.points.iter().map(|p| (p.t, p.target_distances[k])),
-                c.stroke_width(2),
+                c.stroke_width(1),
             ))
             .map_err(perr)?;
         if !crowded(sc) {
@@ -408,11 +408,11 @@ pub fn draw_trajectories(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
             tr.points.iter().map(|p| (p.target[0], p.target[1])),
             8,
             5,
-            TARGET.stroke_width(2),
+            TARGET.stroke_width(1),
         ))
         .map_err(perr)?
         .label("target T path")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], TARGET.stroke_width(2)));
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], TARGET.stroke_width(1)));
     chart
         .draw_series(DashedLineSeries::new(
             circle_points(start_target, r_max),
@@ -435,7 +435,7 @@ pub fn draw_trajectories(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
         let series = chart
             .draw_series(LineSeries::new(
                 tr.points.iter().map(|p| (p.positions[k][0], p.positions[k][1])),
-                c.mix(0.85).stroke_width(2),
+                c.mix(0.85).stroke_width(1),
             ))
             .map_err(perr)?;
         if !crowded(sc) {
@@ -546,86 +546,65 @@ pub fn draw_controls(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
             .flat_map(|p| p.commands.iter().flat_map(|u| [u[0], u[1]])),
         0.05,
     );
-    let mut chart = ChartBuilder::on(&top)
-        .caption(format!("{}: command components", run.title), (FONT, 22))
-        .margin(12)
-        .margin_right(36)
-        .x_label_area_size(40)
-        .y_label_area_size(64)
-        .build_cartesian_2d(t0..t1, y0..y1)
-        .map_err(perr)?;
-    chart
-        .configure_mesh()
-        .x_desc("t (s)")
-        .y_desc("u (m/s)")
-        .label_style((FONT, 15))
-        .axis_desc_style((FONT, 17))
-        .light_line_style(BLACK.mix(0.06))
-        .draw()
-        .map_err(perr)?;
+    let mut chart = time_chart(
+        &top,
+        format!("{}: command components", run.title),
+        (t0, t1),
+        (y0, y1),
+        "u (m/s)",
+    )?;
     for k in 0..na {
         let c = colour(k);
         let id = &sc.agent_ids[k];
         let sx = chart
             .draw_series(LineSeries::new(
                 applied.iter().map(|p| (p.t, p.commands[k][0])),
-                c.stroke_width(2),
+                c.stroke_width(1),
             ))
             .map_err(perr)?;
         if !crowded(sc) {
             sx.label(format!("{id} u_x"))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
         }
+        // u_y as a lighter solid line: long dashed series of many short
+        // segments render with stray strokes in plotters.
+        let light = c.mix(0.45);
         let sy = chart
-            .draw_series(DashedLineSeries::new(
+            .draw_series(LineSeries::new(
                 applied.iter().map(|p| (p.t, p.commands[k][1])),
-                8,
-                4,
-                c.stroke_width(2),
+                light.stroke_width(1),
             ))
             .map_err(perr)?;
         if !crowded(sc) {
-            sy.label(format!("{id} u_y (dashed)"))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 8, y)], c.stroke_width(2)));
+            sy.label(format!("{id} u_y (light)"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], light.stroke_width(2)));
         }
     }
     for (axis, name) in [(0usize, "x"), (1, "y")] {
         chart
-            .draw_series(DashedLineSeries::new(
+            .draw_series(LineSeries::new(
                 applied.iter().map(|p| (p.t, p.target_velocity[axis])),
-                4,
-                4,
                 BLACK.stroke_width(1),
             ))
             .map_err(perr)?
             .label(format!("target v_{name}"))
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 4, y)], BLACK.stroke_width(1)));
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], BLACK.stroke_width(1)));
     }
     draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
     // Magnitudes against u_max.
-    let mut chart = ChartBuilder::on(&bottom)
-        .caption(format!("{}: command magnitude", run.title), (FONT, 22))
-        .margin(12)
-        .margin_right(36)
-        .x_label_area_size(40)
-        .y_label_area_size(64)
-        .build_cartesian_2d(t0..t1, 0.0..umax * 1.12)
-        .map_err(perr)?;
-    chart
-        .configure_mesh()
-        .x_desc("t (s)")
-        .y_desc("|u| (m/s)")
-        .label_style((FONT, 15))
-        .axis_desc_style((FONT, 17))
-        .light_line_style(BLACK.mix(0.06))
-        .draw()
-        .map_err(perr)?;
+    let mut chart = time_chart(
+        &bottom,
+        format!("{}: command magnitude", run.title),
+        (t0, t1),
+        (0.0, umax * 1.12),
+        "|u| (m/s)",
+    )?;
     for k in 0..na {
         let c = colour(k);
         let sm = chart
             .draw_series(LineSeries::new(
                 applied.iter().map(|p| (p.t, p.commands[k].norm())),
-                c.stroke_width(2),
+                c.stroke_width(1),
             ))
             .map_err(perr)?;
         if !crowded(sc) {
@@ -638,11 +617,11 @@ pub fn draw_controls(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
             vec![(t0, umax), (t1, umax)],
             10,
             6,
-            RED.stroke_width(2),
+            RED.stroke_width(1),
         ))
         .map_err(perr)?
         .label(format!("u_max = {umax} m/s"))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], RED.stroke_width(2)));
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], RED.stroke_width(1)));
     draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
     Ok(())
 }

@@ -51,6 +51,23 @@ pub trait Law<const D: usize>: Sync + Send {
     fn name(&self) -> &'static str;
 }
 
+/// `u_k = v_T - K_T ∇U_k - K Σ_j edge(n_j)`: the gradient descent both laws
+/// share, with the formation term's gradient per neighbour from `edge`.
+#[inline(always)]
+fn descend<const D: usize>(
+    obs: &Observation<'_, D>,
+    target_gain: f64,
+    formation_gain: f64,
+    edge: impl Fn(&NeighbourObservation<'_, D>) -> Vector<D>,
+) -> Vector<D> {
+    let mut f = Vector::<D>::zeros();
+    for n in obs.neighbours {
+        f += edge(n);
+    }
+    let g = target_gradient(&obs.to_target, obs.standoff) * target_gain + f * formation_gain;
+    obs.target_velocity - g
+}
+
 /// The barrier Lyapunov function law, eq. (blf_control):
 ///
 /// ```text
@@ -117,13 +134,9 @@ impl Blf {
 impl<const D: usize> Law<D> for Blf {
     #[inline]
     fn command(&self, obs: &Observation<'_, D>) -> Vector<D> {
-        let mut g = target_gradient(&obs.to_target, obs.standoff) * self.target_gain;
-        let mut f = Vector::<D>::zeros();
-        for n in obs.neighbours {
-            f += self.edge_gradient(&n.offset, n.bounds);
-        }
-        g += f * self.formation_gain;
-        obs.target_velocity - g
+        descend(obs, self.target_gain, self.formation_gain, |n| {
+            self.edge_gradient(&n.offset, n.bounds)
+        })
     }
 
     fn lyapunov(&self) -> Option<Lyapunov> {
@@ -158,13 +171,9 @@ pub struct Qlf {
 impl<const D: usize> Law<D> for Qlf {
     #[inline]
     fn command(&self, obs: &Observation<'_, D>) -> Vector<D> {
-        let mut g = target_gradient(&obs.to_target, obs.standoff) * self.target_gain;
-        let mut f = Vector::<D>::zeros();
-        for n in obs.neighbours {
-            f += quadratic_gradient(&n.offset, n.bounds);
-        }
-        g += f * self.formation_gain;
-        obs.target_velocity - g
+        descend(obs, self.target_gain, self.formation_gain, |n| {
+            quadratic_gradient(&n.offset, n.bounds)
+        })
     }
 
     fn lyapunov(&self) -> Option<Lyapunov> {

@@ -62,73 +62,33 @@ pub enum Target<const D: usize> {
     },
 }
 
-impl<const D: usize> Target<D> {
+impl Direction {
+    /// s = +1 (ccw) or -1 (cw).
     #[inline]
-    fn circle_angle(radius: f64, speed: f64, phase: f64, direction: Direction, t: f64) -> f64 {
-        let s = match direction {
+    pub fn sign(self) -> f64 {
+        match self {
             Direction::Ccw => 1.0,
             Direction::Cw => -1.0,
-        };
-        phase + s * (speed / radius) * t
+        }
     }
 }
 
 impl<const D: usize> TargetMotion<D> for Target<D> {
     #[inline]
     fn position(&self, t: f64) -> Vector<D> {
-        match *self {
-            Target::Stationary { position } => position,
-            Target::Straight { position, velocity } => position + velocity * t,
-            Target::Circle {
-                center,
-                radius,
-                speed,
-                phase,
-                direction,
-            } => {
-                let th = Self::circle_angle(radius, speed, phase, direction, t);
-                let mut p = center;
-                if D >= 2 {
-                    let (s, c) = th.sin_cos();
-                    p[0] += radius * c;
-                    p[1] += radius * s;
-                }
-                p
-            }
-        }
+        self.state(t).0
     }
 
     #[inline]
     fn velocity(&self, t: f64) -> Vector<D> {
-        match *self {
-            Target::Stationary { .. } => Vector::zeros(),
-            Target::Straight { velocity, .. } => velocity,
-            Target::Circle {
-                radius,
-                speed,
-                phase,
-                direction,
-                ..
-            } => {
-                let th = Self::circle_angle(radius, speed, phase, direction, t);
-                let sign = match direction {
-                    Direction::Ccw => 1.0,
-                    Direction::Cw => -1.0,
-                };
-                let mut v = Vector::zeros();
-                if D >= 2 {
-                    let (s, c) = th.sin_cos();
-                    v[0] = -sign * speed * s;
-                    v[1] = sign * speed * c;
-                }
-                v
-            }
-        }
+        self.state(t).1
     }
 
     #[inline]
     fn state(&self, t: f64) -> (Vector<D>, Vector<D>) {
         match *self {
+            Target::Stationary { position } => (position, Vector::zeros()),
+            Target::Straight { position, velocity } => (position + velocity * t, velocity),
             Target::Circle {
                 center,
                 radius,
@@ -136,11 +96,8 @@ impl<const D: usize> TargetMotion<D> for Target<D> {
                 phase,
                 direction,
             } => {
-                let sign = match direction {
-                    Direction::Ccw => 1.0,
-                    Direction::Cw => -1.0,
-                };
-                let th = Self::circle_angle(radius, speed, phase, direction, t);
+                let sign = direction.sign();
+                let th = phase + sign * (speed / radius) * t;
                 let (mut p, mut v) = (center, Vector::zeros());
                 if D >= 2 {
                     let (s, c) = th.sin_cos();
@@ -151,7 +108,6 @@ impl<const D: usize> TargetMotion<D> for Target<D> {
                 }
                 (p, v)
             }
-            _ => (self.position(t), self.velocity(t)),
         }
     }
 
