@@ -8,8 +8,33 @@ use cordon_core::sim::{run_continuous, Recorder, Report, SimError, Simulator, Sy
 
 use crate::scenario::{LawKind, Scenario};
 
+/// Agent-steps up to which a recorded run is timed by a second, unrecorded
+/// run (about a second of simulating at most).
+const REPLAY_MAX_AGENT_STEPS: f64 = 5e7;
+
 /// Runs `scenario` with its own law, handing recorded instants to `recorder`.
+///
+/// `wall_seconds` is the time spent simulating only. When the recorder
+/// wants instants and the run is small, the run is first done without
+/// recording, timed, then again with the recorder (the two give the same
+/// bits: nothing in a run depends on its recorder); a recorded step costs
+/// clock reads and evaluations that are output, not simulation. Larger runs
+/// subtract the time spent inside the recorder instead.
 pub fn simulate(scenario: &Scenario, recorder: &mut impl Recorder<2>) -> Result<Report<2>, SimError> {
+    let steps = match scenario.timing {
+        Timing::Sampled { rate } => scenario.duration * rate,
+        Timing::Continuous { .. } => f64::INFINITY,
+    };
+    if recorder.wants_frames() && steps * scenario.formation.len() as f64 <= REPLAY_MAX_AGENT_STEPS {
+        let timed = simulate_once(scenario, &mut cordon_core::sim::NoRecorder)?;
+        let mut report = simulate_once(scenario, recorder)?;
+        report.wall_seconds = timed.wall_seconds;
+        return Ok(report);
+    }
+    simulate_once(scenario, recorder)
+}
+
+fn simulate_once(scenario: &Scenario, recorder: &mut impl Recorder<2>) -> Result<Report<2>, SimError> {
     match scenario.law {
         LawKind::Blf => with_law(scenario, &scenario.blf(), recorder),
         LawKind::Qlf => with_law(

@@ -365,3 +365,36 @@ fn blf_keeps_bounds_on_paper_circle_with_paper_noise_for_most_seeds() {
     }
     assert!(kept >= seeds / 2, "only {kept} of {seeds} seeds kept the bounds");
 }
+
+#[test]
+fn recording_does_not_change_a_run() {
+    // The CLI times a recorded run by replaying it unrecorded: both must
+    // give the same bits.
+    let noise = GaussianNoise {
+        seed: 5,
+        distance: 0.02,
+        bearing: 0.01,
+        target_velocity: 0.02,
+    };
+    let quiet = sampled(&Blf::new(0.03, 0.01), &circle(), &noise, 10.0, &mut NoRecorder);
+    let mut trace = Trace::default();
+    let loud = sampled(&Blf::new(0.03, 0.01), &circle(), &noise, 10.0, &mut trace);
+    assert_eq!(trace.commands.len(), 1001);
+    let bits = |r: &Report<2>| -> Vec<u64> {
+        let mut v: Vec<u64> = r
+            .final_positions
+            .iter()
+            .flat_map(|p| p.iter().map(|x| x.to_bits()))
+            .collect();
+        v.extend(
+            r.metrics
+                .edges()
+                .iter()
+                .flat_map(|e| [e.min.to_bits(), e.max.to_bits(), e.time_outside.to_bits()]),
+        );
+        v.push(r.metrics.max_command_norm().to_bits());
+        v.push(r.metrics.lyapunov_final().unwrap_or(f64::NAN).to_bits());
+        v
+    };
+    assert_eq!(bits(&quiet), bits(&loud));
+}
