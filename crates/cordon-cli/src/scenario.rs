@@ -561,14 +561,6 @@ fn required<T>(ctx: &Ctx, field: &str, v: Option<T>, motion: &str) -> Result<T, 
     v.ok_or_else(|| ctx.err(field, format!("is required for motion = \"{motion}\"")))
 }
 
-fn not_for<T>(ctx: &Ctx, field: &str, v: &Option<T>, motion: &str) -> Result<(), ScenarioError> {
-    if v.is_some() {
-        Err(ctx.err(field, format!("does not apply to motion = \"{motion}\"")))
-    } else {
-        Ok(())
-    }
-}
-
 fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     let duration = positive(ctx, "duration", raw.duration)?;
     let law = raw.law.unwrap_or(LawKind::Blf);
@@ -631,79 +623,71 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     };
 
     let t = &raw.target;
+    // Which keys each motion takes; any other present key is an error.
+    let present = [
+        ("position", t.position.is_some()),
+        ("velocity", t.velocity.is_some()),
+        ("center", t.center.is_some()),
+        ("radius", t.radius.is_some()),
+        ("speed", t.speed.is_some()),
+        ("phase", t.phase.is_some()),
+        ("direction", t.direction.is_some()),
+    ];
+    let (motion_name, allowed): (&str, &[&str]) = match t.motion {
+        RawMotion::Stationary => ("stationary", &["position"]),
+        RawMotion::Straight => ("straight", &["position", "velocity"]),
+        RawMotion::Circle => ("circle", &["center", "radius", "speed", "phase", "direction"]),
+    };
+    for (key, is_set) in present {
+        if is_set && !allowed.contains(&key) {
+            return Err(ctx.err(
+                format!("target.{key}"),
+                format!("does not apply to motion = \"{motion_name}\""),
+            ));
+        }
+    }
     let target = match t.motion {
-        RawMotion::Stationary => {
-            for (f, present) in [
-                ("target.velocity", t.velocity.is_some()),
-                ("target.center", t.center.is_some()),
-                ("target.radius", t.radius.is_some()),
-                ("target.speed", t.speed.is_some()),
-                ("target.phase", t.phase.is_some()),
-                ("target.direction", t.direction.is_some()),
-            ] {
-                if present {
-                    return Err(ctx.err(f, "does not apply to motion = \"stationary\""));
-                }
-            }
-            Target::Stationary {
-                position: vec2(
-                    ctx,
-                    "target.position",
-                    required(ctx, "target.position", t.position, "stationary")?,
-                )?,
-            }
-        }
-        RawMotion::Straight => {
-            for (f, present) in [
-                ("target.center", t.center.is_some()),
-                ("target.radius", t.radius.is_some()),
-                ("target.speed", t.speed.is_some()),
-                ("target.phase", t.phase.is_some()),
-                ("target.direction", t.direction.is_some()),
-            ] {
-                if present {
-                    return Err(ctx.err(f, "does not apply to motion = \"straight\""));
-                }
-            }
-            Target::Straight {
-                position: vec2(
-                    ctx,
-                    "target.position",
-                    required(ctx, "target.position", t.position, "straight")?,
-                )?,
-                velocity: vec2(
-                    ctx,
-                    "target.velocity",
-                    required(ctx, "target.velocity", t.velocity, "straight")?,
-                )?,
-            }
-        }
-        RawMotion::Circle => {
-            not_for(ctx, "target.position", &t.position, "circle")?;
-            not_for(ctx, "target.velocity", &t.velocity, "circle")?;
-            Target::Circle {
-                center: vec2(
-                    ctx,
-                    "target.center",
-                    required(ctx, "target.center", t.center, "circle")?,
-                )?,
-                radius: positive(
-                    ctx,
-                    "target.radius",
-                    required(ctx, "target.radius", t.radius, "circle")?,
-                )?,
-                speed: positive(
-                    ctx,
-                    "target.speed",
-                    required(ctx, "target.speed", t.speed, "circle")?,
-                )?,
-                phase: finite(ctx, "target.phase", t.phase.unwrap_or(0.0))?,
-                direction: match t.direction.unwrap_or(RawDirection::Ccw) {
-                    RawDirection::Ccw => Direction::Ccw,
-                    RawDirection::Cw => Direction::Cw,
-                },
-            }
-        }
+        RawMotion::Stationary => Target::Stationary {
+            position: vec2(
+                ctx,
+                "target.position",
+                required(ctx, "target.position", t.position, "stationary")?,
+            )?,
+        },
+        RawMotion::Straight => Target::Straight {
+            position: vec2(
+                ctx,
+                "target.position",
+                required(ctx, "target.position", t.position, "straight")?,
+            )?,
+            velocity: vec2(
+                ctx,
+                "target.velocity",
+                required(ctx, "target.velocity", t.velocity, "straight")?,
+            )?,
+        },
+        RawMotion::Circle => Target::Circle {
+            center: vec2(
+                ctx,
+                "target.center",
+                required(ctx, "target.center", t.center, "circle")?,
+            )?,
+            radius: positive(
+                ctx,
+                "target.radius",
+                required(ctx, "target.radius", t.radius, "circle")?,
+            )?,
+            speed: positive(
+                ctx,
+                "target.speed",
+                required(ctx, "target.speed", t.speed, "circle")?,
+            )?,
+            phase: finite(ctx, "target.phase", t.phase.unwrap_or(0.0))?,
+            direction: match t.direction.unwrap_or(RawDirection::Ccw) {
+                RawDirection::Ccw => Direction::Ccw,
+                RawDirection::Cw => Direction::Cw,
+            },
+        },
     };
     let allow_fast_target = t.allow_fast.unwrap_or(false);
     let target_speed = target.max_speed();
