@@ -259,3 +259,42 @@ fn every_preset_validates() {
     }
     assert!(list.lines().count() >= 4);
 }
+
+#[test]
+fn generated_lattice_and_disc_formations_run_and_keep_their_bounds() {
+    for (kind, extra) in [
+        ("lattice", ""),
+        ("disc", "neighbours = 2\nseed = 3\n"),
+        ("ring", "neighbours = 2\n"),
+    ] {
+        let dir = scratch(&format!("gen-{kind}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let text = format!(
+            "duration = 2.0\n[control]\ntarget_gain = 0.0005\nformation_gain = 0.01\nmax_speed = 3.0\nrate = 50.0\n\
+             [target]\nmotion = \"straight\"\nposition = [0.0, 0.0]\nvelocity = [0.2, 0.1]\n\
+             [formation]\nkind = \"{kind}\"\nagents = 60\nspacing = 1.5\nmargin = 0.3\n{extra}\
+             [output]\nevery = 10\n"
+        );
+        let f = dir.join("s.toml");
+        std::fs::write(&f, text).unwrap();
+        let out = dir.join("out");
+        run_ok(&["run", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"]);
+        let s = json(&out.join("summary.json"));
+        assert_eq!(s["agents"].as_array().unwrap().len(), 60, "{kind}");
+        let edges = s["edges"].as_array().unwrap();
+        assert!(edges.len() >= 60, "{kind}: {} edges", edges.len());
+        for e in edges {
+            let (d, lo, hi) = (
+                e["desired"].as_f64().unwrap(),
+                e["lower"].as_f64().unwrap(),
+                e["upper"].as_f64().unwrap(),
+            );
+            assert!(
+                (d - lo - 0.3).abs() < 1e-9 && (hi - d - 0.3).abs() < 1e-9,
+                "{kind}: margin"
+            );
+        }
+        assert_eq!(s["bounds_violated"], false, "{kind}");
+        assert!(is_png(&out.join("trajectories.png")));
+    }
+}
