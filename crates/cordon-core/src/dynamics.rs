@@ -12,13 +12,20 @@ use crate::geometry::Vector;
 ///
 /// The scaled vector is shrunk by a further 4 ulp so that its computed norm
 /// never exceeds `u_max` through rounding.
+///
+/// Commands too large for `|u|²` to be represented are rescaled by their
+/// largest component first, so they still saturate along their direction;
+/// a NaN or infinite command stays non-finite (the simulator stops on it).
 #[inline]
 pub fn saturate<const D: usize>(u: Vector<D>, max_speed: f64) -> Vector<D> {
     let n2 = u.norm_squared();
     if n2 <= max_speed * max_speed {
         u
-    } else {
+    } else if n2.is_finite() {
         u * (max_speed / n2.sqrt() * (1.0 - 4.0 * f64::EPSILON))
+    } else {
+        let v = u / u.amax();
+        v * (max_speed / v.norm() * (1.0 - 4.0 * f64::EPSILON))
     }
 }
 
@@ -84,6 +91,11 @@ mod tests {
             assert!(saturate(u, 3.0).norm() <= 3.0, "{u}");
         }
         assert!((s.normalize() - u.normalize()).norm() < 1e-12);
+        // |u|² overflows: still saturates along u.
+        let huge = Vec2::new(3e200, -4e200);
+        let s = saturate(huge, 3.0);
+        assert!((s - Vec2::new(1.8, -2.4)).norm() < 1e-12, "{s}");
+        assert!(!saturate(Vec2::new(f64::NAN, 1.0), 3.0)[0].is_finite());
         let small = Vec2::new(0.1, -0.2);
         assert_eq!(saturate(small, 3.0), small);
     }

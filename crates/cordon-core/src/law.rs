@@ -81,22 +81,27 @@ fn descend<const D: usize>(
 /// `dW/dt = -Σ_k |u_k - v_T|²` (Theorem 1).
 ///
 /// **Domain.** The barrier term is defined for `r_lo < d_kj < r_hi`. A
-/// *measured* distance can fall outside (noise, sampling, saturation). Then
-/// the law evaluates the term at the squared distance clamped into
-/// `[r_lo² + ε, r_hi² - ε]`, with `ε = clamp · (r_hi² - r_lo²)`, along the
-/// measured direction. The result is finite, never NaN, and keeps the sign
-/// that pushes back into the domain: repulsive (away from the neighbour)
-/// at or below the lower bound, attractive at or above the upper bound, and
-/// its magnitude is that of the barrier just inside the bound, which
-/// saturation then caps at `u_max`. A measured offset of exactly zero gives
-/// no direction and contributes nothing.
+/// *measured* distance can fall outside (noise, sampling, saturation). The
+/// law evaluates the term at the squared distance clamped into
+/// `[r_lo² + ε, r_hi² - ε]`, with `ε = clamp · min(r² - r_lo², r_hi² - r²)`,
+/// along the measured direction. Outside the domain the result is finite,
+/// never NaN, and keeps the sign that pushes back into the domain:
+/// repulsive (away from the neighbour) at or below the lower bound,
+/// attractive at or above the upper bound. Inside the domain the clamp only
+/// acts in the thin band within ε of a bound, where it caps the barrier's
+/// force at its value at the band's edge (already far above what saturation
+/// lets through). Because ε is a fraction of the smaller margin, `r²` always
+/// lies inside the window and the clamp never flips the term's sign. A
+/// measured offset of exactly zero gives no direction and contributes
+/// nothing.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Blf {
     /// K_T (1/(m² s)), > 0.
     pub target_gain: f64,
     /// K (m²/s), > 0.
     pub formation_gain: f64,
-    /// Fraction ε / (r_hi² - r_lo²) of the clamp at the bounds, in (0, 0.5).
+    /// Fraction ε / min(r² - r_lo², r_hi² - r²) of the clamp at the bounds,
+    /// in [1e-9, 0.5).
     pub clamp: f64,
 }
 
@@ -117,7 +122,9 @@ impl Blf {
     #[inline]
     pub fn edge_gradient<const D: usize>(&self, offset: &Vector<D>, bounds: &EdgeBounds) -> Vector<D> {
         let (lo2, hi2, r2) = squares(bounds);
-        let eps = self.clamp * (hi2 - lo2);
+        // ε is a fraction of the smaller margin in squared distance, so the
+        // window always contains r² and the term's sign is never flipped.
+        let eps = self.clamp * (r2 - lo2).min(hi2 - r2);
         let (s_min, s_max) = (lo2 + eps, hi2 - eps);
         let s = offset.norm_squared();
         // Inside the clamp (the usual case) the branch is predicted and
@@ -251,6 +258,20 @@ mod tests {
                 prop_assert_eq!(g, Vec2::zeros());
             }
         }
+    }
+
+    #[test]
+    fn blf_clamp_never_flips_the_sign_when_desired_hugs_a_bound() {
+        // r just above r_lo: a clamp relative to the whole window would put
+        // r² outside it and make the term attractive at the desired distance.
+        let law = Blf::new(0.03, 0.01);
+        let b = EdgeBounds::new(1.0001, 1.0, 10.0).unwrap();
+        for d in [0.9, 1.0, 1.00001, 1.00005] {
+            let x = Vec2::new(d, 0.0);
+            assert!(-(law.edge_gradient(&x, &b).dot(&x)) > 0.0, "d = {d} must repel");
+        }
+        let x = Vec2::new(1.0001, 0.0);
+        assert!(law.edge_gradient(&x, &b).norm() < 1e-9);
     }
 
     #[test]

@@ -121,6 +121,7 @@ pub struct Metrics {
     final_position: Vec<[f64; 3]>,
     triangle_sign: Vec<i8>,
     order_changed_at: Option<f64>,
+    non_finite_at: Option<f64>,
     lyapunov_initial: Option<f64>,
     lyapunov_final: Option<f64>,
     lyapunov_max_increase: f64,
@@ -142,11 +143,14 @@ fn update_edges<const D: usize>(
     positions: &[Vector<D>],
     t: f64,
     dt: f64,
-) {
+) -> bool {
+    let mut finite = true;
     for (((a, o), &[i, j]), &b) in acc.iter_mut().zip(out.iter_mut()).zip(ends).zip(ids) {
         let d = (positions[i as usize] - positions[j as usize]).norm();
+        finite &= d.is_finite();
         update_edge(a, o, &table[b as usize], d, t, dt);
     }
+    finite
 }
 
 impl Metrics {
@@ -177,6 +181,7 @@ impl Metrics {
             final_position: vec![[f64::NAN; 3]; n],
             triangle_sign: vec![0; formation.triangles().len()],
             order_changed_at: None,
+            non_finite_at: None,
             lyapunov_initial: None,
             lyapunov_final: None,
             lyapunov_max_increase: 0.0,
@@ -199,15 +204,14 @@ impl Metrics {
             formation.bound_table(),
         );
         let positions = frame.positions;
-        if self.edges.len() >= PARALLEL_MIN {
+        let finite = if self.edges.len() >= PARALLEL_MIN {
             self.edges
                 .par_chunks_mut(CHUNK)
                 .zip(self.outside.par_chunks_mut(CHUNK))
                 .zip(ends.par_chunks(CHUNK))
                 .zip(ids.par_chunks(CHUNK))
-                .for_each(|(((acc, out), ends), ids)| {
-                    update_edges(acc, out, ends, ids, table, positions, t, dt)
-                });
+                .map(|(((acc, out), ends), ids)| update_edges(acc, out, ends, ids, table, positions, t, dt))
+                .reduce(|| true, |a, b| a && b)
         } else {
             update_edges(
                 &mut self.edges,
@@ -218,7 +222,10 @@ impl Metrics {
                 positions,
                 t,
                 dt,
-            );
+            )
+        };
+        if !finite && self.non_finite_at.is_none() {
+            self.non_finite_at = Some(t);
         }
         let tri = formation.triangles();
         let sign = |&[i, j, k]: &[u32; 3]| {
@@ -240,29 +247,54 @@ impl Metrics {
                 }
             }
         } else if self.order_changed_at.is_none() {
+            // A triangle that starts collinear (sign 0) takes the first
+            // orientation it shows as its reference.
+            let check = |(t, s0): (&[u32; 3], &mut i8)| {
+                let s = sign(t);
+                if *s0 == 0 {
+                    *s0 = s;
+                    false
+                } else {
+                    s != *s0
+                }
+            };
             let changed = if tri.len() >= PARALLEL_MIN {
                 tri.par_iter()
-                    .zip(&self.triangle_sign)
-                    .any(|(t, &s0)| sign(t) != s0)
+                    .zip(self.triangle_sign.par_iter_mut())
+                    .map(check)
+                    .reduce(|| false, |a, b| a || b)
             } else {
-                tri.iter().zip(&self.triangle_sign).any(|(t, &s0)| sign(t) != s0)
+                tri.iter()
+                    .zip(self.triangle_sign.iter_mut())
+                    .map(check)
+                    .fold(false, |a, b| a || b)
             };
             if changed {
                 self.order_changed_at = Some(t);
             }
         }
         if frame.applied {
-            let update = |m: &mut f64, u: &Vector<D>| *m = m.max(u.norm_squared());
-            if self.max_command2.len() >= PARALLEL_MIN {
+            // Largest |u|², and whether every command is finite.
+            let update = |m: &mut [f64], u: &[Vector<D>]| {
+                let mut finite = true;
+                for (m, u) in m.iter_mut().zip(u) {
+                    let n2 = u.norm_squared();
+                    finite &= n2.is_finite();
+                    *m = m.max(n2);
+                }
+                finite
+            };
+            let finite = if self.max_command2.len() >= PARALLEL_MIN {
                 self.max_command2
                     .par_chunks_mut(CHUNK)
                     .zip(frame.commands.par_chunks(CHUNK))
-                    .for_each(|(m, u)| m.iter_mut().zip(u).for_each(|(m, u)| update(m, u)));
+                    .map(|(m, u)| update(m, u))
+                    .reduce(|| true, |a, b| a && b)
             } else {
-                self.max_command2
-                    .iter_mut()
-                    .zip(frame.commands)
-                    .for_each(|(m, u)| update(m, u));
+                update(&mut self.max_command2, frame.commands)
+            };
+            if !finite && self.non_finite_at.is_none() {
+                self.non_finite_at = Some(t);
             }
         } else {
             // The last instant: final distances, positions and standoff errors.
@@ -332,6 +364,11 @@ impl Metrics {
     /// First instant a triangle's orientation differed from the initial one (s).
     pub fn order_changed_at(&self) -> Option<f64> {
         self.order_changed_at
+    }
+
+    /// First instant a distance or a command was NaN or infinite (s).
+    pub fn non_finite_at(&self) -> Option<f64> {
+        self.non_finite_at
     }
 
     /// Largest applied command norm over all agents (m/s).

@@ -161,10 +161,32 @@ pub enum SimError {
     },
     /// A recorder failed.
     #[error("recording failed: {0}")]
-    Record(#[from] RecordError),
+    Record(RecordError),
     /// The integrator failed (continuous mode).
     #[error("integration failed: {0}")]
-    Integration(#[from] IntegrationError),
+    Integration(IntegrationError),
+    /// A position or command became NaN or infinite: the parameters are
+    /// outside what double precision can represent.
+    #[error(
+        "the state became non-finite (NaN or infinite) at t = {t} s; gains, distances or \
+         control.barrier_clamp are outside what double precision can represent"
+    )]
+    NonFinite {
+        /// Time of the first non-finite instant (s).
+        t: f64,
+    },
+}
+
+impl From<RecordError> for SimError {
+    fn from(e: RecordError) -> Self {
+        SimError::Record(e)
+    }
+}
+
+impl From<IntegrationError> for SimError {
+    fn from(e: IntegrationError) -> Self {
+        SimError::Integration(e)
+    }
 }
 
 /// The result of a completed run.
@@ -446,6 +468,9 @@ where
                 applied: n < steps,
             };
             metrics.observe(self.sys.formation, &frame);
+            if let Some(t) = metrics.non_finite_at() {
+                return Err(SimError::NonFinite { t });
+            }
             if record {
                 let r0 = Instant::now();
                 recorder.record(&frame)?;
@@ -625,6 +650,9 @@ pub fn run_continuous<const D: usize, T: TargetMotion<D>, L: Law<D>>(
             applied: !last,
         };
         metrics.observe(formation, &frame);
+        if metrics.non_finite_at().is_some() {
+            return false;
+        }
         if count % every == 0 || last {
             let r0 = Instant::now();
             if let Err(e) = recorder.record(&frame) {
@@ -639,6 +667,9 @@ pub fn run_continuous<const D: usize, T: TargetMotion<D>, L: Law<D>>(
     let wall_seconds = (start.elapsed().as_secs_f64() - in_recorder).max(0.0);
     if let Some(e) = record_error {
         return Err(SimError::Record(e));
+    }
+    if let Some(t) = metrics.non_finite_at() {
+        return Err(SimError::NonFinite { t });
     }
     let stats = result?;
     Ok(Report {

@@ -398,3 +398,72 @@ fn recording_does_not_change_a_run() {
     };
     assert_eq!(bits(&quiet), bits(&loud));
 }
+
+#[test]
+fn non_finite_state_stops_the_run_with_an_error() {
+    // Agents 1e300 m apart: d² overflows, so distances are infinite.
+    let f = Formation::new(
+        vec![1.0; 2],
+        vec![Edge {
+            a: 0,
+            b: 1,
+            bounds: EdgeBounds::new(1e300, 0.5e300, 1.5e300).unwrap(),
+        }],
+    )
+    .unwrap();
+    let target = Target::Stationary {
+        position: Vec2::zeros(),
+    };
+    let law = Qlf {
+        target_gain: 0.03,
+        formation_gain: 0.01,
+    };
+    let dynamics = SingleIntegrator { max_speed: U_MAX };
+    let sys = System {
+        formation: &f,
+        target: &target,
+        law: &law,
+        sensing: &Perfect,
+        dynamics: &dynamics,
+    };
+    let r = Simulator::new(sys, &[Vec2::zeros(), Vec2::new(1e300, 0.0)])
+        .unwrap()
+        .run_sampled(10.0, 1.0, 1, &mut NoRecorder);
+    assert!(
+        matches!(r, Err(cordon_core::sim::SimError::NonFinite { t }) if t == 0.0),
+        "{r:?}"
+    );
+}
+
+#[test]
+fn collinear_start_takes_its_first_orientation_as_reference() {
+    // A2 starts on the line A1-A3 and leaves it to one side for good.
+    let e = |a, b, d: f64| Edge {
+        a,
+        b,
+        bounds: EdgeBounds::new(d, 0.5 * d, 1.5 * d).unwrap(),
+    };
+    let f = Formation::new(vec![2.0; 3], vec![e(0, 1, 2.0), e(1, 2, 2.0), e(2, 0, 4.0)]).unwrap();
+    let target = Target::Stationary {
+        position: Vec2::new(2.0, 3.0),
+    };
+    let law = Blf::new(0.03, 0.01);
+    let dynamics = SingleIntegrator { max_speed: U_MAX };
+    let sys = System {
+        formation: &f,
+        target: &target,
+        law: &law,
+        sensing: &Perfect,
+        dynamics: &dynamics,
+    };
+    let x0 = [Vec2::new(0.0, 0.0), Vec2::new(2.0, 0.0), Vec2::new(4.0, 0.0)];
+    let r = Simulator::new(sys, &x0)
+        .unwrap()
+        .run_sampled(100.0, 5.0, 1, &mut NoRecorder)
+        .unwrap();
+    assert!(
+        r.metrics.cyclic_order_preserved(),
+        "changed at {:?}",
+        r.metrics.order_changed_at()
+    );
+}
