@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use cordon_core::sim::{Report, Timing};
 use cordon_core::target::{Target, TargetMotion};
 
-use crate::output::{summary_json, CsvRecorder, PlotTrace, Staging};
+use crate::output::{check_out_dir, summary_json, CsvRecorder, PlotTrace, Staging, COMPARE_FILES, RUN_FILES};
 use crate::plot::{self, Figure, Run};
 use crate::presets;
 use crate::runner;
@@ -186,8 +186,9 @@ pub fn run(args: &RunArgs) -> Result<(), AppError> {
         set: Vec::new(),
     };
     let sc = load(&args.scenario, &overrides)?;
+    check_out_dir(&args.out).map_err(AppError::Input)?;
     report_graph(&sc);
-    let mut stage = Staging::new(&args.out)?;
+    let mut stage = Staging::new(&args.out, RUN_FILES)?;
     let title = format!("{} ({})", sc.name, sc.law.as_str().to_uppercase());
     let (report, _) = run_into(&sc, &mut stage, args.animate, &title)?;
     let written = stage.commit()?;
@@ -351,11 +352,12 @@ pub fn compare(args: &CompareArgs) -> Result<(), AppError> {
         scenarios.push(load(&args.scenario, &o)?);
     }
     report_graph(&scenarios[0]);
-    let mut stage = Staging::new(&args.out)?;
+    check_out_dir(&args.out).map_err(AppError::Input)?;
+    let mut stage = Staging::new(&args.out, COMPARE_FILES)?;
     let mut results = Vec::new();
     for sc in &scenarios {
         let sub = args.out.join(sc.law.as_str());
-        let mut sub_stage = Staging::new(&sub)?;
+        let mut sub_stage = Staging::new(&sub, RUN_FILES)?;
         let title = format!("{} ({})", sc.name, sc.law.as_str().to_uppercase());
         let (report, trace) = run_into(sc, &mut sub_stage, args.animate, &title)?;
         results.push((sc, report, trace, sub_stage, title));

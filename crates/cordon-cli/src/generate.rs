@@ -63,11 +63,8 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
     }
     let n = g.agents as usize;
     let spacing = g.spacing.unwrap_or(1.0);
-    if !(spacing.is_finite() && spacing > 0.0) {
-        return Err(err(
-            "spacing",
-            format!("must be a finite number > 0, got {spacing}"),
-        ));
+    if !(1e-6..=1e6).contains(&spacing) {
+        return Err(err("spacing", format!("must be in [1e-6, 1e6] m, got {spacing}")));
     }
     let bound = match (g.bounds, g.margin) {
         (Some(_), Some(_)) => {
@@ -78,13 +75,16 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
         }
         (Some(f), None) if f.is_finite() && f > 0.0 && f < 1.0 => Bound::Fraction(f),
         (Some(f), None) => return Err(err("bounds", format!("must be in (0, 1), got {f}"))),
-        (None, Some(m)) if m.is_finite() && m > 0.0 => Bound::Margin(m),
+        (None, Some(m)) if m.is_finite() && m > 0.0 && m < spacing * 1e6 => Bound::Margin(m),
         (None, Some(m)) => return Err(err("margin", format!("must be a finite number > 0, got {m}"))),
         (None, None) => Bound::Fraction(0.1),
     };
     if let Some(r) = g.standoff {
-        if !(r.is_finite() && r > 0.0) {
-            return Err(err("standoff", format!("must be a finite number > 0, got {r}")));
+        if !(r.is_finite() && r > 0.0 && r < 1e12) {
+            return Err(err(
+                "standoff",
+                format!("must be a number in (0, 1e12) m, got {r}"),
+            ));
         }
     }
     let k = g.neighbours.unwrap_or(match g.kind {

@@ -20,17 +20,44 @@ pub struct Staging {
     dir: PathBuf,
     files: Vec<(PathBuf, PathBuf)>,
     committed: bool,
+    created: bool,
+    owned: &'static [&'static str],
 }
 
+/// The names `cordon run` writes into its directory.
+pub const RUN_FILES: &[&str] = &[
+    "summary.json",
+    "timeseries.csv",
+    "distances.png",
+    "trajectories.png",
+    "controls.png",
+    "animation.gif",
+];
+/// The names `cordon compare` writes at the top of its directory.
+pub const COMPARE_FILES: &[&str] = &[
+    "compare.md",
+    "compare-distances.png",
+    "compare-trajectories.png",
+    "compare-controls.png",
+];
+/// The names `cordon sweep` writes.
+pub const SWEEP_FILES: &[&str] = &["runs.csv", "sweep.json", "sweep.png", "sweep-heatmap.png"];
+
 impl Staging {
-    /// Creates `dir` (and parents) if missing.
-    pub fn new(dir: &Path) -> Result<Self> {
+    /// Creates `dir` (and parents) if missing. `owned` are the names this
+    /// command writes: those it does not write this time are removed on
+    /// commit, so no stale file from an earlier run stays beside the new
+    /// ones.
+    pub fn new(dir: &Path, owned: &'static [&'static str]) -> Result<Self> {
+        let created = !dir.exists();
         fs::create_dir_all(dir)
             .with_context(|| format!("cannot create output directory {}", dir.display()))?;
         Ok(Self {
             dir: dir.to_path_buf(),
             files: Vec::new(),
             committed: false,
+            created,
+            owned,
         })
     }
 
@@ -63,6 +90,12 @@ impl Staging {
 
     /// Renames every partial file to its final name.
     pub fn commit(mut self) -> Result<Vec<PathBuf>> {
+        for name in self.owned {
+            let p = self.dir.join(name);
+            if !self.files.iter().any(|(_, fin)| *fin == p) && p.is_file() {
+                let _ = fs::remove_file(&p);
+            }
+        }
         let mut out = Vec::new();
         for (tmp, fin) in &self.files {
             if tmp.exists() {
@@ -81,8 +114,20 @@ impl Drop for Staging {
             for (tmp, _) in &self.files {
                 let _ = fs::remove_file(tmp);
             }
+            if self.created {
+                // Only removes the directory if it is empty.
+                let _ = fs::remove_dir(&self.dir);
+            }
         }
     }
+}
+
+/// Checks that `dir` can be an output directory: missing, or a directory.
+pub fn check_out_dir(dir: &Path) -> std::result::Result<(), String> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(format!("--out {}: exists and is not a directory", dir.display()));
+    }
+    Ok(())
 }
 
 /// Streams every recorded instant to CSV as it comes; memory stays O(N + E).

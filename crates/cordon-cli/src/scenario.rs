@@ -130,9 +130,9 @@ struct RawControl {
 #[serde(deny_unknown_fields)]
 struct RawTarget {
     motion: RawMotion,
-    position: Option<[f64; 2]>,
-    velocity: Option<[f64; 2]>,
-    center: Option<[f64; 2]>,
+    position: Option<Vec<f64>>,
+    velocity: Option<Vec<f64>>,
+    center: Option<Vec<f64>>,
     radius: Option<f64>,
     speed: Option<f64>,
     phase: Option<f64>,
@@ -144,14 +144,14 @@ struct RawTarget {
 #[serde(deny_unknown_fields)]
 struct RawAgent {
     id: String,
-    position: [f64; 2],
+    position: Vec<f64>,
     standoff: f64,
 }
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawEdge {
-    between: [String; 2],
+    between: Vec<String>,
     desired: f64,
     lower: f64,
     upper: f64,
@@ -455,13 +455,16 @@ pub fn parse_value(text: &str) -> Result<toml::Value, String> {
     match toml::from_str::<toml::Table>(&doc) {
         Ok(mut t) => t.remove("v").ok_or_else(|| "empty value".to_string()),
         Err(_)
-            if !text.is_empty()
+            if text.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_')
                 && text
                     .chars()
                     .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') =>
         {
             Ok(toml::Value::String(text.to_string()))
         }
+        Err(_) if text.starts_with(|c: char| c.is_ascii_digit() || c == '+' || c == '-' || c == '.') => Err(
+            format!("`{text}` is not a valid number (out of range, or not TOML syntax)"),
+        ),
         Err(e) => Err(format!("`{text}` is not a TOML value: {}", e.message().trim())),
     }
 }
@@ -512,16 +515,47 @@ pub fn load(text: &str, source_name: &str, overrides: &Overrides) -> Result<Scen
                 source_name: source_name.into(),
             })?;
         }
-        RawScenario::deserialize(toml::Value::Table(table)).map_err(|e| ScenarioError {
-            field: String::new(),
-            message: format!("after overrides: {}", e.message().trim()),
-            line: None,
-            column: None,
-            source_name: source_name.into(),
-        })?
+        match RawScenario::deserialize(toml::Value::Table(table)) {
+            Ok(r) => r,
+            Err(e) => return Err(blame_override(text, source_name, overrides, e.message().trim())),
+        }
     };
     let ctx = Ctx::new(text, source_name);
     validate(raw, &ctx)
+}
+
+/// Finds the first override after which the scenario no longer
+/// deserializes and names it in the error.
+fn blame_override(text: &str, source_name: &str, overrides: &Overrides, message: &str) -> ScenarioError {
+    let mut table: toml::Table = toml::from_str(text).unwrap_or_default();
+    let mut steps: Vec<(String, toml::Value)> = Vec::new();
+    if let Some(law) = overrides.law {
+        steps.push(("law".into(), toml::Value::String(law.as_str().into())));
+    }
+    if let Some(seed) = overrides.seed.and_then(|s| i64::try_from(s).ok()) {
+        steps.push(("noise.seed".into(), toml::Value::Integer(seed)));
+    }
+    for (k, v) in &overrides.set {
+        if let Ok(v) = parse_value(v) {
+            steps.push((k.clone(), v));
+        }
+    }
+    let mut field = String::new();
+    for (k, v) in steps {
+        if set_path(&mut table, &k, v).is_err()
+            || RawScenario::deserialize(toml::Value::Table(table.clone())).is_err()
+        {
+            field = k;
+            break;
+        }
+    }
+    ScenarioError {
+        field,
+        message: format!("{message} (set by an override)"),
+        line: None,
+        column: None,
+        source_name: source_name.into(),
+    }
 }
 
 fn finite(ctx: &Ctx, field: &str, v: f64) -> Result<f64, ScenarioError> {
@@ -550,7 +584,10 @@ fn non_negative(ctx: &Ctx, field: &str, v: f64) -> Result<f64, ScenarioError> {
     }
 }
 
-fn vec2(ctx: &Ctx, field: &str, v: [f64; 2]) -> Result<Vec2, ScenarioError> {
+fn vec2(ctx: &Ctx, field: &str, v: Vec<f64>) -> Result<Vec2, ScenarioError> {
+    if v.len() != 2 {
+        return Err(ctx.err(field, format!("expected 2 numbers [x, y] (m), got {}", v.len())));
+    }
     for (i, c) in v.iter().enumerate() {
         finite(ctx, &format!("{field}[{i}]"), *c)?;
     }
@@ -573,8 +610,11 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
             None => Blf::DEFAULT_CLAMP,
             Some(v) => {
                 finite(ctx, "control.barrier_clamp", v)?;
-                if !(v > 0.0 && v < 0.5) {
-                    return Err(ctx.err("control.barrier_clamp", format!("must be in (0, 0.5), got {v}")));
+                if !(1e-9..0.5).contains(&v) {
+                    return Err(ctx.err(
+                        "control.barrier_clamp",
+                        format!("must be in [1e-9, 0.5), got {v}"),
+                    ));
                 }
                 v
             }
@@ -606,20 +646,33 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
             }
             Timing::Sampled { rate }
         }
-        None => Timing::Continuous {
-            rtol: match c.rtol {
-                Some(v) => positive(ctx, "control.rtol", v)?,
-                None => 1e-8,
-            },
-            atol: match c.atol {
-                Some(v) => positive(ctx, "control.atol", v)?,
-                None => 1e-10,
-            },
-            max_step: match c.max_step {
+        None => {
+            let max_step = match c.max_step {
                 Some(v) => positive(ctx, "control.max_step", v)?,
                 None => (duration / 1000.0).min(0.1),
-            },
-        },
+            };
+            let least_steps = duration / max_step;
+            if least_steps > 1e7 {
+                return Err(ctx.err(
+                    "control.max_step",
+                    format!(
+                        "duration / max_step = {least_steps:.3e} solver steps at least, above the limit of 10^7; \
+                         set a larger control.max_step or use sampled control (control.rate)"
+                    ),
+                ));
+            }
+            Timing::Continuous {
+                max_step,
+                rtol: match c.rtol {
+                    Some(v) => positive(ctx, "control.rtol", v)?,
+                    None => 1e-8,
+                },
+                atol: match c.atol {
+                    Some(v) => positive(ctx, "control.atol", v)?,
+                    None => 1e-10,
+                },
+            }
+        }
     };
 
     let t = &raw.target;
@@ -651,26 +704,26 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
             position: vec2(
                 ctx,
                 "target.position",
-                required(ctx, "target.position", t.position, "stationary")?,
+                required(ctx, "target.position", t.position.clone(), "stationary")?,
             )?,
         },
         RawMotion::Straight => Target::Straight {
             position: vec2(
                 ctx,
                 "target.position",
-                required(ctx, "target.position", t.position, "straight")?,
+                required(ctx, "target.position", t.position.clone(), "straight")?,
             )?,
             velocity: vec2(
                 ctx,
                 "target.velocity",
-                required(ctx, "target.velocity", t.velocity, "straight")?,
+                required(ctx, "target.velocity", t.velocity.clone(), "straight")?,
             )?,
         },
         RawMotion::Circle => Target::Circle {
             center: vec2(
                 ctx,
                 "target.center",
-                required(ctx, "target.center", t.center, "circle")?,
+                required(ctx, "target.center", t.center.clone(), "circle")?,
             )?,
             radius: positive(
                 ctx,
@@ -838,11 +891,17 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
             ));
         }
         ids.push(a.id.clone());
-        initial.push(vec2(ctx, &format!("agents[{i}].position"), a.position)?);
+        initial.push(vec2(ctx, &format!("agents[{i}].position"), a.position.clone())?);
         standoffs.push(positive(ctx, &format!("agents[{i}].standoff"), a.standoff)?);
     }
     let mut edges = Vec::with_capacity(raw.edges.len());
     for (i, e) in raw.edges.iter().enumerate() {
+        if e.between.len() != 2 {
+            return Err(ctx.err(
+                format!("edges[{i}].between"),
+                format!("expected 2 agent ids, got {}", e.between.len()),
+            ));
+        }
         let mut ends = [0usize; 2];
         for (j, id) in e.between.iter().enumerate() {
             ends[j] = *index.get(id.as_str()).ok_or_else(|| {

@@ -20,10 +20,13 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::app::{load, AppError};
-use crate::output::Staging;
+use crate::output::{check_out_dir, Staging, SWEEP_FILES};
 use crate::plot;
 use crate::runner;
 use crate::scenario::{LawKind, Overrides, Scenario};
+
+/// Most runs one sweep may plan (a row of results each).
+pub const MAX_RUNS: usize = 10_000_000;
 
 /// Options of `cordon sweep`.
 pub struct SweepArgs {
@@ -220,13 +223,33 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
                 a.key
             )));
         }
+        for (i, v) in a.values.iter().enumerate() {
+            if a.values[..i].contains(v) {
+                return Err(AppError::Input(format!(
+                    "--vary {}: the value {v} is given twice",
+                    a.key
+                )));
+            }
+        }
         axes.push(a);
     }
     let points = grid(&axes);
     let planned = points
         .len()
         .checked_mul(args.runs)
-        .ok_or_else(|| AppError::Input("too many runs".into()))?;
+        .filter(|&p| p <= MAX_RUNS)
+        .ok_or_else(|| {
+            AppError::Input(format!(
+                "--runs {} over {} grid points is more than {MAX_RUNS} runs; split the sweep",
+                args.runs,
+                points.len()
+            ))
+        })?;
+    if let Some(t) = args.threads {
+        if !(1..=1024).contains(&t) {
+            return Err(AppError::Input(format!("--threads must be in 1..=1024, got {t}")));
+        }
+    }
     // Validate every grid point before anything runs or is written.
     let mut scenarios = Vec::with_capacity(points.len());
     for p in &points {
@@ -253,12 +276,13 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
     if first.noise.is_none() && args.runs > 1 && !args.quiet {
         eprintln!("warning: the scenario has no [noise]: every seed gives the same run");
     }
+    check_out_dir(&args.out).map_err(AppError::Input)?;
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads).max(1);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .map_err(|e| AppError::Failed(anyhow::anyhow!("cannot start {threads} threads: {e}")))?;
-    let mut stage = Staging::new(&args.out)?;
+    let mut stage = Staging::new(&args.out, SWEEP_FILES)?;
 
     let bar = indicatif::ProgressBar::with_draw_target(
         Some(planned as u64),

@@ -298,3 +298,43 @@ fn generated_lattice_and_disc_formations_run_and_keep_their_bounds() {
         assert!(is_png(&out.join("trajectories.png")));
     }
 }
+
+#[test]
+fn blf_keeps_a_bound_that_the_desired_distance_hugs() {
+    // desired 1.0001 in (1.0, 10.0), noise-free, continuous time (Theorem
+    // 1's setting): the barrier must hold. A clamp wider than the 0.1 mm
+    // margin used to turn the barrier attractive here.
+    let dir = scratch("hug");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = "duration = 20.0\n[control]\ntarget_gain = 0.03\nformation_gain = 0.01\nmax_speed = 3.0\n\
+        [target]\nmotion = \"stationary\"\nposition = [3.0, 0.0]\n\
+        [[agents]]\nid = \"A1\"\nposition = [0.0, 0.0]\nstandoff = 0.4\n\
+        [[agents]]\nid = \"A2\"\nposition = [1.00005, 0.0]\nstandoff = 0.4\n\
+        [[edges]]\nbetween = [\"A1\", \"A2\"]\ndesired = 1.0001\nlower = 1.0\nupper = 10.0\n[output]\nplots = false\n";
+    let f = dir.join("s.toml");
+    std::fs::write(&f, text).unwrap();
+    let out = dir.join("out");
+    run_ok(&["run", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"]);
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["bounds_violated"], false, "min {}", s["edges"][0]["min"]);
+}
+
+#[test]
+fn rerunning_into_a_directory_removes_outputs_this_run_does_not_write() {
+    let out = scratch("stale");
+    run_ok(&["run", "stationary", "--out", out.to_str().unwrap(), "-q"]);
+    assert!(out.join("distances.png").exists());
+    let dir = scratch("stale-scn");
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("s.toml");
+    std::fs::write(
+        &f,
+        include_str!("../../../scenarios/stationary.toml").to_string()
+            + "\n[output]\nplots = false\ntimeseries = false\n",
+    )
+    .unwrap();
+    run_ok(&["run", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"]);
+    assert!(out.join("summary.json").exists());
+    assert!(!out.join("distances.png").exists());
+    assert!(!out.join("timeseries.csv").exists());
+}

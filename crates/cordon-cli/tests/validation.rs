@@ -337,3 +337,134 @@ fn rtol_with_rate_and_zero_every_are_rejected() {
 fn exists(p: &Path) -> bool {
     p.exists()
 }
+
+#[test]
+fn arrays_of_the_wrong_length_are_rejected() {
+    rejects(
+        "pos3",
+        &replace("position = [4.0, 0.0]", "position = [4.0, 0.0, 1.0]"),
+        &["agents[2].position", "2 numbers"],
+    );
+    rejects(
+        "between3",
+        &replace("between = [\"A2\", \"A3\"]", "between = [\"A2\", \"A3\", \"A1\"]"),
+        &["edges[1].between", "2 agent ids"],
+    );
+    rejects(
+        "target1",
+        &replace("position = [6.0, 4.0]", "position = [6.0]"),
+        &["target.position"],
+    );
+}
+
+#[test]
+fn numeric_limits_are_checked_before_running() {
+    rejects(
+        "clamp",
+        &replace("max_speed = 3.0", "max_speed = 3.0\nbarrier_clamp = 1e-17"),
+        &["control.barrier_clamp"],
+    );
+    rejects(
+        "long-continuous",
+        &replace("rate = 100.0\n", "").replace("duration = 100.0", "duration = 1e7"),
+        &["control.max_step", "10^7"],
+    );
+}
+
+#[test]
+fn dense_or_extreme_generators_are_rejected() {
+    let gen = |body: &str| {
+        format!(
+            "duration = 1.0\n[control]\ntarget_gain = 0.03\nformation_gain = 0.01\nmax_speed = 3.0\nrate = 10.0\n\
+             [target]\nmotion = \"stationary\"\nposition = [0.0, 0.0]\n[formation]\n{body}\n"
+        )
+    };
+    rejects(
+        "disc-dense",
+        &gen("kind = \"disc\"\nagents = 3000\nneighbours = 100"),
+        &["formation.neighbours"],
+    );
+    rejects(
+        "ring-spacing",
+        &gen("kind = \"ring\"\nagents = 10\nspacing = 1e200"),
+        &["formation.spacing"],
+    );
+    let e = rejects(
+        "ring-k",
+        &gen("kind = \"ring\"\nagents = 10\nneighbours = 5"),
+        &["formation.neighbours"],
+    );
+    assert!(e.contains("1..=4"), "{e}");
+}
+
+#[test]
+fn out_that_is_a_file_is_bad_input() {
+    let dir = scratch("out-file");
+    let file = dir.join("s.toml");
+    std::fs::write(&file, STRAIGHT).unwrap();
+    let o = cordon()
+        .arg("run")
+        .arg(&file)
+        .arg("--out")
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not a directory"));
+}
+
+#[test]
+fn sweep_overrides_are_named_when_they_break_the_scenario() {
+    let dir = scratch("vary");
+    let file = dir.join("s.toml");
+    std::fs::write(&file, STRAIGHT).unwrap();
+    let out = dir.join("out");
+    for (vary, needle) in [
+        ("control.rate=abc", "control.rate"),
+        ("duration=1e400", "not a valid number"),
+        ("law=xyz", "law"),
+    ] {
+        let o = cordon()
+            .args([
+                "sweep",
+                file.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--runs",
+                "2",
+                "--vary",
+                vary,
+            ])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{vary}: {err}");
+        assert!(err.contains(needle), "{vary}: {err}");
+        assert!(!out.exists(), "{vary}");
+    }
+    let o = cordon()
+        .args([
+            "sweep",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--runs",
+            "1000000000000",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!out.exists());
+    let o = cordon()
+        .args([
+            "sweep",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--threads",
+            "100000",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}

@@ -161,7 +161,16 @@ pub enum FormationError {
     /// More agents or edges than the `u32` indices of the adjacency list hold.
     #[error("too many agents or edges (at most {} each)", u32::MAX)]
     TooLarge,
+    /// The graph is so dense that its triangles would not fit in memory.
+    #[error("the graph has more than {limit} triangles; it is too dense to check the cyclic order")]
+    TooManyTriangles {
+        /// The limit.
+        limit: usize,
+    },
 }
+
+/// Most triangles a formation may have (1.2 GB of indices).
+pub const MAX_TRIANGLES: usize = 100_000_000;
 
 /// Agents (standoff radii) and their undirected, bounded-distance graph.
 #[derive(Clone, Debug)]
@@ -290,7 +299,9 @@ impl Formation {
             triangles: Vec::new(),
             components: 0,
         };
-        f.triangles = f.find_triangles();
+        f.triangles = f
+            .find_triangles()
+            .ok_or(FormationError::TooManyTriangles { limit: MAX_TRIANGLES })?;
         f.components = f.count_components();
         Ok(f)
     }
@@ -398,7 +409,7 @@ impl Formation {
             .min_by(|a, b| a.total_cmp(b))
     }
 
-    fn find_triangles(&self) -> Vec<[u32; 3]> {
+    fn find_triangles(&self) -> Option<Vec<[u32; 3]>> {
         let mut out = Vec::new();
         for i in 0..self.len() {
             let ni = self.neighbours(i);
@@ -415,6 +426,9 @@ impl Formation {
                         q += 1;
                     } else {
                         if a as usize > j {
+                            if out.len() >= MAX_TRIANGLES {
+                                return None;
+                            }
                             out.push([i as u32, j as u32, a]);
                         }
                         p += 1;
@@ -423,7 +437,7 @@ impl Formation {
                 }
             }
         }
-        out
+        Some(out)
     }
 
     fn count_components(&self) -> usize {

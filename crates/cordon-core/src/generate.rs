@@ -27,8 +27,8 @@ pub fn ring(n: usize, k: u64, spacing: f64) -> Result<Geometry, GenError> {
         return Err(err(
             "neighbours",
             format!(
-                "must be in 1..{} for {n} agents (offsets 1..k must not meet around the ring)",
-                n.div_ceil(2)
+                "must be in 1..={} for {n} agents (offsets 1..k must not meet around the ring)",
+                (n - 1) / 2
             ),
         ));
     }
@@ -96,6 +96,19 @@ pub fn disc(n: usize, k: u64, spacing: f64, seed: u64) -> Result<Geometry, GenEr
         return Err(err(
             "neighbours",
             "must be >= 1 (link radius = neighbours * spacing)",
+        ));
+    }
+    // About pi k^2 neighbours per agent: keep the graph sparse.
+    let degree = std::f64::consts::PI * (k as f64).powi(2);
+    if degree > 1000.0 || degree * n as f64 / 2.0 > 5e7 {
+        return Err(err(
+            "neighbours",
+            format!(
+                "{k} gives about {:.0} neighbours per agent and {:.2e} edges; keep neighbours <= 17 and \
+                 the edges below 5e7",
+                degree,
+                degree * n as f64 / 2.0
+            ),
         ));
     }
     let link = k as f64 * spacing;

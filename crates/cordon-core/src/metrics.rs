@@ -264,10 +264,15 @@ impl Metrics {
                     .map(check)
                     .reduce(|| false, |a, b| a || b)
             } else {
-                tri.iter()
+                // Not `any`: every collinear reference must be updated, so no
+                // short circuit.
+                #[allow(clippy::unnecessary_fold)]
+                let changed = tri
+                    .iter()
                     .zip(self.triangle_sign.iter_mut())
                     .map(check)
-                    .fold(false, |a, b| a || b)
+                    .fold(false, |a, b| a || b);
+                changed
             };
             if changed {
                 self.order_changed_at = Some(t);
