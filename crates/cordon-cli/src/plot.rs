@@ -144,6 +144,29 @@ fn time_chart<'a, 'b>(
     Ok(chart)
 }
 
+/// A labelled dashed horizontal line at `y` from `x0` to `x1`: a bound, a
+/// speed limit, a zero margin.
+fn reference_line<'a, 'b: 'a>(
+    chart: &mut TimeChart<'a, 'b>,
+    (x0, x1): (f64, f64),
+    y: f64,
+    colour: RGBColor,
+    width: u32,
+    label: impl Into<String>,
+) -> Result<()> {
+    chart
+        .draw_series(DashedLineSeries::new(
+            vec![(x0, y), (x1, y)],
+            10,
+            6,
+            colour.stroke_width(width),
+        ))
+        .map_err(perr)?
+        .label(label)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], colour.stroke_width(width)));
+    Ok(())
+}
+
 /// Draws the distances panels of one run into `area`.
 pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
     register_font();
@@ -178,16 +201,7 @@ pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
             .map_err(perr)?
             .label("min over edges of min(d - lower, upper - d)")
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(1)));
-        chart
-            .draw_series(DashedLineSeries::new(
-                vec![(t0, 0.0), (t1, 0.0)],
-                10,
-                6,
-                RED.stroke_width(1),
-            ))
-            .map_err(perr)?
-            .label("a bound")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], RED.stroke_width(1)));
+        reference_line(&mut chart, (t0, t1), 0.0, RED, 1, "a bound")?;
         draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
         return draw_target_distances(&bottom, run, t0, t1);
     }
@@ -612,16 +626,7 @@ pub fn draw_controls(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
         }
     }
-    chart
-        .draw_series(DashedLineSeries::new(
-            vec![(t0, umax), (t1, umax)],
-            10,
-            6,
-            RED.stroke_width(1),
-        ))
-        .map_err(perr)?
-        .label(format!("u_max = {umax} m/s"))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], RED.stroke_width(1)));
+    reference_line(&mut chart, (t0, t1), umax, RED, 1, format!("u_max = {umax} m/s"))?;
     draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
     Ok(())
 }
@@ -938,16 +943,7 @@ pub fn write_sweep_line(
             .light_line_style(BLACK.mix(0.06))
             .draw()
             .map_err(perr)?;
-        chart
-            .draw_series(DashedLineSeries::new(
-                vec![(x0, 0.0), (x1, 0.0)],
-                10,
-                6,
-                RED.stroke_width(1),
-            ))
-            .map_err(perr)?
-            .label("a bound (margin 0)")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], RED.stroke_width(1)));
+        reference_line(&mut chart, (x0, x1), 0.0, RED, 1, "a bound (margin 0)")?;
         for (label, c, vals) in [
             (
                 "worst run",

@@ -594,6 +594,10 @@ fn vec2(ctx: &Ctx, field: &str, v: Vec<f64>) -> Result<Vec2, ScenarioError> {
     Ok(Vec2::new(v[0], v[1]))
 }
 
+fn req_vec2(ctx: &Ctx, field: &str, v: Option<Vec<f64>>, motion: &str) -> Result<Vec2, ScenarioError> {
+    vec2(ctx, field, required(ctx, field, v, motion)?)
+}
+
 fn required<T>(ctx: &Ctx, field: &str, v: Option<T>, motion: &str) -> Result<T, ScenarioError> {
     v.ok_or_else(|| ctx.err(field, format!("is required for motion = \"{motion}\"")))
 }
@@ -701,30 +705,14 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     }
     let target = match t.motion {
         RawMotion::Stationary => Target::Stationary {
-            position: vec2(
-                ctx,
-                "target.position",
-                required(ctx, "target.position", t.position.clone(), "stationary")?,
-            )?,
+            position: req_vec2(ctx, "target.position", t.position.clone(), "stationary")?,
         },
         RawMotion::Straight => Target::Straight {
-            position: vec2(
-                ctx,
-                "target.position",
-                required(ctx, "target.position", t.position.clone(), "straight")?,
-            )?,
-            velocity: vec2(
-                ctx,
-                "target.velocity",
-                required(ctx, "target.velocity", t.velocity.clone(), "straight")?,
-            )?,
+            position: req_vec2(ctx, "target.position", t.position.clone(), "straight")?,
+            velocity: req_vec2(ctx, "target.velocity", t.velocity.clone(), "straight")?,
         },
         RawMotion::Circle => Target::Circle {
-            center: vec2(
-                ctx,
-                "target.center",
-                required(ctx, "target.center", t.center.clone(), "circle")?,
-            )?,
+            center: req_vec2(ctx, "target.center", t.center.clone(), "circle")?,
             radius: positive(
                 ctx,
                 "target.radius",
