@@ -80,8 +80,26 @@ pub fn load(arg: &str, overrides: &Overrides) -> Result<Scenario, AppError> {
     Ok(scenario::load(&text, &name, overrides)?)
 }
 
-/// Prints a warning about a disconnected graph (allowed, reported).
+/// Simulated time (s): round(duration * rate) / rate in sampled mode.
+pub fn simulated_time(sc: &Scenario) -> f64 {
+    match sc.timing {
+        Timing::Sampled { rate } => (sc.duration * rate).round() / rate,
+        Timing::Continuous { .. } => sc.duration,
+    }
+}
+
+/// Prints a warning about a disconnected graph (allowed, reported), and
+/// about agents that start exactly on the target (the law gives them no
+/// direction there).
 fn report_graph(sc: &Scenario) {
+    let x0 = sc.target.position(0.0);
+    for (id, p) in sc.agent_ids.iter().zip(&sc.initial).take(1000) {
+        if *p == x0 {
+            eprintln!(
+                "warning: agent {id} starts exactly on the target; the law gives it no direction there"
+            );
+        }
+    }
     if !sc.formation.is_connected() {
         eprintln!(
             "warning: the graph has {} connected components; Theorem 1 assumes a connected graph",
@@ -194,13 +212,13 @@ pub fn run(args: &RunArgs) -> Result<(), AppError> {
     let written = stage.commit()?;
     if !args.quiet {
         outln!(
-            "{}: {} law, {}, {} steps in {:.6} s simulated time {} s",
+            "{}: {} law, {}, {} s simulated in {} steps, {:.6} s of computing",
             sc.name,
             sc.law.as_str(),
             mode_text(&sc),
+            simulated_time(&sc),
             report.steps,
-            report.wall_seconds,
-            sc.duration
+            report.wall_seconds
         );
         outln!("  {}", verdict(&report));
         out!("{}", edge_table(&sc, &report));
@@ -315,7 +333,9 @@ pub fn compare_table(runs: &[(&Scenario, &Report<2>)]) -> String {
         );
     }
     row(&mut s, "smallest margin to a bound (m)", &|_, r| {
-        format!("{:.4}", r.metrics.min_margin().unwrap_or(f64::NAN))
+        r.metrics
+            .min_margin()
+            .map_or("n/a (no edges)".into(), |m| format!("{m:.4}"))
     });
     for (k, id) in sc0.agent_ids.iter().enumerate().take(PLOT_TABLE_EDGES) {
         row(&mut s, &format!("{id} final standoff error (m)"), &|_, r| {

@@ -124,8 +124,18 @@ impl Drop for Staging {
 
 /// Checks that `dir` can be an output directory: missing, or a directory.
 pub fn check_out_dir(dir: &Path) -> std::result::Result<(), String> {
-    if dir.exists() && !dir.is_dir() {
-        return Err(format!("--out {}: exists and is not a directory", dir.display()));
+    // The nearest existing ancestor (or the directory itself) must be a directory.
+    for p in dir.ancestors().filter(|p| !p.as_os_str().is_empty()) {
+        if p.exists() {
+            if !p.is_dir() {
+                return Err(format!(
+                    "--out {}: {} exists and is not a directory",
+                    dir.display(),
+                    p.display()
+                ));
+            }
+            break;
+        }
     }
     Ok(())
 }
@@ -371,6 +381,7 @@ struct Summary<'a> {
     agents: Vec<AgentSummary<'a>>,
     lyapunov: LyapunovSummary,
     mode: &'a str,
+    simulated_time: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     rate: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -443,6 +454,7 @@ pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
             max_increase: m.lyapunov_max_increase(),
         },
         mode,
+        simulated_time: crate::app::simulated_time(scenario),
         rate,
         seed: scenario.noise.map(|n| n.seed),
         order_changed_at: m.order_changed_at(),

@@ -17,6 +17,12 @@ use serde::Deserialize;
 
 use crate::generate::{self, RawGenerator};
 
+/// Most control samples a sampled run may have.
+pub const MAX_STEPS: f64 = 1e9;
+
+/// Largest time series a run may write, estimated before it starts (bytes).
+pub const MAX_TIMESERIES_BYTES: f64 = 20e9;
+
 /// A scenario error: which field, what is wrong, and where.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScenarioError {
@@ -586,7 +592,11 @@ fn non_negative(ctx: &Ctx, field: &str, v: f64) -> Result<f64, ScenarioError> {
 
 fn vec2(ctx: &Ctx, field: &str, v: Vec<f64>) -> Result<Vec2, ScenarioError> {
     if v.len() != 2 {
-        return Err(ctx.err(field, format!("expected 2 numbers [x, y] (m), got {}", v.len())));
+        let unit = if field.ends_with("velocity") { "m/s" } else { "m" };
+        return Err(ctx.err(
+            field,
+            format!("expected 2 numbers [x, y] ({unit}), got {}", v.len()),
+        ));
     }
     for (i, c) in v.iter().enumerate() {
         finite(ctx, &format!("{field}[{i}]"), *c)?;
@@ -604,6 +614,9 @@ fn required<T>(ctx: &Ctx, field: &str, v: Option<T>, motion: &str) -> Result<T, 
 
 fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     let duration = positive(ctx, "duration", raw.duration)?;
+    if duration < 1e-9 {
+        return Err(ctx.err("duration", format!("must be at least 1e-9 s, got {duration:e}")));
+    }
     let law = raw.law.unwrap_or(LawKind::Blf);
     let c = &raw.control;
     let control = Control {
@@ -645,8 +658,14 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
                     format!("duration * rate = {} gives no control step", duration * rate),
                 ));
             }
-            if (duration * rate).round() > 1e12 {
-                return Err(ctx.err("control.rate", "duration * rate is more than 10^12 steps"));
+            if (duration * rate).round() > MAX_STEPS {
+                return Err(ctx.err(
+                    "control.rate",
+                    format!(
+                        "duration * rate = {:.3e} steps, more than the limit of {MAX_STEPS:e}",
+                        duration * rate
+                    ),
+                ));
             }
             Timing::Sampled { rate }
         }
@@ -832,6 +851,26 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
         },
     };
 
+    if output.timeseries {
+        if let Some(steps) = match timing {
+            Timing::Sampled { rate } => Some((duration * rate).round()),
+            Timing::Continuous { .. } => None,
+        } {
+            let rows = steps / output.every as f64 + 2.0;
+            let columns = 4.0 + 5.0 * formation.len() as f64 + formation.edges().len() as f64;
+            let bytes = rows * columns * 19.0;
+            if bytes > MAX_TIMESERIES_BYTES {
+                return Err(ctx.err(
+                    "output.every",
+                    format!(
+                        "timeseries.csv would be about {:.0} GB; set a larger output.every or output.timeseries = false",
+                        bytes / 1e9
+                    ),
+                ));
+            }
+        }
+    }
+
     let name = match raw.name {
         Some(n) => n,
         None => std::path::Path::new(ctx.source_name)
@@ -871,6 +910,18 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
     for (i, a) in raw.agents.iter().enumerate() {
         if a.id.trim().is_empty() {
             return Err(ctx.err(format!("agents[{i}].id"), "must not be empty"));
+        }
+        if a.id.chars().any(char::is_control) {
+            return Err(ctx.err(
+                format!("agents[{i}].id"),
+                "must not contain control characters (newlines, tabs)",
+            ));
+        }
+        if a.id == "target" || a.id == "t" || a.id == "W" {
+            return Err(ctx.err(
+                format!("agents[{i}].id"),
+                format!("\"{}\" is reserved (it names a time-series column)", a.id),
+            ));
         }
         if let Some(first) = index.insert(a.id.as_str(), i) {
             return Err(ctx.err(
@@ -920,6 +971,19 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
             b: ends[1],
             bounds,
         });
+    }
+    // Each edge's time-series column `d_A-B` must be unique (ids may hold '-').
+    let mut columns = std::collections::HashMap::with_capacity(edges.len());
+    for (i, e) in edges.iter().enumerate() {
+        if let Some(first) = columns.insert(format!("{}-{}", ids[e.a], ids[e.b]), i) {
+            return Err(ctx.err(
+                format!("edges[{i}].between"),
+                format!(
+                    "gives the same time-series column d_{}-{} as edges[{first}]; rename an agent",
+                    ids[e.a], ids[e.b]
+                ),
+            ));
+        }
     }
     Ok((ids, initial, standoffs, edges))
 }

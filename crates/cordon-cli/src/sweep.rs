@@ -182,7 +182,7 @@ fn run_one(sc: &Scenario, point: usize, i: usize, runs: usize) -> Result<Row, St
         max_control_norm: m.max_command_norm(),
         min_margin: m.min_margin().unwrap_or(f64::INFINITY),
         max_final_standoff_error: m.max_final_standoff_error(),
-        time_outside: m.edges().iter().map(|e| e.time_outside).sum(),
+        time_outside: m.edges().iter().map(|e| e.time_outside).fold(0.0, |a, b| a + b),
         wall_seconds: report.wall_seconds,
     })
 }
@@ -217,6 +217,11 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
     let mut axes = Vec::new();
     for spec in &args.vary {
         let a = parse_vary(spec).map_err(AppError::Input)?;
+        if a.key == "law" && args.law.is_some() {
+            return Err(AppError::Input(
+                "give either --law or --vary law=..., not both".into(),
+            ));
+        }
         if axes.iter().any(|b: &Axis| b.key == a.key) {
             return Err(AppError::Input(format!(
                 "--vary {}: the key is varied twice",

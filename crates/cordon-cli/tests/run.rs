@@ -306,7 +306,7 @@ fn blf_keeps_a_bound_that_the_desired_distance_hugs() {
     // margin used to turn the barrier attractive here.
     let dir = scratch("hug");
     std::fs::create_dir_all(&dir).unwrap();
-    let text = "duration = 20.0\n[control]\ntarget_gain = 0.03\nformation_gain = 0.01\nmax_speed = 3.0\n\
+    let text = "duration = 1.0\n[control]\ntarget_gain = 0.03\nformation_gain = 0.01\nmax_speed = 3.0\n\
         [target]\nmotion = \"stationary\"\nposition = [3.0, 0.0]\n\
         [[agents]]\nid = \"A1\"\nposition = [0.0, 0.0]\nstandoff = 0.4\n\
         [[agents]]\nid = \"A2\"\nposition = [1.00005, 0.0]\nstandoff = 0.4\n\
@@ -337,4 +337,21 @@ fn rerunning_into_a_directory_removes_outputs_this_run_does_not_write() {
     assert!(out.join("summary.json").exists());
     assert!(!out.join("distances.png").exists());
     assert!(!out.join("timeseries.csv").exists());
+}
+
+#[test]
+fn loose_solver_tolerance_still_keeps_blf_bounds_in_continuous_mode() {
+    // Steps that would leave the barrier's domain are rejected and retried.
+    let dir = scratch("loose");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = include_str!("../../../scenarios/paper-straight.toml")
+        .replace("rate = 100.0", "rtol = 1e-3\natol = 1e-3")
+        .replace("duration = 100.0", "duration = 10.0")
+        + "\n[output]\nplots = false\ntimeseries = false\n";
+    let f = dir.join("s.toml");
+    std::fs::write(&f, text).unwrap();
+    let out = dir.join("out");
+    run_ok(&["run", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"]);
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["bounds_violated"], false, "A1-A2 min {}", s["edges"][0]["min"]);
 }

@@ -468,3 +468,27 @@ fn sweep_overrides_are_named_when_they_break_the_scenario() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn runs_too_long_or_too_large_to_write_are_rejected_up_front() {
+    rejects(
+        "rate",
+        &replace("rate = 100.0", "rate = 1e10"),
+        &["control.rate", "limit"],
+    );
+    rejects(
+        "csv",
+        &replace("rate = 100.0", "rate = 1e8"),
+        &["output.every", "GB"],
+    );
+    rejects(
+        "tiny",
+        &replace("duration = 100.0", "duration = 1e-12"),
+        &["duration"],
+    );
+    rejects(
+        "reserved-id",
+        &replace("id = \"A3\"", "id = \"target\""),
+        &["agents[2].id", "reserved"],
+    );
+}

@@ -99,7 +99,7 @@ pub fn disc(n: usize, k: u64, spacing: f64, seed: u64) -> Result<Geometry, GenEr
         ));
     }
     // About pi k^2 neighbours per agent: keep the graph sparse.
-    let degree = std::f64::consts::PI * (k as f64).powi(2);
+    let degree = (std::f64::consts::PI * (k as f64).powi(2)).min(n.saturating_sub(1) as f64);
     if degree > 1000.0 || degree * n as f64 / 2.0 > 5e7 {
         return Err(err(
             "neighbours",

@@ -20,6 +20,13 @@ use thiserror::Error;
 pub trait OdeSystem {
     /// Writes `f(t, y)` into `dy` (same length as `y`).
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]);
+
+    /// Whether `y` at `t` is a state the true solution can reach (for
+    /// example, inside a barrier's domain). A step that ends outside is
+    /// rejected and retried smaller, like one that misses the tolerance.
+    fn admissible(&mut self, _t: f64, _y: &[f64]) -> bool {
+        true
+    }
 }
 
 /// Why integration stopped early.
@@ -236,6 +243,12 @@ impl Dopri5 {
                 continue;
             }
             let fac = if err == 0.0 { 5.0 } else { 0.9 * err.powf(-0.2) };
+            if err <= 1.0 && !sys.admissible(t + h, &self.ynew) {
+                stats.rejected += 1;
+                h *= 0.25;
+                last_rejected = true;
+                continue;
+            }
             if err <= 1.0 {
                 stats.accepted += 1;
                 t = if last { t_end } else { t + h };
@@ -392,6 +405,33 @@ mod tests {
         let mut s = Dopri5::new(1, 1e-6, 1e-9);
         let r = s.integrate(&mut Decay(1.0), 0.0, 5.0, &mut y, |t, _, _| t < 1.0);
         assert!(matches!(r, Err(IntegrationError::Stopped { t }) if t >= 1.0));
+    }
+
+    /// y' = 1 from 0, admissible only while y < 0.5 + t / 2: the admissible
+    /// check makes the solver refuse to step past it, so it stops with an
+    /// underflow instead of returning an inadmissible state.
+    struct Fence;
+    impl OdeSystem for Fence {
+        fn rhs(&mut self, _t: f64, _y: &[f64], dy: &mut [f64]) {
+            dy[0] = 1.0;
+        }
+        fn admissible(&mut self, t: f64, y: &[f64]) -> bool {
+            y[0] < 0.5 + t / 2.0
+        }
+    }
+
+    #[test]
+    fn inadmissible_steps_are_rejected() {
+        let mut y = [0.0];
+        let mut s = Dopri5::new(1, 1e-6, 1e-9);
+        let mut last = 0.0;
+        let r = s.integrate(&mut Fence, 0.0, 5.0, &mut y, |t, y, _| {
+            assert!(y[0] < 0.5 + t / 2.0, "inadmissible state accepted at t = {t}");
+            last = t;
+            true
+        });
+        assert!(r.is_err());
+        assert!(last < 1.0);
     }
 
     #[test]

@@ -532,6 +532,7 @@ pub struct ClosedLoop<'a, const D: usize, T, L> {
     dynamics: SingleIntegrator,
     positions: Vec<Vector<D>>,
     scratch: Vec<NeighbourObservation<'a, D>>,
+    barrier: bool,
 }
 
 impl<'a, const D: usize, T: TargetMotion<D>, L: Law<D>> ClosedLoop<'a, D, T, L> {
@@ -550,6 +551,9 @@ impl<'a, const D: usize, T: TargetMotion<D>, L: Law<D>> ClosedLoop<'a, D, T, L> 
             dynamics,
             positions: vec![Vector::zeros(); n],
             scratch: vec![nb; max_degree],
+            barrier: law
+                .lyapunov()
+                .is_some_and(|l| l.potential == crate::lyapunov::FormationPotential::Barrier),
         }
     }
 }
@@ -561,6 +565,19 @@ fn unflatten<const D: usize>(y: &[f64], out: &mut [Vector<D>]) {
 }
 
 impl<const D: usize, T: TargetMotion<D>, L: Law<D>> OdeSystem for ClosedLoop<'_, D, T, L> {
+    /// For a barrier law, a state with an edge on or outside its bounds is
+    /// not on any solution (Theorem 1): a step that lands there is a
+    /// numerical error and is retried smaller.
+    fn admissible(&mut self, _t: f64, y: &[f64]) -> bool {
+        if !self.barrier {
+            return true;
+        }
+        let p = |k: usize| Vector::<D>::from_column_slice(&y[k * D..(k + 1) * D]);
+        self.formation
+            .edges()
+            .iter()
+            .all(|e| e.bounds.contains((p(e.a) - p(e.b)).norm()))
+    }
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) {
         unflatten(y, &mut self.positions);
         let (xt, vt) = self.target.state(t);
