@@ -478,7 +478,7 @@ fn runs_too_long_or_too_large_to_write_are_rejected_up_front() {
     );
     rejects(
         "csv",
-        &replace("rate = 100.0", "rate = 1e8"),
+        &replace("rate = 100.0", "rate = 1e7"),
         &["output.every", "GB"],
     );
     rejects(
