@@ -581,24 +581,19 @@ impl<const D: usize, T: TargetMotion<D>, L: Law<D>> OdeSystem for ClosedLoop<'_,
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) {
         unflatten(y, &mut self.positions);
         let (xt, vt) = self.target.state(t);
-        let table = self.formation.bound_table();
         for k in 0..self.positions.len() {
-            let p = self.positions[k];
-            let nbrs = self.formation.neighbour_ids(k);
-            let ids = self.formation.neighbour_bound_ids(k);
-            for ((slot, &j), &b) in self.scratch.iter_mut().zip(nbrs).zip(ids) {
-                *slot = NeighbourObservation {
-                    offset: Perfect.relative(&mut (), p - self.positions[j as usize]),
-                    bounds: &table[b as usize],
-                };
-            }
-            let obs = Observation {
-                to_target: p - xt,
-                target_velocity: vt,
-                standoff: self.formation.standoffs()[k],
-                neighbours: &self.scratch[..nbrs.len()],
-            };
-            let u = AgentDynamics::<D>::saturate(&self.dynamics, self.law.command(&obs));
+            let u = decide_agent(
+                self.formation,
+                self.law,
+                &Perfect,
+                &self.dynamics,
+                &self.positions,
+                k,
+                xt,
+                vt,
+                &mut (),
+                &mut self.scratch,
+            );
             dy[k * D..(k + 1) * D].copy_from_slice(u.as_slice());
         }
     }
