@@ -19,7 +19,7 @@ pub const PRESETS: &[(&str, &str, &str)] = &[
     ),
     (
         "hexagon",
-        "Fig. 13 extension: six agents in a ring around a moving target",
+        "The six-agent ring of the paper's extension (fig. ma_trk_prb)",
         include_str!("../../../scenarios/hexagon.toml"),
     ),
     (
