@@ -485,83 +485,65 @@ pub fn load(text: &str, source_name: &str, overrides: &Overrides) -> Result<Scen
     let raw = if overrides.is_empty() {
         raw
     } else {
-        let mut table: toml::Table = toml::from_str(text).map_err(|e| toml_error(&e, text, source_name))?;
-        if let Some(law) = overrides.law {
-            table.insert("law".into(), toml::Value::String(law.as_str().into()));
-        }
-        if let Some(seed) = overrides.seed {
-            let seed = i64::try_from(seed).map_err(|_| ScenarioError {
-                field: "noise.seed".into(),
-                message: format!("--seed {seed} is above the TOML integer range"),
-                line: None,
-                column: None,
-                source_name: source_name.into(),
-            })?;
-            set_path(&mut table, "noise.seed", toml::Value::Integer(seed)).map_err(|m| ScenarioError {
-                field: "noise.seed".into(),
-                message: m,
-                line: None,
-                column: None,
-                source_name: source_name.into(),
-            })?;
-        }
-        for (key, value) in &overrides.set {
-            let v = parse_value(value).map_err(|m| ScenarioError {
-                field: key.clone(),
-                message: m,
-                line: None,
-                column: None,
-                source_name: source_name.into(),
-            })?;
-            set_path(&mut table, key, v).map_err(|m| ScenarioError {
-                field: key.clone(),
-                message: m,
-                line: None,
-                column: None,
-                source_name: source_name.into(),
-            })?;
+        let err = |field: &str, message: String| ScenarioError {
+            field: field.into(),
+            message,
+            line: None,
+            column: None,
+            source_name: source_name.into(),
+        };
+        let steps = override_steps(overrides).map_err(|(f, m)| err(&f, m))?;
+        let base: toml::Table = toml::from_str(text).map_err(|e| toml_error(&e, text, source_name))?;
+        let mut table = base.clone();
+        for (k, v) in &steps {
+            set_path(&mut table, k, v.clone()).map_err(|m| err(k, m))?;
         }
         match RawScenario::deserialize(toml::Value::Table(table)) {
             Ok(r) => r,
-            Err(e) => return Err(blame_override(text, source_name, overrides, e.message().trim())),
+            Err(e) => {
+                return Err(err(
+                    &blame_override(base, &steps),
+                    format!("{} (set by an override)", e.message().trim()),
+                ))
+            }
         }
     };
     let ctx = Ctx::new(text, source_name);
     validate(raw, &ctx)
 }
 
-/// Finds the first override after which the scenario no longer
-/// deserializes and names it in the error.
-fn blame_override(text: &str, source_name: &str, overrides: &Overrides, message: &str) -> ScenarioError {
-    let mut table: toml::Table = toml::from_str(text).unwrap_or_default();
-    let mut steps: Vec<(String, toml::Value)> = Vec::new();
+/// The overrides as (dotted key, TOML value) assignments, in the order
+/// they apply; an error names the key.
+fn override_steps(overrides: &Overrides) -> Result<Vec<(String, toml::Value)>, (String, String)> {
+    let mut steps = Vec::new();
     if let Some(law) = overrides.law {
-        steps.push(("law".into(), toml::Value::String(law.as_str().into())));
+        steps.push(("law".to_string(), toml::Value::String(law.as_str().into())));
     }
-    if let Some(seed) = overrides.seed.and_then(|s| i64::try_from(s).ok()) {
-        steps.push(("noise.seed".into(), toml::Value::Integer(seed)));
+    if let Some(seed) = overrides.seed {
+        let seed = i64::try_from(seed).map_err(|_| {
+            (
+                "noise.seed".to_string(),
+                format!("--seed {seed} is above the TOML integer range"),
+            )
+        })?;
+        steps.push(("noise.seed".to_string(), toml::Value::Integer(seed)));
     }
-    for (k, v) in &overrides.set {
-        if let Ok(v) = parse_value(v) {
-            steps.push((k.clone(), v));
-        }
+    for (key, value) in &overrides.set {
+        steps.push((key.clone(), parse_value(value).map_err(|m| (key.clone(), m))?));
     }
-    let mut field = String::new();
+    Ok(steps)
+}
+
+/// The first assignment after which the scenario no longer deserializes.
+fn blame_override(mut table: toml::Table, steps: &[(String, toml::Value)]) -> String {
     for (k, v) in steps {
-        if set_path(&mut table, &k, v).is_err()
+        if set_path(&mut table, k, v.clone()).is_err()
             || RawScenario::deserialize(toml::Value::Table(table.clone())).is_err()
         {
-            field = k;
-            break;
+            return k.clone();
         }
     }
-    ScenarioError {
-        field,
-        message: format!("{message} (set by an override)"),
-        line: None,
-        column: None,
-        source_name: source_name.into(),
-    }
+    String::new()
 }
 
 fn finite(ctx: &Ctx, field: &str, v: f64) -> Result<f64, ScenarioError> {
