@@ -144,6 +144,25 @@ fn time_chart<'a, 'b>(
     Ok(chart)
 }
 
+/// A data series one pixel wide (plotters renders thicker lines as polygons
+/// that spike on steep, noisy segments), with a legend entry if labelled.
+fn data_line<'a, 'b: 'a>(
+    chart: &mut TimeChart<'a, 'b>,
+    points: impl IntoIterator<Item = (f64, f64)>,
+    colour: RGBAColor,
+    label: Option<String>,
+) -> Result<()> {
+    let series = chart
+        .draw_series(LineSeries::new(points, colour.stroke_width(1)))
+        .map_err(perr)?;
+    if let Some(label) = label {
+        series
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], colour.stroke_width(2)));
+    }
+    Ok(())
+}
+
 /// A labelled dashed horizontal line at `y` from `x0` to `x1`: a bound, a
 /// speed limit, a zero margin.
 fn reference_line<'a, 'b: 'a>(
@@ -293,17 +312,12 @@ fn draw_target_distances(bottom: &Area<'_>, run: &Run<'_>, t0: f64, t1: f64) -> 
     )?;
     for k in 0..na {
         let c = colour(k);
-        let series = chart
-            .draw_series(LineSeries::new(
-                tr.points.iter().map(|p| (p.t, p.target_distances[k])),
-                c.stroke_width(1),
-            ))
-            .map_err(perr)?;
-        if !crowded(sc) {
-            series
-                .label(format!("d {}-T", sc.agent_ids[k]))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
-        }
+        data_line(
+            &mut chart,
+            tr.points.iter().map(|p| (p.t, p.target_distances[k])),
+            c.to_rgba(),
+            (!crowded(sc)).then(|| format!("d {}-T", sc.agent_ids[k])),
+        )?;
         let r = sc.formation.standoffs()[k];
         chart
             .draw_series(DashedLineSeries::new(
@@ -570,29 +584,21 @@ pub fn draw_controls(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
     for k in 0..na {
         let c = colour(k);
         let id = &sc.agent_ids[k];
-        let sx = chart
-            .draw_series(LineSeries::new(
-                applied.iter().map(|p| (p.t, p.commands[k][0])),
-                c.stroke_width(1),
-            ))
-            .map_err(perr)?;
-        if !crowded(sc) {
-            sx.label(format!("{id} u_x"))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
-        }
+        data_line(
+            &mut chart,
+            applied.iter().map(|p| (p.t, p.commands[k][0])),
+            c.to_rgba(),
+            (!crowded(sc)).then(|| format!("{id} u_x")),
+        )?;
         // u_y as a lighter solid line: long dashed series of many short
         // segments render with stray strokes in plotters.
         let light = c.mix(0.45);
-        let sy = chart
-            .draw_series(LineSeries::new(
-                applied.iter().map(|p| (p.t, p.commands[k][1])),
-                light.stroke_width(1),
-            ))
-            .map_err(perr)?;
-        if !crowded(sc) {
-            sy.label(format!("{id} u_y (light)"))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], light.stroke_width(2)));
-        }
+        data_line(
+            &mut chart,
+            applied.iter().map(|p| (p.t, p.commands[k][1])),
+            light.to_rgba(),
+            (!crowded(sc)).then(|| format!("{id} u_y (light)")),
+        )?;
     }
     for (axis, name) in [(0usize, "x"), (1, "y")] {
         chart
@@ -615,16 +621,12 @@ pub fn draw_controls(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
     )?;
     for k in 0..na {
         let c = colour(k);
-        let sm = chart
-            .draw_series(LineSeries::new(
-                applied.iter().map(|p| (p.t, p.commands[k].norm())),
-                c.stroke_width(1),
-            ))
-            .map_err(perr)?;
-        if !crowded(sc) {
-            sm.label(format!("|u| {}", sc.agent_ids[k]))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
-        }
+        data_line(
+            &mut chart,
+            applied.iter().map(|p| (p.t, p.commands[k].norm())),
+            c.to_rgba(),
+            (!crowded(sc)).then(|| format!("|u| {}", sc.agent_ids[k])),
+        )?;
     }
     reference_line(&mut chart, (t0, t1), umax, RED, 1, format!("u_max = {umax} m/s"))?;
     draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
