@@ -19,11 +19,16 @@
 //! ```
 //!
 //! The last instant's command is computed (and shown to recorders) but not
-//! applied. Continuous-time mode ([`Timing::Continuous`]) integrates the
-//! noise-free closed loop `dx_k/dt = sat(law(obs_k(t, x)))` with
-//! [`crate::integrate::Dopri5`] and observes every accepted step.
+//! applied. A non-finite distance or command stops the run with
+//! [`SimError::NonFinite`]. Continuous-time mode ([`Timing::Continuous`])
+//! integrates the noise-free closed loop `dx_k/dt = sat(law(obs_k(t, x)))`
+//! with [`crate::integrate::Dopri5`] and observes every accepted step; for a
+//! barrier law, a step that would leave the barrier's domain is retried
+//! smaller (the true solution never leaves it).
 //!
 //! Cost per step is O(N + E): each agent visits its own CSR neighbour list.
+//! From [`PARALLEL_MIN_AGENTS`] agents on, the agents are split into chunks
+//! stepped in parallel; the results are the same bits for any thread count.
 
 // Agent index k addresses several parallel arrays at once.
 #![allow(clippy::needless_range_loop)]
