@@ -20,7 +20,10 @@ const REPLAY_MAX_AGENT_STEPS: f64 = 5e7;
 /// bits: nothing in a run depends on its recorder); a recorded step costs
 /// clock reads and evaluations that are output, not simulation. Larger runs
 /// subtract the time spent inside the recorder instead.
-pub fn simulate(scenario: &Scenario, recorder: &mut impl Recorder<2>) -> Result<Report<2>, SimError> {
+pub fn simulate(
+    scenario: &Scenario,
+    recorder: &mut (impl Recorder<2> + Send),
+) -> Result<Report<2>, SimError> {
     let steps = match scenario.timing {
         Timing::Sampled { rate } => scenario.duration * rate,
         Timing::Continuous { .. } => f64::INFINITY,
@@ -34,7 +37,10 @@ pub fn simulate(scenario: &Scenario, recorder: &mut impl Recorder<2>) -> Result<
     simulate_once(scenario, recorder)
 }
 
-fn simulate_once(scenario: &Scenario, recorder: &mut impl Recorder<2>) -> Result<Report<2>, SimError> {
+fn simulate_once(
+    scenario: &Scenario,
+    recorder: &mut (impl Recorder<2> + Send),
+) -> Result<Report<2>, SimError> {
     match scenario.law {
         LawKind::Blf => with_law(scenario, &scenario.blf(), recorder),
         LawKind::Qlf => with_law(
@@ -51,7 +57,7 @@ fn simulate_once(scenario: &Scenario, recorder: &mut impl Recorder<2>) -> Result
 fn with_law<L: Law<2>>(
     scenario: &Scenario,
     law: &L,
-    recorder: &mut impl Recorder<2>,
+    recorder: &mut (impl Recorder<2> + Send),
 ) -> Result<Report<2>, SimError> {
     let dynamics = SingleIntegrator {
         max_speed: scenario.control.max_speed,
@@ -81,7 +87,7 @@ fn sampled<L: Law<2>, M: MeasurementModel<2>>(
     sensing: &M,
     dynamics: &SingleIntegrator,
     rate: f64,
-    recorder: &mut impl Recorder<2>,
+    recorder: &mut (impl Recorder<2> + Send),
 ) -> Result<Report<2>, SimError> {
     let sys = System {
         formation: &scenario.formation,

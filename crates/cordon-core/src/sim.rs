@@ -426,7 +426,29 @@ where
     }
 
     /// Runs the sampled-data loop of the module docs from t = 0.
+    ///
+    /// A parallel run executes its whole loop on a worker of rayon's pool,
+    /// so each step's parallel phases split there instead of being sent to
+    /// the pool from outside, which would cost a cross-thread hand-off per
+    /// phase.
     pub fn run_sampled(
+        &mut self,
+        rate: f64,
+        duration: f64,
+        record_every: usize,
+        recorder: &mut (impl Recorder<D> + Send),
+    ) -> Result<Report<D>, SimError>
+    where
+        Y::Extra: Send,
+        T: Sync,
+    {
+        if self.parallel && rayon::current_thread_index().is_none() {
+            return rayon::scope(|_| self.run_sampled_here(rate, duration, record_every, recorder));
+        }
+        self.run_sampled_here(rate, duration, record_every, recorder)
+    }
+
+    fn run_sampled_here(
         &mut self,
         rate: f64,
         duration: f64,

@@ -80,7 +80,7 @@ fn sampled<L: Law<2>, M: MeasurementModel<2>>(
     target: &Target<2>,
     sensing: &M,
     duration: f64,
-    rec: &mut impl Recorder<2>,
+    rec: &mut (impl Recorder<2> + Send),
 ) -> Report<2> {
     let f = paper_formation();
     let dynamics = SingleIntegrator { max_speed: U_MAX };

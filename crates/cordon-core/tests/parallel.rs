@@ -115,3 +115,35 @@ fn large_ring_keeps_its_bounds_under_blf() {
     assert!(!r.metrics.bounds_violated());
     assert!(r.metrics.cyclic_order_preserved());
 }
+
+#[test]
+fn parallel_run_started_outside_the_pool_matches_serial() {
+    // From outside rayon's pool the loop moves onto a worker; same bits.
+    let (f, x0) = ring(PARALLEL_MIN_AGENTS + 100);
+    let target = Target::Stationary {
+        position: Vec2::zeros(),
+    };
+    let radius = x0[0].norm();
+    let law = Blf::new(0.12 / (radius * radius), 0.01);
+    let dynamics = SingleIntegrator { max_speed: 3.0 };
+    let noise = GaussianNoise {
+        seed: 4,
+        distance: 0.01,
+        bearing: 0.0,
+        target_velocity: 0.01,
+    };
+    let sys = System {
+        formation: &f,
+        target: &target,
+        law: &law,
+        sensing: &noise,
+        dynamics: &dynamics,
+    };
+    let mut a = Simulator::new(sys, &x0).unwrap();
+    a.set_parallel(true);
+    let ra = a.run_sampled(100.0, 0.3, 5, &mut NoRecorder).unwrap();
+    let mut b = Simulator::new(sys, &x0).unwrap();
+    b.set_parallel(false);
+    let rb = b.run_sampled(100.0, 0.3, 5, &mut NoRecorder).unwrap();
+    assert_eq!(bits(&ra), bits(&rb));
+}
