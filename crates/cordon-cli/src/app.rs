@@ -245,7 +245,7 @@ fn edge_table(sc: &Scenario, report: &Report<2>) -> String {
             st.final_distance,
             e.bounds.lower,
             e.bounds.upper,
-            if st.violated() {
+            if st.violated {
                 format!("  violated for {:.2} s", st.time_outside)
             } else {
                 String::new()
@@ -253,7 +253,7 @@ fn edge_table(sc: &Scenario, report: &Report<2>) -> String {
         );
     }
     if edges.len() > show {
-        let violated = report.metrics.edges().iter().filter(|e| e.violated()).count();
+        let violated = report.metrics.edges().iter().filter(|e| e.violated).count();
         let _ = writeln!(
             s,
             "  ... {} more edges; {violated} of {} violated; smallest margin {:.4} m",
@@ -327,7 +327,7 @@ pub fn compare_table(runs: &[(&Scenario, &Report<2>)]) -> String {
             ),
             &|_, r| {
                 let st = &r.metrics.edges()[i];
-                let mark = if st.violated() { " (violated)" } else { "" };
+                let mark = if st.violated { " (violated)" } else { "" };
                 format!("{:.4} / {:.4}{mark}", st.min, st.max)
             },
         );

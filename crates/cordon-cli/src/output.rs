@@ -413,7 +413,7 @@ pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
             min: s.min,
             max: s.max,
             final_distance: s.final_distance,
-            violated: s.violated(),
+            violated: s.violated,
             time_outside: s.time_outside,
             min_margin: s.min_margin,
             first_violation: s.first_violation,

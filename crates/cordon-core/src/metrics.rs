@@ -61,20 +61,20 @@ pub struct EdgeStats {
     pub first_violation: Option<f64>,
     /// Smallest signed margin to the nearer bound (m); negative when violated.
     pub min_margin: f64,
-}
-
-impl EdgeStats {
     /// `min <= lower` or `max >= upper`.
-    pub fn violated(&self) -> bool {
-        self.first_violation.is_some()
-    }
+    pub violated: bool,
 }
 
-/// What the step loop reads and writes per edge every instant: 16 bytes.
+/// What the step loop reads and writes per edge every instant: the
+/// smallest and largest squared distance, 16 bytes. Squares need no root
+/// per step, and `sqrt(min d²) = min d` exactly since the rounded root is
+/// monotonic. `time_outside` and `first_violation` compare d² with the
+/// squared bounds, which can differ from comparing d with the bounds only
+/// when d is within an ulp of a bound.
 #[derive(Clone, Copy, Debug)]
 struct EdgeAcc {
-    min: f64,
-    max: f64,
+    min2: f64,
+    max2: f64,
 }
 
 /// Per-edge violation record, touched only at instants the edge is outside.
@@ -86,10 +86,10 @@ struct Outside {
 }
 
 #[inline(always)]
-fn update_edge(acc: &mut EdgeAcc, out: &mut Outside, b: &EdgeBounds, d: f64, t: f64, dt: f64) {
-    acc.min = acc.min.min(d);
-    acc.max = acc.max.max(d);
-    if d <= b.lower || d >= b.upper {
+fn update_edge(acc: &mut EdgeAcc, out: &mut Outside, &[lo2, hi2]: &[f64; 2], s: f64, t: f64, dt: f64) {
+    acc.min2 = acc.min2.min(s);
+    acc.max2 = acc.max2.max(s);
+    if s <= lo2 || s >= hi2 {
         out.time += dt;
         if out.first.is_nan() {
             out.first = t;
@@ -114,6 +114,8 @@ pub struct Metrics {
     edges: Vec<EdgeAcc>,
     outside: Vec<Outside>,
     bound_table: Vec<EdgeBounds>,
+    /// (r_lo², r_hi²) of each entry of `bound_table`.
+    bound2: Vec<[f64; 2]>,
     bound_ids: Vec<u32>,
     final_distance: Vec<f64>,
     max_command2: Vec<f64>,
@@ -139,16 +141,16 @@ fn update_edges<const D: usize>(
     out: &mut [Outside],
     ends: &[[u32; 2]],
     ids: &[u32],
-    table: &[EdgeBounds],
+    table2: &[[f64; 2]],
     positions: &[Vector<D>],
     t: f64,
     dt: f64,
 ) -> bool {
     let mut finite = true;
     for (((a, o), &[i, j]), &b) in acc.iter_mut().zip(out.iter_mut()).zip(ends).zip(ids) {
-        let d = (positions[i as usize] - positions[j as usize]).norm();
-        finite &= d.is_finite();
-        update_edge(a, o, &table[b as usize], d, t, dt);
+        let s = (positions[i as usize] - positions[j as usize]).norm_squared();
+        finite &= s.is_finite();
+        update_edge(a, o, &table2[b as usize], s, t, dt);
     }
     finite
 }
@@ -161,8 +163,8 @@ impl Metrics {
         Self {
             edges: vec![
                 EdgeAcc {
-                    min: f64::INFINITY,
-                    max: f64::NEG_INFINITY,
+                    min2: f64::INFINITY,
+                    max2: f64::NEG_INFINITY,
                 };
                 e
             ],
@@ -174,6 +176,11 @@ impl Metrics {
                 e
             ],
             bound_table: formation.bound_table().to_vec(),
+            bound2: formation
+                .bound_table()
+                .iter()
+                .map(|b| [b.lower * b.lower, b.upper * b.upper])
+                .collect(),
             bound_ids: formation.edge_bound_ids().to_vec(),
             final_distance: vec![f64::NAN; e],
             max_command2: vec![0.0; n],
@@ -201,7 +208,7 @@ impl Metrics {
         let (ends, ids, table) = (
             formation.endpoints(),
             formation.edge_bound_ids(),
-            formation.bound_table(),
+            &self.bound2[..],
         );
         let positions = frame.positions;
         let finite = if self.edges.len() >= PARALLEL_MIN {
@@ -334,13 +341,17 @@ impl Metrics {
             .zip(&self.outside)
             .zip(self.bound_ids.iter().map(|&i| &self.bound_table[i as usize]))
             .zip(&self.final_distance)
-            .map(|(((a, o), b), &f)| EdgeStats {
-                min: a.min,
-                max: a.max,
-                final_distance: f,
-                time_outside: o.time,
-                first_violation: (!o.first.is_nan()).then_some(o.first),
-                min_margin: (a.min - b.lower).min(b.upper - a.max),
+            .map(|(((a, o), b), &f)| {
+                let (min, max) = (a.min2.sqrt(), a.max2.sqrt());
+                EdgeStats {
+                    min,
+                    max,
+                    final_distance: f,
+                    time_outside: o.time,
+                    first_violation: (!o.first.is_nan()).then_some(o.first),
+                    min_margin: (min - b.lower).min(b.upper - max),
+                    violated: min <= b.lower || max >= b.upper,
+                }
             })
             .collect()
     }
@@ -358,7 +369,10 @@ impl Metrics {
 
     /// Whether any edge reached or crossed a bound.
     pub fn bounds_violated(&self) -> bool {
-        self.outside.iter().any(|o| !o.first.is_nan())
+        self.edges.iter().zip(&self.bound_ids).any(|(a, &i)| {
+            let b = &self.bound_table[i as usize];
+            a.min2.sqrt() <= b.lower || a.max2.sqrt() >= b.upper
+        })
     }
 
     /// Whether every triangle kept its orientation (true without triangles).
@@ -386,7 +400,7 @@ impl Metrics {
         self.edges
             .iter()
             .zip(self.bound_ids.iter().map(|&i| &self.bound_table[i as usize]))
-            .map(|(a, b)| (a.min - b.lower).min(b.upper - a.max))
+            .map(|(a, b)| (a.min2.sqrt() - b.lower).min(b.upper - a.max2.sqrt()))
             .reduce(f64::min)
     }
 
