@@ -211,29 +211,23 @@ impl Metrics {
             &self.bound2[..],
         );
         let positions = frame.positions;
-        let finite = if self.edges.len() >= PARALLEL_MIN {
-            self.edges
-                .par_chunks_mut(CHUNK)
-                .zip(self.outside.par_chunks_mut(CHUNK))
-                .zip(ends.par_chunks(CHUNK))
-                .zip(ids.par_chunks(CHUNK))
-                .map(|(((acc, out), ends), ids)| update_edges(acc, out, ends, ids, table, positions, t, dt))
-                .reduce(|| true, |a, b| a && b)
-        } else {
-            update_edges(
-                &mut self.edges,
-                &mut self.outside,
-                ends,
-                ids,
-                table,
-                positions,
-                t,
-                dt,
-            )
+        let parallel = self.edges.len() >= PARALLEL_MIN || self.max_command2.len() >= PARALLEL_MIN;
+        let (edges, outside) = (&mut self.edges, &mut self.outside);
+        let mut edge_pass = || -> bool {
+            if parallel {
+                edges
+                    .par_chunks_mut(CHUNK)
+                    .zip(outside.par_chunks_mut(CHUNK))
+                    .zip(ends.par_chunks(CHUNK))
+                    .zip(ids.par_chunks(CHUNK))
+                    .map(|(((acc, out), ends), ids)| {
+                        update_edges(acc, out, ends, ids, table, positions, t, dt)
+                    })
+                    .reduce(|| true, |a, b| a && b)
+            } else {
+                update_edges(edges, outside, ends, ids, table, positions, t, dt)
+            }
         };
-        if !finite && self.non_finite_at.is_none() {
-            self.non_finite_at = Some(t);
-        }
         let tri = formation.triangles();
         let sign = |&[i, j, k]: &[u32; 3]| {
             orientation_sign(signed_area2(
@@ -242,51 +236,46 @@ impl Metrics {
                 &positions[k as usize],
             ))
         };
-        if self.instants == 0 {
-            if tri.len() >= PARALLEL_MIN {
-                self.triangle_sign
-                    .par_iter_mut()
-                    .zip(tri)
-                    .for_each(|(s, t)| *s = sign(t));
-            } else {
-                for (s, t) in self.triangle_sign.iter_mut().zip(tri) {
-                    *s = sign(t);
-                }
-            }
-        } else if self.order_changed_at.is_none() {
-            // A triangle that starts collinear (sign 0) takes the first
-            // orientation it shows as its reference.
+        let first = self.instants == 0;
+        let watching = self.order_changed_at.is_none();
+        let signs = &mut self.triangle_sign;
+        // Returns whether a triangle's orientation changed. A triangle that
+        // starts collinear (sign 0) takes the first orientation it shows as
+        // its reference; every reference is visited, so no short circuit.
+        let mut triangle_pass = || -> bool {
             let check = |(t, s0): (&[u32; 3], &mut i8)| {
                 let s = sign(t);
-                if *s0 == 0 {
+                if first || *s0 == 0 {
                     *s0 = s;
                     false
                 } else {
                     s != *s0
                 }
             };
-            let changed = if tri.len() >= PARALLEL_MIN {
+            if !first && !watching {
+                false
+            } else if parallel {
                 tri.par_iter()
-                    .zip(self.triangle_sign.par_iter_mut())
+                    .zip(signs.par_iter_mut())
                     .map(check)
                     .reduce(|| false, |a, b| a || b)
             } else {
-                // Not `any`: every collinear reference must be updated, so no
-                // short circuit.
                 #[allow(clippy::unnecessary_fold)]
                 let changed = tri
                     .iter()
-                    .zip(self.triangle_sign.iter_mut())
+                    .zip(signs.iter_mut())
                     .map(check)
                     .fold(false, |a, b| a || b);
                 changed
-            };
-            if changed {
-                self.order_changed_at = Some(t);
             }
-        }
-        if frame.applied {
-            // Largest |u|², and whether every command is finite.
+        };
+        let max_command2 = &mut self.max_command2;
+        let applied = frame.applied;
+        // Largest |u|², and whether every command is finite.
+        let mut command_pass = || -> bool {
+            if !applied {
+                return true;
+            }
             let update = |m: &mut [f64], u: &[Vector<D>]| {
                 let mut finite = true;
                 for (m, u) in m.iter_mut().zip(u) {
@@ -296,19 +285,28 @@ impl Metrics {
                 }
                 finite
             };
-            let finite = if self.max_command2.len() >= PARALLEL_MIN {
-                self.max_command2
+            if parallel {
+                max_command2
                     .par_chunks_mut(CHUNK)
                     .zip(frame.commands.par_chunks(CHUNK))
                     .map(|(m, u)| update(m, u))
                     .reduce(|| true, |a, b| a && b)
             } else {
-                update(&mut self.max_command2, frame.commands)
-            };
-            if !finite && self.non_finite_at.is_none() {
-                self.non_finite_at = Some(t);
+                update(max_command2, frame.commands)
             }
+        };
+        let (edges_finite, (changed, commands_finite)) = if parallel {
+            rayon::join(edge_pass, || rayon::join(triangle_pass, command_pass))
         } else {
+            (edge_pass(), (triangle_pass(), command_pass()))
+        };
+        if !(edges_finite && commands_finite) && self.non_finite_at.is_none() {
+            self.non_finite_at = Some(t);
+        }
+        if changed && self.order_changed_at.is_none() {
+            self.order_changed_at = Some(t);
+        }
+        if !applied {
             // The last instant: final distances, positions and standoff errors.
             for (d, &[i, j]) in self.final_distance.iter_mut().zip(ends) {
                 *d = (positions[i as usize] - positions[j as usize]).norm();
