@@ -155,6 +155,95 @@ fn update_edges<const D: usize>(
     finite
 }
 
+/// Updates every edge's statistics; returns whether all distances were finite.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn edge_pass<const D: usize>(
+    parallel: bool,
+    edges: &mut [EdgeAcc],
+    outside: &mut [Outside],
+    ends: &[[u32; 2]],
+    ids: &[u32],
+    table2: &[[f64; 2]],
+    positions: &[Vector<D>],
+    t: f64,
+    dt: f64,
+) -> bool {
+    if parallel {
+        edges
+            .par_chunks_mut(CHUNK)
+            .zip(outside.par_chunks_mut(CHUNK))
+            .zip(ends.par_chunks(CHUNK))
+            .zip(ids.par_chunks(CHUNK))
+            .map(|(((acc, out), ends), ids)| update_edges(acc, out, ends, ids, table2, positions, t, dt))
+            .reduce(|| true, |a, b| a && b)
+    } else {
+        update_edges(edges, outside, ends, ids, table2, positions, t, dt)
+    }
+}
+
+/// Checks every triangle's orientation against its reference; returns
+/// whether one changed. At the first instant, and for a triangle that
+/// started collinear (sign 0), the orientation seen becomes the reference.
+/// Every reference is visited (no short circuit).
+#[inline(always)]
+fn triangle_pass<const D: usize>(
+    parallel: bool,
+    tri: &[[u32; 3]],
+    signs: &mut [i8],
+    positions: &[Vector<D>],
+    first: bool,
+) -> bool {
+    let check = |(&[i, j, k], s0): (&[u32; 3], &mut i8)| {
+        let s = orientation_sign(signed_area2(
+            &positions[i as usize],
+            &positions[j as usize],
+            &positions[k as usize],
+        ));
+        if first || *s0 == 0 {
+            *s0 = s;
+            false
+        } else {
+            s != *s0
+        }
+    };
+    if parallel {
+        tri.par_iter()
+            .zip(signs.par_iter_mut())
+            .map(check)
+            .reduce(|| false, |a, b| a || b)
+    } else {
+        let mut changed = false;
+        for pair in tri.iter().zip(signs.iter_mut()) {
+            changed |= check(pair);
+        }
+        changed
+    }
+}
+
+/// Updates every agent's largest |u|²; returns whether all commands were finite.
+#[inline(always)]
+fn command_pass<const D: usize>(parallel: bool, max_command2: &mut [f64], commands: &[Vector<D>]) -> bool {
+    let update = |m: &mut [f64], u: &[Vector<D>]| {
+        let mut finite = true;
+        for (m, u) in m.iter_mut().zip(u) {
+            let n2 = u.norm_squared();
+            finite &= n2.is_finite();
+            *m = m.max(n2);
+        }
+        finite
+    };
+    if parallel {
+        max_command2
+            .par_chunks_mut(CHUNK)
+            .zip(commands.par_chunks(CHUNK))
+            .map(|(m, u)| update(m, u))
+            .reduce(|| true, |a, b| a && b)
+    } else {
+        update(max_command2, commands)
+    }
+}
+
 impl Metrics {
     /// Empty metrics for `formation`.
     pub fn new(formation: &Formation) -> Self {
@@ -212,93 +301,34 @@ impl Metrics {
         );
         let positions = frame.positions;
         let parallel = self.edges.len() >= PARALLEL_MIN || self.max_command2.len() >= PARALLEL_MIN;
-        let (edges, outside) = (&mut self.edges, &mut self.outside);
-        let mut edge_pass = || -> bool {
-            if parallel {
-                edges
-                    .par_chunks_mut(CHUNK)
-                    .zip(outside.par_chunks_mut(CHUNK))
-                    .zip(ends.par_chunks(CHUNK))
-                    .zip(ids.par_chunks(CHUNK))
-                    .map(|(((acc, out), ends), ids)| {
-                        update_edges(acc, out, ends, ids, table, positions, t, dt)
-                    })
-                    .reduce(|| true, |a, b| a && b)
-            } else {
-                update_edges(edges, outside, ends, ids, table, positions, t, dt)
-            }
-        };
         let tri = formation.triangles();
-        let sign = |&[i, j, k]: &[u32; 3]| {
-            orientation_sign(signed_area2(
-                &positions[i as usize],
-                &positions[j as usize],
-                &positions[k as usize],
-            ))
-        };
         let first = self.instants == 0;
-        let watching = self.order_changed_at.is_none();
-        let signs = &mut self.triangle_sign;
-        // Returns whether a triangle's orientation changed. A triangle that
-        // starts collinear (sign 0) takes the first orientation it shows as
-        // its reference; every reference is visited, so no short circuit.
-        let mut triangle_pass = || -> bool {
-            let check = |(t, s0): (&[u32; 3], &mut i8)| {
-                let s = sign(t);
-                if first || *s0 == 0 {
-                    *s0 = s;
-                    false
-                } else {
-                    s != *s0
-                }
-            };
-            if !first && !watching {
-                false
-            } else if parallel {
-                tri.par_iter()
-                    .zip(signs.par_iter_mut())
-                    .map(check)
-                    .reduce(|| false, |a, b| a || b)
-            } else {
-                #[allow(clippy::unnecessary_fold)]
-                let changed = tri
-                    .iter()
-                    .zip(signs.iter_mut())
-                    .map(check)
-                    .fold(false, |a, b| a || b);
-                changed
-            }
-        };
-        let max_command2 = &mut self.max_command2;
+        let watching = first || self.order_changed_at.is_none();
         let applied = frame.applied;
-        // Largest |u|², and whether every command is finite.
-        let mut command_pass = || -> bool {
-            if !applied {
-                return true;
-            }
-            let update = |m: &mut [f64], u: &[Vector<D>]| {
-                let mut finite = true;
-                for (m, u) in m.iter_mut().zip(u) {
-                    let n2 = u.norm_squared();
-                    finite &= n2.is_finite();
-                    *m = m.max(n2);
-                }
-                finite
-            };
-            if parallel {
-                max_command2
-                    .par_chunks_mut(CHUNK)
-                    .zip(frame.commands.par_chunks(CHUNK))
-                    .map(|(m, u)| update(m, u))
-                    .reduce(|| true, |a, b| a && b)
-            } else {
-                update(max_command2, frame.commands)
-            }
-        };
+        let (edges, outside, signs, max_command2) = (
+            &mut self.edges,
+            &mut self.outside,
+            &mut self.triangle_sign,
+            &mut self.max_command2,
+        );
         let (edges_finite, (changed, commands_finite)) = if parallel {
-            rayon::join(edge_pass, || rayon::join(triangle_pass, command_pass))
+            rayon::join(
+                || edge_pass(true, edges, outside, ends, ids, table, positions, t, dt),
+                || {
+                    rayon::join(
+                        || watching && triangle_pass(true, tri, signs, positions, first),
+                        || !applied || command_pass(true, max_command2, frame.commands),
+                    )
+                },
+            )
         } else {
-            (edge_pass(), (triangle_pass(), command_pass()))
+            (
+                edge_pass(false, edges, outside, ends, ids, table, positions, t, dt),
+                (
+                    watching && triangle_pass(false, tri, signs, positions, first),
+                    !applied || command_pass(false, max_command2, frame.commands),
+                ),
+            )
         };
         if !(edges_finite && commands_finite) && self.non_finite_at.is_none() {
             self.non_finite_at = Some(t);
