@@ -120,9 +120,22 @@ type TimeChart<'a, 'b> = ChartContext<
 fn time_chart<'a, 'b>(
     area: &'a Area<'b>,
     caption: String,
-    (t0, t1): (f64, f64),
-    (y0, y1): (f64, f64),
+    t: (f64, f64),
+    y: (f64, f64),
     y_desc: &str,
+) -> Result<TimeChart<'a, 'b>> {
+    styled_chart(area, caption, t, y, ("t (s)", y_desc), &|x: &f64| tick(*x))
+}
+
+/// A chart with the common style (caption, margins, fonts, light grid),
+/// axis descriptions `x_desc`, `y_desc` and x tick labels from `x_label`.
+fn styled_chart<'a, 'b>(
+    area: &'a Area<'b>,
+    caption: String,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+    (x_desc, y_desc): (&str, &str),
+    x_label: &dyn Fn(&f64) -> String,
 ) -> Result<TimeChart<'a, 'b>> {
     let mut chart = ChartBuilder::on(area)
         .caption(caption, (FONT, 22))
@@ -130,18 +143,37 @@ fn time_chart<'a, 'b>(
         .margin_right(36)
         .x_label_area_size(40)
         .y_label_area_size(64)
-        .build_cartesian_2d(t0..t1, y0..y1)
+        .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(perr)?;
     chart
         .configure_mesh()
-        .x_desc("t (s)")
+        .x_desc(x_desc)
         .y_desc(y_desc)
+        .x_label_formatter(x_label)
         .label_style((FONT, 15))
         .axis_desc_style((FONT, 17))
         .light_line_style(BLACK.mix(0.06))
         .draw()
         .map_err(perr)?;
     Ok(chart)
+}
+
+/// A line through `points` with a marker at each, and a legend entry.
+fn marked_line<'a, 'b: 'a>(
+    chart: &mut TimeChart<'a, 'b>,
+    points: Vec<(f64, f64)>,
+    colour: RGBColor,
+    label: &str,
+) -> Result<()> {
+    chart
+        .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
+        .map_err(perr)?
+        .label(label)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], colour.stroke_width(2)));
+    chart
+        .draw_series(points.into_iter().map(|p| Circle::new(p, 4, colour.filled())))
+        .map_err(perr)?;
+    Ok(())
 }
 
 /// A data series one pixel wide (plotters renders thicker lines as polygons
@@ -212,14 +244,12 @@ pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
             "margin (m)",
         )?;
         let c = colour(0);
-        chart
-            .draw_series(LineSeries::new(
-                tr.points.iter().map(|p| (p.t, p.min_margin)),
-                c.stroke_width(1),
-            ))
-            .map_err(perr)?
-            .label("min over edges of min(d - lower, upper - d)")
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(1)));
+        data_line(
+            &mut chart,
+            tr.points.iter().map(|p| (p.t, p.min_margin)),
+            c.to_rgba(),
+            Some("min over edges of min(d - lower, upper - d)".into()),
+        )?;
         reference_line(&mut chart, (t0, t1), 0.0, RED, 1, "a bound")?;
         draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
         return draw_target_distances(&bottom, run, t0, t1);
@@ -243,14 +273,12 @@ pub fn draw_distances(area: &Area<'_>, run: &Run<'_>) -> Result<()> {
     for (i, e) in edges.iter().enumerate() {
         let c = colour(i);
         let [a, b] = sc.edge_ids(e);
-        chart
-            .draw_series(LineSeries::new(
-                tr.points.iter().map(|p| (p.t, p.edge_distances[i])),
-                c.stroke_width(1),
-            ))
-            .map_err(perr)?
-            .label(format!("d {a}-{b}"))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(1)));
+        data_line(
+            &mut chart,
+            tr.points.iter().map(|p| (p.t, p.edge_distances[i])),
+            c.to_rgba(),
+            Some(format!("d {a}-{b}")),
+        )?;
         for bound in [e.bounds.lower, e.bounds.upper] {
             chart
                 .draw_series(DashedLineSeries::new(
@@ -876,48 +904,27 @@ pub fn write_sweep_line(
         };
         let mut order: Vec<usize> = (0..xs.len()).collect();
         order.sort_by(|&a, &b| xs[a].total_cmp(&xs[b]));
-        let mut chart = ChartBuilder::on(&top)
-            .caption(format!("{name}: {runs} seeds per value"), (FONT, 22))
-            .margin(14)
-            .margin_right(36)
-            .x_label_area_size(44)
-            .y_label_area_size(64)
-            .build_cartesian_2d(x0..x1, -0.02..1.05)
-            .map_err(perr)?;
-        chart
-            .configure_mesh()
-            .x_desc(key)
-            .y_desc("fraction of runs")
-            .x_label_formatter(&fmt)
-            .label_style((FONT, 15))
-            .axis_desc_style((FONT, 17))
-            .light_line_style(BLACK.mix(0.06))
-            .draw()
-            .map_err(perr)?;
-        let series = [
-            (
-                "bounds violated",
-                PALETTE[3],
-                rates.iter().map(|r| r.0).collect::<Vec<_>>(),
-            ),
-            (
-                "cyclic order changed",
-                PALETTE[0],
-                rates.iter().map(|r| r.1).collect::<Vec<_>>(),
-            ),
-        ];
-        for (label, c, vals) in series.iter() {
-            let c = *c;
-            let pts: Vec<(f64, f64)> = order.iter().map(|&i| (xs[i], vals[i])).collect();
-            chart
-                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-                .map_err(perr)?
-                .label(*label)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
-            chart
-                .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, c.filled())))
-                .map_err(perr)?;
-        }
+        let mut chart = styled_chart(
+            &top,
+            format!("{name}: {runs} seeds per value"),
+            (x0, x1),
+            (-0.02, 1.05),
+            (key, "fraction of runs"),
+            &fmt,
+        )?;
+        let line = |vals: Vec<f64>| order.iter().map(|&i| (xs[i], vals[i])).collect::<Vec<_>>();
+        marked_line(
+            &mut chart,
+            line(rates.iter().map(|r| r.0).collect()),
+            PALETTE[3],
+            "bounds violated",
+        )?;
+        marked_line(
+            &mut chart,
+            line(rates.iter().map(|r| r.1).collect()),
+            PALETTE[0],
+            "cyclic order changed",
+        )?;
         draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
         let (y0, y1) = range(
             rates
@@ -927,43 +934,22 @@ pub fn write_sweep_line(
                 .chain([0.0]),
             0.08,
         );
-        let mut chart = ChartBuilder::on(&bottom)
-            .caption(format!("{name}: margin to the nearest bound"), (FONT, 22))
-            .margin(14)
-            .margin_right(36)
-            .x_label_area_size(44)
-            .y_label_area_size(64)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(perr)?;
-        chart
-            .configure_mesh()
-            .x_desc(key)
-            .y_desc("margin (m)")
-            .x_label_formatter(&fmt)
-            .label_style((FONT, 15))
-            .axis_desc_style((FONT, 17))
-            .light_line_style(BLACK.mix(0.06))
-            .draw()
-            .map_err(perr)?;
+        let mut chart = styled_chart(
+            &bottom,
+            format!("{name}: margin to the nearest bound"),
+            (x0, x1),
+            (y0, y1),
+            (key, "margin (m)"),
+            &fmt,
+        )?;
         reference_line(&mut chart, (x0, x1), 0.0, RED, 1, "a bound (margin 0)")?;
-        for (label, c, vals) in [
-            (
-                "worst run",
-                PALETTE[3],
-                rates.iter().map(|r| r.2).collect::<Vec<_>>(),
-            ),
-            ("median run", PALETTE[2], medians.to_vec()),
-        ] {
-            let pts: Vec<(f64, f64)> = order.iter().map(|&i| (xs[i], vals[i])).collect();
-            chart
-                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-                .map_err(perr)?
-                .label(label)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
-            chart
-                .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, c.filled())))
-                .map_err(perr)?;
-        }
+        marked_line(
+            &mut chart,
+            line(rates.iter().map(|r| r.2).collect()),
+            PALETTE[3],
+            "worst run",
+        )?;
+        marked_line(&mut chart, line(medians.to_vec()), PALETTE[2], "median run")?;
         draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
         root.present().map_err(perr)?;
     }
