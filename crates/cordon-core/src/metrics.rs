@@ -85,18 +85,6 @@ struct Outside {
     first: f64,
 }
 
-#[inline(always)]
-fn update_edge(acc: &mut EdgeAcc, out: &mut Outside, &[lo2, hi2]: &[f64; 2], s: f64, t: f64, dt: f64) {
-    acc.min2 = acc.min2.min(s);
-    acc.max2 = acc.max2.max(s);
-    if s <= lo2 || s >= hi2 {
-        out.time += dt;
-        if out.first.is_nan() {
-            out.first = t;
-        }
-    }
-}
-
 /// Per-agent results.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AgentStats {
@@ -132,53 +120,68 @@ pub struct Metrics {
     instants: usize,
 }
 
-/// Updates the statistics of the edges `acc`/`out` (with endpoints `ends`
-/// and bound ids `ids`) from the true positions.
+/// What the edge pass reads at one instant.
+#[derive(Clone, Copy)]
+struct EdgeInputs<'a, const D: usize> {
+    /// Endpoints of every edge.
+    ends: &'a [[u32; 2]],
+    /// Bound-table index of every edge.
+    ids: &'a [u32],
+    /// (r_lo², r_hi²) per bound-table entry.
+    table2: &'a [[f64; 2]],
+    /// True positions (m).
+    positions: &'a [Vector<D>],
+    /// Time (s) and the interval since the previous instant (s).
+    t: f64,
+    dt: f64,
+}
+
+/// Updates the edges `acc`/`out`, which are `inp.ends[..]`'s edges, from
+/// the true positions; returns whether every distance was finite.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn update_edges<const D: usize>(
     acc: &mut [EdgeAcc],
     out: &mut [Outside],
     ends: &[[u32; 2]],
     ids: &[u32],
-    table2: &[[f64; 2]],
-    positions: &[Vector<D>],
-    t: f64,
-    dt: f64,
+    inp: EdgeInputs<'_, D>,
 ) -> bool {
     let mut finite = true;
     for (((a, o), &[i, j]), &b) in acc.iter_mut().zip(out.iter_mut()).zip(ends).zip(ids) {
-        let s = (positions[i as usize] - positions[j as usize]).norm_squared();
+        let s = (inp.positions[i as usize] - inp.positions[j as usize]).norm_squared();
         finite &= s.is_finite();
-        update_edge(a, o, &table2[b as usize], s, t, dt);
+        let [lo2, hi2] = inp.table2[b as usize];
+        a.min2 = a.min2.min(s);
+        a.max2 = a.max2.max(s);
+        if s <= lo2 || s >= hi2 {
+            o.time += inp.dt;
+            if o.first.is_nan() {
+                o.first = inp.t;
+            }
+        }
     }
     finite
 }
 
-/// Updates every edge's statistics; returns whether all distances were finite.
+/// Updates every edge's statistics, in parallel chunks or in one loop;
+/// returns whether all distances were finite.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn edge_pass<const D: usize>(
     parallel: bool,
     edges: &mut [EdgeAcc],
     outside: &mut [Outside],
-    ends: &[[u32; 2]],
-    ids: &[u32],
-    table2: &[[f64; 2]],
-    positions: &[Vector<D>],
-    t: f64,
-    dt: f64,
+    inp: EdgeInputs<'_, D>,
 ) -> bool {
     if parallel {
         edges
             .par_chunks_mut(CHUNK)
             .zip(outside.par_chunks_mut(CHUNK))
-            .zip(ends.par_chunks(CHUNK))
-            .zip(ids.par_chunks(CHUNK))
-            .map(|(((acc, out), ends), ids)| update_edges(acc, out, ends, ids, table2, positions, t, dt))
+            .zip(inp.ends.par_chunks(CHUNK))
+            .zip(inp.ids.par_chunks(CHUNK))
+            .map(|(((acc, out), ends), ids)| update_edges(acc, out, ends, ids, inp))
             .reduce(|| true, |a, b| a && b)
     } else {
-        update_edges(edges, outside, ends, ids, table2, positions, t, dt)
+        update_edges(edges, outside, inp.ends, inp.ids, inp)
     }
 }
 
@@ -294,11 +297,15 @@ impl Metrics {
     pub fn observe<const D: usize>(&mut self, formation: &Formation, frame: &Frame<'_, D>) {
         let t = frame.t;
         let dt = self.last_t.map_or(0.0, |t0| t - t0);
-        let (ends, ids, table) = (
-            formation.endpoints(),
-            formation.edge_bound_ids(),
-            &self.bound2[..],
-        );
+        let ends = formation.endpoints();
+        let inp = EdgeInputs {
+            ends,
+            ids: formation.edge_bound_ids(),
+            table2: &self.bound2,
+            positions: frame.positions,
+            t,
+            dt,
+        };
         let positions = frame.positions;
         let parallel = self.edges.len() >= PARALLEL_MIN || self.max_command2.len() >= PARALLEL_MIN;
         let tri = formation.triangles();
@@ -313,7 +320,7 @@ impl Metrics {
         );
         let (edges_finite, (changed, commands_finite)) = if parallel {
             rayon::join(
-                || edge_pass(true, edges, outside, ends, ids, table, positions, t, dt),
+                || edge_pass(true, edges, outside, inp),
                 || {
                     rayon::join(
                         || watching && triangle_pass(true, tri, signs, positions, first),
@@ -323,7 +330,7 @@ impl Metrics {
             )
         } else {
             (
-                edge_pass(false, edges, outside, ends, ids, table, positions, t, dt),
+                edge_pass(false, edges, outside, inp),
                 (
                     watching && triangle_pass(false, tri, signs, positions, first),
                     !applied || command_pass(false, max_command2, frame.commands),
