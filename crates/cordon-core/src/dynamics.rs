@@ -5,6 +5,7 @@
 //! model is [`SingleIntegrator`]; richer vehicles (a multirotor with a
 //! cascaded velocity loop) implement the same trait with a larger state.
 
+use crate::edge_once::{LANES, TILE};
 use crate::geometry::Vector;
 
 /// The velocity saturation of eq. (sat_control):
@@ -45,6 +46,16 @@ pub trait AgentDynamics<const D: usize>: Sync {
     /// The command the vehicle accepts for a requested velocity (m/s).
     fn saturate(&self, command: Vector<D>) -> Vector<D>;
 
+    /// [`Self::saturate`] of every command in `commands` (m/s), for the
+    /// simulator's vectorised path; must give the same bits as `saturate`
+    /// on each (the default calls it on each).
+    #[inline(always)]
+    fn saturate_all(&self, commands: &mut [Vector<D>]) {
+        for u in commands {
+            *u = self.saturate(*u);
+        }
+    }
+
     /// Advances one agent by `dt` (s) with `command` (already saturated) held.
     fn advance(&self, position: &mut Vector<D>, extra: &mut Self::Extra, command: Vector<D>, dt: f64);
 }
@@ -67,6 +78,43 @@ impl<const D: usize> AgentDynamics<D> for SingleIntegrator {
     #[inline(always)]
     fn saturate(&self, command: Vector<D>) -> Vector<D> {
         saturate(command, self.max_speed)
+    }
+
+    /// The square roots and divisions in vector lanes, [`TILE`] commands
+    /// at a time; a tile with a command that is not finite goes through the
+    /// scalar [`saturate`].
+    #[inline(always)]
+    fn saturate_all(&self, commands: &mut [Vector<D>]) {
+        use wide::f64x8;
+        let m = self.max_speed;
+        let shrink = f64x8::splat(1.0 - 4.0 * f64::EPSILON);
+        // n2 then holds the factors; zeros past a short tile's end give
+        // factors nobody reads.
+        let mut n2 = [0.0; TILE];
+        for tile in commands.chunks_mut(TILE) {
+            let mut finite = true;
+            for (n, u) in n2.iter_mut().zip(tile.iter()) {
+                *n = u.norm_squared();
+                finite &= n.is_finite();
+            }
+            if !finite {
+                for u in tile {
+                    *u = saturate(*u, m);
+                }
+                continue;
+            }
+            let mut factor = [0.0; TILE];
+            for i in (0..tile.len().div_ceil(LANES) * LANES).step_by(LANES) {
+                let n = f64x8::new(n2[i..i + LANES].try_into().expect("8 lanes"));
+                let f = f64x8::splat(m) / n.sqrt() * shrink;
+                factor[i..i + LANES].copy_from_slice(&f.to_array());
+            }
+            for ((u, &n), &f) in tile.iter_mut().zip(&n2).zip(&factor) {
+                if n > m * m {
+                    *u *= f;
+                }
+            }
+        }
     }
 
     #[inline(always)]

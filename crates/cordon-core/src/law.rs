@@ -49,6 +49,15 @@ pub trait Law<const D: usize>: Sync + Send {
 
     /// A short name ("blf", "qlf").
     fn name(&self) -> &'static str;
+
+    /// The law's [`Pairwise`] form, if it has one. A law that returns `Some`
+    /// promises that [`Law::command`] computes exactly
+    /// `combine(Σ_j φ(offset_j))` as [`Pairwise`] describes, summing the
+    /// neighbours in the order given, so that the simulator may evaluate
+    /// each edge's term once when measurements are exact.
+    fn pairwise(&self) -> Option<Pairwise> {
+        None
+    }
 }
 
 /// `u_k = v_T - K_T ∇U_k - K Σ_j edge(n_j)`: the gradient descent both laws
@@ -64,8 +73,122 @@ fn descend<const D: usize>(
     for n in obs.neighbours {
         f += edge(n);
     }
-    let g = target_gradient(&obs.to_target, obs.standoff) * target_gain + f * formation_gain;
-    obs.target_velocity - g
+    combine(
+        &obs.to_target,
+        obs.standoff,
+        &obs.target_velocity,
+        &f,
+        target_gain,
+        formation_gain,
+    )
+}
+
+/// `v_T - (K_T (|x_kT|² - R_k²) x_kT + K f)` for the summed formation term
+/// `f = Σ_j φ(x_kj)`: the last step of every pairwise law, shared with the
+/// simulator's edge-once path so that both give the same bits.
+#[inline(always)]
+pub(crate) fn combine<const D: usize>(
+    to_target: &Vector<D>,
+    standoff: f64,
+    target_velocity: &Vector<D>,
+    f: &Vector<D>,
+    target_gain: f64,
+    formation_gain: f64,
+) -> Vector<D> {
+    let g = target_gradient(to_target, standoff) * target_gain + f * formation_gain;
+    target_velocity - g
+}
+
+/// The common form of the BLF and QLF laws:
+///
+/// ```text
+/// u_k = v_T - K_T (|x_kT|² - R_k²) x_kT - K Σ_j φ(x_kj),   φ(x) = g(|x|²) x
+/// ```
+///
+/// with the scalar `g` of [`EdgeTerm`]. `φ` is odd, `φ(-x) = -φ(x)`, and
+/// exactly so in floating point (`|-x|² = |x|²` bit for bit, and negation
+/// is exact). With exact measurements the two ends of an edge therefore see
+/// opposite terms, and a simulator may evaluate each edge once and hand the
+/// term to both ends with the same bits as each agent evaluating its own.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pairwise {
+    /// K_T (1/(m² s)).
+    pub target_gain: f64,
+    /// K (m²/s for the BLF, 1/(m² s) for the QLF).
+    pub formation_gain: f64,
+    /// The edge term φ.
+    pub term: EdgeTerm,
+}
+
+/// The scalar `g(s)` of an edge term `φ(x) = g(|x|²) x`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum EdgeTerm {
+    /// The BLF gradient under the domain policy of [`Blf`], with its clamp fraction.
+    Barrier {
+        /// ε / min(r² - r_lo², r_hi² - r²).
+        clamp: f64,
+    },
+    /// The QLF gradient `g(s) = s - r²`.
+    Quadratic,
+}
+
+/// An edge's squared bounds and clamp window, computed once per distinct
+/// bounds (m²).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EdgeConstants {
+    /// r_lo².
+    pub lo2: f64,
+    /// r_hi².
+    pub hi2: f64,
+    /// r².
+    pub r2: f64,
+    /// Lower end of the clamp window, r_lo² + ε (barrier only).
+    pub s_min: f64,
+    /// Upper end of the clamp window, r_hi² - ε (barrier only).
+    pub s_max: f64,
+}
+
+impl EdgeTerm {
+    /// The constants `g` needs for an edge with these bounds.
+    #[inline(always)]
+    pub fn constants(&self, bounds: &EdgeBounds) -> EdgeConstants {
+        let (lo2, hi2, r2) = squares(bounds);
+        let eps = match *self {
+            // ε is a fraction of the smaller margin in squared distance, so
+            // the window always contains r² and the term's sign is never
+            // flipped.
+            EdgeTerm::Barrier { clamp } => clamp * (r2 - lo2).min(hi2 - r2),
+            EdgeTerm::Quadratic => 0.0,
+        };
+        EdgeConstants {
+            lo2,
+            hi2,
+            r2,
+            s_min: lo2 + eps,
+            s_max: hi2 - eps,
+        }
+    }
+
+    /// `g(s)` (1/m² for the barrier, m² for the quadratic) at the squared
+    /// distance `s` (m²); finite for every finite `s`.
+    #[inline(always)]
+    pub fn scale(&self, s: f64, c: &EdgeConstants) -> f64 {
+        match *self {
+            EdgeTerm::Barrier { .. } => barrier_scale_clamped(s, c),
+            EdgeTerm::Quadratic => s - c.r2,
+        }
+    }
+}
+
+/// The barrier's `g(s)` at `s` clamped into `[s_min, s_max]`.
+#[inline(always)]
+pub(crate) fn barrier_scale_clamped(s: f64, c: &EdgeConstants) -> f64 {
+    // Two selects rather than `f64::max`/`min`: the same values for every
+    // non-NaN `s` (a NaN `s` comes from a NaN offset, which makes the term
+    // NaN either way), and they vectorise.
+    let s = if s < c.s_min { c.s_min } else { s };
+    let s = if s > c.s_max { c.s_max } else { s };
+    barrier_scale_unchecked(s, c.lo2, c.hi2, c.r2)
 }
 
 /// The barrier Lyapunov function law, eq. (blf_control):
@@ -121,20 +244,8 @@ impl Blf {
     /// `∇_{x_kj} V_kj` under the domain policy: finite for every input.
     #[inline]
     pub fn edge_gradient<const D: usize>(&self, offset: &Vector<D>, bounds: &EdgeBounds) -> Vector<D> {
-        let (lo2, hi2, r2) = squares(bounds);
-        // ε is a fraction of the smaller margin in squared distance, so the
-        // window always contains r² and the term's sign is never flipped.
-        let eps = self.clamp * (r2 - lo2).min(hi2 - r2);
-        let (s_min, s_max) = (lo2 + eps, hi2 - eps);
-        let s = offset.norm_squared();
-        // Inside the clamp (the usual case) the branch is predicted and
-        // keeps the min/max off the dependency chain.
-        let s = if s > s_min && s < s_max {
-            s
-        } else {
-            s.max(s_min).min(s_max)
-        };
-        offset * barrier_scale_unchecked(s, lo2, hi2, r2)
+        let term = EdgeTerm::Barrier { clamp: self.clamp };
+        offset * barrier_scale_clamped(offset.norm_squared(), &term.constants(bounds))
     }
 }
 
@@ -156,6 +267,14 @@ impl<const D: usize> Law<D> for Blf {
 
     fn name(&self) -> &'static str {
         "blf"
+    }
+
+    fn pairwise(&self) -> Option<Pairwise> {
+        Some(Pairwise {
+            target_gain: self.target_gain,
+            formation_gain: self.formation_gain,
+            term: EdgeTerm::Barrier { clamp: self.clamp },
+        })
     }
 }
 
@@ -193,6 +312,14 @@ impl<const D: usize> Law<D> for Qlf {
 
     fn name(&self) -> &'static str {
         "qlf"
+    }
+
+    fn pairwise(&self) -> Option<Pairwise> {
+        Some(Pairwise {
+            target_gain: self.target_gain,
+            formation_gain: self.formation_gain,
+            term: EdgeTerm::Quadratic,
+        })
     }
 }
 

@@ -22,6 +22,7 @@
 //! uses the first two axes (the ground plane).
 
 pub mod dynamics;
+pub mod edge_once;
 pub mod formation;
 pub mod generate;
 pub mod geometry;

@@ -72,14 +72,14 @@ pub struct EdgeStats {
 /// squared bounds, which can differ from comparing d with the bounds only
 /// when d is within an ulp of a bound.
 #[derive(Clone, Copy, Debug)]
-struct EdgeAcc {
+pub(crate) struct EdgeAcc {
     min2: f64,
     max2: f64,
 }
 
 /// Per-edge violation record, touched only at instants the edge is outside.
 #[derive(Clone, Copy, Debug)]
-struct Outside {
+pub(crate) struct Outside {
     time: f64,
     /// NaN until the first violation.
     first: f64,
@@ -94,6 +94,22 @@ pub struct AgentStats {
     pub final_standoff_error: f64,
     /// Final position (m), first three axes.
     pub final_position: [f64; 3],
+}
+
+/// What one instant's passes update, borrowed from [`Metrics`].
+pub(crate) struct Parts<'a> {
+    /// Time since the previous instant (s).
+    pub dt: f64,
+    /// The first instant: triangle orientations become the references.
+    pub first: bool,
+    /// Whether triangles still need checking.
+    pub watching: bool,
+    /// (r_lo², r_hi²) per bound-table entry.
+    pub bound2: &'a [[f64; 2]],
+    pub edges: &'a mut [EdgeAcc],
+    pub outside: &'a mut [Outside],
+    pub signs: &'a mut [i8],
+    pub max_command2: &'a mut [f64],
 }
 
 /// Accumulates the run's metrics.
@@ -149,18 +165,36 @@ fn update_edges<const D: usize>(
     let mut finite = true;
     for (((a, o), &[i, j]), &b) in acc.iter_mut().zip(out.iter_mut()).zip(ends).zip(ids) {
         let s = (inp.positions[i as usize] - inp.positions[j as usize]).norm_squared();
-        finite &= s.is_finite();
         let [lo2, hi2] = inp.table2[b as usize];
-        a.min2 = a.min2.min(s);
-        a.max2 = a.max2.max(s);
-        if s <= lo2 || s >= hi2 {
-            o.time += inp.dt;
-            if o.first.is_nan() {
-                o.first = inp.t;
-            }
-        }
+        finite &= edge_update(a, o, s, lo2, hi2, inp.t, inp.dt);
     }
     finite
+}
+
+/// One edge's update from its true squared distance `s` and squared bounds
+/// (m²) at time `t`, `dt` after the previous instant (s); returns whether
+/// `s` was finite.
+#[inline(always)]
+pub(crate) fn edge_update(
+    a: &mut EdgeAcc,
+    o: &mut Outside,
+    s: f64,
+    lo2: f64,
+    hi2: f64,
+    t: f64,
+    dt: f64,
+) -> bool {
+    // Selects rather than `f64::min`/`max`: the same results (a NaN `s`
+    // leaves both unchanged either way) without the NaN fix-ups.
+    a.min2 = if s < a.min2 { s } else { a.min2 };
+    a.max2 = if s > a.max2 { s } else { a.max2 };
+    if s <= lo2 || s >= hi2 {
+        o.time += dt;
+        if o.first.is_nan() {
+            o.first = t;
+        }
+    }
+    s.is_finite()
 }
 
 /// Updates every edge's statistics, in parallel chunks or in one loop;
@@ -190,7 +224,7 @@ fn edge_pass<const D: usize>(
 /// started collinear (sign 0), the orientation seen becomes the reference.
 /// Every reference is visited (no short circuit).
 #[inline(always)]
-fn triangle_pass<const D: usize>(
+pub(crate) fn triangle_pass<const D: usize>(
     parallel: bool,
     tri: &[[u32; 3]],
     signs: &mut [i8],
@@ -296,28 +330,22 @@ impl Metrics {
     /// O(N + E + triangles).
     pub fn observe<const D: usize>(&mut self, formation: &Formation, frame: &Frame<'_, D>) {
         let t = frame.t;
-        let dt = self.last_t.map_or(0.0, |t0| t - t0);
         let ends = formation.endpoints();
+        let parallel = self.edges.len() >= PARALLEL_MIN || self.max_command2.len() >= PARALLEL_MIN;
+        let positions = frame.positions;
+        let applied = frame.applied;
+        let tri = formation.triangles();
+        let p = self.parts(t);
         let inp = EdgeInputs {
             ends,
             ids: formation.edge_bound_ids(),
-            table2: &self.bound2,
-            positions: frame.positions,
+            table2: p.bound2,
+            positions,
             t,
-            dt,
+            dt: p.dt,
         };
-        let positions = frame.positions;
-        let parallel = self.edges.len() >= PARALLEL_MIN || self.max_command2.len() >= PARALLEL_MIN;
-        let tri = formation.triangles();
-        let first = self.instants == 0;
-        let watching = first || self.order_changed_at.is_none();
-        let applied = frame.applied;
-        let (edges, outside, signs, max_command2) = (
-            &mut self.edges,
-            &mut self.outside,
-            &mut self.triangle_sign,
-            &mut self.max_command2,
-        );
+        let (first, watching) = (p.first, p.watching);
+        let (edges, outside, signs, max_command2) = (p.edges, p.outside, p.signs, p.max_command2);
         let (edges_finite, (changed, commands_finite)) = if parallel {
             rayon::join(
                 || edge_pass(true, edges, outside, inp),
@@ -337,6 +365,41 @@ impl Metrics {
                 ),
             )
         };
+        self.conclude(formation, frame, edges_finite, changed, commands_finite);
+    }
+
+    /// The per-instant state the passes of [`Self::observe`] update, for an
+    /// instant at `t` (s): the simulator's fused path updates it itself.
+    pub(crate) fn parts(&mut self, t: f64) -> Parts<'_> {
+        let first = self.instants == 0;
+        Parts {
+            dt: self.last_t.map_or(0.0, |t0| t - t0),
+            first,
+            watching: first || self.order_changed_at.is_none(),
+            bound2: &self.bound2,
+            edges: &mut self.edges,
+            outside: &mut self.outside,
+            signs: &mut self.triangle_sign,
+            max_command2: &mut self.max_command2,
+        }
+    }
+
+    /// Completes an instant whose passes ran: `edges_finite` and
+    /// `commands_finite` from the edge and command passes, `changed` from the
+    /// triangle pass. Reads `frame.positions` and `frame.target_distances`
+    /// only at the last instant (`!frame.applied`).
+    pub(crate) fn conclude<const D: usize>(
+        &mut self,
+        formation: &Formation,
+        frame: &Frame<'_, D>,
+        edges_finite: bool,
+        changed: bool,
+        commands_finite: bool,
+    ) {
+        let t = frame.t;
+        let ends = formation.endpoints();
+        let positions = frame.positions;
+        let applied = frame.applied;
         if !(edges_finite && commands_finite) && self.non_finite_at.is_none() {
             self.non_finite_at = Some(t);
         }

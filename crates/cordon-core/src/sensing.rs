@@ -25,6 +25,13 @@ pub trait MeasurementModel<const D: usize>: Sync {
 
     /// An estimate of the true target velocity `truth` (m/s).
     fn target_velocity(&self, stream: &mut Self::Stream, truth: Vector<D>) -> Vector<D>;
+
+    /// Whether every measurement is the truth, unchanged, and draws nothing.
+    /// The simulator then evaluates each edge's term once for both ends
+    /// (see [`crate::law::Pairwise`]).
+    fn is_exact(&self) -> bool {
+        false
+    }
 }
 
 /// Exact measurements.
@@ -44,6 +51,10 @@ impl<const D: usize> MeasurementModel<D> for Perfect {
     #[inline(always)]
     fn target_velocity(&self, _: &mut (), truth: Vector<D>) -> Vector<D> {
         truth
+    }
+
+    fn is_exact(&self) -> bool {
+        true
     }
 }
 

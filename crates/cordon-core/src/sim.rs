@@ -40,12 +40,13 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use crate::dynamics::{AgentDynamics, SingleIntegrator};
+use crate::edge_once::{edge_terms, EdgeObserver, EdgeOnce, TILE};
 use crate::formation::Formation;
 use crate::geometry::Vector;
 use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
 use crate::law::{Law, NeighbourObservation, Observation};
 use crate::lyapunov::Lyapunov;
-use crate::metrics::{Frame, Metrics};
+use crate::metrics::{triangle_pass, Frame, Metrics};
 use crate::sensing::{MeasurementModel, Perfect};
 use crate::target::TargetMotion;
 
@@ -239,7 +240,13 @@ pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentD
     target_distances: Vec<f64>,
     lyapunov: Option<Lyapunov>,
     parallel: bool,
+    /// Exact measurements and a pairwise law: each edge's term once.
+    edge_once: Option<EdgeOnce<D>>,
+    use_edge_once: bool,
 }
+
+/// Edges per parallel task of the edge pass.
+const EDGE_CHUNK: usize = 4096;
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -312,6 +319,11 @@ where
             target_distances: vec![0.0; n],
             lyapunov: sys.law.lyapunov(),
             parallel: n >= PARALLEL_MIN_AGENTS,
+            edge_once: match (sys.sensing.is_exact(), sys.law.pairwise()) {
+                (true, Some(form)) => EdgeOnce::new(sys.formation, form),
+                _ => None,
+            },
+            use_edge_once: true,
             sys,
         })
     }
@@ -320,6 +332,19 @@ where
     /// are the same bits either way.
     pub fn set_parallel(&mut self, parallel: bool) {
         self.parallel = parallel;
+    }
+
+    /// Turns the edge-once evaluation of exact-measurement pairwise laws
+    /// on (the default) or off, which makes every agent evaluate its own
+    /// observation with [`Law::command`]; the results are the same bits
+    /// either way.
+    pub fn set_edge_once(&mut self, on: bool) {
+        self.use_edge_once = on;
+    }
+
+    /// Whether commands come from the edge-once path (see [`crate::edge_once`]).
+    pub fn edge_once(&self) -> bool {
+        self.use_edge_once && self.edge_once.is_some()
     }
 
     /// True agent positions (m).
@@ -340,6 +365,7 @@ where
                 .iter()
                 .map(|s| s.len() * size_of::<NeighbourObservation<'_, D>>())
                 .sum::<usize>()
+            + self.edge_once.as_ref().map_or(0, |e| e.memory_bytes())
     }
 
     /// The commands of the last [`Self::decide`] (m/s).
@@ -356,6 +382,9 @@ where
 
     #[inline]
     fn decide_with(&mut self, xt: Vector<D>, vt: Vector<D>) {
+        if self.use_edge_once && self.edge_once.is_some() {
+            return self.decide_edge_once(xt, vt);
+        }
         let sys = self.sys;
         let positions = &self.positions;
         if self.parallel {
@@ -397,6 +426,69 @@ where
                 );
             }
         }
+    }
+
+    /// The edge-once decide: edge terms, then every agent's sum.
+    #[inline]
+    fn decide_edge_once(&mut self, xt: Vector<D>, vt: Vector<D>) {
+        let eo = self.edge_once.as_mut().expect("edge-once state");
+        edge_pass(self.sys.formation, &self.positions, eo, self.parallel, None);
+        let mut agents = Agents {
+            positions: &mut self.positions,
+            extra: &mut self.extra,
+            commands: &mut self.commands,
+        };
+        agents.pass(&self.sys, eo, self.parallel, xt, vt, None, None);
+    }
+
+    /// One instant of the edge-once path with its metrics: the edge pass
+    /// (terms and edge statistics from the same squared distances) beside
+    /// the triangle pass, then the agent pass with the command statistics,
+    /// advancing the agents by `advance` (s) if given. The same bits as
+    /// decide, [`Metrics::observe`] and [`Self::advance`] in turn. Returns
+    /// (edges finite, an orientation changed, commands finite).
+    fn step_observed(
+        &mut self,
+        metrics: &mut Metrics,
+        t: f64,
+        xt: Vector<D>,
+        vt: Vector<D>,
+        applied: bool,
+        advance: Option<f64>,
+    ) -> (bool, bool, bool) {
+        let parallel = self.parallel;
+        let f = self.sys.formation;
+        let tri = f.triangles();
+        let p = metrics.parts(t);
+        let (first, watching) = (p.first, p.watching);
+        let signs = p.signs;
+        let ob = EdgeObserver {
+            acc: p.edges,
+            outside: p.outside,
+            t,
+            dt: p.dt,
+        };
+        let eo = self.edge_once.as_mut().expect("edge-once state");
+        let positions = &self.positions;
+        let (edges_finite, changed) = if parallel {
+            rayon::join(
+                || edge_pass(f, positions, eo, true, Some(ob)),
+                || watching && triangle_pass(true, tri, signs, positions, first),
+            )
+        } else {
+            (
+                edge_pass(f, positions, eo, false, Some(ob)),
+                watching && triangle_pass(false, tri, signs, positions, first),
+            )
+        };
+        let mut agents = Agents {
+            positions: &mut self.positions,
+            extra: &mut self.extra,
+            commands: &mut self.commands,
+        };
+        let max2 = applied.then_some(p.max_command2);
+        let commands_finite = agents.pass(&self.sys, eo, parallel, xt, vt, max2, advance);
+        (edges_finite, changed, !applied || commands_finite)
     }
 
     /// Step 3: holds the commands for `dt` (s) and advances every agent.
@@ -462,11 +554,22 @@ where
         let mut metrics = Metrics::new(self.sys.formation);
         let start = Instant::now();
         let mut in_recorder = 0.0;
+        let fused = self.edge_once();
         for n in 0..=steps {
             let t = n as f64 * dt;
             let (xt, vt) = self.sys.target.state(t);
-            self.decide_with(xt, vt);
             let record = (wants && n % every == 0) || n == 0 || n == steps;
+            let applied = n < steps;
+            // The edge-once path observes while it decides, and advances in
+            // the same pass at instants no recorder sees.
+            let mut advanced = false;
+            let fused_result = if fused {
+                advanced = applied && !record;
+                Some(self.step_observed(&mut metrics, t, xt, vt, applied, advanced.then_some(dt)))
+            } else {
+                self.decide_with(xt, vt);
+                None
+            };
             // Metrics compute edge distances themselves; recorders get them
             // (and target distances and W) at recorded instants only.
             let w = if record {
@@ -492,9 +595,14 @@ where
                 target_distances: &self.target_distances,
                 lyapunov: w,
                 full: record,
-                applied: n < steps,
+                applied,
             };
-            metrics.observe(self.sys.formation, &frame);
+            match fused_result {
+                Some((edges, changed, commands)) => {
+                    metrics.conclude(self.sys.formation, &frame, edges, changed, commands)
+                }
+                None => metrics.observe(self.sys.formation, &frame),
+            }
             if let Some(t) = metrics.non_finite_at() {
                 return Err(SimError::NonFinite { t });
             }
@@ -503,7 +611,7 @@ where
                 recorder.record(&frame)?;
                 in_recorder += r0.elapsed().as_secs_f64();
             }
-            if n < steps {
+            if applied && !advanced {
                 self.advance(dt);
             }
         }
@@ -516,6 +624,152 @@ where
             solver: None,
         })
     }
+}
+
+/// The edge-once edge pass (see [`crate::edge_once`]) over every edge,
+/// updating the observer's edge statistics from the same squared distances
+/// when given; returns whether every distance was finite (true without one).
+fn edge_pass<const D: usize>(
+    f: &Formation,
+    positions: &[Vector<D>],
+    eo: &mut EdgeOnce<D>,
+    parallel: bool,
+    observer: Option<EdgeObserver<'_>>,
+) -> bool {
+    let (terms, constants, term) = eo.terms_mut();
+    let (ends, ids) = (f.endpoints(), f.edge_bound_ids());
+    if !parallel {
+        return edge_terms(term, constants, ends, ids, positions, terms, observer);
+    }
+    let parts = terms
+        .par_chunks_mut(EDGE_CHUNK)
+        .zip(ends.par_chunks(EDGE_CHUNK))
+        .zip(ids.par_chunks(EDGE_CHUNK));
+    match observer {
+        None => parts
+            .map(|((out, ends), ids)| edge_terms(term, constants, ends, ids, positions, out, None))
+            .reduce(|| true, |a, b| a && b),
+        Some(ob) => parts
+            .zip(ob.acc.par_chunks_mut(EDGE_CHUNK))
+            .zip(ob.outside.par_chunks_mut(EDGE_CHUNK))
+            .map(|((((out, ends), ids), acc), outside)| {
+                let ob = EdgeObserver {
+                    acc,
+                    outside,
+                    t: ob.t,
+                    dt: ob.dt,
+                };
+                edge_terms(term, constants, ends, ids, positions, out, Some(ob))
+            })
+            .reduce(|| true, |a, b| a && b),
+    }
+}
+
+/// The per-agent arrays the agent pass writes.
+struct Agents<'s, const D: usize, X> {
+    positions: &'s mut [Vector<D>],
+    extra: &'s mut [X],
+    commands: &'s mut [Vector<D>],
+}
+
+impl<const D: usize, X: Send> Agents<'_, D, X> {
+    /// The edge-once agent pass over the filled terms: every command, then,
+    /// when given, the largest-command statistics and the advance by `dt`
+    /// (s); returns whether every command was finite (true without statistics).
+    #[allow(clippy::too_many_arguments)]
+    fn pass<T, L, M, Y>(
+        &mut self,
+        sys: &System<'_, D, T, L, M, Y>,
+        eo: &EdgeOnce<D>,
+        parallel: bool,
+        xt: Vector<D>,
+        vt: Vector<D>,
+        max_command2: Option<&mut [f64]>,
+        advance: Option<f64>,
+    ) -> bool
+    where
+        Y: AgentDynamics<D, Extra = X>,
+    {
+        let f = sys.formation;
+        let dynamics = sys.dynamics;
+        let block = |k0: usize, a: Agents<'_, D, X>, max2: Option<&mut [f64]>| {
+            agent_block(f, eo, dynamics, k0, a, max2, xt, vt, advance)
+        };
+        if !parallel {
+            let a = Agents {
+                positions: &mut *self.positions,
+                extra: &mut *self.extra,
+                commands: &mut *self.commands,
+            };
+            return block(0, a, max_command2);
+        }
+        let chunks = self
+            .positions
+            .par_chunks_mut(CHUNK)
+            .zip(self.extra.par_chunks_mut(CHUNK))
+            .zip(self.commands.par_chunks_mut(CHUNK))
+            .enumerate();
+        let agents = |((positions, extra), commands)| Agents {
+            positions,
+            extra,
+            commands,
+        };
+        match max_command2 {
+            Some(m) => chunks
+                .zip(m.par_chunks_mut(CHUNK))
+                .map(|((c, a), m)| block(c * CHUNK, agents(a), Some(m)))
+                .reduce(|| true, |a, b| a && b),
+            None => chunks
+                .map(|(c, a)| block(c * CHUNK, agents(a), None))
+                .reduce(|| true, |a, b| a && b),
+        }
+    }
+}
+
+/// The agent pass over the agents `k0..` in `a`, [`TILE`] at a time:
+/// commands, saturation (vectorised by the dynamics), then statistics and
+/// the advance.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn agent_block<const D: usize, Y: AgentDynamics<D>>(
+    f: &Formation,
+    eo: &EdgeOnce<D>,
+    dynamics: &Y,
+    k0: usize,
+    a: Agents<'_, D, Y::Extra>,
+    mut max2: Option<&mut [f64]>,
+    xt: Vector<D>,
+    vt: Vector<D>,
+    advance: Option<f64>,
+) -> bool {
+    let mut finite = true;
+    let mut finish = |i: usize, u: Vector<D>, a: &mut Agents<'_, D, Y::Extra>| {
+        a.commands[i] = u;
+        if let Some(m) = max2.as_deref_mut() {
+            let n2 = u.norm_squared();
+            finite &= n2.is_finite();
+            m[i] = m[i].max(n2);
+        }
+        if let Some(dt) = advance {
+            dynamics.advance(&mut a.positions[i], &mut a.extra[i], u, dt);
+        }
+    };
+    let mut a = a;
+    let n = a.commands.len();
+    let mut start = 0;
+    while start < n {
+        let m = TILE.min(n - start);
+        for i in start..start + m {
+            a.commands[i] = eo.command(f, k0 + i, a.positions[i], xt, vt);
+        }
+        dynamics.saturate_all(&mut a.commands[start..start + m]);
+        for i in start..start + m {
+            let u = a.commands[i];
+            finish(i, u, &mut a);
+        }
+        start += m;
+    }
+    finite
 }
 
 /// True edge distances (always), target distances and W (when asked).

@@ -1,0 +1,263 @@
+//! Edge-once evaluation of a [`Pairwise`] law for exact measurements.
+//!
+//! With exact measurements agent `a` of edge `(a, b)` measures
+//! `x_ab = x_a - x_b` and agent `b` measures `x_ba = -x_ab`, exactly. The
+//! edge term is odd, `φ(-x) = -φ(x)` bit for bit, so each edge's term can be
+//! computed once and read by both ends:
+//!
+//! ```text
+//! edge pass:   t_e = φ(x_a - x_b)                                 every edge e = (a, b)
+//! agent pass:  f_k = Σ_{h in CSR(k)} ±t_{e(h)}   (+ at the a end, - at the b end)
+//!              u_k = sat(v_T - (K_T (|x_kT|² - R_k²) x_kT + K f_k))
+//! ```
+//!
+//! `f_k` is summed in the order of agent k's own neighbour list, the order
+//! the law sums its observation in, so every command has the same bits as
+//! [`crate::law::Law::command`] on the agent's own observation (tested). The
+//! barrier's division, the costly part, is done once per edge instead of
+//! once per half-edge, in lanes of [`LANES`] edges the compiler vectorises.
+//!
+//! Memory: one term vector per edge (8·D B), a signed edge index per
+//! half-edge (4 B) and one [`EdgeConstants`] (40 B) per distinct bounds.
+
+use crate::formation::Formation;
+use crate::geometry::Vector;
+use crate::law::{combine, EdgeConstants, EdgeTerm, Pairwise};
+use crate::metrics::{edge_update, EdgeAcc, Outside};
+
+/// Edges per vector block of the edge pass.
+pub const LANES: usize = 8;
+// The vector code uses `wide::f64x8`; tiles hold whole lanes.
+const _: () = assert!(LANES == 8 && TILE % LANES == 0);
+/// Marks a half-edge whose owner is the edge's `b` end.
+const SIGN: u32 = 1 << 31;
+
+/// The edge-once state of one run.
+#[derive(Clone, Debug)]
+pub(crate) struct EdgeOnce<const D: usize> {
+    form: Pairwise,
+    /// Per bound-table entry.
+    constants: Vec<EdgeConstants>,
+    /// Per half-edge, in CSR order: the edge index, `| SIGN` at the `b` end.
+    half: Vec<u32>,
+    /// Per edge: `φ(x_a - x_b)`.
+    terms: Vec<Vector<D>>,
+}
+
+impl<const D: usize> EdgeOnce<D> {
+    /// The state for `formation` under `form`; `None` if the formation has
+    /// more edges than a signed index can address.
+    pub(crate) fn new(formation: &Formation, form: Pairwise) -> Option<Self> {
+        let edges = formation.endpoints();
+        if edges.len() >= SIGN as usize {
+            return None;
+        }
+        let half = (0..formation.len())
+            .flat_map(|k| {
+                formation.neighbours(k).iter().map(move |h| {
+                    let at_b = edges[h.edge as usize][1] as usize == k;
+                    h.edge | if at_b { SIGN } else { 0 }
+                })
+            })
+            .collect();
+        Some(Self {
+            form,
+            constants: formation
+                .bound_table()
+                .iter()
+                .map(|b| form.term.constants(b))
+                .collect(),
+            half,
+            terms: vec![Vector::zeros(); edges.len()],
+        })
+    }
+
+    /// Bytes this state holds.
+    pub(crate) fn memory_bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.constants.len() * size_of::<EdgeConstants>()
+            + self.half.len() * 4
+            + self.terms.len() * size_of::<Vector<D>>()
+    }
+
+    /// The terms, for the edge pass to fill in chunks.
+    pub(crate) fn terms_mut(&mut self) -> (&mut [Vector<D>], &[EdgeConstants], EdgeTerm) {
+        (&mut self.terms, &self.constants, self.form.term)
+    }
+
+    /// Agent k's unsaturated command from the filled terms, its position
+    /// `p` and the target state (m, m/s).
+    #[inline(always)]
+    pub(crate) fn command(
+        &self,
+        formation: &Formation,
+        k: usize,
+        p: Vector<D>,
+        xt: Vector<D>,
+        vt: Vector<D>,
+    ) -> Vector<D> {
+        let offsets = formation.offsets();
+        let mut f = Vector::<D>::zeros();
+        for &h in &self.half[offsets[k]..offsets[k + 1]] {
+            let t = self.terms[(h & !SIGN) as usize];
+            if h & SIGN == 0 {
+                f += t;
+            } else {
+                f -= t;
+            }
+        }
+        combine(
+            &(p - xt),
+            formation.standoffs()[k],
+            &vt,
+            &f,
+            self.form.target_gain,
+            self.form.formation_gain,
+        )
+    }
+}
+
+/// The metrics an edge pass updates with the squared distances it computes.
+pub(crate) struct EdgeObserver<'a> {
+    pub acc: &'a mut [EdgeAcc],
+    pub outside: &'a mut [Outside],
+    /// Time (s) and the interval since the previous instant (s).
+    pub t: f64,
+    pub dt: f64,
+}
+
+/// Fills `out[i] = φ(x_a - x_b)` for the edges `ends[i]` with bound ids
+/// `ids[i]`, and updates `observer`'s edge metrics with the same squared
+/// distances; returns whether they were all finite.
+///
+/// The edges go in tiles of [`TILE`]: one loop gathers offsets, squared
+/// distances and constants into contiguous arrays, one computes `g` over
+/// them in vector lanes, one writes the terms. (Vector loads of values just
+/// stored one by one would stall on store forwarding.)
+#[inline(always)]
+pub(crate) fn edge_terms<const D: usize>(
+    term: EdgeTerm,
+    constants: &[EdgeConstants],
+    ends: &[[u32; 2]],
+    ids: &[u32],
+    positions: &[Vector<D>],
+    out: &mut [Vector<D>],
+    mut observer: Option<EdgeObserver<'_>>,
+) -> bool {
+    let mut finite = true;
+    let mut v = [Vector::<D>::zeros(); TILE];
+    let mut tile = Tile::new();
+    let n = out.len().min(ends.len()).min(ids.len());
+    let mut start = 0;
+    while start < n {
+        let m = TILE.min(n - start);
+        let (ends, ids, out) = (
+            &ends[start..start + m],
+            &ids[start..start + m],
+            &mut out[start..start + m],
+        );
+        for (i, (&[a, b], &id)) in ends.iter().zip(ids).enumerate() {
+            let x = positions[a as usize] - positions[b as usize];
+            let s = x.norm_squared();
+            let k = &constants[id as usize];
+            if let Some(ob) = observer.as_mut() {
+                let e = start + i;
+                finite &= edge_update(&mut ob.acc[e], &mut ob.outside[e], s, k.lo2, k.hi2, ob.t, ob.dt);
+            }
+            v[i] = x;
+            tile.set(i, s, k);
+        }
+        match term {
+            EdgeTerm::Barrier { .. } => barrier_tile(&mut tile, m),
+            EdgeTerm::Quadratic => {
+                for i in 0..m {
+                    tile.s[i] -= tile.r2[i];
+                }
+            }
+        }
+        for ((o, x), g) in out.iter_mut().zip(&v).zip(&tile.s) {
+            *o = x * *g;
+        }
+        start += m;
+    }
+    finite
+}
+
+/// Edges (or agents) per tile of a vectorised pass.
+pub const TILE: usize = 256;
+
+/// A tile's squared distances (replaced by `g`) and constants (m²).
+struct Tile {
+    s: [f64; TILE],
+    lo2: [f64; TILE],
+    hi2: [f64; TILE],
+    r2: [f64; TILE],
+    s_min: [f64; TILE],
+    s_max: [f64; TILE],
+}
+
+impl Tile {
+    #[inline(always)]
+    fn new() -> Self {
+        // Finite placeholders: the lanes past a short tile's end compute
+        // values nobody reads.
+        Self {
+            s: [1.0; TILE],
+            lo2: [0.0; TILE],
+            hi2: [2.0; TILE],
+            r2: [1.0; TILE],
+            s_min: [0.5; TILE],
+            s_max: [1.5; TILE],
+        }
+    }
+
+    #[inline(always)]
+    fn set(&mut self, i: usize, s: f64, k: &EdgeConstants) {
+        self.s[i] = s;
+        self.lo2[i] = k.lo2;
+        self.hi2[i] = k.hi2;
+        self.r2[i] = k.r2;
+        self.s_min[i] = k.s_min;
+        self.s_max[i] = k.s_max;
+    }
+}
+
+/// [`crate::law::barrier_scale_clamped`] over the first `m` entries of the
+/// tile, [`LANES`] at a time: the same operations in the same order (fused
+/// multiply-adds where the scalar code fuses), so the same bits.
+#[cfg(target_feature = "fma")]
+#[inline(always)]
+fn barrier_tile(t: &mut Tile, m: usize) {
+    use wide::f64x8;
+    let lane = |a: &[f64; TILE], i: usize| f64x8::new(a[i..i + LANES].try_into().expect("8 lanes"));
+    for i in (0..m.div_ceil(LANES) * LANES).step_by(LANES) {
+        let s = lane(&t.s, i);
+        let (lo2, hi2, r2) = (lane(&t.lo2, i), lane(&t.hi2, i), lane(&t.r2, i));
+        let (s_min, s_max) = (lane(&t.s_min, i), lane(&t.s_max, i));
+        let s = s.simd_lt(s_min).select(s_min, s);
+        let s = s.simd_gt(s_max).select(s_max, s);
+        let b = (hi2 - s) * (s - lo2);
+        let a = s - r2;
+        let c = f64x8::splat(-2.0).mul_add(s, hi2 + lo2);
+        let g = a * (-a).mul_add(c, f64x8::splat(2.0) * b) / (b * b);
+        t.s[i..i + LANES].copy_from_slice(&g.to_array());
+    }
+}
+
+/// Without hardware fused multiply-add, one at a time.
+#[cfg(not(target_feature = "fma"))]
+#[inline(always)]
+fn barrier_tile(t: &mut Tile, m: usize) {
+    for i in 0..m {
+        t.s[i] = crate::law::barrier_scale_clamped(
+            t.s[i],
+            &EdgeConstants {
+                lo2: t.lo2[i],
+                hi2: t.hi2[i],
+                r2: t.r2[i],
+                s_min: t.s_min[i],
+                s_max: t.s_max[i],
+            },
+        );
+    }
+}

@@ -1,0 +1,220 @@
+//! The edge-once path (exact measurements, each edge's term computed once
+//! for both ends, in vector lanes) gives the same bits as every agent
+//! evaluating its own observation with its law.
+
+use cordon_core::dynamics::SingleIntegrator;
+use cordon_core::formation::{Edge, EdgeBounds, Formation};
+use cordon_core::law::{Blf, Law, Qlf};
+use cordon_core::sensing::{GaussianNoise, Perfect};
+use cordon_core::sim::{NoRecorder, Recorder, Report, Simulator, System, PARALLEL_MIN_AGENTS};
+use cordon_core::target::Target;
+use cordon_core::Vec2;
+use proptest::prelude::*;
+use rand::{RngExt, SeedableRng};
+
+/// A random formation of `n` agents in a `side` m square with about `2n`
+/// edges whose bounds are mostly around the initial distance, some not
+/// (so measured distances fall inside, in the clamp band and outside).
+fn random(n: usize, seed: u64, side: f64) -> (Formation, Vec<Vec2>) {
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+    let pos: Vec<Vec2> = (0..n)
+        .map(|_| Vec2::new(rng.random::<f64>() * side, rng.random::<f64>() * side))
+        .collect();
+    let mut seen = std::collections::HashSet::new();
+    let mut edges = Vec::new();
+    for _ in 0..2 * n {
+        let a = rng.random_range(0..n);
+        let b = rng.random_range(0..n);
+        if a == b || !seen.insert((a.min(b), a.max(b))) {
+            continue;
+        }
+        let d = (pos[a] - pos[b]).norm();
+        // Desired distance within ±30 % of the initial one, margins 5-40 %.
+        let r = d * rng.random_range(0.7..1.3);
+        let lo = r * (1.0 - rng.random_range(0.05..0.4));
+        let hi = r * (1.0 + rng.random_range(0.05..0.4));
+        edges.push(Edge {
+            a,
+            b,
+            bounds: EdgeBounds::new(r, lo, hi).unwrap(),
+        });
+    }
+    (Formation::new(vec![side * 0.3; n], edges).unwrap(), pos)
+}
+
+fn command_bits<L: Law<2>>(f: &Formation, x0: &[Vec2], law: &L, edge_once: bool) -> Vec<u64> {
+    let target = Target::Straight {
+        position: Vec2::new(1.0, -2.0),
+        velocity: Vec2::new(0.3, 0.1),
+    };
+    let dynamics = SingleIntegrator { max_speed: 2.0 };
+    let sys = System {
+        formation: f,
+        target: &target,
+        law,
+        sensing: &Perfect,
+        dynamics: &dynamics,
+    };
+    let mut s = Simulator::new(sys, x0).unwrap();
+    s.set_edge_once(edge_once);
+    assert_eq!(s.edge_once(), edge_once);
+    s.decide(0.7);
+    s.commands()
+        .iter()
+        .flat_map(|u| [u[0].to_bits(), u[1].to_bits()])
+        .collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Every command of the edge-once path equals the law's own, bit for
+    /// bit, across tile and lane boundaries and the barrier's clamp.
+    #[test]
+    fn edge_once_commands_equal_each_agents_own_law_bit_for_bit(
+        n in 2usize..700, seed in any::<u64>(), side in 1.0f64..40.0, gain in 1e-4f64..1.0
+    ) {
+        let (f, x0) = random(n, seed, side);
+        let blf = Blf { target_gain: 0.03, formation_gain: gain, clamp: 1e-3 };
+        prop_assert_eq!(command_bits(&f, &x0, &blf, true), command_bits(&f, &x0, &blf, false));
+        let qlf = Qlf { target_gain: 0.03, formation_gain: gain };
+        prop_assert_eq!(command_bits(&f, &x0, &qlf, true), command_bits(&f, &x0, &qlf, false));
+    }
+}
+
+/// Records every instant's positions and commands.
+#[derive(Default)]
+struct Trace(Vec<u64>);
+
+impl Recorder<2> for Trace {
+    fn record(
+        &mut self,
+        frame: &cordon_core::metrics::Frame<'_, 2>,
+    ) -> Result<(), cordon_core::sim::RecordError> {
+        for (p, u) in frame.positions.iter().zip(frame.commands) {
+            self.0.extend([p[0], p[1], u[0], u[1]].map(f64::to_bits));
+        }
+        Ok(())
+    }
+}
+
+fn report_bits(r: &Report<2>) -> Vec<u64> {
+    let mut v: Vec<u64> = r
+        .final_positions
+        .iter()
+        .flat_map(|p| [p[0].to_bits(), p[1].to_bits()])
+        .collect();
+    for e in r.metrics.edges() {
+        v.extend([e.min, e.max, e.time_outside, e.final_distance].map(f64::to_bits));
+        v.push(e.first_violation.unwrap_or(-1.0).to_bits());
+    }
+    v.extend(r.metrics.agents().iter().map(|a| a.max_command_norm.to_bits()));
+    v.push(r.metrics.order_changed_at().unwrap_or(-1.0).to_bits());
+    v.push(r.metrics.lyapunov_final().unwrap_or(f64::NAN).to_bits());
+    v
+}
+
+fn run<L: Law<2>>(
+    f: &Formation,
+    x0: &[Vec2],
+    law: &L,
+    edge_once: bool,
+    parallel: bool,
+    every: usize,
+) -> (Vec<u64>, Vec<u64>) {
+    let target = Target::Straight {
+        position: Vec2::new(0.0, 0.0),
+        velocity: Vec2::new(0.2, 0.1),
+    };
+    let dynamics = SingleIntegrator { max_speed: 1.5 };
+    let sys = System {
+        formation: f,
+        target: &target,
+        law,
+        sensing: &Perfect,
+        dynamics: &dynamics,
+    };
+    let mut s = Simulator::new(sys, x0).unwrap();
+    s.set_edge_once(edge_once);
+    s.set_parallel(parallel);
+    let mut trace = Trace::default();
+    let r = if every == 0 {
+        s.run_sampled(50.0, 1.0, 1, &mut NoRecorder).unwrap()
+    } else {
+        s.run_sampled(50.0, 1.0, every, &mut trace).unwrap()
+    };
+    (report_bits(&r), trace.0)
+}
+
+#[test]
+fn edge_once_runs_equal_per_agent_runs_with_and_without_recording() {
+    let (f, x0) = random(300, 11, 12.0);
+    let blf = Blf::new(0.03, 0.05);
+    let qlf = Qlf {
+        target_gain: 0.03,
+        formation_gain: 0.05,
+    };
+    for every in [0, 1, 7] {
+        assert_eq!(
+            run(&f, &x0, &blf, true, false, every),
+            run(&f, &x0, &blf, false, false, every),
+            "BLF, every {every}"
+        );
+        assert_eq!(
+            run(&f, &x0, &qlf, true, false, every),
+            run(&f, &x0, &qlf, false, false, every),
+            "QLF, every {every}"
+        );
+    }
+    // Some edges of this formation start outside their bounds, so the
+    // violation statistics are exercised too.
+    let (report, _) = run(&f, &x0, &blf, true, false, 0);
+    assert!(report.len() > 2 * 300);
+}
+
+#[test]
+fn parallel_edge_once_runs_equal_serial_per_agent_runs() {
+    let (f, x0) = random(PARALLEL_MIN_AGENTS + 3001, 5, 90.0);
+    let blf = Blf::new(0.03, 0.05);
+    let reference = run(&f, &x0, &blf, false, false, 10);
+    for threads in [1, 2, 3] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let fast = pool.install(|| run(&f, &x0, &blf, true, true, 10));
+        assert_eq!(fast, reference, "{threads} threads");
+    }
+}
+
+#[test]
+fn edge_once_is_used_only_with_exact_measurements() {
+    let (f, x0) = random(20, 3, 5.0);
+    let law = Blf::new(0.03, 0.01);
+    let target = Target::Stationary {
+        position: Vec2::zeros(),
+    };
+    let dynamics = SingleIntegrator { max_speed: 1.0 };
+    let noise = GaussianNoise {
+        seed: 1,
+        distance: 0.01,
+        bearing: 0.0,
+        target_velocity: 0.0,
+    };
+    let noisy = System {
+        formation: &f,
+        target: &target,
+        law: &law,
+        sensing: &noise,
+        dynamics: &dynamics,
+    };
+    assert!(!Simulator::new(noisy, &x0).unwrap().edge_once());
+    let exact = System {
+        formation: &f,
+        target: &target,
+        law: &law,
+        sensing: &Perfect,
+        dynamics: &dynamics,
+    };
+    assert!(Simulator::new(exact, &x0).unwrap().edge_once());
+}
