@@ -30,6 +30,40 @@ pub fn saturate<const D: usize>(u: Vector<D>, max_speed: f64) -> Vector<D> {
     }
 }
 
+/// [`saturate`] of every command, `T` (a multiple of [`LANES`]) at a time
+/// with the roots and divisions in vector lanes.
+#[inline(always)]
+fn saturate_tiles<const D: usize, const T: usize>(commands: &mut [Vector<D>], m: f64) {
+    use wide::f64x8;
+    let shrink = f64x8::splat(1.0 - 4.0 * f64::EPSILON);
+    // Zeros past a short tile's end give factors nobody reads.
+    let mut n2 = [0.0; T];
+    let mut factor = [0.0; T];
+    for tile in commands.chunks_mut(T) {
+        let mut finite = true;
+        for (n, u) in n2.iter_mut().zip(tile.iter()) {
+            *n = u.norm_squared();
+            finite &= n.is_finite();
+        }
+        if !finite {
+            for u in tile {
+                *u = saturate(*u, m);
+            }
+            continue;
+        }
+        for i in (0..tile.len().div_ceil(LANES) * LANES).step_by(LANES) {
+            let n = f64x8::new(n2[i..i + LANES].try_into().expect("8 lanes"));
+            let f = f64x8::splat(m) / n.sqrt() * shrink;
+            factor[i..i + LANES].copy_from_slice(&f.to_array());
+        }
+        for ((u, &n), &f) in tile.iter_mut().zip(&n2).zip(&factor) {
+            if n > m * m {
+                *u *= f;
+            }
+        }
+    }
+}
+
 /// One agent's motion under a held velocity command.
 ///
 /// The simulator keeps every agent's position in one contiguous array and
@@ -85,35 +119,10 @@ impl<const D: usize> AgentDynamics<D> for SingleIntegrator {
     /// scalar [`saturate`].
     #[inline(always)]
     fn saturate_all(&self, commands: &mut [Vector<D>]) {
-        use wide::f64x8;
-        let m = self.max_speed;
-        let shrink = f64x8::splat(1.0 - 4.0 * f64::EPSILON);
-        // n2 then holds the factors; zeros past a short tile's end give
-        // factors nobody reads.
-        let mut n2 = [0.0; TILE];
-        for tile in commands.chunks_mut(TILE) {
-            let mut finite = true;
-            for (n, u) in n2.iter_mut().zip(tile.iter()) {
-                *n = u.norm_squared();
-                finite &= n.is_finite();
-            }
-            if !finite {
-                for u in tile {
-                    *u = saturate(*u, m);
-                }
-                continue;
-            }
-            let mut factor = [0.0; TILE];
-            for i in (0..tile.len().div_ceil(LANES) * LANES).step_by(LANES) {
-                let n = f64x8::new(n2[i..i + LANES].try_into().expect("8 lanes"));
-                let f = f64x8::splat(m) / n.sqrt() * shrink;
-                factor[i..i + LANES].copy_from_slice(&f.to_array());
-            }
-            for ((u, &n), &f) in tile.iter_mut().zip(&n2).zip(&factor) {
-                if n > m * m {
-                    *u *= f;
-                }
-            }
+        if commands.len() >= TILE {
+            saturate_tiles::<D, TILE>(commands, self.max_speed);
+        } else {
+            saturate_tiles::<D, LANES>(commands, self.max_speed);
         }
     }
 

@@ -142,15 +142,34 @@ pub(crate) fn edge_terms<const D: usize>(
     ids: &[u32],
     positions: &[Vector<D>],
     out: &mut [Vector<D>],
+    observer: Option<EdgeObserver<'_>>,
+) -> bool {
+    // Small formations take small tiles: a tile's arrays are initialised
+    // once per call.
+    if out.len() >= TILE {
+        tiled::<D, TILE>(term, constants, ends, ids, positions, out, observer)
+    } else {
+        tiled::<D, LANES>(term, constants, ends, ids, positions, out, observer)
+    }
+}
+
+#[inline(always)]
+fn tiled<const D: usize, const T: usize>(
+    term: EdgeTerm,
+    constants: &[EdgeConstants],
+    ends: &[[u32; 2]],
+    ids: &[u32],
+    positions: &[Vector<D>],
+    out: &mut [Vector<D>],
     mut observer: Option<EdgeObserver<'_>>,
 ) -> bool {
     let mut finite = true;
-    let mut v = [Vector::<D>::zeros(); TILE];
-    let mut tile = Tile::new();
+    let mut v = [Vector::<D>::zeros(); T];
+    let mut tile = Tile::<T>::new();
     let n = out.len().min(ends.len()).min(ids.len());
     let mut start = 0;
     while start < n {
-        let m = TILE.min(n - start);
+        let m = T.min(n - start);
         let (ends, ids, out) = (
             &ends[start..start + m],
             &ids[start..start + m],
@@ -186,28 +205,28 @@ pub(crate) fn edge_terms<const D: usize>(
 /// Edges (or agents) per tile of a vectorised pass.
 pub const TILE: usize = 256;
 
-/// A tile's squared distances (replaced by `g`) and constants (m²).
-struct Tile {
-    s: [f64; TILE],
-    lo2: [f64; TILE],
-    hi2: [f64; TILE],
-    r2: [f64; TILE],
-    s_min: [f64; TILE],
-    s_max: [f64; TILE],
+/// A tile's (`T` a multiple of [`LANES`]) squared distances (replaced by `g`) and constants (m²).
+struct Tile<const T: usize> {
+    s: [f64; T],
+    lo2: [f64; T],
+    hi2: [f64; T],
+    r2: [f64; T],
+    s_min: [f64; T],
+    s_max: [f64; T],
 }
 
-impl Tile {
+impl<const T: usize> Tile<T> {
     #[inline(always)]
     fn new() -> Self {
         // Finite placeholders: the lanes past a short tile's end compute
         // values nobody reads.
         Self {
-            s: [1.0; TILE],
-            lo2: [0.0; TILE],
-            hi2: [2.0; TILE],
-            r2: [1.0; TILE],
-            s_min: [0.5; TILE],
-            s_max: [1.5; TILE],
+            s: [1.0; T],
+            lo2: [0.0; T],
+            hi2: [2.0; T],
+            r2: [1.0; T],
+            s_min: [0.5; T],
+            s_max: [1.5; T],
         }
     }
 
@@ -227,9 +246,9 @@ impl Tile {
 /// multiply-adds where the scalar code fuses), so the same bits.
 #[cfg(target_feature = "fma")]
 #[inline(always)]
-fn barrier_tile(t: &mut Tile, m: usize) {
+fn barrier_tile<const T: usize>(t: &mut Tile<T>, m: usize) {
     use wide::f64x8;
-    let lane = |a: &[f64; TILE], i: usize| f64x8::new(a[i..i + LANES].try_into().expect("8 lanes"));
+    let lane = |a: &[f64; T], i: usize| f64x8::new(a[i..i + LANES].try_into().expect("8 lanes"));
     for i in (0..m.div_ceil(LANES) * LANES).step_by(LANES) {
         let s = lane(&t.s, i);
         let (lo2, hi2, r2) = (lane(&t.lo2, i), lane(&t.hi2, i), lane(&t.r2, i));
@@ -247,7 +266,7 @@ fn barrier_tile(t: &mut Tile, m: usize) {
 /// Without hardware fused multiply-add, one at a time.
 #[cfg(not(target_feature = "fma"))]
 #[inline(always)]
-fn barrier_tile(t: &mut Tile, m: usize) {
+fn barrier_tile<const T: usize>(t: &mut Tile<T>, m: usize) {
     for i in 0..m {
         t.s[i] = crate::law::barrier_scale_clamped(
             t.s[i],

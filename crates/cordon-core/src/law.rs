@@ -183,11 +183,15 @@ impl EdgeTerm {
 /// The barrier's `g(s)` at `s` clamped into `[s_min, s_max]`.
 #[inline(always)]
 pub(crate) fn barrier_scale_clamped(s: f64, c: &EdgeConstants) -> f64 {
-    // Two selects rather than `f64::max`/`min`: the same values for every
-    // non-NaN `s` (a NaN `s` comes from a NaN offset, which makes the term
-    // NaN either way), and they vectorise.
-    let s = if s < c.s_min { c.s_min } else { s };
-    let s = if s > c.s_max { c.s_max } else { s };
+    // Inside the clamp (the usual case) the branch is predicted and keeps
+    // the min/max off the dependency chain. (The simulator's vector lanes
+    // clamp with two selects instead: the same value for every non-NaN `s`;
+    // a NaN `s` comes from a NaN offset, which makes the term NaN either way.)
+    let s = if s > c.s_min && s < c.s_max {
+        s
+    } else {
+        s.max(c.s_min).min(c.s_max)
+    };
     barrier_scale_unchecked(s, c.lo2, c.hi2, c.r2)
 }
 

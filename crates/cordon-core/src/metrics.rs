@@ -184,10 +184,8 @@ pub(crate) fn edge_update(
     t: f64,
     dt: f64,
 ) -> bool {
-    // Selects rather than `f64::min`/`max`: the same results (a NaN `s`
-    // leaves both unchanged either way) without the NaN fix-ups.
-    a.min2 = if s < a.min2 { s } else { a.min2 };
-    a.max2 = if s > a.max2 { s } else { a.max2 };
+    a.min2 = a.min2.min(s);
+    a.max2 = a.max2.max(s);
     if s <= lo2 || s >= hi2 {
         o.time += dt;
         if o.first.is_nan() {
@@ -328,6 +326,7 @@ impl Metrics {
     /// (from `frame.positions`; `frame.edge_distances` is not read), the
     /// triangles' orientation, command norms, and, at full instants, W.
     /// O(N + E + triangles).
+    #[inline]
     pub fn observe<const D: usize>(&mut self, formation: &Formation, frame: &Frame<'_, D>) {
         let t = frame.t;
         let ends = formation.endpoints();
@@ -370,6 +369,7 @@ impl Metrics {
 
     /// The per-instant state the passes of [`Self::observe`] update, for an
     /// instant at `t` (s): the simulator's fused path updates it itself.
+    #[inline(always)]
     pub(crate) fn parts(&mut self, t: f64) -> Parts<'_> {
         let first = self.instants == 0;
         Parts {
@@ -388,6 +388,7 @@ impl Metrics {
     /// `commands_finite` from the edge and command passes, `changed` from the
     /// triangle pass. Reads `frame.positions` and `frame.target_distances`
     /// only at the last instant (`!frame.applied`).
+    #[inline(always)]
     pub(crate) fn conclude<const D: usize>(
         &mut self,
         formation: &Formation,

@@ -220,6 +220,10 @@ static BLANK_BOUNDS: crate::formation::EdgeBounds = crate::formation::EdgeBounds
 
 /// Formations with at least this many agents step in parallel (rayon).
 pub const PARALLEL_MIN_AGENTS: usize = 4096;
+/// Formations with at least this many edges take the edge-once path when
+/// measurements are exact and the law is pairwise (below, its fixed cost
+/// per step outweighs what it saves).
+pub const EDGE_ONCE_MIN_EDGES: usize = 32;
 /// Agents per parallel task.
 const CHUNK: usize = 1024;
 
@@ -323,7 +327,7 @@ where
                 (true, Some(form)) => EdgeOnce::new(sys.formation, form),
                 _ => None,
             },
-            use_edge_once: true,
+            use_edge_once: sys.formation.edges().len() >= EDGE_ONCE_MIN_EDGES,
             sys,
         })
     }
@@ -334,10 +338,10 @@ where
         self.parallel = parallel;
     }
 
-    /// Turns the edge-once evaluation of exact-measurement pairwise laws
-    /// on (the default) or off, which makes every agent evaluate its own
-    /// observation with [`Law::command`]; the results are the same bits
-    /// either way.
+    /// Turns the edge-once evaluation of exact-measurement pairwise laws on
+    /// (the default from [`EDGE_ONCE_MIN_EDGES`] edges) or off, which makes
+    /// every agent evaluate its own observation with [`Law::command`]; the
+    /// results are the same bits either way.
     pub fn set_edge_once(&mut self, on: bool) {
         self.use_edge_once = on;
     }
@@ -492,7 +496,7 @@ where
     }
 
     /// Step 3: holds the commands for `dt` (s) and advances every agent.
-    #[inline]
+    #[inline(always)]
     pub fn advance(&mut self, dt: f64) {
         let dynamics = self.sys.dynamics;
         if self.parallel {

@@ -6,7 +6,9 @@ use cordon_core::dynamics::SingleIntegrator;
 use cordon_core::formation::{Edge, EdgeBounds, Formation};
 use cordon_core::law::{Blf, Law, Qlf};
 use cordon_core::sensing::{GaussianNoise, Perfect};
-use cordon_core::sim::{NoRecorder, Recorder, Report, Simulator, System, PARALLEL_MIN_AGENTS};
+use cordon_core::sim::{
+    NoRecorder, Recorder, Report, Simulator, System, EDGE_ONCE_MIN_EDGES, PARALLEL_MIN_AGENTS,
+};
 use cordon_core::target::Target;
 use cordon_core::Vec2;
 use proptest::prelude::*;
@@ -208,7 +210,9 @@ fn edge_once_is_used_only_with_exact_measurements() {
         sensing: &noise,
         dynamics: &dynamics,
     };
-    assert!(!Simulator::new(noisy, &x0).unwrap().edge_once());
+    let mut s = Simulator::new(noisy, &x0).unwrap();
+    s.set_edge_once(true);
+    assert!(!s.edge_once());
     let exact = System {
         formation: &f,
         target: &target,
@@ -216,5 +220,18 @@ fn edge_once_is_used_only_with_exact_measurements() {
         sensing: &Perfect,
         dynamics: &dynamics,
     };
-    assert!(Simulator::new(exact, &x0).unwrap().edge_once());
+    let mut s = Simulator::new(exact, &x0).unwrap();
+    s.set_edge_once(true);
+    assert!(s.edge_once());
+    // By default, only from EDGE_ONCE_MIN_EDGES edges on.
+    assert_eq!(
+        Simulator::new(exact, &x0).unwrap().edge_once(),
+        f.edges().len() >= EDGE_ONCE_MIN_EDGES
+    );
+    let (big, y0) = random(200, 3, 20.0);
+    let exact = System {
+        formation: &big,
+        ..exact
+    };
+    assert!(Simulator::new(exact, &y0).unwrap().edge_once());
 }
