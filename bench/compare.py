@@ -14,7 +14,9 @@ bench/.venv if there is none, then times:
 * `cordon sweep paper-circle-noisy --runs 10000`: wall time per run against
   one run of each NumPy loop;
 * rings of N = 10^4, 10^5 (and 10^6) agents with k = 2, 100 steps at 100 Hz,
-  outputs off: agent-steps per second against the vectorised NumPy version.
+  outputs off: agent-steps per second against the vectorised NumPy version,
+  stepping only and with the per-step metrics cordon keeps (edge minima,
+  maxima and violations, triangle orientation, largest command).
 
 Prints a table of ratios and writes it to bench/out/results.json. Only the
 simulating is timed on either side (cordon's `wall_seconds`, NumPy's stepping
@@ -167,13 +169,16 @@ def main() -> int:
         for n in sizes:
             print(f"ring of {n} agents ...", file=sys.stderr)
             c = cordon_run(RING.format(n=n), 3 if n < 1_000_000 else 2, tmp)
-            nv = run_numpy(py, "ring", "--n", str(n), "--k", "2", "--steps", "100",
-                           "--repeat", "3" if n < 1_000_000 else "1")
+            reps = "3" if n < 1_000_000 else "1"
+            nv = run_numpy(py, "ring", "--n", str(n), "--k", "2", "--steps", "100", "--repeat", reps)
+            nm = run_numpy(py, "ring", "--n", str(n), "--k", "2", "--steps", "100", "--repeat", reps,
+                           "--metrics")
             steps = c["steps"]
             ring_rows.append(dict(agents=n, steps=steps,
                                   cordon_agent_steps_per_s=n * steps / c["wall_seconds"],
                                   cordon_ns_per_agent_step=1e9 * c["wall_seconds"] / (n * steps),
-                                  numpy_agent_steps_per_s=nv["agent_steps_per_second"]))
+                                  numpy_agent_steps_per_s=nv["agent_steps_per_second"],
+                                  numpy_metrics_agent_steps_per_s=nm["agent_steps_per_second"]))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -186,12 +191,15 @@ def main() -> int:
         r["ratio_plain"] = r["numpy_plain_s"] / r["cordon_s"]
         print(f"| {r['case']} | {r['cordon_s']:.6f} | {r['numpy_loop_s']:.4f} | {r['ratio_loop']:.0f}x "
               f"| {r['numpy_plain_s']:.4f} | {r['ratio_plain']:.0f}x |")
-    print("\n| ring, k = 2, 100 steps | cordon agent-steps/s | ns per agent-step | NumPy vectorised agent-steps/s | ratio |")
-    print("|---|---|---|---|---|")
+    print("\n| ring, k = 2, 100 steps | cordon agent-steps/s | ns per agent-step "
+          "| NumPy vectorised agent-steps/s | ratio | NumPy with cordon's metrics | ratio |")
+    print("|---|---|---|---|---|---|---|")
     for r in ring_rows:
         r["ratio"] = r["cordon_agent_steps_per_s"] / r["numpy_agent_steps_per_s"]
+        r["ratio_metrics"] = r["cordon_agent_steps_per_s"] / r["numpy_metrics_agent_steps_per_s"]
         print(f"| {r['agents']:,} agents | {r['cordon_agent_steps_per_s']:.3g} | {r['cordon_ns_per_agent_step']:.1f} "
-              f"| {r['numpy_agent_steps_per_s']:.3g} | {r['ratio']:.1f}x |")
+              f"| {r['numpy_agent_steps_per_s']:.3g} | {r['ratio']:.1f}x "
+              f"| {r['numpy_metrics_agent_steps_per_s']:.3g} | {r['ratio_metrics']:.1f}x |")
     if len(ring_rows) >= 2:
         lo, hi = ring_rows[0], ring_rows[-1]
         print(f"\ntime per agent-step, {hi['agents']:,} vs {lo['agents']:,} agents: "

@@ -20,7 +20,7 @@ lo < r < hi:
 
 The BLF edge term is only defined for lo < |x_kj| < hi. As in cordon's
 `Blf`, a measured s outside is evaluated at s clamped into
-[lo^2 + eps, hi^2 - eps], eps = clamp (hi^2 - lo^2), clamp = 1e-3; inside
+[lo^2 + eps, hi^2 - eps], eps = clamp min(r^2 - lo^2, hi^2 - r^2), clamp = 1e-3; inside
 that interval (every noise-free BLF run here) the clamp does nothing.
 
 Sampled-data loop at rate f, dt = 1/f, steps = round(duration f):
@@ -227,7 +227,7 @@ def ring(n: int, k: int, radius: float | None = None, steps: int = 100) -> Case:
 def blf_scale(s, lo2, hi2, r2, clamp=BLF_CLAMP):
     """BLF: g(s) = a (2b - a (hi^2 - 2s + lo^2)) / b^2, a = s - r^2,
     b = (hi^2 - s)(s - lo^2), with s clamped into the domain (see module doc)."""
-    eps = clamp * (hi2 - lo2)
+    eps = clamp * np.minimum(r2 - lo2, hi2 - r2)
     s = np.clip(s, lo2 + eps, hi2 - eps)
     b = (hi2 - s) * (s - lo2)
     a = s - r2
@@ -371,11 +371,24 @@ def simulate_plain(case: Case, law: str = "blf"):
 # --------------------------------------------------------------------------
 
 
-def simulate_vectorised(case: Case, law: str = "blf"):
+def ring_triangles(n: int, k: int) -> np.ndarray:
+    """The triangles of a ring with offsets 1..k: (i, i + a, i + a + b) mod n
+    for a, b >= 1, a + b <= k (what cordon's triangle enumeration finds)."""
+    i = np.arange(n)
+    tri = [np.stack([i, (i + a) % n, (i + a + b) % n], axis=1)
+           for a in range(1, k + 1) for b in range(1, k + 1 - a)]
+    return np.concatenate(tri) if tri else np.zeros((0, 3), dtype=int)
+
+
+def simulate_vectorised(case: Case, law: str = "blf", metrics: bool = False, triangles=None):
     """Runs a noise-free `case` with the large-N implementation.
 
     Positions are kept as separate x and y arrays (what np.bincount's 1-D
-    weights want). Returns (final positions (N, 2), wall seconds).
+    weights want). With `metrics`, each step also keeps what cordon's run
+    reports: every edge's smallest and largest squared distance, its time
+    at or beyond a bound and first violation, whether any triangle of
+    `triangles` changed orientation (checked until one does), and every
+    agent's largest |u|^2. Returns (final positions (N, 2), wall seconds).
     """
     if case.noise:
         raise ValueError("the vectorised implementation is noise-free")
@@ -387,6 +400,14 @@ def simulate_vectorised(case: Case, law: str = "blf"):
     R2 = case.standoff * case.standoff
     dt = 1.0 / case.rate
     px, py = case.x0[:, 0].copy(), case.x0[:, 1].copy()
+    if metrics:
+        n_edges = len(case.edges)
+        min2, max2 = np.full(n_edges, np.inf), np.full(n_edges, -np.inf)
+        time_out, first = np.zeros(n_edges), np.full(n_edges, np.nan)
+        max_u2 = np.zeros(n_agents)
+        tri = np.zeros((0, 3), dtype=int) if triangles is None else triangles
+        ta, tb, tc = tri[:, 0], tri[:, 1], tri[:, 2]
+        ref, changed_at = None, None
 
     start = time.perf_counter()
     for n in range(case.steps):
@@ -397,7 +418,8 @@ def simulate_vectorised(case: Case, law: str = "blf"):
         e_T = tx * tx + ty * ty - R2
         # edge terms g(s) x_ij, once per undirected edge
         dx, dy = px[i] - px[j], py[i] - py[j]
-        g = scale(dx * dx + dy * dy, lo2, hi2, r2)
+        s = dx * dx + dy * dy
+        g = scale(s, lo2, hi2, r2)
         gx, gy = g * dx, g * dy
         fx = np.bincount(ends, np.concatenate([gx, -gx]), minlength=n_agents)
         fy = np.bincount(ends, np.concatenate([gy, -gy]), minlength=n_agents)
@@ -407,6 +429,23 @@ def simulate_vectorised(case: Case, law: str = "blf"):
         u2 = ux * ux + uy * uy
         with np.errstate(divide="ignore"):  # u = 0 gives inf, never selected
             c = np.where(u2 > U_MAX * U_MAX, U_MAX / np.sqrt(u2), 1.0)
+        if metrics:
+            if not (np.isfinite(s).all() and np.isfinite(u2).all()):
+                raise FloatingPointError(f"non-finite state at t = {t}")
+            np.minimum(min2, s, out=min2)
+            np.maximum(max2, s, out=max2)
+            outside = (s <= lo2) | (s >= hi2)
+            if outside.any():
+                time_out[outside] += dt
+                first[outside & np.isnan(first)] = t
+            if changed_at is None and len(tri):
+                area = (px[tb] - px[ta]) * (py[tc] - py[ta]) - (py[tb] - py[ta]) * (px[tc] - px[ta])
+                sign = np.sign(area)
+                if ref is None:
+                    ref = sign
+                elif np.any(sign != ref):
+                    changed_at = t
+            np.maximum(max_u2, u2 * c * c, out=max_u2)
         px += ux * c * dt
         py += uy * c * dt
     wall = time.perf_counter() - start
@@ -466,6 +505,9 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0, help="circle-noisy: noise seed")
     p.add_argument("--check", action="store_true", help="straight/circle-noisy: bounds and ordering report")
     p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--metrics", action="store_true",
+                   help="ring: also keep cordon's per-step metrics (edge min/max and violations, "
+                        "triangle orientation, largest command)")
     p.add_argument("--impl", choices=["auto", "loop", "plain"], default="auto",
                    help="straight/circle-noisy: edge-vectorised loop (default) or the plain per-agent loop")
     a = p.parse_args(argv)
@@ -486,7 +528,8 @@ def main(argv=None) -> int:
     walls = []
     for _ in range(a.repeat):
         if a.case == "ring":
-            x, wall = simulate_vectorised(case, a.law)
+            tri = ring_triangles(a.n, a.k) if a.metrics else None
+            x, wall = simulate_vectorised(case, a.law, a.metrics, tri)
         elif a.impl == "plain":
             x, wall = simulate_plain(case, a.law)
         else:
@@ -514,6 +557,7 @@ def main(argv=None) -> int:
         out["noise"] = dict(sv=case.noise.sv, sd=case.noise.sd, seed=case.noise.seed)
     if a.case == "ring":
         out["k"] = a.k
+        out["metrics"] = a.metrics
         out["radius"] = float(case.standoff[0])
         out["first_positions"] = x[:3].tolist()
         out["checksum"] = float(x.sum())

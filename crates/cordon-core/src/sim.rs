@@ -249,8 +249,17 @@ pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentD
     use_edge_once: bool,
 }
 
-/// Edges per parallel task of the edge pass.
-const EDGE_CHUNK: usize = 4096;
+/// The edge-once passes split their work into one contiguous block per
+/// thread of the pool (a multiple of [`TILE`]): the thread that calls
+/// keeps the first block at every step, so each core keeps working on the
+/// same agents and edges and their data stays in its cache. (The blocks
+/// never change a result.)
+fn block_len(len: usize) -> usize {
+    len.div_ceil(rayon::current_num_threads().max(1))
+        .div_ceil(TILE)
+        .max(1)
+        * TILE
+}
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -645,17 +654,18 @@ fn edge_pass<const D: usize>(
     if !parallel {
         return edge_terms(term, constants, ends, ids, positions, terms, observer);
     }
+    let chunk = block_len(terms.len());
     let parts = terms
-        .par_chunks_mut(EDGE_CHUNK)
-        .zip(ends.par_chunks(EDGE_CHUNK))
-        .zip(ids.par_chunks(EDGE_CHUNK));
+        .par_chunks_mut(chunk)
+        .zip(ends.par_chunks(chunk))
+        .zip(ids.par_chunks(chunk));
     match observer {
         None => parts
             .map(|((out, ends), ids)| edge_terms(term, constants, ends, ids, positions, out, None))
             .reduce(|| true, |a, b| a && b),
         Some(ob) => parts
-            .zip(ob.acc.par_chunks_mut(EDGE_CHUNK))
-            .zip(ob.outside.par_chunks_mut(EDGE_CHUNK))
+            .zip(ob.acc.par_chunks_mut(chunk))
+            .zip(ob.outside.par_chunks_mut(chunk))
             .map(|((((out, ends), ids), acc), outside)| {
                 let ob = EdgeObserver {
                     acc,
@@ -707,11 +717,12 @@ impl<const D: usize, X: Send> Agents<'_, D, X> {
             };
             return block(0, a, max_command2);
         }
+        let chunk = block_len(self.commands.len());
         let chunks = self
             .positions
-            .par_chunks_mut(CHUNK)
-            .zip(self.extra.par_chunks_mut(CHUNK))
-            .zip(self.commands.par_chunks_mut(CHUNK))
+            .par_chunks_mut(chunk)
+            .zip(self.extra.par_chunks_mut(chunk))
+            .zip(self.commands.par_chunks_mut(chunk))
             .enumerate();
         let agents = |((positions, extra), commands)| Agents {
             positions,
@@ -720,11 +731,11 @@ impl<const D: usize, X: Send> Agents<'_, D, X> {
         };
         match max_command2 {
             Some(m) => chunks
-                .zip(m.par_chunks_mut(CHUNK))
-                .map(|((c, a), m)| block(c * CHUNK, agents(a), Some(m)))
+                .zip(m.par_chunks_mut(chunk))
+                .map(|((c, a), m)| block(c * chunk, agents(a), Some(m)))
                 .reduce(|| true, |a, b| a && b),
             None => chunks
-                .map(|(c, a)| block(c * CHUNK, agents(a), None))
+                .map(|(c, a)| block(c * chunk, agents(a), None))
                 .reduce(|| true, |a, b| a && b),
         }
     }
