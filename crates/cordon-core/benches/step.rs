@@ -136,9 +136,11 @@ fn ring_formation(n: usize) -> (Formation, Vec<Vec2>) {
     (Formation::new(vec![r; n], edges).unwrap(), p)
 }
 
-/// One step (decide, advance) of a ring with k = 2, in parallel.
-#[divan::bench(args = [10_000, 100_000, 1_000_000], sample_count = 20)]
-fn ring_step(b: Bencher, n: usize) {
+/// One step (decide, advance) of a ring with k = 2, in parallel, by the
+/// edge-once path (`edge_once = true`) or with every agent evaluating its
+/// own observation (`false`).
+#[divan::bench(args = [10_000, 100_000, 1_000_000], consts = [true, false], sample_count = 20)]
+fn ring_step<const EDGE_ONCE: bool>(b: Bencher, n: usize) {
     let (f, x0) = ring_formation(n);
     let target = Target::Stationary {
         position: Vec2::zeros(),
@@ -152,6 +154,7 @@ fn ring_step(b: Bencher, n: usize) {
         dynamics: &DYN,
     };
     let mut s = Simulator::new(sys, &x0).unwrap();
+    s.set_edge_once(EDGE_ONCE);
     b.counter(divan::counter::ItemsCount::new(n)).bench_local(|| {
         s.decide(0.0);
         s.advance(0.01);

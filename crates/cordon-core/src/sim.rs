@@ -29,6 +29,13 @@
 //! Cost per step is O(N + E): each agent visits its own CSR neighbour list.
 //! From [`PARALLEL_MIN_AGENTS`] agents on, the agents are split into chunks
 //! stepped in parallel; the results are the same bits for any thread count.
+//!
+//! With exact measurements and a [`crate::law::Pairwise`] law, from
+//! [`EDGE_ONCE_MIN_EDGES`] edges on, decide and observe run as the
+//! edge-once passes of [`crate::edge_once`] (each edge's term once, the
+//! edge metrics from the same squared distances, and at instants no
+//! recorder sees, the advance in the same pass as the commands): the same
+//! bits as the loop above.
 
 // Agent index k addresses several parallel arrays at once.
 #![allow(clippy::needless_range_loop)]
