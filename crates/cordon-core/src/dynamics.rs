@@ -36,7 +36,8 @@ pub fn saturate<const D: usize>(u: Vector<D>, max_speed: f64) -> Vector<D> {
 fn saturate_tiles<const D: usize, const T: usize>(commands: &mut [Vector<D>], m: f64) {
     use wide::f64x8;
     let shrink = f64x8::splat(1.0 - 4.0 * f64::EPSILON);
-    // Zeros past a short tile's end give factors nobody reads.
+    // Past a short tile's end the lanes hold zeros or the previous tile's
+    // values: they give factors nobody reads.
     let mut n2 = [0.0; T];
     let mut factor = [0.0; T];
     for tile in commands.chunks_mut(T) {
@@ -57,7 +58,8 @@ fn saturate_tiles<const D: usize, const T: usize>(commands: &mut [Vector<D>], m:
             factor[i..i + LANES].copy_from_slice(&f.to_array());
         }
         for ((u, &n), &f) in tile.iter_mut().zip(&n2).zip(&factor) {
-            if n > m * m {
+            // Negated as in `saturate`, so a NaN limit gives the same result.
+            if !(n <= m * m) {
                 *u *= f;
             }
         }

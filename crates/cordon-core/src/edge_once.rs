@@ -15,7 +15,10 @@
 //! the law sums its observation in, so every command has the same bits as
 //! [`crate::law::Law::command`] on the agent's own observation (tested). The
 //! barrier's division, the costly part, is done once per edge instead of
-//! once per half-edge, in lanes of [`LANES`] edges the compiler vectorises.
+//! once per half-edge, in lanes of [`LANES`] edges with explicit SIMD
+//! (`wide::f64x8`: one AVX-512 instruction, or two AVX2 ones). Built
+//! without the `fma` target feature, the barrier is evaluated one edge at a
+//! time instead, since the vector fused multiply-add would then round twice.
 //!
 //! Memory: one term vector per edge (8·D B), a signed edge index per
 //! half-edge (4 B) and one [`EdgeConstants`] (40 B) per distinct bounds.
@@ -218,8 +221,8 @@ struct Tile<const T: usize> {
 impl<const T: usize> Tile<T> {
     #[inline(always)]
     fn new() -> Self {
-        // Finite placeholders: the lanes past a short tile's end compute
-        // values nobody reads.
+        // Finite starting values: the lanes past a short tile's end compute
+        // from these or from the previous tile's, and nobody reads them.
         Self {
             s: [1.0; T],
             lo2: [0.0; T],
@@ -253,8 +256,9 @@ fn barrier_tile<const T: usize>(t: &mut Tile<T>, m: usize) {
         let s = lane(&t.s, i);
         let (lo2, hi2, r2) = (lane(&t.lo2, i), lane(&t.hi2, i), lane(&t.r2, i));
         let (s_min, s_max) = (lane(&t.s_min, i), lane(&t.s_max, i));
-        let s = s.simd_lt(s_min).select(s_min, s);
-        let s = s.simd_gt(s_max).select(s_max, s);
+        // wide's max/min ignore a NaN operand as f64::max/min do, so a NaN
+        // `s` clamps to `s_min` here as in the scalar code.
+        let s = s.max(s_min).min(s_max);
         let b = (hi2 - s) * (s - lo2);
         let a = s - r2;
         let c = f64x8::splat(-2.0).mul_add(s, hi2 + lo2);

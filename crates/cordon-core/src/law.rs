@@ -184,9 +184,7 @@ impl EdgeTerm {
 #[inline(always)]
 pub(crate) fn barrier_scale_clamped(s: f64, c: &EdgeConstants) -> f64 {
     // Inside the clamp (the usual case) the branch is predicted and keeps
-    // the min/max off the dependency chain. (The simulator's vector lanes
-    // clamp with two selects instead: the same value for every non-NaN `s`;
-    // a NaN `s` comes from a NaN offset, which makes the term NaN either way.)
+    // the min/max off the dependency chain. A NaN `s` clamps to `s_min`.
     let s = if s > c.s_min && s < c.s_max {
         s
     } else {

@@ -179,7 +179,8 @@ pub enum SimError {
     #[error("integration failed: {0}")]
     Integration(IntegrationError),
     /// A position or command became NaN or infinite: the parameters are
-    /// outside what double precision can represent.
+    /// outside what double precision can represent. The simulator's state
+    /// after this error (positions, commands) is unspecified.
     #[error(
         "the state became non-finite (NaN or infinite) at t = {t} s; gains, distances or \
          control.barrier_clamp are outside what double precision can represent"
@@ -507,6 +508,8 @@ where
             commands: &mut self.commands,
         };
         let max2 = applied.then_some(p.max_command2);
+        // A non-finite distance stops the run before the agents move.
+        let advance = advance.filter(|_| edges_finite);
         let commands_finite = agents.pass(&self.sys, eo, parallel, xt, vt, max2, advance);
         (edges_finite, changed, !applied || commands_finite)
     }

@@ -110,9 +110,14 @@ fn report_bits(r: &Report<2>) -> Vec<u64> {
         v.extend([e.min, e.max, e.time_outside, e.final_distance].map(f64::to_bits));
         v.push(e.first_violation.unwrap_or(-1.0).to_bits());
     }
-    v.extend(r.metrics.agents().iter().map(|a| a.max_command_norm.to_bits()));
+    for a in r.metrics.agents() {
+        v.extend([a.max_command_norm, a.final_standoff_error].map(f64::to_bits));
+    }
     v.push(r.metrics.order_changed_at().unwrap_or(-1.0).to_bits());
+    v.push(r.metrics.non_finite_at().unwrap_or(-1.0).to_bits());
+    v.push(r.metrics.lyapunov_initial().unwrap_or(f64::NAN).to_bits());
     v.push(r.metrics.lyapunov_final().unwrap_or(f64::NAN).to_bits());
+    v.push(r.metrics.lyapunov_max_increase().to_bits());
     v
 }
 
@@ -138,6 +143,7 @@ fn run<L: Law<2>>(
     };
     let mut s = Simulator::new(sys, x0).unwrap();
     s.set_edge_once(edge_once);
+    assert_eq!(s.edge_once(), edge_once);
     s.set_parallel(parallel);
     let mut trace = Trace::default();
     let r = if every == 0 {
@@ -169,9 +175,32 @@ fn edge_once_runs_equal_per_agent_runs_with_and_without_recording() {
         );
     }
     // Some edges of this formation start outside their bounds, so the
-    // violation statistics are exercised too.
-    let (report, _) = run(&f, &x0, &blf, true, false, 0);
-    assert!(report.len() > 2 * 300);
+    // violation statistics are compared too.
+    let target = Target::Stationary {
+        position: Vec2::zeros(),
+    };
+    let dynamics = SingleIntegrator { max_speed: 1.5 };
+    let sys = System {
+        formation: &f,
+        target: &target,
+        law: &blf,
+        sensing: &Perfect,
+        dynamics: &dynamics,
+    };
+    let r = Simulator::new(sys, &x0)
+        .unwrap()
+        .run_sampled(50.0, 1.0, 1, &mut NoRecorder)
+        .unwrap();
+    let violated = r
+        .metrics
+        .edges()
+        .iter()
+        .filter(|e| e.first_violation.is_some())
+        .count();
+    assert!(
+        violated > 0 && violated < f.edges().len(),
+        "{violated} violated edges"
+    );
 }
 
 #[test]
@@ -185,7 +214,105 @@ fn parallel_edge_once_runs_equal_serial_per_agent_runs() {
             .build()
             .unwrap();
         let fast = pool.install(|| run(&f, &x0, &blf, true, true, 10));
-        assert_eq!(fast, reference, "{threads} threads");
+        assert_eq!(fast, reference, "BLF, {threads} threads");
+    }
+    let qlf = Qlf {
+        target_gain: 0.03,
+        formation_gain: 0.05,
+    };
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    assert_eq!(
+        pool.install(|| run(&f, &x0, &qlf, true, true, 0)),
+        run(&f, &x0, &qlf, false, false, 0),
+        "QLF"
+    );
+}
+
+#[test]
+fn edge_once_commands_in_three_dimensions_equal_each_agents_own_law() {
+    use cordon_core::Vector;
+    let (f, x2) = random(300, 8, 10.0);
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(8);
+    let x0: Vec<Vector<3>> = x2
+        .iter()
+        .map(|p| Vector::<3>::new(p[0], p[1], rng.random::<f64>() * 3.0))
+        .collect();
+    let target = Target::Straight {
+        position: Vector::<3>::new(1.0, 2.0, 0.5),
+        velocity: Vector::<3>::new(0.2, 0.0, 0.1),
+    };
+    let law = Blf::new(0.03, 0.05);
+    let dynamics = SingleIntegrator { max_speed: 2.0 };
+    let commands = |edge_once: bool| {
+        let sys = System {
+            formation: &f,
+            target: &target,
+            law: &law,
+            sensing: &Perfect,
+            dynamics: &dynamics,
+        };
+        let mut s = Simulator::new(sys, &x0).unwrap();
+        s.set_edge_once(edge_once);
+        s.decide(0.3);
+        s.commands()
+            .iter()
+            .flat_map(|u| u.iter().map(|c| c.to_bits()).collect::<Vec<_>>())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(commands(true), commands(false));
+}
+
+#[test]
+fn non_finite_runs_stop_at_the_same_instant_on_both_paths() {
+    // Commands saturate even when they overflow, so start one agent at
+    // infinity: its distances are not finite at the first instant.
+    let (f, mut x0) = random(100, 2, 10.0);
+    x0[7] = Vec2::new(f64::INFINITY, 0.0);
+    let law = Blf::new(0.03, 0.05);
+    let target = Target::Stationary {
+        position: Vec2::zeros(),
+    };
+    let dynamics = SingleIntegrator { max_speed: 1.0 };
+    let sys = System {
+        formation: &f,
+        target: &target,
+        law: &law,
+        sensing: &Perfect,
+        dynamics: &dynamics,
+    };
+    let stop = |edge_once: bool| {
+        let mut s = Simulator::new(sys, &x0).unwrap();
+        s.set_edge_once(edge_once);
+        match s.run_sampled(50.0, 1.0, 1000, &mut NoRecorder) {
+            Err(cordon_core::sim::SimError::NonFinite { t }) => t,
+            other => panic!("expected a non-finite stop, got {:?}", other.map(|r| r.steps)),
+        }
+    };
+    assert_eq!(stop(true), stop(false));
+}
+
+#[test]
+fn saturating_a_block_with_a_non_finite_command_matches_the_scalar_saturation() {
+    use cordon_core::dynamics::{saturate, AgentDynamics};
+    let d = SingleIntegrator { max_speed: 2.0 };
+    let mut u: Vec<Vec2> = (0..300)
+        .map(|i| Vec2::new((i as f64 - 150.0) * 0.05, (i % 7) as f64 - 3.0))
+        .collect();
+    u[5] = Vec2::new(f64::INFINITY, 1.0);
+    u[270] = Vec2::new(3e200, -4e200);
+    let expect: Vec<Vec2> = u.iter().map(|&v| saturate(v, 2.0)).collect();
+    d.saturate_all(&mut u);
+    for (a, b) in u.iter().zip(&expect) {
+        let bits = |v: &Vec2| [v[0].to_bits(), v[1].to_bits()];
+        // NaN results may differ in payload only where both are NaN.
+        if a.iter().chain(b.iter()).any(|c| c.is_nan()) {
+            assert!(
+                a.iter().zip(b.iter()).all(|(x, y)| x.is_nan() == y.is_nan()),
+                "{a} vs {b}"
+            );
+        } else {
+            assert_eq!(bits(a), bits(b), "{a} vs {b}");
+        }
     }
 }
 
@@ -223,11 +350,27 @@ fn edge_once_is_used_only_with_exact_measurements() {
     let mut s = Simulator::new(exact, &x0).unwrap();
     s.set_edge_once(true);
     assert!(s.edge_once());
-    // By default, only from EDGE_ONCE_MIN_EDGES edges on.
-    assert_eq!(
-        Simulator::new(exact, &x0).unwrap().edge_once(),
-        f.edges().len() >= EDGE_ONCE_MIN_EDGES
-    );
+    // By default, only from EDGE_ONCE_MIN_EDGES edges on: a path of 31 and
+    // one of 32 edges.
+    for (edges, on) in [(EDGE_ONCE_MIN_EDGES - 1, false), (EDGE_ONCE_MIN_EDGES, true)] {
+        let chain = Formation::new(
+            vec![1.0; edges + 1],
+            (0..edges)
+                .map(|a| Edge {
+                    a,
+                    b: a + 1,
+                    bounds: EdgeBounds::new(1.0, 0.5, 1.5).unwrap(),
+                })
+                .collect(),
+        )
+        .unwrap();
+        let y: Vec<Vec2> = (0..=edges).map(|i| Vec2::new(i as f64, 0.0)).collect();
+        let sys = System {
+            formation: &chain,
+            ..exact
+        };
+        assert_eq!(Simulator::new(sys, &y).unwrap().edge_once(), on, "{edges} edges");
+    }
     let (big, y0) = random(200, 3, 20.0);
     let exact = System {
         formation: &big,
