@@ -58,8 +58,10 @@ fn saturate_tiles<const D: usize, const T: usize>(commands: &mut [Vector<D>], m:
             factor[i..i + LANES].copy_from_slice(&f.to_array());
         }
         for ((u, &n), &f) in tile.iter_mut().zip(&n2).zip(&factor) {
-            // Negated as in `saturate`, so a NaN limit gives the same result.
-            if !(n <= m * m) {
+            // As in `saturate`: kept when within the limit, so a NaN limit
+            // gives the same result.
+            let within = n <= m * m;
+            if !within {
                 *u *= f;
             }
         }
