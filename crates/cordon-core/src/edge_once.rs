@@ -35,6 +35,26 @@ const _: () = assert!(LANES == 8 && TILE % LANES == 0);
 /// Marks a half-edge whose owner is the edge's `b` end.
 const SIGN: u32 = 1 << 31;
 
+/// A pairwise law's form with its [`EdgeConstants`] per bound-table entry.
+#[derive(Clone, Debug)]
+pub(crate) struct PairwiseTable {
+    pub form: Pairwise,
+    pub constants: Vec<EdgeConstants>,
+}
+
+impl PairwiseTable {
+    pub(crate) fn new(formation: &Formation, form: Pairwise) -> Self {
+        Self {
+            form,
+            constants: formation
+                .bound_table()
+                .iter()
+                .map(|b| form.term.constants(b))
+                .collect(),
+        }
+    }
+}
+
 /// The edge-once state of one run.
 #[derive(Clone, Debug)]
 pub(crate) struct EdgeOnce<const D: usize> {

@@ -47,11 +47,11 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use crate::dynamics::{AgentDynamics, SingleIntegrator};
-use crate::edge_once::{edge_terms, EdgeObserver, EdgeOnce, TILE};
+use crate::edge_once::{edge_terms, EdgeObserver, EdgeOnce, PairwiseTable, TILE};
 use crate::formation::Formation;
 use crate::geometry::Vector;
 use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
-use crate::law::{Law, NeighbourObservation, Observation};
+use crate::law::{combine, Law, NeighbourObservation, Observation};
 use crate::lyapunov::Lyapunov;
 use crate::metrics::{triangle_pass, Frame, Metrics};
 use crate::sensing::{MeasurementModel, Perfect};
@@ -252,6 +252,8 @@ pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentD
     target_distances: Vec<f64>,
     lyapunov: Option<Lyapunov>,
     parallel: bool,
+    /// A pairwise law's form and edge constants (any measurements).
+    pairwise: Option<PairwiseTable>,
     /// Exact measurements and a pairwise law: each edge's term once.
     edge_once: Option<EdgeOnce<D>>,
     use_edge_once: bool,
@@ -269,11 +271,17 @@ fn block_len(len: usize) -> usize {
         * TILE
 }
 
+/// Agent k's measurements and saturated command. For a pairwise law
+/// (`pairwise` given) the law's formula is evaluated here with the edge
+/// constants computed once per distinct bounds, rather than through
+/// [`Law::command`] on a built observation: the same operations in the same
+/// order, so the same bits, with the same draws from the agent's stream.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynamics<D>>(
     formation: &'a Formation,
     law: &L,
+    pairwise: Option<&PairwiseTable>,
     sensing: &M,
     dynamics: &Y,
     positions: &[Vector<D>],
@@ -289,11 +297,28 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
     let nbrs = formation.neighbour_ids(k);
     let bound_ids = formation.neighbour_bound_ids(k);
     let table = formation.bound_table();
+    // All measurements first, then the law: its divisions do not wait on
+    // the random draws.
     for ((slot, &j), &b) in scratch.iter_mut().zip(nbrs).zip(bound_ids) {
         *slot = NeighbourObservation {
             offset: sensing.relative(stream, p - positions[j as usize]),
             bounds: &table[b as usize],
         };
+    }
+    if let Some(pw) = pairwise {
+        let term = pw.form.term;
+        let mut f = Vector::<D>::zeros();
+        for (n, &b) in scratch.iter().zip(bound_ids) {
+            f += n.offset * term.scale(n.offset.norm_squared(), &pw.constants[b as usize]);
+        }
+        return dynamics.saturate(combine(
+            &to_target,
+            formation.standoffs()[k],
+            &target_velocity,
+            &f,
+            pw.form.target_gain,
+            pw.form.formation_gain,
+        ));
     }
     let obs = Observation {
         to_target,
@@ -340,6 +365,10 @@ where
             target_distances: vec![0.0; n],
             lyapunov: sys.law.lyapunov(),
             parallel: n >= PARALLEL_MIN_AGENTS,
+            pairwise: sys
+                .law
+                .pairwise()
+                .map(|form| PairwiseTable::new(sys.formation, form)),
             edge_once: match (sys.sensing.is_exact(), sys.law.pairwise()) {
                 (true, Some(form)) => EdgeOnce::new(sys.formation, form),
                 _ => None,
@@ -408,6 +437,7 @@ where
         }
         let sys = self.sys;
         let positions = &self.positions;
+        let pairwise = self.pairwise.as_ref();
         if self.parallel {
             self.commands
                 .par_chunks_mut(CHUNK)
@@ -419,6 +449,7 @@ where
                         *u = decide_agent(
                             sys.formation,
                             sys.law,
+                            pairwise,
                             sys.sensing,
                             sys.dynamics,
                             positions,
@@ -436,6 +467,7 @@ where
                 *u = decide_agent(
                     sys.formation,
                     sys.law,
+                    pairwise,
                     sys.sensing,
                     sys.dynamics,
                     positions,
@@ -838,6 +870,7 @@ pub struct ClosedLoop<'a, const D: usize, T, L> {
     dynamics: SingleIntegrator,
     positions: Vec<Vector<D>>,
     scratch: Vec<NeighbourObservation<'a, D>>,
+    pairwise: Option<PairwiseTable>,
     barrier: bool,
 }
 
@@ -857,6 +890,7 @@ impl<'a, const D: usize, T: TargetMotion<D>, L: Law<D>> ClosedLoop<'a, D, T, L> 
             dynamics,
             positions: vec![Vector::zeros(); n],
             scratch: vec![nb; max_degree],
+            pairwise: law.pairwise().map(|form| PairwiseTable::new(formation, form)),
             barrier: law
                 .lyapunov()
                 .is_some_and(|l| l.potential == crate::lyapunov::FormationPotential::Barrier),
@@ -891,6 +925,7 @@ impl<const D: usize, T: TargetMotion<D>, L: Law<D>> OdeSystem for ClosedLoop<'_,
             let u = decide_agent(
                 self.formation,
                 self.law,
+                self.pairwise.as_ref(),
                 &Perfect,
                 &self.dynamics,
                 &self.positions,

@@ -2,10 +2,11 @@
 //! for both ends, in vector lanes) gives the same bits as every agent
 //! evaluating its own observation with its law.
 
+use cordon_core::dynamics::saturate;
 use cordon_core::dynamics::SingleIntegrator;
 use cordon_core::formation::{Edge, EdgeBounds, Formation};
-use cordon_core::law::{Blf, Law, Qlf};
-use cordon_core::sensing::{GaussianNoise, Perfect};
+use cordon_core::law::{Blf, Law, NeighbourObservation, Observation, Qlf};
+use cordon_core::sensing::{GaussianNoise, MeasurementModel, Perfect};
 use cordon_core::sim::{
     NoRecorder, Recorder, Report, Simulator, System, EDGE_ONCE_MIN_EDGES, PARALLEL_MIN_AGENTS,
 };
@@ -81,6 +82,75 @@ proptest! {
         prop_assert_eq!(command_bits(&f, &x0, &blf, true), command_bits(&f, &x0, &blf, false));
         let qlf = Qlf { target_gain: 0.03, formation_gain: gain };
         prop_assert_eq!(command_bits(&f, &x0, &qlf, true), command_bits(&f, &x0, &qlf, false));
+    }
+}
+
+/// Agent k's command as its law computes it through [`Law::command`], from
+/// the observation its measurement model gives (the stream replayed in the
+/// simulator's order: target, target velocity, neighbours).
+fn law_command<L: Law<2>, M: MeasurementModel<2>>(
+    f: &Formation,
+    x: &[Vec2],
+    law: &L,
+    sensing: &M,
+    k: usize,
+    (xt, vt): (Vec2, Vec2),
+) -> Vec2 {
+    let mut stream = sensing.stream(k);
+    let to_target = sensing.relative(&mut stream, x[k] - xt);
+    let target_velocity = sensing.target_velocity(&mut stream, vt);
+    let table = f.bound_table();
+    let neighbours: Vec<NeighbourObservation<'_, 2>> = f
+        .neighbour_ids(k)
+        .iter()
+        .zip(f.neighbour_bound_ids(k))
+        .map(|(&j, &b)| NeighbourObservation {
+            offset: sensing.relative(&mut stream, x[k] - x[j as usize]),
+            bounds: &table[b as usize],
+        })
+        .collect();
+    let obs = Observation {
+        to_target,
+        target_velocity,
+        standoff: f.standoffs()[k],
+        neighbours: &neighbours,
+    };
+    saturate(law.command(&obs), 2.0)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+
+    /// Both simulator paths give the law's own commands (through the `Law`
+    /// trait), with exact and with noisy measurements.
+    #[test]
+    fn simulator_commands_equal_the_law_trait_on_each_agents_observation(
+        n in 2usize..300, seed in any::<u64>(), side in 1.0f64..30.0
+    ) {
+        let (f, x0) = random(n, seed, side);
+        let target = Target::Straight {
+            position: Vec2::new(1.0, -2.0),
+            velocity: Vec2::new(0.3, 0.1),
+        };
+        let t = 0.7;
+        let state = (Vec2::new(1.0 + 0.3 * t, -2.0 + 0.1 * t), Vec2::new(0.3, 0.1));
+        let dynamics = SingleIntegrator { max_speed: 2.0 };
+        let blf = Blf::new(0.03, 0.05);
+        let noise = GaussianNoise { seed, distance: 0.05, bearing: 0.01, target_velocity: 0.02 };
+        let bits = |u: &[Vec2]| u.iter().flat_map(|u| [u[0].to_bits(), u[1].to_bits()]).collect::<Vec<_>>();
+        let exact: Vec<Vec2> = (0..n).map(|k| law_command(&f, &x0, &blf, &Perfect, k, state)).collect();
+        let noisy: Vec<Vec2> = (0..n).map(|k| law_command(&f, &x0, &blf, &noise, k, state)).collect();
+        for edge_once in [true, false] {
+            let sys = System { formation: &f, target: &target, law: &blf, sensing: &Perfect, dynamics: &dynamics };
+            let mut s = Simulator::new(sys, &x0).unwrap();
+            s.set_edge_once(edge_once);
+            s.decide(t);
+            prop_assert_eq!(bits(s.commands()), bits(&exact), "exact, edge-once {}", edge_once);
+        }
+        let sys = System { formation: &f, target: &target, law: &blf, sensing: &noise, dynamics: &dynamics };
+        let mut s = Simulator::new(sys, &x0).unwrap();
+        s.decide(t);
+        prop_assert_eq!(bits(s.commands()), bits(&noisy), "noisy");
     }
 }
 
@@ -293,7 +363,7 @@ fn non_finite_runs_stop_at_the_same_instant_on_both_paths() {
 
 #[test]
 fn saturating_a_block_with_a_non_finite_command_matches_the_scalar_saturation() {
-    use cordon_core::dynamics::{saturate, AgentDynamics};
+    use cordon_core::dynamics::AgentDynamics;
     let d = SingleIntegrator { max_speed: 2.0 };
     let mut u: Vec<Vec2> = (0..300)
         .map(|i| Vec2::new((i as f64 - 150.0) * 0.05, (i % 7) as f64 - 3.0))
