@@ -259,13 +259,13 @@ pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentD
     use_edge_once: bool,
 }
 
-/// The edge-once passes split their work into one contiguous block per
-/// thread of the pool (a multiple of [`TILE`]): the thread that calls
-/// keeps the first block at every step, so each core keeps working on the
-/// same agents and edges and their data stays in its cache. (The blocks
-/// never change a result.)
+/// The edge-once passes split their work into four contiguous blocks per
+/// thread of the pool (each a multiple of [`TILE`]): large enough that a
+/// core mostly works on the same agents and edges from step to step, small
+/// enough that a worker that wakes late does not leave one core with half
+/// the step. (The blocks never change a result.)
 fn block_len(len: usize) -> usize {
-    len.div_ceil(rayon::current_num_threads().max(1))
+    len.div_ceil(4 * rayon::current_num_threads().max(1))
         .div_ceil(TILE)
         .max(1)
         * TILE
