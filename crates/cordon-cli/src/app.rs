@@ -531,13 +531,27 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             nz.seed, nz.distance, nz.bearing, nz.target_velocity
         );
     }
-    let bytes = runner::memory_bytes(&sc);
+    let st = runner::stepping(&sc);
     let _ = writeln!(
         s,
         "  memory while stepping: {:.3} MB for {} agents and {} edges",
-        bytes as f64 / 1e6,
+        st.bytes as f64 / 1e6,
         n,
         sc.formation.edges().len()
+    );
+    let _ = writeln!(
+        s,
+        "  stepping: {}, {}",
+        if st.edge_once {
+            "each edge's term once for both ends (exact measurements)"
+        } else {
+            "each agent from its own observation"
+        },
+        if st.parallel {
+            "agents split over the cores"
+        } else {
+            "one core"
+        }
     );
     let inside = sc
         .formation

@@ -104,10 +104,25 @@ fn sampled<L: Law<2>, M: MeasurementModel<2>>(
     )
 }
 
-/// Bytes the run of `scenario` holds while stepping: formation, metrics and
-/// simulator state (allocated here, O(N + E), then dropped).
-pub fn memory_bytes(scenario: &Scenario) -> usize {
-    fn sim_bytes<L: Law<2>, M: MeasurementModel<2>>(sc: &Scenario, law: &L, sensing: &M) -> usize {
+/// How the run of `scenario` steps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Stepping {
+    /// Bytes the run holds while stepping: formation, metrics and simulator
+    /// state (allocated here, O(N + E), then dropped).
+    pub bytes: usize,
+    /// Whether each edge's term is evaluated once for both ends (exact
+    /// measurements, a pairwise law, enough edges).
+    pub edge_once: bool,
+    /// Whether the agents are split over the cores.
+    pub parallel: bool,
+}
+
+/// How the run of `scenario` steps (see [`Stepping`]).
+pub fn stepping(scenario: &Scenario) -> Stepping {
+    fn sim<L: Law<2>, M: MeasurementModel<2>>(sc: &Scenario, law: &L, sensing: &M) -> (usize, bool)
+    where
+        M::Stream: Send,
+    {
         let dynamics = SingleIntegrator {
             max_speed: sc.control.max_speed,
         };
@@ -119,15 +134,20 @@ pub fn memory_bytes(scenario: &Scenario) -> usize {
             dynamics: &dynamics,
         };
         Simulator::new(sys, &sc.initial)
-            .map(|s| s.memory_bytes())
-            .unwrap_or(0)
+            .map(|s| (s.memory_bytes(), s.edge_once()))
+            .unwrap_or((0, false))
     }
     let law = scenario.blf();
-    let state = match &scenario.noise {
-        Some(n) => sim_bytes(scenario, &law, n),
-        None => sim_bytes(scenario, &law, &Perfect),
+    let (state, edge_once) = match &scenario.noise {
+        Some(n) => sim(scenario, &law, n),
+        None => sim(scenario, &law, &Perfect),
     };
-    scenario.formation.memory_bytes()
-        + cordon_core::metrics::Metrics::new(&scenario.formation).memory_bytes()
-        + state
+    Stepping {
+        bytes: scenario.formation.memory_bytes()
+            + cordon_core::metrics::Metrics::new(&scenario.formation).memory_bytes()
+            + state,
+        edge_once: edge_once && matches!(scenario.timing, Timing::Sampled { .. }),
+        parallel: scenario.formation.len() >= cordon_core::sim::PARALLEL_MIN_AGENTS
+            && matches!(scenario.timing, Timing::Sampled { .. }),
+    }
 }

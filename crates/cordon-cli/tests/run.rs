@@ -235,6 +235,22 @@ fn check_prints_gamma_and_theorem_preconditions() {
 }
 
 #[test]
+fn check_says_how_the_run_steps() {
+    let out = run_ok(&["check", "paper-circle-noisy"]);
+    assert!(
+        out.contains("stepping: each agent from its own observation, one core"),
+        "{out}"
+    );
+    let out = run_ok(&["check", "ring-large"]);
+    assert!(
+        out.contains(
+            "stepping: each edge's term once for both ends (exact measurements), agents split over the cores"
+        ),
+        "{out}"
+    );
+}
+
+#[test]
 fn continuous_mode_runs_and_reports_solver_steps() {
     let dir = scratch("continuous");
     std::fs::create_dir_all(&dir).unwrap();
