@@ -35,7 +35,8 @@ const _: () = assert!(LANES == 8 && TILE % LANES == 0);
 /// Marks a half-edge whose owner is the edge's `b` end.
 const SIGN: u32 = 1 << 31;
 
-/// A pairwise law's form with its [`EdgeConstants`] per bound-table entry.
+/// A pairwise law's form with its [`EdgeConstants`] per bound-table entry
+/// (40 B per distinct bounds).
 #[derive(Clone, Debug)]
 pub(crate) struct PairwiseTable {
     pub form: Pairwise,
@@ -43,6 +44,11 @@ pub(crate) struct PairwiseTable {
 }
 
 impl PairwiseTable {
+    /// Bytes this table holds.
+    pub(crate) fn memory_bytes(&self) -> usize {
+        self.constants.len() * std::mem::size_of::<EdgeConstants>()
+    }
+
     pub(crate) fn new(formation: &Formation, form: Pairwise) -> Self {
         Self {
             form,
@@ -55,12 +61,10 @@ impl PairwiseTable {
     }
 }
 
-/// The edge-once state of one run.
+/// The edge-once state of one run: the edge terms and the signed half-edge
+/// indices (the law and its constants come from a [`PairwiseTable`]).
 #[derive(Clone, Debug)]
 pub(crate) struct EdgeOnce<const D: usize> {
-    form: Pairwise,
-    /// Per bound-table entry.
-    constants: Vec<EdgeConstants>,
     /// Per half-edge, in CSR order: the edge index, `| SIGN` at the `b` end.
     half: Vec<u32>,
     /// Per edge: `φ(x_a - x_b)`.
@@ -68,9 +72,9 @@ pub(crate) struct EdgeOnce<const D: usize> {
 }
 
 impl<const D: usize> EdgeOnce<D> {
-    /// The state for `formation` under `form`; `None` if the formation has
-    /// more edges than a signed index can address.
-    pub(crate) fn new(formation: &Formation, form: Pairwise) -> Option<Self> {
+    /// The state for `formation`; `None` if the formation has more edges
+    /// than a signed index can address.
+    pub(crate) fn new(formation: &Formation) -> Option<Self> {
         let edges = formation.endpoints();
         if edges.len() >= SIGN as usize {
             return None;
@@ -84,12 +88,6 @@ impl<const D: usize> EdgeOnce<D> {
             })
             .collect();
         Some(Self {
-            form,
-            constants: formation
-                .bound_table()
-                .iter()
-                .map(|b| form.term.constants(b))
-                .collect(),
             half,
             terms: vec![Vector::zeros(); edges.len()],
         })
@@ -97,15 +95,12 @@ impl<const D: usize> EdgeOnce<D> {
 
     /// Bytes this state holds.
     pub(crate) fn memory_bytes(&self) -> usize {
-        use std::mem::size_of;
-        self.constants.len() * size_of::<EdgeConstants>()
-            + self.half.len() * 4
-            + self.terms.len() * size_of::<Vector<D>>()
+        self.half.len() * 4 + self.terms.len() * std::mem::size_of::<Vector<D>>()
     }
 
-    /// The terms, for the edge pass to fill in chunks.
-    pub(crate) fn terms_mut(&mut self) -> (&mut [Vector<D>], &[EdgeConstants], EdgeTerm) {
-        (&mut self.terms, &self.constants, self.form.term)
+    /// The terms, for the edge pass to fill.
+    pub(crate) fn terms_mut(&mut self) -> &mut [Vector<D>] {
+        &mut self.terms
     }
 
     /// Agent k's unsaturated command from the filled terms, its position
@@ -113,6 +108,7 @@ impl<const D: usize> EdgeOnce<D> {
     #[inline(always)]
     pub(crate) fn command(
         &self,
+        pw: &PairwiseTable,
         formation: &Formation,
         k: usize,
         p: Vector<D>,
@@ -134,8 +130,8 @@ impl<const D: usize> EdgeOnce<D> {
             formation.standoffs()[k],
             &vt,
             &f,
-            self.form.target_gain,
-            self.form.formation_gain,
+            pw.form.target_gain,
+            pw.form.formation_gain,
         )
     }
 }

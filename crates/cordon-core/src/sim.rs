@@ -370,7 +370,7 @@ where
                 .pairwise()
                 .map(|form| PairwiseTable::new(sys.formation, form)),
             edge_once: match (sys.sensing.is_exact(), sys.law.pairwise()) {
-                (true, Some(form)) => EdgeOnce::new(sys.formation, form),
+                (true, Some(_)) => EdgeOnce::new(sys.formation),
                 _ => None,
             },
             use_edge_once: sys.formation.edges().len() >= EDGE_ONCE_MIN_EDGES,
@@ -416,6 +416,7 @@ where
                 .map(|s| s.len() * size_of::<NeighbourObservation<'_, D>>())
                 .sum::<usize>()
             + self.edge_once.as_ref().map_or(0, |e| e.memory_bytes())
+            + self.pairwise.as_ref().map_or(0, |p| p.memory_bytes())
     }
 
     /// The commands of the last [`Self::decide`] (m/s).
@@ -485,13 +486,14 @@ where
     #[inline]
     fn decide_edge_once(&mut self, xt: Vector<D>, vt: Vector<D>) {
         let eo = self.edge_once.as_mut().expect("edge-once state");
-        edge_pass(self.sys.formation, &self.positions, eo, self.parallel, None);
+        let pw = self.pairwise.as_ref().expect("a pairwise law");
+        edge_pass(self.sys.formation, &self.positions, eo, pw, self.parallel, None);
         let mut agents = Agents {
             positions: &mut self.positions,
             extra: &mut self.extra,
             commands: &mut self.commands,
         };
-        agents.pass(&self.sys, eo, self.parallel, xt, vt, None, None);
+        agents.pass(&self.sys, eo, pw, self.parallel, xt, vt, None, None);
     }
 
     /// One instant of the edge-once path with its metrics: the edge pass
@@ -522,15 +524,16 @@ where
             dt: p.dt,
         };
         let eo = self.edge_once.as_mut().expect("edge-once state");
+        let pw = self.pairwise.as_ref().expect("a pairwise law");
         let positions = &self.positions;
         let (edges_finite, changed) = if parallel {
             rayon::join(
-                || edge_pass(f, positions, eo, true, Some(ob)),
+                || edge_pass(f, positions, eo, pw, true, Some(ob)),
                 || watching && triangle_pass(true, tri, signs, positions, first),
             )
         } else {
             (
-                edge_pass(f, positions, eo, false, Some(ob)),
+                edge_pass(f, positions, eo, pw, false, Some(ob)),
                 watching && triangle_pass(false, tri, signs, positions, first),
             )
         };
@@ -542,7 +545,7 @@ where
         let max2 = applied.then_some(p.max_command2);
         // A non-finite distance stops the run before the agents move.
         let advance = advance.filter(|_| edges_finite);
-        let commands_finite = agents.pass(&self.sys, eo, parallel, xt, vt, max2, advance);
+        let commands_finite = agents.pass(&self.sys, eo, pw, parallel, xt, vt, max2, advance);
         (edges_finite, changed, !applied || commands_finite)
     }
 
@@ -688,10 +691,11 @@ fn edge_pass<const D: usize>(
     f: &Formation,
     positions: &[Vector<D>],
     eo: &mut EdgeOnce<D>,
+    pw: &PairwiseTable,
     parallel: bool,
     observer: Option<EdgeObserver<'_>>,
 ) -> bool {
-    let (terms, constants, term) = eo.terms_mut();
+    let (terms, constants, term) = (eo.terms_mut(), &pw.constants[..], pw.form.term);
     let (ends, ids) = (f.endpoints(), f.edge_bound_ids());
     if !parallel {
         return edge_terms(term, constants, ends, ids, positions, terms, observer);
@@ -737,6 +741,7 @@ impl<const D: usize, X: Send> Agents<'_, D, X> {
         &mut self,
         sys: &System<'_, D, T, L, M, Y>,
         eo: &EdgeOnce<D>,
+        pw: &PairwiseTable,
         parallel: bool,
         xt: Vector<D>,
         vt: Vector<D>,
@@ -749,7 +754,7 @@ impl<const D: usize, X: Send> Agents<'_, D, X> {
         let f = sys.formation;
         let dynamics = sys.dynamics;
         let block = |k0: usize, a: Agents<'_, D, X>, max2: Option<&mut [f64]>| {
-            agent_block(f, eo, dynamics, k0, a, max2, xt, vt, advance)
+            agent_block(f, eo, pw, dynamics, k0, a, max2, xt, vt, advance)
         };
         if !parallel {
             let a = Agents {
@@ -791,6 +796,7 @@ impl<const D: usize, X: Send> Agents<'_, D, X> {
 fn agent_block<const D: usize, Y: AgentDynamics<D>>(
     f: &Formation,
     eo: &EdgeOnce<D>,
+    pw: &PairwiseTable,
     dynamics: &Y,
     k0: usize,
     a: Agents<'_, D, Y::Extra>,
@@ -817,7 +823,7 @@ fn agent_block<const D: usize, Y: AgentDynamics<D>>(
     while start < n {
         let m = TILE.min(n - start);
         for i in start..start + m {
-            a.commands[i] = eo.command(f, k0 + i, a.positions[i], xt, vt);
+            a.commands[i] = eo.command(pw, f, k0 + i, a.positions[i], xt, vt);
         }
         dynamics.saturate_all(&mut a.commands[start..start + m]);
         for i in start..start + m {
