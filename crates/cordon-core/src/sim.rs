@@ -386,8 +386,8 @@ where
 
     /// Turns the edge-once evaluation of exact-measurement pairwise laws on
     /// (the default from [`EDGE_ONCE_MIN_EDGES`] edges) or off, which makes
-    /// every agent evaluate its own observation with [`Law::command`]; the
-    /// results are the same bits either way.
+    /// every agent evaluate its own observation (the same bits as
+    /// [`Law::command`] on it); the results are the same bits either way.
     pub fn set_edge_once(&mut self, on: bool) {
         self.use_edge_once = on;
     }
