@@ -355,6 +355,15 @@ where
             offset: Vector::zeros(),
             bounds: &BLANK_BOUNDS,
         };
+        let pairwise = sys
+            .law
+            .pairwise()
+            .map(|form| PairwiseTable::new(sys.formation, form));
+        let edge_once = if sys.sensing.is_exact() && pairwise.is_some() {
+            EdgeOnce::new(sys.formation)
+        } else {
+            None
+        };
         Ok(Self {
             extra: initial.iter().map(|&p| sys.dynamics.at_rest(p)).collect(),
             positions: initial.to_vec(),
@@ -365,14 +374,8 @@ where
             target_distances: vec![0.0; n],
             lyapunov: sys.law.lyapunov(),
             parallel: n >= PARALLEL_MIN_AGENTS,
-            pairwise: sys
-                .law
-                .pairwise()
-                .map(|form| PairwiseTable::new(sys.formation, form)),
-            edge_once: match (sys.sensing.is_exact(), sys.law.pairwise()) {
-                (true, Some(_)) => EdgeOnce::new(sys.formation),
-                _ => None,
-            },
+            pairwise,
+            edge_once,
             use_edge_once: sys.formation.edges().len() >= EDGE_ONCE_MIN_EDGES,
             sys,
         })

@@ -45,12 +45,20 @@ fn random(n: usize, seed: u64, side: f64) -> (Formation, Vec<Vec2>) {
     (Formation::new(vec![side * 0.3; n], edges).unwrap(), pos)
 }
 
-fn command_bits<L: Law<2>>(f: &Formation, x0: &[Vec2], law: &L, edge_once: bool) -> Vec<u64> {
+/// Runs `go` on a simulator of `f` under `law` with exact measurements, a
+/// straight-line target from `target` at `velocity` (m, m/s) and speed
+/// limit `max_speed` (m/s), on the edge-once path or not (checked).
+fn with_exact_simulator<L: Law<2>, R>(
+    (f, x0, law): (&Formation, &[Vec2], &L),
+    (target, velocity, max_speed): (Vec2, Vec2, f64),
+    edge_once: bool,
+    go: impl FnOnce(&mut Simulator<'_, 2, Target<2>, L, Perfect, SingleIntegrator>) -> R,
+) -> R {
     let target = Target::Straight {
-        position: Vec2::new(1.0, -2.0),
-        velocity: Vec2::new(0.3, 0.1),
+        position: target,
+        velocity,
     };
-    let dynamics = SingleIntegrator { max_speed: 2.0 };
+    let dynamics = SingleIntegrator { max_speed };
     let sys = System {
         formation: f,
         target: &target,
@@ -61,11 +69,18 @@ fn command_bits<L: Law<2>>(f: &Formation, x0: &[Vec2], law: &L, edge_once: bool)
     let mut s = Simulator::new(sys, x0).unwrap();
     s.set_edge_once(edge_once);
     assert_eq!(s.edge_once(), edge_once);
-    s.decide(0.7);
-    s.commands()
-        .iter()
-        .flat_map(|u| [u[0].to_bits(), u[1].to_bits()])
-        .collect()
+    go(&mut s)
+}
+
+fn command_bits<L: Law<2>>(f: &Formation, x0: &[Vec2], law: &L, edge_once: bool) -> Vec<u64> {
+    let motion = (Vec2::new(1.0, -2.0), Vec2::new(0.3, 0.1), 2.0);
+    with_exact_simulator((f, x0, law), motion, edge_once, |s| {
+        s.decide(0.7);
+        s.commands()
+            .iter()
+            .flat_map(|u| [u[0].to_bits(), u[1].to_bits()])
+            .collect()
+    })
 }
 
 proptest! {
@@ -199,29 +214,17 @@ fn run<L: Law<2>>(
     parallel: bool,
     every: usize,
 ) -> (Vec<u64>, Vec<u64>) {
-    let target = Target::Straight {
-        position: Vec2::new(0.0, 0.0),
-        velocity: Vec2::new(0.2, 0.1),
-    };
-    let dynamics = SingleIntegrator { max_speed: 1.5 };
-    let sys = System {
-        formation: f,
-        target: &target,
-        law,
-        sensing: &Perfect,
-        dynamics: &dynamics,
-    };
-    let mut s = Simulator::new(sys, x0).unwrap();
-    s.set_edge_once(edge_once);
-    assert_eq!(s.edge_once(), edge_once);
-    s.set_parallel(parallel);
-    let mut trace = Trace::default();
-    let r = if every == 0 {
-        s.run_sampled(50.0, 1.0, 1, &mut NoRecorder).unwrap()
-    } else {
-        s.run_sampled(50.0, 1.0, every, &mut trace).unwrap()
-    };
-    (report_bits(&r), trace.0)
+    let motion = (Vec2::new(0.0, 0.0), Vec2::new(0.2, 0.1), 1.5);
+    with_exact_simulator((f, x0, law), motion, edge_once, |s| {
+        s.set_parallel(parallel);
+        let mut trace = Trace::default();
+        let r = if every == 0 {
+            s.run_sampled(50.0, 1.0, 1, &mut NoRecorder).unwrap()
+        } else {
+            s.run_sampled(50.0, 1.0, every, &mut trace).unwrap()
+        };
+        (report_bits(&r), trace.0)
+    })
 }
 
 #[test]
