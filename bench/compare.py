@@ -16,7 +16,13 @@ bench/.venv if there is none, then times:
 * rings of N = 10^4, 10^5 (and 10^6) agents with k = 2, 100 steps at 100 Hz,
   outputs off: agent-steps per second against the vectorised NumPy version,
   stepping only and with the per-step metrics cordon keeps (edge minima,
-  maxima and violations, triangle orientation, largest command).
+  maxima and violations, triangle orientation, largest command);
+* beside each ring, the reference kernel `ring_floor` (an example of
+  cordon-core): the same BLF step over contiguous arrays at the ring's fixed
+  neighbour offsets, in 8-lane vectors, with no neighbour lists and no
+  metrics, and again with each edge's smallest and largest squared distance.
+  It is the least work a step can do, so it bounds what any simulator of
+  this loop reaches on the machine.
 
 Prints a table of ratios and writes it to bench/out/results.json. Only the
 simulating is timed on either side (cordon's `wall_seconds`, NumPy's stepping
@@ -40,6 +46,7 @@ ROOT = Path(__file__).resolve().parent.parent
 BENCH = ROOT / "bench"
 VENV = BENCH / ".venv"
 CORDON = ROOT / "target" / "release" / "cordon"
+FLOOR = ROOT / "target" / "release" / "examples" / "ring_floor"
 
 
 def sh(cmd, **kw) -> str:
@@ -131,6 +138,8 @@ def main() -> int:
     if not a.no_build:
         print("building cordon (release) ...", file=sys.stderr)
         subprocess.run(["cargo", "build", "--release", "-q", "-p", "cordon-cli"], cwd=ROOT, check=True)
+        subprocess.run(["cargo", "build", "--release", "-q", "-p", "cordon-core", "--example", "ring_floor"],
+                       cwd=ROOT, check=True)
     py = numpy_python()
     rows = []
     tmp = Path(tempfile.mkdtemp(prefix="cordon-bench-"))
@@ -174,7 +183,12 @@ def main() -> int:
             nm = run_numpy(py, "ring", "--n", str(n), "--k", "2", "--steps", "100", "--repeat", reps,
                            "--metrics")
             steps = c["steps"]
+            fl = json.loads(sh([str(FLOOR), str(n), "--k", "2", "--steps", str(steps), "--repeat", "5"]))
+            fs = json.loads(sh([str(FLOOR), str(n), "--k", "2", "--steps", str(steps), "--repeat", "5",
+                                "--stats"]))
             ring_rows.append(dict(agents=n, steps=steps,
+                                  floor_ns_per_agent_step=fl["ns_per_agent_step"],
+                                  floor_stats_ns_per_agent_step=fs["ns_per_agent_step"],
                                   cordon_agent_steps_per_s=n * steps / c["wall_seconds"],
                                   cordon_ns_per_agent_step=1e9 * c["wall_seconds"] / (n * steps),
                                   numpy_agent_steps_per_s=nv["agent_steps_per_second"],
@@ -200,6 +214,17 @@ def main() -> int:
         print(f"| {r['agents']:,} agents | {r['cordon_agent_steps_per_s']:.3g} | {r['cordon_ns_per_agent_step']:.1f} "
               f"| {r['numpy_agent_steps_per_s']:.3g} | {r['ratio']:.1f}x "
               f"| {r['numpy_metrics_agent_steps_per_s']:.3g} | {r['ratio_metrics']:.1f}x |")
+    print("\n| ring, k = 2, 100 steps | floor kernel ns per agent-step | vs NumPy vectorised "
+          "| floor with edge min/max | vs NumPy vectorised | cordon / floor with edge min/max |")
+    print("|---|---|---|---|---|---|")
+    for r in ring_rows:
+        numpy_ns = 1e9 / r["numpy_agent_steps_per_s"]
+        r["floor_ratio"] = numpy_ns / r["floor_ns_per_agent_step"]
+        r["floor_stats_ratio"] = numpy_ns / r["floor_stats_ns_per_agent_step"]
+        r["cordon_over_floor_stats"] = r["cordon_ns_per_agent_step"] / r["floor_stats_ns_per_agent_step"]
+        print(f"| {r['agents']:,} agents | {r['floor_ns_per_agent_step']:.2f} | {r['floor_ratio']:.1f}x "
+              f"| {r['floor_stats_ns_per_agent_step']:.2f} | {r['floor_stats_ratio']:.1f}x "
+              f"| {r['cordon_over_floor_stats']:.1f} |")
     if len(ring_rows) >= 2:
         lo, hi = ring_rows[0], ring_rows[-1]
         print(f"\ntime per agent-step, {hi['agents']:,} vs {lo['agents']:,} agents: "

@@ -5,6 +5,7 @@ use cordon_core::dynamics::SingleIntegrator;
 use cordon_core::law::{Law, Qlf};
 use cordon_core::sensing::{MeasurementModel, Perfect};
 use cordon_core::sim::{run_continuous, Recorder, Report, SimError, Simulator, System, Timing};
+use cordon_core::target::TargetMotion;
 
 use crate::scenario::{LawKind, Scenario};
 
@@ -24,27 +25,40 @@ pub fn simulate(
     scenario: &Scenario,
     recorder: &mut (impl Recorder<2> + Send),
 ) -> Result<Report<2>, SimError> {
+    simulate_on(scenario, &scenario.target, recorder)
+}
+
+/// [`simulate`] with the target following `target`, which must be the
+/// scenario's motion (a [`cordon_core::target::Tabulated`] one, say); a
+/// continuous-time run follows the scenario's own.
+pub fn simulate_on<T: TargetMotion<2>>(
+    scenario: &Scenario,
+    target: &T,
+    recorder: &mut (impl Recorder<2> + Send),
+) -> Result<Report<2>, SimError> {
     let steps = match scenario.timing {
         Timing::Sampled { rate } => scenario.duration * rate,
         Timing::Continuous { .. } => f64::INFINITY,
     };
     if recorder.wants_frames() && steps * scenario.formation.len() as f64 <= REPLAY_MAX_AGENT_STEPS {
-        let timed = simulate_once(scenario, &mut cordon_core::sim::NoRecorder)?;
-        let mut report = simulate_once(scenario, recorder)?;
+        let timed = simulate_once(scenario, target, &mut cordon_core::sim::NoRecorder)?;
+        let mut report = simulate_once(scenario, target, recorder)?;
         report.wall_seconds = timed.wall_seconds;
         return Ok(report);
     }
-    simulate_once(scenario, recorder)
+    simulate_once(scenario, target, recorder)
 }
 
-fn simulate_once(
+fn simulate_once<T: TargetMotion<2>>(
     scenario: &Scenario,
+    target: &T,
     recorder: &mut (impl Recorder<2> + Send),
 ) -> Result<Report<2>, SimError> {
     match scenario.law {
-        LawKind::Blf => with_law(scenario, &scenario.blf(), recorder),
+        LawKind::Blf => with_law(scenario, target, &scenario.blf(), recorder),
         LawKind::Qlf => with_law(
             scenario,
+            target,
             &Qlf {
                 target_gain: scenario.control.target_gain,
                 formation_gain: scenario.control.formation_gain,
@@ -54,8 +68,9 @@ fn simulate_once(
     }
 }
 
-fn with_law<L: Law<2>>(
+fn with_law<T: TargetMotion<2>, L: Law<2>>(
     scenario: &Scenario,
+    target: &T,
     law: &L,
     recorder: &mut (impl Recorder<2> + Send),
 ) -> Result<Report<2>, SimError> {
@@ -64,8 +79,8 @@ fn with_law<L: Law<2>>(
     };
     match scenario.timing {
         Timing::Sampled { rate } => match &scenario.noise {
-            Some(noise) => sampled(scenario, law, noise, &dynamics, rate, recorder),
-            None => sampled(scenario, law, &Perfect, &dynamics, rate, recorder),
+            Some(noise) => sampled(scenario, target, law, noise, &dynamics, rate, recorder),
+            None => sampled(scenario, target, law, &Perfect, &dynamics, rate, recorder),
         },
         Timing::Continuous { rtol, atol, max_step } => run_continuous(
             &scenario.formation,
@@ -81,8 +96,9 @@ fn with_law<L: Law<2>>(
     }
 }
 
-fn sampled<L: Law<2>, M: MeasurementModel<2>>(
+fn sampled<T: TargetMotion<2>, L: Law<2>, M: MeasurementModel<2>>(
     scenario: &Scenario,
+    target: &T,
     law: &L,
     sensing: &M,
     dynamics: &SingleIntegrator,
@@ -91,7 +107,7 @@ fn sampled<L: Law<2>, M: MeasurementModel<2>>(
 ) -> Result<Report<2>, SimError> {
     let sys = System {
         formation: &scenario.formation,
-        target: &scenario.target,
+        target,
         law,
         sensing,
         dynamics,

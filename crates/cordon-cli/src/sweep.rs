@@ -24,6 +24,8 @@ use crate::output::{check_out_dir, Staging, SWEEP_FILES};
 use crate::plot;
 use crate::runner;
 use crate::scenario::{LawKind, Overrides, Scenario};
+use cordon_core::sim::Timing;
+use cordon_core::target::{Tabulated, Target};
 
 /// Most runs one sweep may plan (a row of results each).
 pub const MAX_RUNS: usize = 10_000_000;
@@ -164,14 +166,63 @@ fn grid(axes: &[Axis]) -> Vec<Vec<usize>> {
     points
 }
 
-fn run_one(sc: &Scenario, point: usize, i: usize, runs: usize) -> Result<Row, String> {
+/// Bytes of target tables one sweep may hold.
+const MAX_TABLE_BYTES: usize = 256 << 20;
+
+/// One table of the target's states per distinct circling target, rate and
+/// duration among the grid points (a circle costs a sine and a cosine per
+/// step; the other motions cost less than a lookup), shared by every run of
+/// those points, within [`MAX_TABLE_BYTES`].
+fn target_tables(scenarios: &[Scenario]) -> Vec<Option<Tabulated<2, Target<2>>>> {
+    let mut made: Vec<(Target<2>, f64, usize, Tabulated<2, Target<2>>)> = Vec::new();
+    let mut bytes = 0;
+    scenarios
+        .iter()
+        .map(|sc| {
+            let Timing::Sampled { rate } = sc.timing else {
+                return None;
+            };
+            if !matches!(sc.target, Target::Circle { .. }) {
+                return None;
+            }
+            let steps = (sc.duration * rate).round() as usize;
+            if let Some((.., t)) = made
+                .iter()
+                .find(|(m, r, n, _)| *m == sc.target && r.to_bits() == rate.to_bits() && *n == steps)
+            {
+                return Some(t.clone());
+            }
+            let size = (steps + 1).saturating_mul(4 * std::mem::size_of::<f64>());
+            if bytes + size > MAX_TABLE_BYTES {
+                return None;
+            }
+            bytes += size;
+            let t = Tabulated::new(sc.target, rate, steps);
+            made.push((sc.target, rate, steps, t.clone()));
+            Some(t)
+        })
+        .collect()
+}
+
+fn run_one(
+    sc: &Scenario,
+    table: Option<&Tabulated<2, Target<2>>>,
+    point: usize,
+    i: usize,
+    runs: usize,
+) -> Result<Row, String> {
     let mut sc = sc.clone();
     let base = sc.noise.map_or(0, |n| n.seed);
     let seed = base.wrapping_add(i as u64);
     if let Some(n) = sc.noise.as_mut() {
         n.seed = seed;
     }
-    let report = runner::simulate(&sc, &mut cordon_core::sim::NoRecorder).map_err(|e| e.to_string())?;
+    let mut none = cordon_core::sim::NoRecorder;
+    let report = match table {
+        Some(t) => runner::simulate_on(&sc, t, &mut none),
+        None => runner::simulate(&sc, &mut none),
+    }
+    .map_err(|e| e.to_string())?;
     let m = &report.metrics;
     Ok(Row {
         index: point * runs + i,
@@ -301,6 +352,7 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
     let start = Instant::now();
+    let tables = target_tables(&scenarios);
     let runs = args.runs;
     let results: Vec<Option<Result<Row, String>>> = pool.install(|| {
         (0..planned)
@@ -310,7 +362,7 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
                     return None;
                 }
                 let (point, i) = (index / runs, index % runs);
-                let r = run_one(&scenarios[point], point, i, runs);
+                let r = run_one(&scenarios[point], tables[point].as_ref(), point, i, runs);
                 bar.inc(1);
                 Some(r)
             })
@@ -522,5 +574,63 @@ mod tests {
         assert_eq!(g[0], vec![0, 0]);
         assert_eq!(g[1], vec![0, 1]);
         assert_eq!(g[3], vec![1, 0]);
+    }
+
+    fn preset(name: &str, set: &[(&str, &str)]) -> Scenario {
+        let o = Overrides {
+            law: None,
+            seed: None,
+            set: set.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
+        };
+        load(name, &o).unwrap()
+    }
+
+    /// A row without its wall time, as bits.
+    fn row_bits(r: &Row) -> (usize, u64, bool, bool, [u64; 4]) {
+        let f = [
+            r.max_control_norm,
+            r.min_margin,
+            r.max_final_standoff_error,
+            r.time_outside,
+        ];
+        (
+            r.index,
+            r.seed,
+            r.bounds_violated,
+            r.cyclic_order_preserved,
+            f.map(f64::to_bits),
+        )
+    }
+
+    #[test]
+    fn runs_on_a_target_table_give_the_rows_of_runs_without_one() {
+        let a = preset("paper-circle-noisy", &[("duration", "5.0")]);
+        let b = preset(
+            "paper-circle-noisy",
+            &[("duration", "5.0"), ("control.formation_gain", "0.02")],
+        );
+        let c = preset(
+            "paper-circle-noisy",
+            &[("duration", "5.0"), ("target.speed", "0.5")],
+        );
+        let tables = target_tables(&[a.clone(), b.clone(), c.clone()]);
+        let (ta, tb, tc) = (
+            tables[0].as_ref().unwrap(),
+            tables[1].as_ref().unwrap(),
+            tables[2].as_ref().unwrap(),
+        );
+        // Points that vary anything but the target share one table.
+        assert!(ta.same_table(tb));
+        assert!(!ta.same_table(tc));
+        assert_eq!(ta.bytes(), 501 * 32);
+        for (sc, t) in [(&a, ta), (&b, tb), (&c, tc)] {
+            for i in 0..3 {
+                let with = run_one(sc, Some(t), 0, i, 3).unwrap();
+                let without = run_one(sc, None, 0, i, 3).unwrap();
+                assert_eq!(row_bits(&with), row_bits(&without));
+            }
+        }
+        // A straight-line target is cheaper to evaluate than to look up.
+        assert!(target_tables(&[preset("paper-straight", &[])])[0].is_none());
     }
 }

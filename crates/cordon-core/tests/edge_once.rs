@@ -2,14 +2,15 @@
 //! for both ends, in vector lanes) gives the same bits as every agent
 //! evaluating its own observation with its law.
 
+mod common;
+
+use common::report_bits;
 use cordon_core::dynamics::saturate;
 use cordon_core::dynamics::SingleIntegrator;
 use cordon_core::formation::{Edge, EdgeBounds, Formation};
 use cordon_core::law::{Blf, Law, NeighbourObservation, Observation, Qlf};
 use cordon_core::sensing::{GaussianNoise, MeasurementModel, Perfect};
-use cordon_core::sim::{
-    NoRecorder, Recorder, Report, Simulator, System, EDGE_ONCE_MIN_EDGES, PARALLEL_MIN_AGENTS,
-};
+use cordon_core::sim::{NoRecorder, Recorder, Simulator, System, EDGE_ONCE_MIN_EDGES, PARALLEL_MIN_AGENTS};
 use cordon_core::target::Target;
 use cordon_core::Vec2;
 use proptest::prelude::*;
@@ -185,27 +186,6 @@ impl Recorder<2> for Trace {
     }
 }
 
-fn report_bits(r: &Report<2>) -> Vec<u64> {
-    let mut v: Vec<u64> = r
-        .final_positions
-        .iter()
-        .flat_map(|p| [p[0].to_bits(), p[1].to_bits()])
-        .collect();
-    for e in r.metrics.edges() {
-        v.extend([e.min, e.max, e.time_outside, e.final_distance].map(f64::to_bits));
-        v.push(e.first_violation.unwrap_or(-1.0).to_bits());
-    }
-    for a in r.metrics.agents() {
-        v.extend([a.max_command_norm, a.final_standoff_error].map(f64::to_bits));
-    }
-    v.push(r.metrics.order_changed_at().unwrap_or(-1.0).to_bits());
-    v.push(r.metrics.non_finite_at().unwrap_or(-1.0).to_bits());
-    v.push(r.metrics.lyapunov_initial().unwrap_or(f64::NAN).to_bits());
-    v.push(r.metrics.lyapunov_final().unwrap_or(f64::NAN).to_bits());
-    v.push(r.metrics.lyapunov_max_increase().to_bits());
-    v
-}
-
 fn run<L: Law<2>>(
     f: &Formation,
     x0: &[Vec2],
@@ -223,7 +203,9 @@ fn run<L: Law<2>>(
         } else {
             s.run_sampled(50.0, 1.0, every, &mut trace).unwrap()
         };
-        (report_bits(&r), trace.0)
+        let mut bits = report_bits(&r);
+        bits.push(r.metrics.lyapunov_max_increase().to_bits());
+        (bits, trace.0)
     })
 }
 

@@ -1,6 +1,9 @@
 //! The paper's claims on its own numerical example (section 3, Table 1):
 //! three agents, K_T = 0.03, K = 0.01, u_max = 3 m/s.
 
+mod common;
+
+use common::report_bits;
 use cordon_core::dynamics::SingleIntegrator;
 use cordon_core::formation::{Edge, EdgeBounds, Formation};
 use cordon_core::geometry::signed_area2;
@@ -380,23 +383,7 @@ fn recording_does_not_change_a_run() {
     let mut trace = Trace::default();
     let loud = sampled(&Blf::new(0.03, 0.01), &circle(), &noise, 10.0, &mut trace);
     assert_eq!(trace.commands.len(), 1001);
-    let bits = |r: &Report<2>| -> Vec<u64> {
-        let mut v: Vec<u64> = r
-            .final_positions
-            .iter()
-            .flat_map(|p| p.iter().map(|x| x.to_bits()))
-            .collect();
-        v.extend(
-            r.metrics
-                .edges()
-                .iter()
-                .flat_map(|e| [e.min.to_bits(), e.max.to_bits(), e.time_outside.to_bits()]),
-        );
-        v.push(r.metrics.max_command_norm().to_bits());
-        v.push(r.metrics.lyapunov_final().unwrap_or(f64::NAN).to_bits());
-        v
-    };
-    assert_eq!(bits(&quiet), bits(&loud));
+    assert_eq!(report_bits(&quiet), report_bits(&loud));
 }
 
 #[test]

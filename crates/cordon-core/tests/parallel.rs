@@ -1,6 +1,9 @@
 //! Parallel stepping gives the same bits as serial stepping, for any thread
 //! count, with and without noise.
 
+mod common;
+
+use common::report_bits;
 use cordon_core::dynamics::SingleIntegrator;
 use cordon_core::formation::{Edge, EdgeBounds, Formation};
 use cordon_core::law::Blf;
@@ -69,23 +72,6 @@ where
     })
 }
 
-fn bits(r: &Report<2>) -> Vec<u64> {
-    let mut v: Vec<u64> = r
-        .final_positions
-        .iter()
-        .flat_map(|p| [p[0].to_bits(), p[1].to_bits()])
-        .collect();
-    v.extend(
-        r.metrics
-            .edges()
-            .iter()
-            .flat_map(|e| [e.min.to_bits(), e.max.to_bits(), e.time_outside.to_bits()]),
-    );
-    v.extend(r.metrics.agents().iter().map(|a| a.max_command_norm.to_bits()));
-    v.push(r.metrics.lyapunov_final().unwrap_or(f64::NAN).to_bits());
-    v
-}
-
 #[test]
 fn parallel_stepping_is_bit_identical_to_serial_for_any_thread_count() {
     let n = PARALLEL_MIN_AGENTS + 1500;
@@ -96,16 +82,20 @@ fn parallel_stepping_is_bit_identical_to_serial_for_any_thread_count() {
         bearing: 0.005,
         target_velocity: 0.01,
     };
-    let serial = bits(&run(&f, &x0, &noise, false, 1));
+    let serial = report_bits(&run(&f, &x0, &noise, false, 1));
     for threads in [1, 2, 3] {
         assert_eq!(
             serial,
-            bits(&run(&f, &x0, &noise, true, threads)),
+            report_bits(&run(&f, &x0, &noise, true, threads)),
             "{threads} threads, noisy"
         );
     }
-    let serial = bits(&run(&f, &x0, &Perfect, false, 1));
-    assert_eq!(serial, bits(&run(&f, &x0, &Perfect, true, 2)), "noise-free");
+    let serial = report_bits(&run(&f, &x0, &Perfect, false, 1));
+    assert_eq!(
+        serial,
+        report_bits(&run(&f, &x0, &Perfect, true, 2)),
+        "noise-free"
+    );
 }
 
 #[test]
@@ -145,5 +135,5 @@ fn parallel_run_started_outside_the_pool_matches_serial() {
     let mut b = Simulator::new(sys, &x0).unwrap();
     b.set_parallel(false);
     let rb = b.run_sampled(100.0, 0.3, 5, &mut NoRecorder).unwrap();
-    assert_eq!(bits(&ra), bits(&rb));
+    assert_eq!(report_bits(&ra), report_bits(&rb));
 }

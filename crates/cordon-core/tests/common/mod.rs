@@ -1,0 +1,28 @@
+//! Helpers shared by the integration tests.
+
+use cordon_core::sim::Report;
+
+/// Every number a 2D run reports, as bits: final positions, each edge's
+/// statistics, each agent's, the order and non-finite instants and W at the
+/// first and last instants. Two runs are the same run when these are equal.
+/// W's largest increase is left out: it is taken between the instants W is
+/// evaluated at, which are the recorded ones.
+pub fn report_bits(r: &Report<2>) -> Vec<u64> {
+    let mut v: Vec<u64> = r
+        .final_positions
+        .iter()
+        .flat_map(|p| [p[0].to_bits(), p[1].to_bits()])
+        .collect();
+    for e in r.metrics.edges() {
+        v.extend([e.min, e.max, e.time_outside, e.final_distance].map(f64::to_bits));
+        v.push(e.first_violation.unwrap_or(-1.0).to_bits());
+    }
+    for a in r.metrics.agents() {
+        v.extend([a.max_command_norm, a.final_standoff_error].map(f64::to_bits));
+    }
+    v.push(r.metrics.order_changed_at().unwrap_or(-1.0).to_bits());
+    v.push(r.metrics.non_finite_at().unwrap_or(-1.0).to_bits());
+    v.push(r.metrics.lyapunov_initial().unwrap_or(f64::NAN).to_bits());
+    v.push(r.metrics.lyapunov_final().unwrap_or(f64::NAN).to_bits());
+    v
+}
