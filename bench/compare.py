@@ -22,7 +22,8 @@ bench/.venv if there is none, then times:
   neighbour offsets, in 8-lane vectors, with no neighbour lists and no
   metrics, and again with each edge's smallest and largest squared distance.
   It is the least work a step can do, so it bounds what any simulator of
-  this loop reaches on the machine.
+  this loop reaches on the machine; it checks its final positions against
+  cordon's run of the same ring.
 
 Prints a table of ratios and writes it to bench/out/results.json. Only the
 simulating is timed on either side (cordon's `wall_seconds`, NumPy's stepping
@@ -183,11 +184,13 @@ def main() -> int:
             nm = run_numpy(py, "ring", "--n", str(n), "--k", "2", "--steps", "100", "--repeat", reps,
                            "--metrics")
             steps = c["steps"]
-            fl = json.loads(sh([str(FLOOR), str(n), "--k", "2", "--steps", str(steps), "--repeat", "5"]))
+            fl = json.loads(sh([str(FLOOR), str(n), "--k", "2", "--steps", str(steps), "--repeat", "5",
+                                "--check"]))
             fs = json.loads(sh([str(FLOOR), str(n), "--k", "2", "--steps", str(steps), "--repeat", "5",
                                 "--stats"]))
             ring_rows.append(dict(agents=n, steps=steps,
                                   floor_ns_per_agent_step=fl["ns_per_agent_step"],
+                                  floor_max_position_difference_m=fl["max_position_difference_m"],
                                   floor_stats_ns_per_agent_step=fs["ns_per_agent_step"],
                                   cordon_agent_steps_per_s=n * steps / c["wall_seconds"],
                                   cordon_ns_per_agent_step=1e9 * c["wall_seconds"] / (n * steps),
@@ -225,6 +228,9 @@ def main() -> int:
         print(f"| {r['agents']:,} agents | {r['floor_ns_per_agent_step']:.2f} | {r['floor_ratio']:.1f}x "
               f"| {r['floor_stats_ns_per_agent_step']:.2f} | {r['floor_stats_ratio']:.1f}x "
               f"| {r['cordon_over_floor_stats']:.1f} |")
+    if ring_rows:
+        d = max(r["floor_max_position_difference_m"] for r in ring_rows)
+        print(f"\nfloor kernel against cordon's run of the same ring: final positions within {d:.1e} m")
     if len(ring_rows) >= 2:
         lo, hi = ring_rows[0], ring_rows[-1]
         print(f"\ntime per agent-step, {hi['agents']:,} vs {lo['agents']:,} agents: "

@@ -21,12 +21,15 @@
 //! checks beyond the clamp itself.
 //!
 //! ```text
-//! cargo run --release -p cordon-core --example ring_floor -- N [--k K] [--steps S] [--stats] [--repeat R]
+//! cargo run --release -p cordon-core --example ring_floor -- N [--k K] [--steps S] [--stats] [--repeat R] [--check]
 //! ```
 //!
 //! Prints one JSON object: the best of R runs, in ns per agent-step, on the
 //! threads of rayon's pool (`RAYON_NUM_THREADS`), agents split in one
-//! contiguous block per thread.
+//! contiguous block per thread. `--check` also runs the same ring through
+//! cordon's simulator and adds the largest difference between the two final
+//! positions (m; the two order some operations differently, so they agree
+//! to rounding, not to the bit), and fails if it exceeds 1e-6 m.
 
 use std::f64::consts::PI;
 use std::time::Instant;
@@ -45,6 +48,7 @@ struct Args {
     steps: usize,
     stats: bool,
     repeat: usize,
+    check: bool,
 }
 
 fn parse() -> Result<Args, String> {
@@ -55,6 +59,7 @@ fn parse() -> Result<Args, String> {
         steps: 100,
         stats: false,
         repeat: 3,
+        check: false,
     };
     let num = |v: Option<String>, name: &str| -> Result<usize, String> {
         v.ok_or(format!("{name} needs a value"))?
@@ -67,6 +72,7 @@ fn parse() -> Result<Args, String> {
             "--steps" => a.steps = num(it.next(), "--steps")?,
             "--repeat" => a.repeat = num(it.next(), "--repeat")?,
             "--stats" => a.stats = true,
+            "--check" => a.check = true,
             _ => a.n = s.parse().map_err(|e| format!("agent count {s:?}: {e}"))?,
         }
     }
@@ -317,6 +323,55 @@ fn agents(
     }
 }
 
+/// The largest distance (m) between the kernel's final positions and those
+/// of cordon's simulator on the same ring.
+fn check(ring: &Ring, steps: usize) -> f64 {
+    use cordon_core::dynamics::SingleIntegrator;
+    use cordon_core::formation::{Edge, EdgeBounds, Formation};
+    use cordon_core::law::Blf;
+    use cordon_core::sensing::Perfect;
+    use cordon_core::sim::{NoRecorder, Simulator, System};
+    use cordon_core::target::Target;
+    use cordon_core::Vec2;
+
+    let (n, k) = (ring.n, ring.k);
+    let fresh = Ring::new(n, k);
+    let x0: Vec<Vec2> = (0..n)
+        .map(|i| Vec2::new(fresh.x[i + k], fresh.y[i + k]))
+        .collect();
+    let mut edges = Vec::with_capacity(n * k);
+    for i in 0..n {
+        for o in 1..=k {
+            let b = fresh.bounds[o - 1];
+            let (r, lo, hi) = (b.r2.sqrt(), b.lo2.sqrt(), b.hi2.sqrt());
+            edges.push(Edge {
+                a: i,
+                b: (i + o) % n,
+                bounds: EdgeBounds::new(r, lo, hi).expect("ordered bounds"),
+            });
+        }
+    }
+    let formation = Formation::new(vec![ring.radius; n], edges).expect("a ring");
+    let target = Target::Stationary {
+        position: Vec2::zeros(),
+    };
+    let law = Blf::new(K_T, K_F);
+    let dynamics = SingleIntegrator { max_speed: U_MAX };
+    let sys = System {
+        formation: &formation,
+        target: &target,
+        law: &law,
+        sensing: &Perfect,
+        dynamics: &dynamics,
+    };
+    let report = Simulator::new(sys, &x0)
+        .and_then(|mut s| s.run_sampled(1.0 / DT, steps as f64 * DT, steps.max(1), &mut NoRecorder))
+        .expect("cordon runs the ring");
+    (0..n)
+        .map(|i| (report.final_positions[i] - Vec2::new(ring.x[i + k], ring.y[i + k])).norm())
+        .fold(0.0, f64::max)
+}
+
 fn main() {
     let a = match parse() {
         Ok(a) => a,
@@ -334,24 +389,33 @@ fn main() {
     };
     let threads = pool.current_num_threads();
     // The loop runs on a worker, as `cordon run`'s does.
-    let best = pool.install(|| {
-        (0..a.repeat.max(1))
-            .map(|_| {
-                let mut ring = Ring::new(a.n, a.k);
-                let t0 = Instant::now();
-                for _ in 0..a.steps {
-                    ring.step(a.stats, threads);
-                }
-                let secs = t0.elapsed().as_secs_f64();
-                assert!(ring.x.iter().all(|v| v.is_finite()), "the ring stays finite");
-                secs
-            })
-            .fold(f64::INFINITY, f64::min)
+    let (best, ring) = pool.install(|| {
+        let mut best = f64::INFINITY;
+        let mut ring = Ring::new(a.n, a.k);
+        for _ in 0..a.repeat.max(1) {
+            ring = Ring::new(a.n, a.k);
+            let t0 = Instant::now();
+            for _ in 0..a.steps {
+                ring.step(a.stats, threads);
+            }
+            best = best.min(t0.elapsed().as_secs_f64());
+        }
+        (best, ring)
     });
+    let difference = if a.check {
+        let d = check(&ring, a.steps);
+        if d.is_nan() || d > 1e-6 {
+            eprintln!("ring_floor: the kernel ends {d:e} m from cordon's run of the same ring");
+            std::process::exit(1);
+        }
+        format!(", \"max_position_difference_m\": {d:e}")
+    } else {
+        String::new()
+    };
     let per = best / (a.n * a.steps) as f64;
     println!(
         "{{\"agents\": {}, \"k\": {}, \"steps\": {}, \"stats\": {}, \"threads\": {}, \
-         \"wall_seconds_best\": {best:.6e}, \"ns_per_agent_step\": {:.3}, \"agent_steps_per_second\": {:.4e}}}",
+         \"wall_seconds_best\": {best:.6e}, \"ns_per_agent_step\": {:.3}, \"agent_steps_per_second\": {:.4e}{difference}}}",
         a.n,
         a.k,
         a.steps,
