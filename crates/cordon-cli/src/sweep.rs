@@ -25,7 +25,8 @@ use crate::plot;
 use crate::runner;
 use crate::scenario::{LawKind, Overrides, Scenario};
 use cordon_core::sim::Timing;
-use cordon_core::target::{Tabulated, Target};
+use cordon_core::target::{Direction, Tabulated, Target};
+use std::collections::HashMap;
 
 /// Most runs one sweep may plan (a row of results each).
 pub const MAX_RUNS: usize = 10_000_000;
@@ -169,36 +170,64 @@ fn grid(axes: &[Axis]) -> Vec<Vec<usize>> {
 /// Bytes of target tables one sweep may hold.
 const MAX_TABLE_BYTES: usize = 256 << 20;
 
-/// One table of the target's states per distinct circling target, rate and
-/// duration among the grid points (a circle costs a sine and a cosine per
-/// step; the other motions cost less than a lookup), shared by every run of
-/// those points, within [`MAX_TABLE_BYTES`].
-fn target_tables(scenarios: &[Scenario]) -> Vec<Option<Tabulated<2, Target<2>>>> {
-    let mut made: Vec<(Target<2>, f64, usize, Tabulated<2, Target<2>>)> = Vec::new();
-    let mut bytes = 0;
+/// The circling target, rate and step count of a sampled run, as bits.
+type TableKey = ([u64; 5], bool, u64, usize);
+
+fn table_key(sc: &Scenario) -> Option<TableKey> {
+    let (Timing::Sampled { rate }, Some(steps)) = (sc.timing, sc.steps()) else {
+        return None;
+    };
+    match sc.target {
+        Target::Circle {
+            center,
+            radius,
+            speed,
+            phase,
+            direction,
+        } => Some((
+            [center[0], center[1], radius, speed, phase].map(f64::to_bits),
+            direction == Direction::Ccw,
+            rate.to_bits(),
+            steps,
+        )),
+        // Fixed and straight-line targets take a few multiply-adds, less
+        // than a lookup.
+        _ => None,
+    }
+}
+
+/// One table of the target's states per circling trajectory (target, rate
+/// and step count) that more than one run of the sweep follows, shared by
+/// those runs: a circle costs a sine, a cosine and a division per step.
+/// Tables stop being made past `budget` bytes; the other points evaluate
+/// the target as they go, with the same bits.
+fn target_tables(scenarios: &[Scenario], runs: usize, budget: usize) -> Vec<Option<Tabulated<2, Target<2>>>> {
+    let keys: Vec<Option<TableKey>> = scenarios.iter().map(table_key).collect();
+    let mut uses: HashMap<TableKey, usize> = HashMap::new();
+    for k in keys.iter().flatten() {
+        *uses.entry(*k).or_default() += runs;
+    }
+    let mut made: HashMap<TableKey, Tabulated<2, Target<2>>> = HashMap::new();
+    let mut bytes = 0usize;
     scenarios
         .iter()
-        .map(|sc| {
-            let Timing::Sampled { rate } = sc.timing else {
-                return None;
-            };
-            if !matches!(sc.target, Target::Circle { .. }) {
-                return None;
-            }
-            let steps = (sc.duration * rate).round() as usize;
-            if let Some((.., t)) = made
-                .iter()
-                .find(|(m, r, n, _)| *m == sc.target && r.to_bits() == rate.to_bits() && *n == steps)
-            {
+        .zip(&keys)
+        .map(|(sc, key)| {
+            let key = (*key)?;
+            if let Some(t) = made.get(&key) {
                 return Some(t.clone());
             }
-            let size = (steps + 1).saturating_mul(4 * std::mem::size_of::<f64>());
-            if bytes + size > MAX_TABLE_BYTES {
+            let (rate, steps) = (f64::from_bits(key.2), key.3);
+            let size = steps
+                .checked_add(1)?
+                .checked_mul(4 * std::mem::size_of::<f64>())?;
+            let total = bytes.checked_add(size)?;
+            if uses[&key] < 2 || total > budget {
                 return None;
             }
-            bytes += size;
+            bytes = total;
             let t = Tabulated::new(sc.target, rate, steps);
-            made.push((sc.target, rate, steps, t.clone()));
+            made.insert(key, t.clone());
             Some(t)
         })
         .collect()
@@ -352,8 +381,8 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
     let start = Instant::now();
-    let tables = target_tables(&scenarios);
     let runs = args.runs;
+    let tables = target_tables(&scenarios, runs, MAX_TABLE_BYTES);
     let results: Vec<Option<Result<Row, String>>> = pool.install(|| {
         (0..planned)
             .into_par_iter()
@@ -545,6 +574,8 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use cordon_core::target::TargetMotion;
+    use cordon_core::Vec2;
 
     #[test]
     fn vary_values_split_on_top_level_commas_only() {
@@ -586,7 +617,7 @@ mod tests {
     }
 
     /// A row without its wall time, as bits.
-    fn row_bits(r: &Row) -> (usize, u64, bool, bool, [u64; 4]) {
+    fn row_bits(r: &Row) -> (usize, usize, u64, bool, bool, [u64; 4]) {
         let f = [
             r.max_control_norm,
             r.min_margin,
@@ -595,6 +626,7 @@ mod tests {
         ];
         (
             r.index,
+            r.point,
             r.seed,
             r.bounds_violated,
             r.cyclic_order_preserved,
@@ -613,24 +645,78 @@ mod tests {
             "paper-circle-noisy",
             &[("duration", "5.0"), ("target.speed", "0.5")],
         );
-        let tables = target_tables(&[a.clone(), b.clone(), c.clone()]);
-        let (ta, tb, tc) = (
-            tables[0].as_ref().unwrap(),
-            tables[1].as_ref().unwrap(),
-            tables[2].as_ref().unwrap(),
-        );
-        // Points that vary anything but the target share one table.
-        assert!(ta.same_table(tb));
-        assert!(!ta.same_table(tc));
-        assert_eq!(ta.bytes(), 501 * 32);
-        for (sc, t) in [(&a, ta), (&b, tb), (&c, tc)] {
+        let tables = target_tables(&[a.clone(), b.clone(), c.clone()], 3, MAX_TABLE_BYTES);
+        for (point, sc) in [&a, &b, &c].into_iter().enumerate() {
+            let t = tables[point].as_ref().expect("a table");
             for i in 0..3 {
-                let with = run_one(sc, Some(t), 0, i, 3).unwrap();
-                let without = run_one(sc, None, 0, i, 3).unwrap();
-                assert_eq!(row_bits(&with), row_bits(&without));
+                let with = run_one(sc, Some(t), point, i, 3).unwrap();
+                let without = run_one(sc, None, point, i, 3).unwrap();
+                assert_eq!(row_bits(&with), row_bits(&without), "point {point}, seed {i}");
             }
         }
-        // A straight-line target is cheaper to evaluate than to look up.
-        assert!(target_tables(&[preset("paper-straight", &[])])[0].is_none());
+    }
+
+    #[test]
+    fn points_that_share_a_trajectory_share_one_table_within_the_budget() {
+        let a = preset("paper-circle-noisy", &[("duration", "5.0")]);
+        let b = preset(
+            "paper-circle-noisy",
+            &[("duration", "5.0"), ("control.formation_gain", "0.02")],
+        );
+        let c = preset(
+            "paper-circle-noisy",
+            &[("duration", "5.0"), ("target.speed", "0.5")],
+        );
+        let t = target_tables(&[a.clone(), b.clone(), c.clone()], 2, MAX_TABLE_BYTES);
+        let (ta, tb, tc) = (
+            t[0].as_ref().unwrap(),
+            t[1].as_ref().unwrap(),
+            t[2].as_ref().unwrap(),
+        );
+        assert!(ta.same_table(tb), "only the gain differs");
+        assert!(!ta.same_table(tc), "the target's speed differs");
+        assert_eq!(ta.bytes(), 501 * 32);
+        // A budget of one table: the second trajectory goes without.
+        let t = target_tables(&[a.clone(), c.clone()], 2, 501 * 32);
+        assert!(t[0].is_some() && t[1].is_none());
+        // One run of each trajectory: nothing to share.
+        let t = target_tables(&[a.clone(), c.clone()], 1, MAX_TABLE_BYTES);
+        assert!(t.iter().all(Option::is_none));
+        // Straight-line and fixed targets are evaluated as they go.
+        assert!(target_tables(&[preset("paper-straight", &[])], 10, MAX_TABLE_BYTES)[0].is_none());
+    }
+
+    /// A circling target that counts the instants it is asked for.
+    struct Counted(Target<2>, std::sync::atomic::AtomicUsize);
+
+    impl TargetMotion<2> for Counted {
+        fn position(&self, t: f64) -> Vec2 {
+            self.state(t).0
+        }
+        fn velocity(&self, t: f64) -> Vec2 {
+            self.state(t).1
+        }
+        fn max_speed(&self) -> f64 {
+            self.0.max_speed()
+        }
+        fn state(&self, t: f64) -> (Vec2, Vec2) {
+            self.1.fetch_add(1, Ordering::Relaxed);
+            self.0.state(t)
+        }
+    }
+
+    #[test]
+    fn a_sampled_run_reads_every_instant_from_its_target_table() {
+        for name in ["paper-circle-noisy", "paper-straight"] {
+            let sc = preset(name, &[("duration", "3.0"), ("output.every", "7")]);
+            let steps = sc.steps().unwrap();
+            let Timing::Sampled { rate } = sc.timing else {
+                panic!("sampled")
+            };
+            let tab = Tabulated::new(Counted(sc.target, 0.into()), rate, steps);
+            let report = runner::simulate_on(&sc, &tab, &mut cordon_core::sim::NoRecorder).unwrap();
+            assert_eq!(report.steps, steps);
+            assert_eq!(tab.inner().1.load(Ordering::Relaxed), steps + 1, "{name}");
+        }
     }
 }

@@ -26,10 +26,14 @@
 //!
 //! Prints one JSON object: the best of R runs, in ns per agent-step, on the
 //! threads of rayon's pool (`RAYON_NUM_THREADS`), agents split in one
-//! contiguous block per thread. `--check` also runs the same ring through
-//! cordon's simulator and adds the largest difference between the two final
-//! positions (m; the two order some operations differently, so they agree
-//! to rounding, not to the bit), and fails if it exceeds 1e-6 m.
+//! contiguous block per thread. `--check` then runs the kernel on the ring
+//! shaken off its circle by up to 3 cm per axis, where every edge term
+//! matters, and cordon's simulator on the same ring with and without the
+//! formation term. It adds the largest distance between the kernel's final
+//! positions and cordon's (m; the two order some operations differently,
+//! so they agree to rounding, not to the bit) and fails unless that is at
+//! most 1e-6 m and a thousand times smaller than the distance to cordon's
+//! run without the formation term.
 
 use std::f64::consts::PI;
 use std::time::Instant;
@@ -118,7 +122,9 @@ struct Ring {
 }
 
 impl Ring {
-    fn new(n: usize, k: usize) -> Ring {
+    /// The ring, at rest on its circle, or `shaken` by up to 3 cm per axis
+    /// off it (a fixed pattern), so that every edge term is far from zero.
+    fn new(n: usize, k: usize, shaken: bool) -> Ring {
         let radius = n as f64 / (2.0 * PI);
         let at = |i: usize| {
             let a = 2.0 * PI * (i % n) as f64 / n as f64;
@@ -127,7 +133,13 @@ impl Ring {
         let mut x = vec![0.0; n + 2 * k];
         let mut y = vec![0.0; n + 2 * k];
         for i in 0..n {
-            (x[i + k], y[i + k]) = at(i);
+            let (px, py) = at(i);
+            let (dx, dy) = if shaken {
+                (0.03 * (1.7 * i as f64).sin(), 0.03 * (2.3 * i as f64).cos())
+            } else {
+                (0.0, 0.0)
+            };
+            (x[i + k], y[i + k]) = (px + dx, py + dy);
         }
         let bounds = (1..=k)
             .map(|o| {
@@ -173,7 +185,7 @@ impl Ring {
 
     fn step(&mut self, stats: bool, threads: usize) {
         let (n, k) = (self.n, self.k);
-        let block = (n / threads).div_ceil(LANES) * LANES;
+        let block = n.div_ceil(threads).div_ceil(LANES) * LANES;
         // Edge pass: every edge's term once; first the k wrapped edges
         // before agent 0 of each offset, then agents 0..n in blocks.
         let (x, y, bounds) = (&self.x[..], &self.y[..], &self.bounds[..]);
@@ -323,9 +335,11 @@ fn agents(
     }
 }
 
-/// The largest distance (m) between the kernel's final positions and those
-/// of cordon's simulator on the same ring.
-fn check(ring: &Ring, steps: usize) -> f64 {
+/// Runs the kernel on the shaken ring (where the edge terms matter) and
+/// cordon's simulator on the same ring, with the formation gain and
+/// without it; returns the largest distance (m) between the kernel's final
+/// positions and each of cordon's.
+pub fn check(n: usize, k: usize, steps: usize, stats: bool, threads: usize) -> (f64, f64) {
     use cordon_core::dynamics::SingleIntegrator;
     use cordon_core::formation::{Edge, EdgeBounds, Formation};
     use cordon_core::law::Blf;
@@ -334,15 +348,15 @@ fn check(ring: &Ring, steps: usize) -> f64 {
     use cordon_core::target::Target;
     use cordon_core::Vec2;
 
-    let (n, k) = (ring.n, ring.k);
-    let fresh = Ring::new(n, k);
-    let x0: Vec<Vec2> = (0..n)
-        .map(|i| Vec2::new(fresh.x[i + k], fresh.y[i + k]))
-        .collect();
+    let mut ring = Ring::new(n, k, true);
+    let x0: Vec<Vec2> = (0..n).map(|i| Vec2::new(ring.x[i + k], ring.y[i + k])).collect();
+    for _ in 0..steps {
+        ring.step(stats, threads);
+    }
     let mut edges = Vec::with_capacity(n * k);
     for i in 0..n {
         for o in 1..=k {
-            let b = fresh.bounds[o - 1];
+            let b = ring.bounds[o - 1];
             let (r, lo, hi) = (b.r2.sqrt(), b.lo2.sqrt(), b.hi2.sqrt());
             edges.push(Edge {
                 a: i,
@@ -355,21 +369,24 @@ fn check(ring: &Ring, steps: usize) -> f64 {
     let target = Target::Stationary {
         position: Vec2::zeros(),
     };
-    let law = Blf::new(K_T, K_F);
     let dynamics = SingleIntegrator { max_speed: U_MAX };
-    let sys = System {
-        formation: &formation,
-        target: &target,
-        law: &law,
-        sensing: &Perfect,
-        dynamics: &dynamics,
+    let cordon = |formation_gain: f64| {
+        let law = Blf::new(K_T, formation_gain);
+        let sys = System {
+            formation: &formation,
+            target: &target,
+            law: &law,
+            sensing: &Perfect,
+            dynamics: &dynamics,
+        };
+        let report = Simulator::new(sys, &x0)
+            .and_then(|mut s| s.run_sampled(1.0 / DT, steps as f64 * DT, steps.max(1), &mut NoRecorder))
+            .expect("cordon runs the ring");
+        (0..n)
+            .map(|i| (report.final_positions[i] - Vec2::new(ring.x[i + k], ring.y[i + k])).norm())
+            .fold(0.0, f64::max)
     };
-    let report = Simulator::new(sys, &x0)
-        .and_then(|mut s| s.run_sampled(1.0 / DT, steps as f64 * DT, steps.max(1), &mut NoRecorder))
-        .expect("cordon runs the ring");
-    (0..n)
-        .map(|i| (report.final_positions[i] - Vec2::new(ring.x[i + k], ring.y[i + k])).norm())
-        .fold(0.0, f64::max)
+    (cordon(K_F), cordon(0.0))
 }
 
 fn main() {
@@ -389,26 +406,30 @@ fn main() {
     };
     let threads = pool.current_num_threads();
     // The loop runs on a worker, as `cordon run`'s does.
-    let (best, ring) = pool.install(|| {
+    let best = pool.install(|| {
         let mut best = f64::INFINITY;
-        let mut ring = Ring::new(a.n, a.k);
         for _ in 0..a.repeat.max(1) {
-            ring = Ring::new(a.n, a.k);
+            let mut ring = Ring::new(a.n, a.k, false);
             let t0 = Instant::now();
             for _ in 0..a.steps {
                 ring.step(a.stats, threads);
             }
             best = best.min(t0.elapsed().as_secs_f64());
         }
-        (best, ring)
+        best
     });
     let difference = if a.check {
-        let d = check(&ring, a.steps);
-        if d.is_nan() || d > 1e-6 {
-            eprintln!("ring_floor: the kernel ends {d:e} m from cordon's run of the same ring");
+        let (same, without) = pool.install(|| check(a.n, a.k, a.steps, a.stats, threads));
+        // The kernel must end where cordon ends, and measurably away from
+        // where cordon ends without the formation term.
+        if same.is_nan() || same > 1e-6 || without.is_nan() || without < 1e3 * same.max(1e-9) {
+            eprintln!(
+                "ring_floor: on the shaken ring the kernel ends {same:e} m from cordon's run and \
+                 {without:e} m from cordon's run without the formation term"
+            );
             std::process::exit(1);
         }
-        format!(", \"max_position_difference_m\": {d:e}")
+        format!(", \"max_position_difference_m\": {same:e}, \"without_formation_term_m\": {without:e}")
     } else {
         String::new()
     };
