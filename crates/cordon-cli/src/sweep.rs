@@ -634,17 +634,20 @@ mod tests {
         )
     }
 
+    /// Three grid points of a 5 s paper-circle-noisy: as given, another
+    /// formation gain (the same trajectory), another target speed (not).
+    fn three_points() -> [Scenario; 3] {
+        let base = ("duration", "5.0");
+        [
+            preset("paper-circle-noisy", &[base]),
+            preset("paper-circle-noisy", &[base, ("control.formation_gain", "0.02")]),
+            preset("paper-circle-noisy", &[base, ("target.speed", "0.5")]),
+        ]
+    }
+
     #[test]
     fn runs_on_a_target_table_give_the_rows_of_runs_without_one() {
-        let a = preset("paper-circle-noisy", &[("duration", "5.0")]);
-        let b = preset(
-            "paper-circle-noisy",
-            &[("duration", "5.0"), ("control.formation_gain", "0.02")],
-        );
-        let c = preset(
-            "paper-circle-noisy",
-            &[("duration", "5.0"), ("target.speed", "0.5")],
-        );
+        let [a, b, c] = three_points();
         let tables = target_tables(&[a.clone(), b.clone(), c.clone()], 3, MAX_TABLE_BYTES);
         for (point, sc) in [&a, &b, &c].into_iter().enumerate() {
             let t = tables[point].as_ref().expect("a table");
@@ -658,15 +661,7 @@ mod tests {
 
     #[test]
     fn points_that_share_a_trajectory_share_one_table_within_the_budget() {
-        let a = preset("paper-circle-noisy", &[("duration", "5.0")]);
-        let b = preset(
-            "paper-circle-noisy",
-            &[("duration", "5.0"), ("control.formation_gain", "0.02")],
-        );
-        let c = preset(
-            "paper-circle-noisy",
-            &[("duration", "5.0"), ("target.speed", "0.5")],
-        );
+        let [a, b, c] = three_points();
         let t = target_tables(&[a.clone(), b.clone(), c.clone()], 2, MAX_TABLE_BYTES);
         let (ta, tb, tc) = (
             t[0].as_ref().unwrap(),

@@ -14,6 +14,9 @@ fn floor_kernel_ends_where_the_simulator_ends_and_its_formation_term_matters() {
             .unwrap();
         let (same, without) = pool.install(|| ring_floor::check(n, k, 60, stats, threads));
         assert!(same <= 1e-9, "N {n}, k {k}: {same:e} m from the simulator");
-        assert!(without >= 1e-3, "N {n}, k {k}: only {without:e} m without the formation term");
+        assert!(
+            without >= 1e-3,
+            "N {n}, k {k}: only {without:e} m without the formation term"
+        );
     }
 }
