@@ -1,7 +1,7 @@
 //! `cordon sweep`: the contract's files, the grid, determinism across thread
 //! counts, validation before running, and Ctrl-C keeping finished rows.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 fn cordon() -> Command {
@@ -24,6 +24,13 @@ fn short_circle(dir: &PathBuf, duration: f64) -> PathBuf {
     f
 }
 
+/// `cordon sweep SCENARIO --out OUT`, further arguments to add.
+fn sweep(scenario: &Path, out: &Path) -> Command {
+    let mut c = cordon();
+    c.arg("sweep").arg(scenario).arg("--out").arg(out);
+    c
+}
+
 fn rows_without_wall(csv: &str) -> Vec<String> {
     csv.lines()
         .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string())
@@ -35,15 +42,8 @@ fn sweep_writes_runs_csv_and_sweep_json_for_the_whole_grid() {
     let dir = scratch("grid");
     let f = short_circle(&dir, 3.0);
     let out = dir.join("out");
-    let o = cordon()
-        .args([
-            "sweep",
-            f.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--runs",
-            "4",
-        ])
+    let o = sweep(&f, &out)
+        .args(["--runs", "4"])
         .args([
             "--vary",
             "control.formation_gain=0.01,0.02,0.04",
@@ -100,16 +100,8 @@ fn sweep_results_do_not_depend_on_the_thread_count() {
     let mut outputs = Vec::new();
     for threads in ["1", "2"] {
         let out = dir.join(format!("out{threads}"));
-        let o = cordon()
-            .args([
-                "sweep",
-                f.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-                "--runs",
-                "12",
-                "-q",
-            ])
+        let o = sweep(&f, &out)
+            .args(["--runs", "12", "-q"])
             .args(["--threads", threads, "--vary", "noise.distance=0.01,0.05"])
             .output()
             .unwrap();
@@ -132,16 +124,8 @@ fn one_key_sweep_plots_rates_against_the_value() {
     let dir = scratch("line");
     let f = short_circle(&dir, 2.0);
     let out = dir.join("out");
-    let o = cordon()
-        .args([
-            "sweep",
-            f.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--runs",
-            "3",
-            "-q",
-        ])
+    let o = sweep(&f, &out)
+        .args(["--runs", "3", "-q"])
         .args(["--vary", "noise.distance=0.0,0.02,0.04"])
         .output()
         .unwrap();
@@ -156,15 +140,8 @@ fn invalid_grid_point_is_rejected_before_anything_runs() {
     let dir = scratch("invalid");
     let f = short_circle(&dir, 2.0);
     let out = dir.join("out");
-    let o = cordon()
-        .args([
-            "sweep",
-            f.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--runs",
-            "3",
-        ])
+    let o = sweep(&f, &out)
+        .args(["--runs", "3"])
         .args(["--vary", "edges.0.upper=2.3,1.9"])
         .output()
         .unwrap();
@@ -175,15 +152,8 @@ fn invalid_grid_point_is_rejected_before_anything_runs() {
         "{err}"
     );
     assert!(!out.exists());
-    let o = cordon()
-        .args([
-            "sweep",
-            f.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--vary",
-            "control.no_such=1",
-        ])
+    let o = sweep(&f, &out)
+        .args(["--vary", "control.no_such=1"])
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
@@ -196,16 +166,8 @@ fn ctrl_c_stops_cleanly_and_keeps_finished_rows() {
     let dir = scratch("interrupt");
     let f = short_circle(&dir, 20.0);
     let out = dir.join("out");
-    let child = cordon()
-        .args([
-            "sweep",
-            f.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--runs",
-            "100000",
-            "-q",
-        ])
+    let child = sweep(&f, &out)
+        .args(["--runs", "100000", "-q"])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()

@@ -42,6 +42,13 @@ fn rejects(name: &str, text: &str, needles: &[&str]) -> String {
     err
 }
 
+/// [`rejects`] for each (name, text in the preset, its replacement, needles).
+fn rejects_each(cases: &[(&str, &str, &str, &[&str])]) {
+    for &(name, from, to, needles) in cases {
+        rejects(name, &replace(from, to), needles);
+    }
+}
+
 fn replace(from: &str, to: &str) -> String {
     assert!(STRAIGHT.contains(from), "preset lacks {from:?}");
     STRAIGHT.replacen(from, to, 1)
@@ -69,34 +76,37 @@ fn unknown_key_is_rejected_with_its_line() {
 
 #[test]
 fn missing_required_keys_are_named() {
-    rejects("no-duration", &replace("duration = 100.0\n", ""), &["duration"]);
-    rejects("no-gain", &replace("target_gain = 0.03\n", ""), &["target_gain"]);
-    rejects(
-        "no-velocity",
-        &replace("velocity = [0.2, 0.2]\n", ""),
-        &["target.velocity"],
-    );
+    rejects_each(&[
+        ("no-duration", "duration = 100.0\n", "", &["duration"]),
+        ("no-gain", "target_gain = 0.03\n", "", &["target_gain"]),
+        ("no-velocity", "velocity = [0.2, 0.2]\n", "", &["target.velocity"]),
+    ]);
     let no_agents: String = STRAIGHT.split("[[agents]]").next().unwrap().to_string();
     rejects("no-agents", &no_agents, &["agents"]);
 }
 
 #[test]
 fn non_finite_numbers_are_rejected() {
-    rejects(
-        "nan-gain",
-        &replace("formation_gain = 0.01", "formation_gain = nan"),
-        &["control.formation_gain", "finite"],
-    );
-    rejects(
-        "inf-position",
-        &replace("position = [4.0, 0.0]", "position = [inf, 0.0]"),
-        &["agents[2].position[0]", "finite"],
-    );
-    rejects(
-        "inf-duration",
-        &replace("duration = 100.0", "duration = inf"),
-        &["duration"],
-    );
+    rejects_each(&[
+        (
+            "nan-gain",
+            "formation_gain = 0.01",
+            "formation_gain = nan",
+            &["control.formation_gain", "finite"],
+        ),
+        (
+            "inf-position",
+            "position = [4.0, 0.0]",
+            "position = [inf, 0.0]",
+            &["agents[2].position[0]", "finite"],
+        ),
+        (
+            "inf-duration",
+            "duration = 100.0",
+            "duration = inf",
+            &["duration"],
+        ),
+    ]);
 }
 
 #[test]
@@ -116,70 +126,82 @@ fn duplicate_and_empty_ids_are_rejected() {
 
 #[test]
 fn bad_edges_are_rejected() {
-    rejects(
-        "unknown-agent",
-        &replace("between = [\"A2\", \"A3\"]", "between = [\"A2\", \"A9\"]"),
-        &["edges[1].between", "A9"],
-    );
-    rejects(
-        "self-edge",
-        &replace("between = [\"A2\", \"A3\"]", "between = [\"A2\", \"A2\"]"),
-        &["edges[1].between", "twice"],
-    );
-    rejects(
-        "repeated-edge",
-        &replace("between = [\"A3\", \"A1\"]", "between = [\"A2\", \"A1\"]"),
-        &["edges[2].between", "repeats"],
-    );
+    rejects_each(&[
+        (
+            "unknown-agent",
+            "between = [\"A2\", \"A3\"]",
+            "between = [\"A2\", \"A9\"]",
+            &["edges[1].between", "A9"],
+        ),
+        (
+            "self-edge",
+            "between = [\"A2\", \"A3\"]",
+            "between = [\"A2\", \"A2\"]",
+            &["edges[1].between", "twice"],
+        ),
+        (
+            "repeated-edge",
+            "between = [\"A3\", \"A1\"]",
+            "between = [\"A2\", \"A1\"]",
+            &["edges[2].between", "repeats"],
+        ),
+    ]);
 }
 
 #[test]
 fn bound_ordering_rules_are_enforced() {
-    rejects(
-        "lower-ge-desired",
-        &replace("lower = 1.8", "lower = 2.0"),
-        &["edges[0].lower", "< desired"],
-    );
-    rejects(
-        "desired-ge-upper",
-        &replace("upper = 2.2", "upper = 2.0"),
-        &["edges[0].desired", "< upper"],
-    );
-    rejects(
-        "lower-nonpositive",
-        &replace("lower = 1.8", "lower = 0.0"),
-        &["edges[0].lower", "> 0"],
-    );
+    rejects_each(&[
+        (
+            "lower-ge-desired",
+            "lower = 1.8",
+            "lower = 2.0",
+            &["edges[0].lower", "< desired"],
+        ),
+        (
+            "desired-ge-upper",
+            "upper = 2.2",
+            "upper = 2.0",
+            &["edges[0].desired", "< upper"],
+        ),
+        (
+            "lower-nonpositive",
+            "lower = 1.8",
+            "lower = 0.0",
+            &["edges[0].lower", "> 0"],
+        ),
+    ]);
 }
 
 #[test]
 fn non_positive_parameters_are_rejected() {
-    rejects(
-        "gain",
-        &replace("target_gain = 0.03", "target_gain = 0.0"),
-        &["control.target_gain", "> 0"],
-    );
-    rejects(
-        "kgain",
-        &replace("formation_gain = 0.01", "formation_gain = -0.01"),
-        &["control.formation_gain"],
-    );
-    rejects(
-        "speed",
-        &replace("max_speed = 3.0", "max_speed = 0.0"),
-        &["control.max_speed"],
-    );
-    rejects(
-        "standoff",
-        &replace("standoff = 2.0", "standoff = -2.0"),
-        &["agents[0].standoff"],
-    );
-    rejects(
-        "duration",
-        &replace("duration = 100.0", "duration = 0.0"),
-        &["duration"],
-    );
-    rejects("rate", &replace("rate = 100.0", "rate = 0.0"), &["control.rate"]);
+    rejects_each(&[
+        (
+            "gain",
+            "target_gain = 0.03",
+            "target_gain = 0.0",
+            &["control.target_gain", "> 0"],
+        ),
+        (
+            "kgain",
+            "formation_gain = 0.01",
+            "formation_gain = -0.01",
+            &["control.formation_gain"],
+        ),
+        (
+            "speed",
+            "max_speed = 3.0",
+            "max_speed = 0.0",
+            &["control.max_speed"],
+        ),
+        (
+            "standoff",
+            "standoff = 2.0",
+            "standoff = -2.0",
+            &["agents[0].standoff"],
+        ),
+        ("duration", "duration = 100.0", "duration = 0.0", &["duration"]),
+        ("rate", "rate = 100.0", "rate = 0.0", &["control.rate"]),
+    ]);
 }
 
 #[test]
@@ -268,30 +290,28 @@ fn syntax_errors_give_line_and_column() {
 
 #[test]
 fn wrong_types_are_named() {
-    rejects(
-        "type",
-        &replace("duration = 100.0", "duration = \"long\""),
-        &["s.toml:5", "duration"],
-    );
-    rejects(
-        "type-in-array",
-        &replace("id = \"A3\"", "id = 3"),
-        &["agents[2].id"],
-    );
-    rejects(
-        "type-in-array",
-        &replace(
+    rejects_each(&[
+        (
+            "type",
+            "duration = 100.0",
+            "duration = \"long\"",
+            &["s.toml:5", "duration"],
+        ),
+        ("type-in-array", "id = \"A3\"", "id = 3", &["agents[2].id"]),
+        (
+            "type-in-array",
             "standoff = 2.0\n\n[[agents]]\nid = \"A3\"",
             "standoff = 2.0\n\n[[agents]]\nid = 3",
+            &["agents[2].id"],
         ),
-        &["agents[2].id"],
-    );
-    rejects("law", &replace("law = \"blf\"", "law = \"pid\""), &["pid"]);
-    rejects(
-        "motion",
-        &replace("motion = \"straight\"", "motion = \"zigzag\""),
-        &["zigzag"],
-    );
+        ("law", "law = \"blf\"", "law = \"pid\"", &["pid"]),
+        (
+            "motion",
+            "motion = \"straight\"",
+            "motion = \"zigzag\"",
+            &["zigzag"],
+        ),
+    ]);
 }
 
 #[test]
@@ -340,21 +360,26 @@ fn exists(p: &Path) -> bool {
 
 #[test]
 fn arrays_of_the_wrong_length_are_rejected() {
-    rejects(
-        "pos3",
-        &replace("position = [4.0, 0.0]", "position = [4.0, 0.0, 1.0]"),
-        &["agents[2].position", "2 numbers"],
-    );
-    rejects(
-        "between3",
-        &replace("between = [\"A2\", \"A3\"]", "between = [\"A2\", \"A3\", \"A1\"]"),
-        &["edges[1].between", "2 agent ids"],
-    );
-    rejects(
-        "target1",
-        &replace("position = [6.0, 4.0]", "position = [6.0]"),
-        &["target.position"],
-    );
+    rejects_each(&[
+        (
+            "pos3",
+            "position = [4.0, 0.0]",
+            "position = [4.0, 0.0, 1.0]",
+            &["agents[2].position", "2 numbers"],
+        ),
+        (
+            "between3",
+            "between = [\"A2\", \"A3\"]",
+            "between = [\"A2\", \"A3\", \"A1\"]",
+            &["edges[1].between", "2 agent ids"],
+        ),
+        (
+            "target1",
+            "position = [6.0, 4.0]",
+            "position = [6.0]",
+            &["target.position"],
+        ),
+    ]);
 }
 
 #[test]
@@ -471,24 +496,15 @@ fn sweep_overrides_are_named_when_they_break_the_scenario() {
 
 #[test]
 fn runs_too_long_or_too_large_to_write_are_rejected_up_front() {
-    rejects(
-        "rate",
-        &replace("rate = 100.0", "rate = 1e10"),
-        &["control.rate", "limit"],
-    );
-    rejects(
-        "csv",
-        &replace("rate = 100.0", "rate = 1e7"),
-        &["output.every", "GB"],
-    );
-    rejects(
-        "tiny",
-        &replace("duration = 100.0", "duration = 1e-12"),
-        &["duration"],
-    );
-    rejects(
-        "reserved-id",
-        &replace("id = \"A3\"", "id = \"target\""),
-        &["agents[2].id", "reserved"],
-    );
+    rejects_each(&[
+        ("rate", "rate = 100.0", "rate = 1e10", &["control.rate", "limit"]),
+        ("csv", "rate = 100.0", "rate = 1e7", &["output.every", "GB"]),
+        ("tiny", "duration = 100.0", "duration = 1e-12", &["duration"]),
+        (
+            "reserved-id",
+            "id = \"A3\"",
+            "id = \"target\"",
+            &["agents[2].id", "reserved"],
+        ),
+    ]);
 }
