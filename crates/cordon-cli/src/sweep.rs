@@ -685,12 +685,6 @@ mod tests {
     struct Counted(Target<2>, std::sync::atomic::AtomicUsize);
 
     impl TargetMotion<2> for Counted {
-        fn position(&self, t: f64) -> Vec2 {
-            self.state(t).0
-        }
-        fn velocity(&self, t: f64) -> Vec2 {
-            self.state(t).1
-        }
         fn max_speed(&self) -> f64 {
             self.0.max_speed()
         }

@@ -444,54 +444,32 @@ fn sweep_overrides_are_named_when_they_break_the_scenario() {
     let file = dir.join("s.toml");
     std::fs::write(&file, STRAIGHT).unwrap();
     let out = dir.join("out");
+    let sweep = |args: &[&str]| {
+        cordon()
+            .arg("sweep")
+            .arg(&file)
+            .arg("--out")
+            .arg(&out)
+            .args(args)
+            .output()
+            .unwrap()
+    };
     for (vary, needle) in [
         ("control.rate=abc", "control.rate"),
         ("duration=1e400", "not a valid number"),
         ("law=xyz", "law"),
     ] {
-        let o = cordon()
-            .args([
-                "sweep",
-                file.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-                "--runs",
-                "2",
-                "--vary",
-                vary,
-            ])
-            .output()
-            .unwrap();
+        let o = sweep(&["--runs", "2", "--vary", vary]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{vary}: {err}");
         assert!(err.contains(needle), "{vary}: {err}");
         assert!(!out.exists(), "{vary}");
     }
-    let o = cordon()
-        .args([
-            "sweep",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--runs",
-            "1000000000000",
-        ])
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(!out.exists());
-    let o = cordon()
-        .args([
-            "sweep",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--threads",
-            "100000",
-        ])
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
+    for args in [["--runs", "1000000000000"], ["--threads", "100000"]] {
+        let o = sweep(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(!out.exists(), "{args:?}");
+    }
 }
 
 #[test]

@@ -8,18 +8,23 @@ use std::sync::Arc;
 
 /// A target trajectory known in closed form.
 pub trait TargetMotion<const D: usize>: Sync {
-    /// Position x_T(t) (m) at time `t` (s).
-    fn position(&self, t: f64) -> Vector<D>;
-    /// Velocity v_T(t) = dx_T/dt (m/s) at time `t` (s).
-    fn velocity(&self, t: f64) -> Vector<D>;
+    /// Position x_T(t) (m) and velocity v_T(t) = dx_T/dt (m/s) at time `t`
+    /// (s), together (the simulator asks for both at every instant).
+    fn state(&self, t: f64) -> (Vector<D>, Vector<D>);
+
     /// The largest speed the target ever has (m/s).
     fn max_speed(&self) -> f64;
 
-    /// Position (m) and velocity (m/s) together; implementations override it
-    /// when the two share work.
+    /// Position x_T(t) (m) at time `t` (s).
     #[inline]
-    fn state(&self, t: f64) -> (Vector<D>, Vector<D>) {
-        (self.position(t), self.velocity(t))
+    fn position(&self, t: f64) -> Vector<D> {
+        self.state(t).0
+    }
+
+    /// Velocity v_T(t) (m/s) at time `t` (s).
+    #[inline]
+    fn velocity(&self, t: f64) -> Vector<D> {
+        self.state(t).1
     }
 }
 
@@ -75,16 +80,6 @@ impl Direction {
 }
 
 impl<const D: usize> TargetMotion<D> for Target<D> {
-    #[inline]
-    fn position(&self, t: f64) -> Vector<D> {
-        self.state(t).0
-    }
-
-    #[inline]
-    fn velocity(&self, t: f64) -> Vector<D> {
-        self.state(t).1
-    }
-
     #[inline]
     fn state(&self, t: f64) -> (Vector<D>, Vector<D>) {
         match *self {
@@ -170,16 +165,6 @@ impl<const D: usize, T: TargetMotion<D>> Tabulated<D, T> {
 }
 
 impl<const D: usize, T: TargetMotion<D>> TargetMotion<D> for Tabulated<D, T> {
-    #[inline]
-    fn position(&self, t: f64) -> Vector<D> {
-        self.state(t).0
-    }
-
-    #[inline]
-    fn velocity(&self, t: f64) -> Vector<D> {
-        self.state(t).1
-    }
-
     #[inline]
     fn state(&self, t: f64) -> (Vector<D>, Vector<D>) {
         let n = (t * self.rate).round();
@@ -289,12 +274,6 @@ mod tests {
     struct Counted(Target<2>, std::sync::atomic::AtomicUsize);
 
     impl TargetMotion<2> for Counted {
-        fn position(&self, t: f64) -> Vec2 {
-            self.state(t).0
-        }
-        fn velocity(&self, t: f64) -> Vec2 {
-            self.state(t).1
-        }
         fn max_speed(&self) -> f64 {
             self.0.max_speed()
         }
