@@ -199,13 +199,7 @@ mod tests {
                 position: Vec2::new(6.0, 4.0),
                 velocity: Vec2::new(0.2, 0.2),
             },
-            Target::Circle {
-                center: Vec2::new(6.0, 9.0),
-                radius: 5.0,
-                speed: 1.0,
-                phase: -std::f64::consts::FRAC_PI_2,
-                direction: Direction::Ccw,
-            },
+            paper_circle(),
             Target::Circle {
                 center: Vec2::new(0.0, 0.0),
                 radius: 2.0,
@@ -224,15 +218,20 @@ mod tests {
         }
     }
 
-    #[test]
-    fn paper_circle_starts_at_six_four_and_keeps_its_speed() {
-        let m = Target::Circle {
+    /// The paper's circling target (section 3).
+    fn paper_circle() -> Target<2> {
+        Target::Circle {
             center: Vec2::new(6.0, 9.0),
             radius: 5.0,
             speed: 1.0,
             phase: -std::f64::consts::FRAC_PI_2,
             direction: Direction::Ccw,
-        };
+        }
+    }
+
+    #[test]
+    fn paper_circle_starts_at_six_four_and_keeps_its_speed() {
+        let m = paper_circle();
         assert!((m.position(0.0) - Vec2::new(6.0, 4.0)).norm() < 1e-12);
         // ccw from the bottom of the circle moves in +x.
         assert!(m.velocity(0.0)[0] > 0.99);
@@ -242,13 +241,7 @@ mod tests {
 
     #[test]
     fn tabulated_motion_is_the_inner_motion_bit_for_bit_at_and_between_its_instants() {
-        let m = Target::Circle {
-            center: Vec2::new(6.0, 9.0),
-            radius: 5.0,
-            speed: 1.0,
-            phase: -std::f64::consts::FRAC_PI_2,
-            direction: Direction::Ccw,
-        };
+        let m = paper_circle();
         let rate = 100.0;
         let tab = Tabulated::new(m, rate, 6000);
         assert_eq!(tab.bytes(), 6001 * 4 * 8);
