@@ -1,0 +1,368 @@
+//! The multirotor's rigid body, its rotors and the air around it.
+//!
+//! State (world ENU, body FLU, see [`crate::frames`]): position `p` (m),
+//! velocity `v` (m/s), attitude `q` (body to world), body rates `ω`
+//! (rad/s) and the rotor speeds `Ω_i` (rad/s). With motor commands
+//! `Ω_cmd,i` held over a step and a wind velocity `w` (m/s):
+//!
+//! ```text
+//! a_b   = q⁻¹ (v − w)                                airspeed in body axes (m/s)
+//! f_i   = k_f Ω_i² · clamp(1 − |a_b,z| / v_ax, 0, 1)  rotor thrust (N), along body +z
+//! d     = −c_rd Σ|Ω_i| (a_b,x, a_b,y, 0)              rotor drag (N)
+//! m dv/dt = q (Σ f_i ẑ + d − c_lin ⊙ a_b) − m g ẑ
+//! dp/dt = v
+//! dq/dt = ½ q ⊗ (0, ω)
+//! I dω/dt = Σ r_i × f_i ẑ − Σ s_i k_m f_i ẑ − c_rot ω − ω × I ω
+//! dΩ_i/dt = (Ω_cmd,i − Ω_i) / τ_i,   τ_i = τ_up if Ω_cmd,i > Ω_i else τ_down
+//! ```
+//!
+//! **Integration.** One step of length `h` is the classical fourth-order
+//! Runge-Kutta method on the whole state with the commands and the wind
+//! held, followed by renormalising `q`. A motor with a zero time constant
+//! jumps to its command at the start of the step. The physics rate (1/h)
+//! is the scenario's (default 500 Hz).
+//!
+//! **Ground.** The ground is the plane `z = ground` (m). A step that ends
+//! below it puts the vehicle back on it, where the step began in x and y
+//! (friction), with zero velocity and rates and a level attitude of the
+//! same yaw: the vehicle rests there until its thrust exceeds its weight.
+
+use nalgebra::{Quaternion, UnitQuaternion};
+
+use crate::airframe::{Airframe, MAX_ROTORS};
+use crate::frames::{yaw_of, Vec3, GRAVITY};
+
+/// The state of one vehicle's body.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BodyState {
+    /// Position, ENU (m).
+    pub position: Vec3,
+    /// Velocity, ENU (m/s).
+    pub velocity: Vec3,
+    /// Attitude: body FLU to world ENU.
+    pub attitude: UnitQuaternion<f64>,
+    /// Body rates, FLU (rad/s).
+    pub rates: Vec3,
+    /// Rotor speeds (rad/s); entries past the airframe's rotors are 0.
+    pub rotor_speeds: [f64; MAX_ROTORS],
+}
+
+impl BodyState {
+    /// At rest at `position` (m), level, facing `yaw` (rad), rotors stopped.
+    pub fn at_rest(position: Vec3, yaw: f64) -> Self {
+        Self {
+            position,
+            velocity: Vec3::zeros(),
+            attitude: UnitQuaternion::from_axis_angle(&Vec3::z_axis(), yaw),
+            rates: Vec3::zeros(),
+            rotor_speeds: [0.0; MAX_ROTORS],
+        }
+    }
+}
+
+/// Time derivative of a [`BodyState`] (the quaternion unnormalised).
+#[derive(Clone, Copy, Debug)]
+struct Deriv {
+    dp: Vec3,
+    dv: Vec3,
+    dq: Quaternion<f64>,
+    dw: Vec3,
+    domega: [f64; MAX_ROTORS],
+}
+
+/// A state during a Runge-Kutta step: the quaternion is not yet renormalised.
+#[derive(Clone, Copy, Debug)]
+struct Raw {
+    p: Vec3,
+    v: Vec3,
+    q: Quaternion<f64>,
+    w: Vec3,
+    omega: [f64; MAX_ROTORS],
+}
+
+impl Raw {
+    fn of(s: &BodyState) -> Self {
+        Raw {
+            p: s.position,
+            v: s.velocity,
+            q: *s.attitude.quaternion(),
+            w: s.rates,
+            omega: s.rotor_speeds,
+        }
+    }
+
+    fn plus(&self, d: &Deriv, h: f64) -> Self {
+        let mut omega = self.omega;
+        for (o, d) in omega.iter_mut().zip(&d.domega) {
+            *o += d * h;
+        }
+        Raw {
+            p: self.p + d.dp * h,
+            v: self.v + d.dv * h,
+            q: self.q + d.dq * h,
+            w: self.w + d.dw * h,
+            omega,
+        }
+    }
+}
+
+/// Forces and torques of an airframe, precomputed.
+#[derive(Clone, Debug)]
+pub struct RigidBody {
+    airframe: Airframe,
+    n: usize,
+    inv_inertia: Vec3,
+    /// Ground height (m).
+    pub ground: f64,
+}
+
+impl RigidBody {
+    /// The body of `airframe` (validated by the caller) over a ground at `ground` (m).
+    pub fn new(airframe: Airframe, ground: f64) -> Self {
+        let n = airframe.rotors.len();
+        let inv_inertia = airframe.inertia.map(|i| 1.0 / i);
+        Self {
+            airframe,
+            n,
+            inv_inertia,
+            ground,
+        }
+    }
+
+    /// The airframe.
+    pub fn airframe(&self) -> &Airframe {
+        &self.airframe
+    }
+
+    /// Thrust of each rotor at the given speeds (N).
+    #[inline]
+    pub fn rotor_thrusts(&self, speeds: &[f64; MAX_ROTORS]) -> [f64; MAX_ROTORS] {
+        let mut f = [0.0; MAX_ROTORS];
+        for i in 0..self.n {
+            f[i] = self.airframe.motor_constant * speeds[i] * speeds[i];
+        }
+        f
+    }
+
+    fn deriv(&self, s: &Raw, cmd: &[f64; MAX_ROTORS], wind: Vec3) -> Deriv {
+        let a = &self.airframe;
+        let q = UnitQuaternion::new_unchecked(s.q);
+        // q is unnormalised inside a step: rotating by it scales by |q|².
+        let scale = 1.0 / s.q.norm_squared();
+        let air = q.inverse_transform_vector(&(s.v - wind)) * scale;
+        let mut f = self.rotor_thrusts(&s.omega);
+        let axial = (1.0 - air.z.abs() / a.max_axial_airspeed).clamp(0.0, 1.0);
+        let mut spin_sum = 0.0;
+        for i in 0..self.n {
+            f[i] *= axial;
+            spin_sum += s.omega[i].abs();
+        }
+        let thrust: f64 = f[..self.n].iter().sum();
+        let drag = Vec3::new(air.x, air.y, 0.0) * (-a.rotor_drag * spin_sum);
+        let body_force = Vec3::new(0.0, 0.0, thrust) + drag - a.linear_drag.component_mul(&air);
+        let dv = q.transform_vector(&body_force) * (scale / a.mass) - Vec3::new(0.0, 0.0, GRAVITY);
+        let mut torque = -s.w * a.rotational_drag;
+        for (r, &fi) in a.rotors.iter().zip(&f[..self.n]) {
+            torque += r.position.cross(&Vec3::new(0.0, 0.0, fi));
+            torque.z -= r.spin * a.moment_constant * fi;
+        }
+        let iw = a.inertia.component_mul(&s.w);
+        let dw = (torque - s.w.cross(&iw)).component_mul(&self.inv_inertia);
+        let dq = s.q * Quaternion::new(0.0, s.w.x, s.w.y, s.w.z) * 0.5;
+        let mut domega = [0.0; MAX_ROTORS];
+        for i in 0..self.n {
+            let e = cmd[i] - s.omega[i];
+            let tau = if e > 0.0 { a.motor_time_up } else { a.motor_time_down };
+            domega[i] = if tau > 0.0 { e / tau } else { 0.0 };
+        }
+        Deriv {
+            dp: s.v,
+            dv,
+            dq,
+            dw,
+            domega,
+        }
+    }
+
+    /// Advances `state` by `h` (s) with the rotor speed commands `cmd`
+    /// (rad/s, clamped to [0, Ω_max]) and the wind `wind` (m/s) held.
+    pub fn step(&self, state: &mut BodyState, cmd: &[f64; MAX_ROTORS], wind: Vec3, h: f64) {
+        let a = &self.airframe;
+        let mut c = [0.0; MAX_ROTORS];
+        for i in 0..self.n {
+            c[i] = cmd[i].clamp(0.0, a.max_rotor_speed);
+            let tau = if c[i] > state.rotor_speeds[i] {
+                a.motor_time_up
+            } else {
+                a.motor_time_down
+            };
+            if tau <= 0.0 {
+                state.rotor_speeds[i] = c[i];
+            }
+        }
+        let before = state.position;
+        let y0 = Raw::of(state);
+        let k1 = self.deriv(&y0, &c, wind);
+        let k2 = self.deriv(&y0.plus(&k1, h / 2.0), &c, wind);
+        let k3 = self.deriv(&y0.plus(&k2, h / 2.0), &c, wind);
+        let k4 = self.deriv(&y0.plus(&k3, h), &c, wind);
+        let combined = Deriv {
+            dp: (k1.dp + k2.dp * 2.0 + k3.dp * 2.0 + k4.dp) / 6.0,
+            dv: (k1.dv + k2.dv * 2.0 + k3.dv * 2.0 + k4.dv) / 6.0,
+            dq: (k1.dq + k2.dq * 2.0 + k3.dq * 2.0 + k4.dq) / 6.0,
+            dw: (k1.dw + k2.dw * 2.0 + k3.dw * 2.0 + k4.dw) / 6.0,
+            domega: std::array::from_fn(|i| {
+                (k1.domega[i] + 2.0 * k2.domega[i] + 2.0 * k3.domega[i] + k4.domega[i]) / 6.0
+            }),
+        };
+        let y = y0.plus(&combined, h);
+        state.position = y.p;
+        state.velocity = y.v;
+        state.attitude = UnitQuaternion::from_quaternion(y.q);
+        state.rates = y.w;
+        for i in 0..self.n {
+            state.rotor_speeds[i] = y.omega[i].clamp(0.0, a.max_rotor_speed);
+        }
+        if state.position.z < self.ground {
+            // Contact: friction holds the vehicle where it touched.
+            state.position = Vec3::new(before.x, before.y, self.ground);
+            state.velocity = Vec3::zeros();
+            state.rates = Vec3::zeros();
+            state.attitude = UnitQuaternion::from_axis_angle(&Vec3::z_axis(), yaw_of(&state.attitude));
+        }
+    }
+
+    /// Total thrust (N) and body torque (N m) at the given rotor speeds.
+    pub fn wrench(&self, speeds: &[f64; MAX_ROTORS]) -> (f64, Vec3) {
+        let a = &self.airframe;
+        let f = self.rotor_thrusts(speeds);
+        let mut torque = Vec3::zeros();
+        for (r, &fi) in a.rotors.iter().zip(&f[..self.n]) {
+            torque += r.position.cross(&Vec3::new(0.0, 0.0, fi));
+            torque.z -= r.spin * a.moment_constant * fi;
+        }
+        (f[..self.n].iter().sum(), torque)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The Typhoon's mass and motors on an exactly symmetric hexarotor,
+    /// without drag.
+    fn no_drag() -> Airframe {
+        Airframe {
+            rotors: crate::airframe::Layout::HexX.rotors_at(0.243, 0.0),
+            linear_drag: Vec3::zeros(),
+            rotational_drag: 0.0,
+            rotor_drag: 0.0,
+            max_axial_airspeed: 1e9,
+            ..Airframe::typhoon_h480()
+        }
+    }
+
+    #[test]
+    fn motors_off_the_vehicle_falls_at_g() {
+        let body = RigidBody::new(no_drag(), -1e9);
+        let mut s = BodyState::at_rest(Vec3::new(0.0, 0.0, 100.0), 0.3);
+        let h = 0.002;
+        for _ in 0..500 {
+            body.step(&mut s, &[0.0; MAX_ROTORS], Vec3::zeros(), h);
+        }
+        // 1 s of free fall: z = 100 - g/2, v = -g (RK4 is exact here).
+        assert!((s.position.z - (100.0 - GRAVITY / 2.0)).abs() < 1e-9, "{}", s.position.z);
+        assert!((s.velocity.z + GRAVITY).abs() < 1e-9);
+        assert!(s.velocity.xy().norm() < 1e-12 && s.rates.norm() < 1e-12);
+    }
+
+    #[test]
+    fn equal_rotor_speeds_at_hover_thrust_balance_weight_and_make_no_torque() {
+        let a = no_drag();
+        let body = RigidBody::new(a.clone(), -1e9);
+        let omega = (a.mass * GRAVITY / (6.0 * a.motor_constant)).sqrt();
+        let mut cmd = [0.0; MAX_ROTORS];
+        cmd[..6].fill(omega);
+        let (thrust, torque) = body.wrench(&cmd);
+        assert!((thrust - a.mass * GRAVITY).abs() < 1e-9);
+        assert!(torque.norm() < 1e-12, "{torque}");
+        let mut s = BodyState::at_rest(Vec3::new(0.0, 0.0, 10.0), 0.0);
+        s.rotor_speeds = cmd;
+        for _ in 0..1000 {
+            body.step(&mut s, &cmd, Vec3::zeros(), 0.002);
+        }
+        assert!((s.position.z - 10.0).abs() < 1e-9 && s.velocity.norm() < 1e-9);
+    }
+
+    #[test]
+    fn faster_rotors_on_the_left_roll_the_vehicle_right() {
+        // Thrust on the +y (left) side makes a torque about +x (FLU):
+        // the left side rises, i.e. the vehicle rolls to the right.
+        let a = no_drag();
+        let body = RigidBody::new(a.clone(), -1e9);
+        let mut cmd = [0.0; MAX_ROTORS];
+        for (i, r) in a.rotors.iter().enumerate() {
+            cmd[i] = if r.position.y > 0.0 { 700.0 } else { 600.0 };
+        }
+        let (_, torque) = body.wrench(&cmd);
+        assert!(torque.x > 0.0 && torque.y.abs() < 1e-9);
+    }
+
+    #[test]
+    fn counter_clockwise_rotors_yaw_the_body_clockwise() {
+        let a = no_drag();
+        let body = RigidBody::new(a.clone(), -1e9);
+        let mut cmd = [0.0; MAX_ROTORS];
+        for (i, r) in a.rotors.iter().enumerate() {
+            cmd[i] = if r.spin > 0.0 { 700.0 } else { 600.0 };
+        }
+        let (_, torque) = body.wrench(&cmd);
+        assert!(torque.z < 0.0, "{torque}");
+        assert!(torque.xy().norm() < 1e-9);
+    }
+
+    #[test]
+    fn motor_lag_reaches_63_percent_in_one_time_constant() {
+        let a = no_drag();
+        let body = RigidBody::new(a.clone(), -1e9);
+        let mut s = BodyState::at_rest(Vec3::new(0.0, 0.0, 100.0), 0.0);
+        let mut cmd = [0.0; MAX_ROTORS];
+        cmd[..6].fill(1000.0);
+        let h = a.motor_time_up / 100.0;
+        for _ in 0..100 {
+            body.step(&mut s, &cmd, Vec3::zeros(), h);
+        }
+        let frac = s.rotor_speeds[0] / 1000.0;
+        assert!((frac - (1.0 - (-1.0f64).exp())).abs() < 1e-6, "{frac}");
+    }
+
+    #[test]
+    fn a_vehicle_on_the_ground_with_idle_rotors_stays_there() {
+        let body = RigidBody::new(Airframe::typhoon_h480(), 0.0);
+        let mut s = BodyState::at_rest(Vec3::new(1.0, 2.0, 0.0), 0.5);
+        let mut cmd = [0.0; MAX_ROTORS];
+        cmd[..6].fill(300.0);
+        for _ in 0..200 {
+            body.step(&mut s, &cmd, Vec3::new(3.0, 0.0, 0.0), 0.002);
+        }
+        assert_eq!(s.position, Vec3::new(1.0, 2.0, 0.0));
+        assert!((yaw_of(&s.attitude) - 0.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn drag_pulls_a_coasting_vehicle_towards_the_wind_velocity() {
+        let a = Airframe::typhoon_h480();
+        let body = RigidBody::new(a.clone(), -1e9);
+        let omega = (a.mass * GRAVITY / (6.0 * a.motor_constant)).sqrt();
+        let mut cmd = [0.0; MAX_ROTORS];
+        cmd[..6].fill(omega);
+        let mut s = BodyState::at_rest(Vec3::new(0.0, 0.0, 50.0), 0.0);
+        s.rotor_speeds = cmd;
+        let wind = Vec3::new(2.0, 0.0, 0.0);
+        for _ in 0..500 {
+            body.step(&mut s, &cmd, wind, 0.002);
+        }
+        // Drifts downwind, slower than the wind.
+        assert!(s.velocity.x > 0.0 && s.velocity.x < 2.0, "{}", s.velocity.x);
+    }
+}
