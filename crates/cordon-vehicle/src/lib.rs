@@ -5,6 +5,9 @@
 //! and a gimbal camera each). This crate does no I/O.
 
 pub mod airframe;
+pub mod autopilot;
 pub mod body;
 pub mod frames;
 pub mod mixer;
+pub mod sensors;
+pub mod vehicle;
