@@ -233,11 +233,17 @@ impl Airframe {
         pos("esc_scaling", self.esc_scaling)?;
         let n = self.rotors.len();
         if !(2..=MAX_ROTORS).contains(&n) {
-            return Err(invalid("rotors", format!("needs 2 to {MAX_ROTORS} rotors, got {n}")));
+            return Err(invalid(
+                "rotors",
+                format!("needs 2 to {MAX_ROTORS} rotors, got {n}"),
+            ));
         }
         for r in &self.rotors {
             if !r.position.iter().all(|v| v.is_finite()) || !(r.spin == 1.0 || r.spin == -1.0) {
-                return Err(invalid("rotors", "each rotor needs a finite position and spin +1 or -1"));
+                return Err(invalid(
+                    "rotors",
+                    "each rotor needs a finite position and spin +1 or -1",
+                ));
             }
         }
         let lift = self.max_thrust();
@@ -314,6 +320,12 @@ mod tests {
     fn an_airframe_too_heavy_to_fly_is_refused() {
         let mut a = Airframe::quad_x();
         a.mass = 100.0;
-        assert!(matches!(a.validate(), Err(AirframeError::Invalid { field: "max_rotor_speed", .. })));
+        assert!(matches!(
+            a.validate(),
+            Err(AirframeError::Invalid {
+                field: "max_rotor_speed",
+                ..
+            })
+        ));
     }
 }

@@ -412,7 +412,11 @@ impl Autopilot {
         Autopilot {
             params,
             mixer: Mixer::new(airframe),
-            airframe_speeds: (airframe.esc_offset, airframe.esc_scaling, airframe.max_rotor_speed),
+            airframe_speeds: (
+                airframe.esc_offset,
+                airframe.esc_scaling,
+                airframe.max_rotor_speed,
+            ),
             mode: Mode::Disarmed,
             landed: true,
             position_dt: 1.0 / position_rate,
@@ -615,7 +619,9 @@ impl Autopilot {
         // Vertical priority, keeping a horizontal margin.
         let txy = thr.xy().norm();
         let txy_alloc = txy.min(pr.MPC_THR_XY_MARG);
-        thr.z = thr.z.max(-(thr_max * thr_max - txy_alloc * txy_alloc).max(0.0).sqrt());
+        thr.z = thr
+            .z
+            .max(-(thr_max * thr_max - txy_alloc * txy_alloc).max(0.0).sqrt());
         let txy_max = (thr_max * thr_max - thr.z * thr.z).max(0.0).sqrt();
         if txy > txy_max && txy > 0.0 {
             let s = txy_max / txy;

@@ -172,7 +172,11 @@ impl RigidBody {
         let mut domega = [0.0; MAX_ROTORS];
         for i in 0..self.n {
             let e = cmd[i] - s.omega[i];
-            let tau = if e > 0.0 { a.motor_time_up } else { a.motor_time_down };
+            let tau = if e > 0.0 {
+                a.motor_time_up
+            } else {
+                a.motor_time_down
+            };
             domega[i] = if tau > 0.0 { e / tau } else { 0.0 };
         }
         Deriv {
@@ -271,7 +275,11 @@ mod tests {
             body.step(&mut s, &[0.0; MAX_ROTORS], Vec3::zeros(), h);
         }
         // 1 s of free fall: z = 100 - g/2, v = -g (RK4 is exact here).
-        assert!((s.position.z - (100.0 - GRAVITY / 2.0)).abs() < 1e-9, "{}", s.position.z);
+        assert!(
+            (s.position.z - (100.0 - GRAVITY / 2.0)).abs() < 1e-9,
+            "{}",
+            s.position.z
+        );
         assert!((s.velocity.z + GRAVITY).abs() < 1e-9);
         assert!(s.velocity.xy().norm() < 1e-12 && s.rates.norm() < 1e-12);
     }

@@ -132,7 +132,10 @@ mod tests {
                 let q = UnitQuaternion::from_axis_angle(&axis, angle);
                 let qn = attitude_to_ned(&q);
                 for v in [Vec3::x(), Vec3::y(), Vec3::z(), Vec3::new(0.3, -0.7, 1.9)] {
-                    assert!(close(enu_to_ned(q * v), qn * flu_to_frd(v)), "axis {axis:?} angle {angle}");
+                    assert!(
+                        close(enu_to_ned(q * v), qn * flu_to_frd(v)),
+                        "axis {axis:?} angle {angle}"
+                    );
                 }
                 let back = attitude_from_ned(&qn);
                 assert!(back.angle_to(&q) < 1e-12);

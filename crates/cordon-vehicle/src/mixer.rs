@@ -63,7 +63,10 @@ impl Mixer {
                 _ => -1.0,
             }
         });
-        let m = b.clone().pseudo_inverse(1e-12).unwrap_or_else(|_| DMatrix::zeros(n, 4));
+        let m = b
+            .clone()
+            .pseudo_inverse(1e-12)
+            .unwrap_or_else(|_| DMatrix::zeros(n, 4));
         let col = |c: usize| (0..n).map(|i| m[(i, c)]).collect::<Vec<f64>>();
         let norm2 = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>();
         let (roll, pitch, yaw, thrust) = (col(0), col(1), col(2), col(3));
@@ -177,7 +180,11 @@ mod tests {
             rotors: crate::airframe::Layout::HexX.rotors_at(0.243, 0.0),
             ..Airframe::typhoon_h480()
         };
-        for (a, tol) in [(hex, 1e-9), (Airframe::quad_x(), 1e-9), (Airframe::typhoon_h480(), 0.01)] {
+        for (a, tol) in [
+            (hex, 1e-9),
+            (Airframe::quad_x(), 1e-9),
+            (Airframe::typhoon_h480(), 0.01),
+        ] {
             let m = Mixer::new(&a);
             let al = m.allocate([0.0; 3], 0.4);
             for i in 0..m.motors() {
@@ -185,7 +192,11 @@ mod tests {
             }
             let mean = al.motors[..m.motors()].iter().sum::<f64>() / m.motors() as f64;
             assert!((mean - 0.4).abs() < 1e-9);
-            assert!(al.unallocated.iter().all(|v| v.abs() < 1e-6), "{:?}", al.unallocated);
+            assert!(
+                al.unallocated.iter().all(|v| v.abs() < 1e-6),
+                "{:?}",
+                al.unallocated
+            );
         }
     }
 

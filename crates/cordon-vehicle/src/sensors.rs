@@ -251,7 +251,12 @@ fn optical(look: &UnitQuaternion<f64>) -> Rotation3<f64> {
 /// the marker's position relative to the vehicle's centre in the local
 /// (world) frame, from a detection, the vehicle's attitude estimate `q`,
 /// the gimbal mount `mount` (body, m) and the marker height `marker_offset` (m).
-pub fn detection_to_local(det: &MarkerDetection, q: &UnitQuaternion<f64>, mount: Vec3, marker_offset: f64) -> Vec3 {
+pub fn detection_to_local(
+    det: &MarkerDetection,
+    q: &UnitQuaternion<f64>,
+    mount: Vec3,
+    marker_offset: f64,
+) -> Vec3 {
     // ᶠ_C T: the gimbal's angles, then the optical axes.
     let f_c = UnitQuaternion::from_euler_angles(det.gimbal_roll, det.gimbal_pitch, det.gimbal_yaw);
     let m = nalgebra::Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
@@ -415,9 +420,15 @@ mod tests {
         };
         let shape = BodyShape::default();
         // Me facing north (yaw 90°), the neighbour 3 m to the east: bearing −90° in body.
-        let poses = [level(Vec3::new(0.0, 0.0, 4.0), 90f64.to_radians()), level(Vec3::new(3.0, 0.0, 4.0), 0.0)];
+        let poses = [
+            level(Vec3::new(0.0, 0.0, 4.0), 90f64.to_radians()),
+            level(Vec3::new(3.0, 0.0, 4.0), 0.0),
+        ];
         let mut rng = Pcg64Mcg::seed_from_u64(1);
-        let mut scan = LidarScan { t: 0.0, ranges: vec![] };
+        let mut scan = LidarScan {
+            t: 0.0,
+            ranges: vec![],
+        };
         lidar_scan(&cfg, &shape, &poses, 0, &mut rng, 0.0, &mut scan);
         let (i, r) = scan
             .ranges
@@ -437,7 +448,10 @@ mod tests {
         let cfg = LidarConfig::default();
         let shape = BodyShape::default();
         let mut rng = Pcg64Mcg::seed_from_u64(1);
-        let mut scan = LidarScan { t: 0.0, ranges: vec![] };
+        let mut scan = LidarScan {
+            t: 0.0,
+            ranges: vec![],
+        };
         for other in [Vec3::new(9.0, 0.0, 4.0), Vec3::new(2.0, 0.0, 5.0)] {
             let poses = [level(Vec3::new(0.0, 0.0, 4.0), 0.0), level(other, 0.0)];
             lidar_scan(&cfg, &shape, &poses, 0, &mut rng, 0.0, &mut scan);

@@ -39,7 +39,10 @@ fn takeoff_reaches_altitude_and_hover_holds_it_within_a_centimetre() {
     assert!(worst < 0.01, "altitude error {worst} m");
     assert!(drift < 0.01, "horizontal drift {drift} m");
     let hover = v.autopilot.thrust();
-    assert!((hover - v.autopilot.hover_thrust()).abs() < 0.02, "thrust {hover}");
+    assert!(
+        (hover - v.autopilot.hover_thrust()).abs() < 0.02,
+        "thrust {hover}"
+    );
 }
 
 #[test]
@@ -58,7 +61,11 @@ fn a_velocity_step_settles_to_the_setpoint() {
     let err = (v.state.velocity - sp).norm();
     assert!(err < 0.02 * sp.norm(), "velocity error {err} m/s after 10 s");
     assert!(peak < 1.5, "overshoot to {peak} m/s");
-    assert!((v.state.position.z - 4.0).abs() < 0.1, "altitude {}", v.state.position.z);
+    assert!(
+        (v.state.position.z - 4.0).abs() < 0.1,
+        "altitude {}",
+        v.state.position.z
+    );
 }
 
 #[test]
@@ -75,5 +82,9 @@ fn without_setpoints_offboard_falls_back_to_hold_after_com_of_loss_t() {
     let lost = v.autopilot.offboard_lost_at().unwrap();
     assert!(lost > t + 1.0 && lost < t + 1.02, "lost at {lost}");
     fly(&mut v, t3, 10.0, |_, _| {});
-    assert!(v.state.velocity.norm() < 0.05, "still moving at {}", v.state.velocity.norm());
+    assert!(
+        v.state.velocity.norm() < 0.05,
+        "still moving at {}",
+        v.state.velocity.norm()
+    );
 }

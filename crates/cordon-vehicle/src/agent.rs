@@ -1,0 +1,288 @@
+//! The agent-side unit: what runs on board each vehicle.
+//!
+//! An [`Agent`] is fed measurements as they arrive (its own state from its
+//! autopilot, the target's state, its lidar scans and its camera's marker
+//! detections), keeps one [`NeighbourFilter`] per graph neighbour, and at
+//! each control instant hands the same [`Law`] the kinematic simulator uses
+//! an [`Observation`] built from its own estimates only, in the horizontal
+//! plane. Its output is a velocity setpoint: the law's command saturated to
+//! `u_max` horizontally, and `k_z (h − z)` (at most `max_climb`) vertically
+//! to hold the altitude `h`. It also says where its gimbal should look.
+//!
+//! The same code runs inside `cordon run` (fed by simulated sensors) and
+//! on a vehicle (fed by messages): nothing here reads global state.
+
+use cordon_core::dynamics::saturate;
+use cordon_core::formation::{EdgeBounds, Formation};
+use cordon_core::law::{Law, NeighbourObservation, Observation};
+use cordon_core::Vec2;
+use nalgebra::UnitQuaternion;
+
+use crate::estimator::{clusters, Cluster, EstimatorConfig, NeighbourFilter};
+use crate::frames::{wrap_pi, yaw_of, Vec3};
+use crate::sensors::{detection_to_local, BodyShape, CameraConfig, LidarScan, MarkerDetection, TargetState};
+
+/// What an agent is configured with.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AgentConfig {
+    /// Hold altitude h (m, ENU z).
+    pub altitude: f64,
+    /// Altitude gain k_z (1/s), > 0.
+    pub altitude_gain: f64,
+    /// Largest vertical setpoint (m/s), > 0.
+    pub max_climb: f64,
+    /// Horizontal speed bound u_max (m/s), > 0.
+    pub max_speed: f64,
+    /// The neighbour filters' parameters.
+    pub estimator: EstimatorConfig,
+    /// The own camera (its mount and error model).
+    pub camera: CameraConfig,
+    /// The vehicles' shape (what the lidar sees, where the markers are).
+    pub shape: BodyShape,
+    /// Range jump that splits lidar clusters (m).
+    pub cluster_jump: f64,
+    /// Largest bearing difference for a lidar cluster to be a neighbour (rad).
+    pub bearing_gate: f64,
+}
+
+impl AgentConfig {
+    /// Defaults for a vehicle holding `altitude` (m) at speed bound `max_speed` (m/s).
+    pub fn new(altitude: f64, max_speed: f64) -> Self {
+        AgentConfig {
+            altitude,
+            altitude_gain: 1.0,
+            max_climb: 1.0,
+            max_speed,
+            estimator: EstimatorConfig::default(),
+            camera: CameraConfig::default(),
+            shape: BodyShape::default(),
+            cluster_jump: 0.3,
+            bearing_gate: 15f64.to_radians(),
+        }
+    }
+}
+
+/// The agent's own state as its autopilot reports it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OwnState {
+    /// Time (s).
+    pub t: f64,
+    /// Position, ENU (m).
+    pub position: Vec3,
+    /// Velocity, ENU (m/s).
+    pub velocity: Vec3,
+    /// Attitude, FLU to ENU.
+    pub attitude: UnitQuaternion<f64>,
+}
+
+/// Why an agent cannot decide yet.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NotReady {
+    /// No state from the autopilot yet.
+    OwnState,
+    /// No target state yet.
+    Target,
+    /// A neighbour has never been measured (its index in the formation).
+    Neighbour(usize),
+}
+
+/// One vehicle's agent.
+pub struct Agent<'a, L> {
+    index: usize,
+    formation: &'a Formation,
+    law: &'a L,
+    cfg: AgentConfig,
+    filters: Vec<NeighbourFilter>,
+    own: Option<OwnState>,
+    target: Option<TargetState>,
+    scratch: Vec<NeighbourObservation<'a, 2>>,
+    clusters: Vec<Cluster>,
+}
+
+static PLACEHOLDER: EdgeBounds = EdgeBounds {
+    desired: 1.0,
+    lower: 0.5,
+    upper: 2.0,
+};
+
+impl<'a, L: Law<2>> Agent<'a, L> {
+    /// The agent of vehicle `index` of `formation`, running `law`.
+    pub fn new(index: usize, formation: &'a Formation, law: &'a L, cfg: AgentConfig) -> Self {
+        let degree = formation.neighbour_ids(index).len();
+        Agent {
+            index,
+            formation,
+            law,
+            cfg,
+            filters: vec![NeighbourFilter::default(); degree],
+            own: None,
+            target: None,
+            scratch: vec![
+                NeighbourObservation {
+                    offset: Vec2::zeros(),
+                    bounds: &PLACEHOLDER,
+                };
+                degree
+            ],
+            clusters: Vec::with_capacity(16),
+        }
+    }
+
+    /// The vehicle's index.
+    pub fn index(&self) -> usize {
+        self.index
+    }
+
+    /// Its configuration.
+    pub fn config(&self) -> &AgentConfig {
+        &self.cfg
+    }
+
+    /// The neighbours' indices, in the order of [`Self::filters`].
+    pub fn neighbours(&self) -> &[u32] {
+        self.formation.neighbour_ids(self.index)
+    }
+
+    /// The neighbour filters.
+    pub fn filters(&self) -> &[NeighbourFilter] {
+        &self.filters
+    }
+
+    /// The last own state received.
+    pub fn own(&self) -> Option<&OwnState> {
+        self.own.as_ref()
+    }
+
+    /// Its own state from the autopilot.
+    pub fn on_own_state(&mut self, s: OwnState) {
+        self.own = Some(s);
+    }
+
+    /// A target state message.
+    pub fn on_target(&mut self, s: TargetState) {
+        self.target = Some(s);
+    }
+
+    /// A lidar scan: clusters matched to started neighbour estimates by
+    /// bearing (nearest within the gate) update them.
+    pub fn on_lidar(&mut self, scan: &LidarScan) {
+        let Some(own) = self.own else {
+            return;
+        };
+        clusters(&scan.ranges, self.cfg.cluster_jump, &mut self.clusters);
+        let yaw = yaw_of(&own.attitude);
+        for c in &self.clusters {
+            let beta = wrap_pi(yaw + c.bearing);
+            let rho = c.range + self.cfg.shape.body_radius;
+            let mut best: Option<(usize, f64)> = None;
+            for (i, f) in self.filters.iter().enumerate() {
+                if !f.started() {
+                    continue;
+                }
+                let r = f.position() - own.position;
+                let db = wrap_pi(r.y.atan2(r.x) - beta).abs();
+                if db < self.cfg.bearing_gate && best.is_none_or(|(_, b)| db < b) {
+                    best = Some((i, db));
+                }
+            }
+            if let Some((i, _)) = best {
+                self.filters[i].update_range_bearing(&self.cfg.estimator, scan.t, own.position, rho, beta);
+            }
+        }
+    }
+
+    /// A marker detection by its camera (the marker names the neighbour).
+    pub fn on_camera(&mut self, det: &MarkerDetection) {
+        let Some(own) = self.own else {
+            return;
+        };
+        let Some(slot) = self.neighbours().iter().position(|&j| j as usize == det.marker) else {
+            return;
+        };
+        let rel = detection_to_local(
+            det,
+            &own.attitude,
+            self.cfg.camera.mount,
+            self.cfg.shape.marker_offset,
+        );
+        let d = det.position.norm();
+        let (s_lat, s_depth) = self.cfg.camera.sigmas(d);
+        let sigma = s_lat.max(s_depth);
+        self.filters[slot].update_position(&self.cfg.estimator, det.t, own.position + rel, sigma);
+    }
+
+    /// Where the gimbal should point, as a yaw relative to the body (rad):
+    /// at the neighbour whose estimate is least certain (not yet started
+    /// ones first, at its last known bearing or straight ahead).
+    pub fn gimbal_command(&self, current: f64) -> f64 {
+        let Some(own) = self.own else {
+            return current;
+        };
+        let pick = self
+            .filters
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| f.started())
+            .max_by(|a, b| a.1.position_sigma().total_cmp(&b.1.position_sigma()));
+        match pick {
+            Some((_, f)) => {
+                let r = f.position() - own.position;
+                wrap_pi(r.y.atan2(r.x) - yaw_of(&own.attitude))
+            }
+            None => wrap_pi(current + 0.5),
+        }
+    }
+
+    /// The estimated distance (m) to each neighbour at the filters' time
+    /// (NaN before a neighbour's first measurement).
+    pub fn estimated_distance(&self, slot: usize) -> f64 {
+        match (self.own, self.filters.get(slot)) {
+            (Some(own), Some(f)) if f.started() => (f.position() - own.position).norm(),
+            _ => f64::NAN,
+        }
+    }
+
+    /// The velocity setpoint (ENU, m/s) at `t` (s), from the law on this
+    /// agent's own observation.
+    pub fn decide(&mut self, t: f64) -> Result<Vec3, NotReady> {
+        let own = self.own.ok_or(NotReady::OwnState)?;
+        let target = self.target.ok_or(NotReady::Target)?;
+        let ids = self.formation.neighbour_ids(self.index);
+        let bound_ids = self.formation.neighbour_bound_ids(self.index);
+        let table = self.formation.bound_table();
+        for (slot, f) in self.filters.iter_mut().enumerate() {
+            if !f.started() {
+                return Err(NotReady::Neighbour(ids[slot] as usize));
+            }
+            f.predict(&self.cfg.estimator, t);
+            let offset = own.position - f.position();
+            self.scratch[slot] = NeighbourObservation {
+                offset: Vec2::new(offset.x, offset.y),
+                bounds: &table[bound_ids[slot] as usize],
+            };
+        }
+        // The target moves on between its message and now.
+        let xt = target.position + target.velocity * (t - target.t).max(0.0);
+        let to_target = own.position - xt;
+        let obs = Observation {
+            to_target: Vec2::new(to_target.x, to_target.y),
+            target_velocity: Vec2::new(target.velocity.x, target.velocity.y),
+            standoff: self.formation.standoffs()[self.index],
+            neighbours: &self.scratch,
+        };
+        let u = saturate(self.law.command(&obs), self.cfg.max_speed);
+        let vz = (self.cfg.altitude_gain * (self.cfg.altitude - own.position.z))
+            .clamp(-self.cfg.max_climb, self.cfg.max_climb);
+        Ok(Vec3::new(u.x, u.y, vz))
+    }
+}
+
+impl<L: Law<2>> Agent<'_, L> {
+    /// A neighbour's position known exactly (ENU, m) at `t` (s): for runs
+    /// without a camera.
+    pub fn on_exact_fix(&mut self, t: f64, neighbour: usize, position: Vec3) {
+        if let Some(slot) = self.neighbours().iter().position(|&j| j as usize == neighbour) {
+            self.filters[slot].update_position(&self.cfg.estimator, t, position, 1e-4);
+        }
+    }
+}

@@ -1,0 +1,474 @@
+//! The multi-rate loop of a vehicle run: physics, autopilots, sensors,
+//! agents and observers, each at its own rate.
+//!
+//! With the physics step `h = 1 / physics_rate`, tick `n` at `t = n h`:
+//!
+//! ```text
+//! for n in 0..:
+//!     t = n h
+//!     wind:      w(t) advanced by h (mean + seeded Ornstein-Uhlenbeck gusts)
+//!     sensors:   for each vehicle k whose sensor is due (a periodic event of
+//!                period P fires at the first tick at or after each m·P):
+//!                  own state (law rate)   -> agent_k.on_own_state
+//!                  target feed            -> agent_k.on_target
+//!                  lidar scan             -> agent_k.on_lidar
+//!                  camera frame, for each neighbour j whose marker is seen
+//!                                         -> agent_k.on_camera
+//!     law:       if due and started: u_k = agent_k.decide(t) -> autopilot_k setpoint;
+//!                gimbal_k command from agent_k
+//!     observe:   if a law instant after the start: metrics, outcome and the
+//!                recorder see the true state (they never feed back)
+//!     advance:   autopilot_k (its position loop at position_rate, its
+//!                attitude and rate loops every tick) -> rotor commands;
+//!                body_k stepped by h (RK4); gimbal_k slewed by h
+//! ```
+//!
+//! Every vehicle takes off at t = 0 to the hold altitude and hovers; once
+//! all hover, and `settle` s later, the law starts (each autopilot switches
+//! to offboard with the agent's first setpoint) and runs for `duration` s.
+//! Sensors run from t = 0, so the estimates exist when the law starts.
+//! Times reported by metrics and the outcome count from the law's start.
+
+use std::time::Instant;
+
+use cordon_core::formation::Formation;
+use cordon_core::law::Law;
+use cordon_core::lyapunov::Lyapunov;
+use cordon_core::metrics::{Frame, Metrics};
+use cordon_core::sim::{RecordError, SimError};
+use cordon_core::target::TargetMotion;
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+use rand_pcg::Pcg64Mcg;
+
+use crate::agent::{Agent, AgentConfig, OwnState};
+use crate::airframe::Airframe;
+use crate::autopilot::{Mode, Px4Params};
+use crate::frames::Vec3;
+use crate::outcome::{Outcome, OutcomeTracker};
+use crate::sensors::{
+    camera_detect, lidar_scan, target_message, BodyShape, CameraConfig, Gimbal, LidarConfig, LidarScan, Pose,
+    TargetFeedConfig,
+};
+use crate::vehicle::Vehicle;
+
+/// Wind: a mean plus seeded gusts, the same at every vehicle.
+///
+/// Each gust component follows `dg = −g/τ dt + σ sqrt(2/τ) dW`
+/// (Ornstein-Uhlenbeck: stationary standard deviation σ, correlation time τ).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WindConfig {
+    /// Mean wind (ENU, m/s).
+    pub mean: Vec3,
+    /// Gust standard deviation per axis (m/s), ≥ 0.
+    pub turbulence: f64,
+    /// Gust correlation time (s), > 0.
+    pub time_constant: f64,
+}
+
+impl Default for WindConfig {
+    /// Still air.
+    fn default() -> Self {
+        WindConfig {
+            mean: Vec3::zeros(),
+            turbulence: 0.0,
+            time_constant: 2.0,
+        }
+    }
+}
+
+/// Everything about a vehicle run that is not the formation, the law or the target.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WorldConfig {
+    /// The airframe of every vehicle.
+    pub airframe: Airframe,
+    /// PX4 parameters of every vehicle.
+    pub params: Px4Params,
+    /// Physics rate (Hz), > 0.
+    pub physics_rate: f64,
+    /// The autopilot's position-loop rate (Hz), > 0.
+    pub position_rate: f64,
+    /// The law's rate (Hz), > 0 (60 in the paper).
+    pub law_rate: f64,
+    /// Hover before the law starts, once every vehicle is at altitude (s), ≥ 0.
+    pub settle: f64,
+    /// How long the law runs (s), > 0.
+    pub duration: f64,
+    /// Each agent's configuration (altitude, u_max, estimator, camera model).
+    pub agent: AgentConfig,
+    /// The lidar; `None` for none.
+    pub lidar: Option<LidarConfig>,
+    /// The camera; `None`: each agent is handed its neighbours' true
+    /// positions at the law's rate instead of camera fixes.
+    pub camera: Option<CameraConfig>,
+    /// What the sensors see of a vehicle.
+    pub shape: BodyShape,
+    /// The target feed.
+    pub target_feed: TargetFeedConfig,
+    /// The wind.
+    pub wind: WindConfig,
+    /// Seed of every random stream (sensors, gusts).
+    pub seed: u64,
+    /// Ground height (m).
+    pub ground: f64,
+}
+
+/// One observed instant of a vehicle run, for recorders.
+pub struct VehicleFrame<'f> {
+    /// The core frame (t counted from the law's start; 3D positions).
+    pub frame: &'f Frame<'f, 3>,
+    /// Each agent's estimated distance to each of its neighbours, in CSR
+    /// order of the formation (m; NaN before the first measurement).
+    pub estimated: &'f [f64],
+    /// The vehicles' attitudes (FLU to ENU).
+    pub attitudes: &'f [nalgebra::UnitQuaternion<f64>],
+    /// Wind at this instant (ENU, m/s).
+    pub wind: Vec3,
+}
+
+/// Sees the observed instants of a vehicle run.
+pub trait VehicleRecorder {
+    /// One instant.
+    fn record(&mut self, f: &VehicleFrame<'_>) -> Result<(), RecordError>;
+}
+
+/// Records nothing.
+pub struct NoVehicleRecorder;
+
+impl VehicleRecorder for NoVehicleRecorder {
+    fn record(&mut self, _: &VehicleFrame<'_>) -> Result<(), RecordError> {
+        Ok(())
+    }
+}
+
+/// What a vehicle run reports.
+#[derive(Clone, Debug)]
+pub struct VehicleReport {
+    /// Law instants observed.
+    pub steps: usize,
+    /// Physics steps taken, take-off included.
+    pub physics_steps: usize,
+    /// Time simulating (s).
+    pub wall_seconds: f64,
+    /// When the law started (s after take-off began).
+    pub law_start: f64,
+    /// The core metrics over the law's run.
+    pub metrics: Metrics,
+    /// The outcome.
+    pub outcome: Outcome,
+    /// Final true positions (ENU, m).
+    pub final_positions: Vec<Vec3>,
+    /// Largest |estimated − true| neighbour distance after the law started (m).
+    pub max_estimation_error: f64,
+    /// Root mean square of that error (m).
+    pub rms_estimation_error: f64,
+    /// Vehicles whose autopilot fell back to hold for want of setpoints.
+    pub offboard_lost: usize,
+}
+
+/// A periodic event of period `1/rate`, due at the first tick at or after
+/// each multiple of its period.
+#[derive(Clone, Copy, Debug)]
+struct Every {
+    period: f64,
+    next: f64,
+}
+
+impl Every {
+    fn new(rate: f64) -> Self {
+        Every {
+            period: 1.0 / rate,
+            next: 0.0,
+        }
+    }
+
+    #[inline]
+    fn due(&mut self, t: f64, h: f64) -> bool {
+        if t + 1e-9 * h >= self.next {
+            let m = (t / self.period).floor() + 1.0;
+            self.next = m * self.period;
+            if self.next <= t + 1e-9 * h {
+                self.next += self.period;
+            }
+            true
+        } else {
+            false
+        }
+    }
+}
+
+fn mix(seed: u64, k: u64) -> u64 {
+    let mut z = seed ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Runs a vehicle scenario: vehicles of `cfg.airframe` starting at rest at
+/// `initial` (ENU, m), each with an agent running `law`, tracking `target`.
+pub fn run<T: TargetMotion<3>, L: Law<2>>(
+    formation: &Formation,
+    target: &T,
+    law: &L,
+    cfg: &WorldConfig,
+    initial: &[Vec3],
+    recorder: &mut impl VehicleRecorder,
+) -> Result<VehicleReport, SimError> {
+    let n = formation.len();
+    if initial.len() != n {
+        return Err(SimError::InitialPositions {
+            expected: n,
+            got: initial.len(),
+        });
+    }
+    let h = 1.0 / cfg.physics_rate;
+    let mut vehicles: Vec<Vehicle> = initial
+        .iter()
+        .map(|&p| {
+            Vehicle::new(
+                cfg.airframe.clone(),
+                cfg.params.clone(),
+                cfg.position_rate,
+                p,
+                0.0,
+                cfg.ground,
+            )
+        })
+        .collect();
+    let mut agent_cfg = cfg.agent;
+    agent_cfg.shape = cfg.shape;
+    if let Some(c) = cfg.camera {
+        agent_cfg.camera = c;
+    }
+    let mut agents: Vec<Agent<'_, L>> = (0..n).map(|k| Agent::new(k, formation, law, agent_cfg)).collect();
+    let mut gimbals = vec![Gimbal::default(); n];
+    let mut rngs: Vec<Pcg64Mcg> = (0..n)
+        .map(|k| Pcg64Mcg::seed_from_u64(mix(cfg.seed, k as u64 + 1)))
+        .collect();
+    let mut wind_rng = Pcg64Mcg::seed_from_u64(mix(cfg.seed, 0));
+    let mut gust = Vec3::zeros();
+    let mut poses: Vec<Pose> = vehicles
+        .iter()
+        .map(|v| Pose {
+            position: v.state.position,
+            attitude: v.state.attitude,
+        })
+        .collect();
+    let mut scan = LidarScan {
+        t: 0.0,
+        ranges: Vec::with_capacity(cfg.lidar.map_or(0, |l| l.beams)),
+    };
+    let mut law_clock = Every::new(cfg.law_rate);
+    let mut target_clock = Every::new(cfg.target_feed.rate);
+    let mut lidar_clock = cfg.lidar.map(|l| Every::new(l.rate));
+    let mut camera_clock = cfg.camera.map(|c| Every::new(c.rate));
+    for (v, _) in vehicles.iter_mut().zip(0..) {
+        let s = v.state;
+        v.autopilot.takeoff(0.0, &s, cfg.agent.altitude);
+    }
+    let mut metrics = Metrics::new(formation);
+    let mut outcome = OutcomeTracker::new(cfg.duration, n);
+    let lyapunov: Option<Lyapunov> = law.lyapunov();
+    let mut positions = vec![Vec3::zeros(); n];
+    let mut commands = vec![Vec3::zeros(); n];
+    let mut attitudes = vec![nalgebra::UnitQuaternion::identity(); n];
+    let mut edge_d = vec![0.0; formation.edges().len()];
+    let mut target_d = vec![0.0; n];
+    let mut estimated = vec![f64::NAN; formation.half_edges().len()];
+    let offsets = formation.offsets().to_vec();
+    let mut hover_since: Option<f64> = None;
+    let mut law_start: Option<f64> = None;
+    let mut steps = 0usize;
+    let mut physics_steps = 0usize;
+    let (mut est_max, mut est_sq, mut est_count) = (0.0f64, 0.0f64, 0usize);
+    let start = Instant::now();
+    let mut in_recorder = 0.0;
+    let take_off_limit = 120.0;
+    let mut tick: u64 = 0;
+    loop {
+        let t = tick as f64 * h;
+        if let Some(t0) = law_start {
+            if t > t0 + cfg.duration + 0.5 * h {
+                break;
+            }
+        } else if t > take_off_limit {
+            return Err(SimError::NonFinite { t });
+        }
+        // Wind gusts.
+        if cfg.wind.turbulence > 0.0 {
+            let tau = cfg.wind.time_constant;
+            let a = (-h / tau).exp();
+            let s = cfg.wind.turbulence * (1.0 - a * a).sqrt();
+            for i in 0..3 {
+                let z: f64 = wind_rng.sample(StandardNormal);
+                gust[i] = a * gust[i] + s * z;
+            }
+        }
+        let wind = cfg.wind.mean + gust;
+        for (p, v) in poses.iter_mut().zip(&vehicles) {
+            p.position = v.state.position;
+            p.attitude = v.state.attitude;
+        }
+        let law_due = law_clock.due(t, h);
+        let target_due = target_clock.due(t, h);
+        let lidar_due = lidar_clock.as_mut().is_some_and(|c| c.due(t, h));
+        let camera_due = camera_clock.as_mut().is_some_and(|c| c.due(t, h));
+        let (xt, vt) = target.state(t);
+        for k in 0..n {
+            let v = &vehicles[k];
+            let agent = &mut agents[k];
+            if law_due {
+                agent.on_own_state(OwnState {
+                    t,
+                    position: v.state.position,
+                    velocity: v.state.velocity,
+                    attitude: v.state.attitude,
+                });
+            }
+            if target_due {
+                agent.on_target(target_message(&cfg.target_feed, &mut rngs[k], t, xt, vt));
+            }
+            if lidar_due {
+                if let Some(l) = &cfg.lidar {
+                    lidar_scan(l, &cfg.shape, &poses, k, &mut rngs[k], t, &mut scan);
+                    agent.on_lidar(&scan);
+                }
+            }
+            match &cfg.camera {
+                Some(c) if camera_due => {
+                    for &j in formation.neighbour_ids(k) {
+                        if let Some(det) =
+                            camera_detect(c, &cfg.shape, &poses, k, &gimbals[k], j as usize, &mut rngs[k], t)
+                        {
+                            agent.on_camera(&det);
+                        }
+                    }
+                }
+                None if law_due => {
+                    // No camera: the true neighbour positions, as if measured exactly.
+                    for &j in formation.neighbour_ids(k) {
+                        let p = vehicles[j as usize].state.position;
+                        agent_exact_fix(agent, t, j as usize, p);
+                    }
+                }
+                _ => {}
+            }
+        }
+        // Start the law once every vehicle hovers and has settled.
+        if law_start.is_none() {
+            let all_hover = vehicles.iter().all(|v| v.autopilot.mode() == Mode::Hold);
+            match (all_hover, hover_since) {
+                (true, None) => hover_since = Some(t),
+                (true, Some(s)) if t >= s + cfg.settle && law_due => law_start = Some(t),
+                (false, _) => hover_since = None,
+                _ => {}
+            }
+        }
+        if law_due {
+            for k in 0..n {
+                gimbals[k].command = agents[k].gimbal_command(gimbals[k].yaw);
+            }
+        }
+        if let (Some(t0), true) = (law_start, law_due) {
+            for k in 0..n {
+                match agents[k].decide(t) {
+                    Ok(u) => {
+                        vehicles[k].autopilot.set_velocity(t, u);
+                        commands[k] = u;
+                        if vehicles[k].autopilot.mode() == Mode::Hold && t == t0 {
+                            let _ = vehicles[k].autopilot.start_offboard(t);
+                        }
+                    }
+                    Err(_) => commands[k] = Vec3::zeros(),
+                }
+            }
+            // Observe the true state.
+            let tr = t - t0;
+            for k in 0..n {
+                positions[k] = vehicles[k].state.position;
+                attitudes[k] = vehicles[k].state.attitude;
+                target_d[k] = (positions[k] - xt).norm();
+            }
+            for (d, e) in edge_d.iter_mut().zip(formation.edges()) {
+                *d = (positions[e.a] - positions[e.b]).norm();
+            }
+            for k in 0..n {
+                for (slot, he) in (offsets[k]..offsets[k + 1]).enumerate() {
+                    let j = formation.neighbour_ids(k)[slot] as usize;
+                    let est = agents[k].estimated_distance(slot);
+                    estimated[he] = est;
+                    if est.is_finite() {
+                        let err = (est - (positions[k] - positions[j]).norm()).abs();
+                        est_max = est_max.max(err);
+                        est_sq += err * err;
+                        est_count += 1;
+                    }
+                }
+            }
+            let last = tr + h > cfg.duration;
+            let w = lyapunov
+                .as_ref()
+                .and_then(|l| l.value(formation, &positions, &xt));
+            let frame = Frame {
+                t: tr,
+                positions: &positions,
+                commands: &commands,
+                target_position: xt,
+                target_velocity: vt,
+                edge_distances: &edge_d,
+                target_distances: &target_d,
+                lyapunov: w,
+                full: true,
+                applied: !last,
+            };
+            metrics.observe(formation, &frame);
+            if let Some(t) = metrics.non_finite_at() {
+                return Err(SimError::NonFinite { t: t + t0 });
+            }
+            outcome.observe(formation, tr, &edge_d, &target_d);
+            let r0 = Instant::now();
+            recorder.record(&VehicleFrame {
+                frame: &frame,
+                estimated: &estimated,
+                attitudes: &attitudes,
+                wind,
+            })?;
+            in_recorder += r0.elapsed().as_secs_f64();
+            steps += 1;
+        }
+        // Advance.
+        for (k, v) in vehicles.iter_mut().enumerate() {
+            v.step(t, h, wind);
+            if let Some(c) = &cfg.camera {
+                gimbals[k].step(h, c.gimbal_rate);
+            }
+        }
+        physics_steps += 1;
+        tick += 1;
+    }
+    let wall_seconds = (start.elapsed().as_secs_f64() - in_recorder).max(0.0);
+    Ok(VehicleReport {
+        steps,
+        physics_steps,
+        wall_seconds,
+        law_start: law_start.unwrap_or(f64::NAN),
+        metrics,
+        outcome: outcome.outcome(),
+        final_positions: vehicles.iter().map(|v| v.state.position).collect(),
+        max_estimation_error: est_max,
+        rms_estimation_error: if est_count > 0 {
+            (est_sq / est_count as f64).sqrt()
+        } else {
+            0.0
+        },
+        offboard_lost: vehicles
+            .iter()
+            .filter(|v| v.autopilot.offboard_lost_at().is_some())
+            .count(),
+    })
+}
+
+/// Hands agent `agent` the exact position `p` (m) of neighbour `j` at `t`.
+fn agent_exact_fix<L: Law<2>>(agent: &mut Agent<'_, L>, t: f64, j: usize, p: Vec3) {
+    agent.on_exact_fix(t, j, p);
+}
