@@ -140,25 +140,30 @@ fn run_into(
 ) -> Result<(Report<2>, PlotTrace)> {
     let mut trace = PlotTrace::new(sc);
     let want_trace = sc.output.plots || animate;
-    let report = if sc.output.timeseries {
+    let (report, vehicle) = if sc.output.timeseries {
         let w = stage.create("timeseries.csv")?;
         let mut csv = CsvRecorder::new(w, sc)?;
         let report = if want_trace {
-            runner::simulate(sc, &mut (&mut csv, &mut trace))
+            runner::simulate_full(sc, &mut (&mut csv, &mut trace))
         } else {
-            runner::simulate(sc, &mut csv)
+            runner::simulate_full(sc, &mut csv)
         }
         .context("the simulation stopped")?;
         let mut inner = csv.finish()?;
         inner.flush().context("cannot write timeseries.csv")?;
         report
     } else if want_trace {
-        runner::simulate(sc, &mut trace).context("the simulation stopped")?
+        runner::simulate_full(sc, &mut trace).context("the simulation stopped")?
     } else {
-        runner::simulate(sc, &mut cordon_core::sim::NoRecorder).context("the simulation stopped")?
+        runner::simulate_full(sc, &mut cordon_core::sim::NoRecorder).context("the simulation stopped")?
     };
     trace.finish();
-    stage.write("summary.json", summary_json(sc, &report).as_bytes())?;
+    let summary = summary_json(sc, &report);
+    let summary = match (&sc.vehicle, &vehicle) {
+        (Some(setup), Some(v)) => crate::vehicle::summary_json(&summary, setup, v),
+        _ => summary,
+    };
+    stage.write("summary.json", summary.as_bytes())?;
     if sc.output.plots {
         let run = Run {
             title: title.to_string(),

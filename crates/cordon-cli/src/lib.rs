@@ -30,3 +30,4 @@ pub mod presets;
 pub mod runner;
 pub mod scenario;
 pub mod sweep;
+pub mod vehicle;

@@ -27,6 +27,66 @@ pub const PRESETS: &[(&str, &str, &str)] = &[
         "Scale: a generated ring of 10,000 agents, two neighbours each side",
         include_str!("../../../scenarios/ring-large.toml"),
     ),
+    (
+        "table1-case1",
+        "Table 1 case 1: two hexarotors, stationary target, bounds (0.5, 2.0)",
+        include_str!("../../../scenarios/table1-case1.toml"),
+    ),
+    (
+        "table1-case2",
+        "Table 1 case 2: two hexarotors, stationary target, bounds (0.5, 1.3)",
+        include_str!("../../../scenarios/table1-case2.toml"),
+    ),
+    (
+        "table1-case3",
+        "Table 1 case 3: two hexarotors, stationary target, bounds (0.5, 1.2), case 1 gains",
+        include_str!("../../../scenarios/table1-case3.toml"),
+    ),
+    (
+        "table1-case4",
+        "Table 1 case 4: two hexarotors, stationary target, bounds (0.5, 1.2), reduced gains (Fig. ROS_sim)",
+        include_str!("../../../scenarios/table1-case4.toml"),
+    ),
+    (
+        "table2-case1",
+        "Table 2 case 1: two hexarotors, straight-line target at 0.11 m/s, bounds (0.5, 2.0)",
+        include_str!("../../../scenarios/table2-case1.toml"),
+    ),
+    (
+        "table2-case2",
+        "Table 2 case 2: two hexarotors, straight-line target at 0.11 m/s, bounds (0.5, 1.3)",
+        include_str!("../../../scenarios/table2-case2.toml"),
+    ),
+    (
+        "table2-case3",
+        "Table 2 case 3: two hexarotors, straight-line target at 0.17 m/s, bounds (0.5, 2.0)",
+        include_str!("../../../scenarios/table2-case3.toml"),
+    ),
+    (
+        "table2-case4",
+        "Table 2 case 4: two hexarotors, straight-line target at 0.17 m/s, bounds (0.5, 1.3)",
+        include_str!("../../../scenarios/table2-case4.toml"),
+    ),
+    (
+        "table3-case1",
+        "Table 3 case 1: two hexarotors, circling target at 0.17 m/s, bounds (0.5, 2.0)",
+        include_str!("../../../scenarios/table3-case1.toml"),
+    ),
+    (
+        "table3-case2",
+        "Table 3 case 2: two hexarotors, circling target at 0.17 m/s, bounds (0.5, 1.3)",
+        include_str!("../../../scenarios/table3-case2.toml"),
+    ),
+    (
+        "table3-case3",
+        "Table 3 case 3: two hexarotors, circling target at 0.6 m/s, bounds (0.5, 2.0)",
+        include_str!("../../../scenarios/table3-case3.toml"),
+    ),
+    (
+        "table3-case4",
+        "Table 3 case 4: two hexarotors, circling target at 0.6 m/s, bounds (0.5, 1.3)",
+        include_str!("../../../scenarios/table3-case4.toml"),
+    ),
 ];
 
 /// The preset called `name`.

@@ -8,6 +8,7 @@ use cordon_core::sim::{run_continuous, Recorder, Report, SimError, Simulator, Sy
 use cordon_core::target::TargetMotion;
 
 use crate::scenario::{LawKind, Scenario};
+use cordon_vehicle::world::VehicleReport;
 
 /// Agent-steps up to which a recorded run is timed by a second, unrecorded
 /// run (about a second of simulating at most).
@@ -28,6 +29,18 @@ pub fn simulate(
     simulate_on(scenario, &scenario.target, recorder)
 }
 
+/// [`simulate`], and for a vehicle run ([`Scenario::vehicle`]) its vehicle
+/// report as well.
+pub fn simulate_full(
+    scenario: &Scenario,
+    recorder: &mut (impl Recorder<2> + Send),
+) -> Result<(Report<2>, Option<VehicleReport>), SimError> {
+    match &scenario.vehicle {
+        Some(v) => crate::vehicle::simulate(scenario, v, recorder).map(|(r, v)| (r, Some(v))),
+        None => simulate(scenario, recorder).map(|r| (r, None)),
+    }
+}
+
 /// [`simulate`] with the target following `target`, which must be the
 /// scenario's motion (a [`cordon_core::target::Tabulated`] one, say); a
 /// continuous-time run follows the scenario's own.
@@ -36,6 +49,9 @@ pub fn simulate_on<T: TargetMotion<2>>(
     target: &T,
     recorder: &mut (impl Recorder<2> + Send),
 ) -> Result<Report<2>, SimError> {
+    if let Some(v) = &scenario.vehicle {
+        return crate::vehicle::simulate(scenario, v, recorder).map(|(r, _)| r);
+    }
     let steps = match scenario.timing {
         Timing::Sampled { rate } => scenario.duration * rate,
         Timing::Continuous { .. } => f64::INFINITY,

@@ -117,6 +117,10 @@ struct RawScenario {
     formation: Option<RawGenerator>,
     noise: Option<RawNoise>,
     output: Option<RawOutput>,
+    vehicle: Option<crate::vehicle::RawVehicle>,
+    sensors: Option<crate::vehicle::RawSensors>,
+    estimator: Option<crate::vehicle::RawEstimator>,
+    wind: Option<crate::vehicle::RawWind>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -235,6 +239,9 @@ pub struct Scenario {
     pub output: OutputOptions,
     /// Whether the target speed may reach u_max.
     pub allow_fast_target: bool,
+    /// The vehicles, sensors and autopilots of a vehicle run (`[vehicle]`);
+    /// `None` for the paper's kinematic model.
+    pub vehicle: Option<crate::vehicle::VehicleSetup>,
 }
 
 impl Scenario {
@@ -586,6 +593,18 @@ fn vec2(ctx: &Ctx, field: &str, v: Vec<f64>) -> Result<Vec2, ScenarioError> {
     Ok(Vec2::new(v[0], v[1]))
 }
 
+/// A position in the plane; with `allow_z` (a vehicle run) three numbers
+/// `[x, y, z]` are taken too, and the z returned.
+fn plane(ctx: &Ctx, field: &str, v: Vec<f64>, allow_z: bool) -> Result<(Vec2, Option<f64>), ScenarioError> {
+    if allow_z && v.len() == 3 {
+        for (i, c) in v.iter().enumerate() {
+            finite(ctx, &format!("{field}[{i}]"), *c)?;
+        }
+        return Ok((Vec2::new(v[0], v[1]), Some(v[2])));
+    }
+    Ok((vec2(ctx, field, v)?, None))
+}
+
 fn req_vec2(ctx: &Ctx, field: &str, v: Option<Vec<f64>>, motion: &str) -> Result<Vec2, ScenarioError> {
     vec2(ctx, field, required(ctx, field, v, motion)?)
 }
@@ -704,16 +723,24 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
             ));
         }
     }
+    let vehicle_on = raw.vehicle.is_some();
+    // A vehicle run's target may carry a z: its altitude (m).
+    let mut target_z = None;
+    let mut target_point = |field: &str, v: Option<Vec<f64>>, motion: &str| -> Result<Vec2, ScenarioError> {
+        let (p, z) = plane(ctx, field, required(ctx, field, v, motion)?, vehicle_on)?;
+        target_z = z;
+        Ok(p)
+    };
     let target = match t.motion {
         RawMotion::Stationary => Target::Stationary {
-            position: req_vec2(ctx, "target.position", t.position.clone(), "stationary")?,
+            position: target_point("target.position", t.position.clone(), "stationary")?,
         },
         RawMotion::Straight => Target::Straight {
-            position: req_vec2(ctx, "target.position", t.position.clone(), "straight")?,
+            position: target_point("target.position", t.position.clone(), "straight")?,
             velocity: req_vec2(ctx, "target.velocity", t.velocity.clone(), "straight")?,
         },
         RawMotion::Circle => Target::Circle {
-            center: req_vec2(ctx, "target.center", t.center.clone(), "circle")?,
+            center: target_point("target.center", t.center.clone(), "circle")?,
             radius: positive(
                 ctx,
                 "target.radius",
@@ -773,6 +800,12 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
 
     let noise = match &raw.noise {
         None => None,
+        Some(_) if vehicle_on => {
+            return Err(ctx.err(
+                "noise",
+                "does not apply to a vehicle run: its sensors' errors are set in [sensors]",
+            ))
+        }
         Some(n) => {
             if c.rate.is_none() {
                 return Err(ctx.err(
@@ -860,7 +893,55 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| "scenario".into()),
     };
+    let sections = crate::vehicle::RawSections {
+        vehicle: raw.vehicle.as_ref(),
+        sensors: raw.sensors.as_ref(),
+        estimator: raw.estimator.as_ref(),
+        wind: raw.wind.as_ref(),
+    };
+    if !vehicle_on {
+        for (name, present) in [
+            ("sensors", sections.sensors.is_some()),
+            ("estimator", sections.estimator.is_some()),
+            ("wind", sections.wind.is_some()),
+        ] {
+            if present {
+                return Err(ctx.err(name, "applies to vehicle runs only: add a [vehicle] section"));
+            }
+        }
+    }
+    let vehicle = match vehicle_on {
+        false => None,
+        true => {
+            let agent_z: Vec<Option<f64>> = if raw.formation.is_some() {
+                vec![None; initial.len()]
+            } else {
+                raw.agents
+                    .iter()
+                    .map(|a| (a.position.len() == 3).then(|| a.position[2]))
+                    .collect()
+            };
+            let rate = match timing {
+                Timing::Sampled { rate } => Some(rate),
+                Timing::Continuous { .. } => None,
+            };
+            Some(
+                crate::vehicle::build(
+                    &sections,
+                    rate,
+                    control.max_speed,
+                    duration,
+                    &initial,
+                    &agent_z,
+                    &target,
+                    target_z,
+                )
+                .map_err(|(f, m)| ctx.err(f, m))?,
+            )
+        }
+    };
     Ok(Scenario {
+        vehicle,
         name,
         duration,
         law,
@@ -912,7 +993,8 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
             ));
         }
         ids.push(a.id.clone());
-        initial.push(vec2(ctx, &format!("agents[{i}].position"), a.position.clone())?);
+        let vehicle_on = raw.vehicle.is_some();
+        initial.push(plane(ctx, &format!("agents[{i}].position"), a.position.clone(), vehicle_on)?.0);
         standoffs.push(positive(ctx, &format!("agents[{i}].standoff"), a.standoff)?);
     }
     let mut edges = Vec::with_capacity(raw.edges.len());
