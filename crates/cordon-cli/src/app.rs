@@ -137,7 +137,7 @@ fn run_into(
     stage: &mut Staging,
     animate: bool,
     title: &str,
-) -> Result<(Report<2>, PlotTrace)> {
+) -> Result<(Report<2>, PlotTrace, Option<cordon_vehicle::world::VehicleReport>)> {
     let mut trace = PlotTrace::new(sc);
     let want_trace = sc.output.plots || animate;
     let (report, vehicle) = if sc.output.timeseries {
@@ -184,7 +184,21 @@ fn run_into(
         let p = stage.path("animation.gif");
         plot::write_gif(&p, &run, 120, 8)?;
     }
-    Ok((report, trace))
+    Ok((report, trace, vehicle))
+}
+
+/// Runs the vehicle scenario `sc` into `dir` as `cordon run` writes it
+/// (plots on, no animation): its planar and vehicle reports.
+pub fn run_vehicle_into_dir(
+    sc: &Scenario,
+    dir: &Path,
+) -> Result<(Report<2>, cordon_vehicle::world::VehicleReport), AppError> {
+    let mut stage = Staging::new(dir, RUN_FILES)?;
+    let title = format!("{} ({})", sc.name, sc.law.as_str().to_uppercase());
+    let (report, _, vehicle) = run_into(sc, &mut stage, false, &title)?;
+    stage.commit()?;
+    let vehicle = vehicle.ok_or_else(|| AppError::Input(format!("{}: has no [vehicle] section", sc.name)))?;
+    Ok((report, vehicle))
 }
 
 fn verdict(report: &Report<2>) -> String {
@@ -213,7 +227,7 @@ pub fn run(args: &RunArgs) -> Result<(), AppError> {
     report_graph(&sc);
     let mut stage = Staging::new(&args.out, RUN_FILES)?;
     let title = format!("{} ({})", sc.name, sc.law.as_str().to_uppercase());
-    let (report, _) = run_into(&sc, &mut stage, args.animate, &title)?;
+    let (report, _, _) = run_into(&sc, &mut stage, args.animate, &title)?;
     let written = stage.commit()?;
     if !args.quiet {
         outln!(
@@ -384,7 +398,7 @@ pub fn compare(args: &CompareArgs) -> Result<(), AppError> {
         let sub = args.out.join(sc.law.as_str());
         let mut sub_stage = Staging::new(&sub, RUN_FILES)?;
         let title = format!("{} ({})", sc.name, sc.law.as_str().to_uppercase());
-        let (report, trace) = run_into(sc, &mut sub_stage, args.animate, &title)?;
+        let (report, trace, _) = run_into(sc, &mut sub_stage, args.animate, &title)?;
         results.push((sc, report, trace, sub_stage, title));
     }
     let runs: Vec<Run<'_>> = results

@@ -27,6 +27,7 @@ pub mod generate;
 pub mod output;
 pub mod plot;
 pub mod presets;
+pub mod reproduce;
 pub mod runner;
 pub mod scenario;
 pub mod sweep;

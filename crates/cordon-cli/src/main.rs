@@ -109,6 +109,53 @@ enum Command {
     },
     /// List the built-in presets.
     Presets,
+    /// Vehicle tools: the airframe's response to a velocity step.
+    Vehicle {
+        #[command(subcommand)]
+        command: VehicleCommand,
+    },
+    /// Reproduce the paper's results on the vehicle model.
+    Reproduce {
+        #[command(subcommand)]
+        what: ReproduceCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum VehicleCommand {
+    /// A velocity-setpoint step from hover: step.json (rise time,
+    /// overshoot, settling time, steady-state error, hover thrust) and step.png.
+    Step {
+        /// Built-in airframe (typhoon-h480, quad-x).
+        #[arg(long, default_value = "typhoon-h480")]
+        model: String,
+        /// The setpoint VX,VY,VZ (m/s, x east, y north, z up).
+        #[arg(long, value_name = "VX,VY,VZ", allow_hyphen_values = true)]
+        velocity: String,
+        /// Output directory (created if missing).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Seconds recorded after the step.
+        #[arg(long, default_value_t = 15.0)]
+        duration: f64,
+        /// Physics rate (Hz).
+        #[arg(long, default_value_t = 500.0)]
+        physics_rate: f64,
+    },
+}
+
+#[derive(Subcommand)]
+enum ReproduceCommand {
+    /// The twelve rows of the paper's Tables 1-3 and BLF beside QLF on
+    /// Table 1 case 4: tables.md, tables.json and each row's run.
+    Tables {
+        /// Output directory (created if missing).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Print nothing on standard output.
+        #[arg(long, short)]
+        quiet: bool,
+    },
 }
 
 fn main() -> ExitCode {
@@ -176,6 +223,25 @@ fn main() -> ExitCode {
             app::list_presets();
             Ok(())
         }
+        Command::Vehicle {
+            command:
+                VehicleCommand::Step {
+                    model,
+                    velocity,
+                    out,
+                    duration,
+                    physics_rate,
+                },
+        } => cordon_cli::reproduce::step(&cordon_cli::reproduce::StepArgs {
+            model,
+            velocity,
+            out,
+            duration,
+            physics_rate,
+        }),
+        Command::Reproduce {
+            what: ReproduceCommand::Tables { out, quiet },
+        } => cordon_cli::reproduce::tables(&out, quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -24,10 +24,10 @@ use cordon_core::Vec2;
 use crate::output::{PlotTrace, PLOT_AGENTS, PLOT_EDGES};
 use crate::scenario::Scenario;
 
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 static FONT_ONCE: Once = Once::new();
 
-fn register_font() {
+pub(crate) fn register_font() {
     FONT_ONCE.call_once(|| {
         let bytes: &'static [u8] = include_bytes!("../assets/DejaVuSans.ttf");
         // The font is compiled in and known to parse; a failure here would
@@ -37,7 +37,7 @@ fn register_font() {
     });
 }
 
-fn perr<E: std::fmt::Display>(e: E) -> anyhow::Error {
+pub(crate) fn perr<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow!("plotting failed: {e}")
 }
 
@@ -58,7 +58,7 @@ const TARGET: RGBColor = RGBColor(200, 0, 160);
 // Data series are drawn one pixel wide: plotters renders thicker lines as
 // polygons that spike on steep, noisy segments.
 
-fn colour(i: usize) -> RGBColor {
+pub(crate) fn colour(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
 }
 
@@ -850,7 +850,7 @@ fn tick(x: f64) -> String {
     }
 }
 
-fn save_rgb(path: &Path, buf: &[u8], w: u32, h: u32) -> Result<()> {
+pub(crate) fn save_rgb(path: &Path, buf: &[u8], w: u32, h: u32) -> Result<()> {
     image::save_buffer_with_format(path, buf, w, h, image::ColorType::Rgb8, image::ImageFormat::Png)
         .map_err(|e| anyhow!("cannot write {}: {e}", path.display()))
 }

@@ -994,7 +994,15 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
         }
         ids.push(a.id.clone());
         let vehicle_on = raw.vehicle.is_some();
-        initial.push(plane(ctx, &format!("agents[{i}].position"), a.position.clone(), vehicle_on)?.0);
+        initial.push(
+            plane(
+                ctx,
+                &format!("agents[{i}].position"),
+                a.position.clone(),
+                vehicle_on,
+            )?
+            .0,
+        );
         standoffs.push(positive(ctx, &format!("agents[{i}].standoff"), a.standoff)?);
     }
     let mut edges = Vec::with_capacity(raw.edges.len());

@@ -8,8 +8,7 @@
 //! output file and figure is shared; `summary.json` adds `outcome` and
 //! `vehicle`.
 
-use cordon_core::formation::Formation;
-use cordon_core::law::{Law, Qlf};
+use cordon_core::law::Qlf;
 use cordon_core::metrics::Frame;
 use cordon_core::sim::{RecordError, Recorder, Report, SimError};
 use cordon_core::target::{Target, TargetMotion};
@@ -21,7 +20,9 @@ use cordon_vehicle::estimator::EstimatorConfig;
 use cordon_vehicle::frames::Vec3;
 use cordon_vehicle::outcome::Outcome;
 use cordon_vehicle::sensors::{BodyShape, CameraConfig, LidarConfig, TargetFeedConfig};
-use cordon_vehicle::world::{self, VehicleFrame, VehicleRecorder, VehicleReport, WindConfig, WorldConfig};
+use cordon_vehicle::world::{
+    self, PaperLaw, VehicleFrame, VehicleRecorder, VehicleReport, WindConfig, WorldConfig,
+};
 use serde::Deserialize;
 
 use crate::scenario::{LawKind, Scenario};
@@ -175,7 +176,10 @@ fn nonneg(field: &str, v: f64) -> Result<f64, FieldError> {
 
 fn vec3(field: &str, v: &[f64]) -> Result<Vec3, FieldError> {
     if v.len() != 3 || !v.iter().all(|c| c.is_finite()) {
-        return Err(err(field, format!("expected 3 finite numbers [x, y, z], got {v:?}")));
+        return Err(err(
+            field,
+            format!("expected 3 finite numbers [x, y, z], got {v:?}"),
+        ));
     }
     Ok(Vec3::new(v[0], v[1], v[2]))
 }
@@ -204,13 +208,18 @@ pub fn build(
     let mut airframe = Airframe::builtin(model).ok_or_else(|| {
         err(
             "vehicle.model",
-            format!("unknown model \"{model}\" (built in: {})", Airframe::BUILTIN.join(", ")),
+            format!(
+                "unknown model \"{model}\" (built in: {})",
+                Airframe::BUILTIN.join(", ")
+            ),
         )
     })?;
     if let Some(a) = &v.airframe {
         apply_airframe(&mut airframe, a)?;
     }
-    airframe.validate().map_err(|e| err("vehicle.airframe", e.to_string()))?;
+    airframe
+        .validate()
+        .map_err(|e| err("vehicle.airframe", e.to_string()))?;
     let mut params = Px4Params::for_airframe(&airframe);
     if let Some(px4) = &v.px4 {
         for (name, value) in px4 {
@@ -241,7 +250,10 @@ pub fn build(
         ));
     }
     if physics_rate * (duration + 120.0) > 2e9 {
-        return Err(err("vehicle.physics_rate", "too many physics steps for this duration"));
+        return Err(err(
+            "vehicle.physics_rate",
+            "too many physics steps for this duration",
+        ));
     }
     let position_rate = pos("vehicle.position_rate", v.position_rate.unwrap_or(100.0))?;
     let mut agent = AgentConfig::new(altitude, max_speed);
@@ -255,15 +267,24 @@ pub fn build(
             let c = LidarConfig {
                 rate: pos("sensors.lidar.rate", l.and_then(|l| l.rate).unwrap_or(d.rate))?,
                 beams: l.and_then(|l| l.beams).map_or(d.beams, |b| b as usize),
-                range_min: nonneg("sensors.lidar.range_min", l.and_then(|l| l.range_min).unwrap_or(d.range_min))?,
-                range_max: pos("sensors.lidar.range_max", l.and_then(|l| l.range_max).unwrap_or(d.range_max))?,
+                range_min: nonneg(
+                    "sensors.lidar.range_min",
+                    l.and_then(|l| l.range_min).unwrap_or(d.range_min),
+                )?,
+                range_max: pos(
+                    "sensors.lidar.range_max",
+                    l.and_then(|l| l.range_max).unwrap_or(d.range_max),
+                )?,
                 range_noise: nonneg(
                     "sensors.lidar.range_noise",
                     l.and_then(|l| l.range_noise).unwrap_or(d.range_noise),
                 )?,
             };
             if !(4..=100_000).contains(&c.beams) {
-                return Err(err("sensors.lidar.beams", format!("must be in 4..=100000, got {}", c.beams)));
+                return Err(err(
+                    "sensors.lidar.beams",
+                    format!("must be in 4..=100000, got {}", c.beams),
+                ));
             }
             if c.range_min >= c.range_max {
                 return Err(err("sensors.lidar.range_min", "must be below range_max"));
@@ -279,14 +300,26 @@ pub fn build(
             let cfg = CameraConfig {
                 rate: pos("sensors.camera.rate", f(c.and_then(|c| c.rate), d.rate))?,
                 fov: pos("sensors.camera.fov", f(c.and_then(|c| c.fov), d.fov.to_degrees()))?.to_radians(),
-                range_min: nonneg("sensors.camera.range_min", f(c.and_then(|c| c.range_min), d.range_min))?,
-                range_max: pos("sensors.camera.range_max", f(c.and_then(|c| c.range_max), d.range_max))?,
-                noise_base: nonneg("sensors.camera.noise_base", f(c.and_then(|c| c.noise_base), d.noise_base))?,
+                range_min: nonneg(
+                    "sensors.camera.range_min",
+                    f(c.and_then(|c| c.range_min), d.range_min),
+                )?,
+                range_max: pos(
+                    "sensors.camera.range_max",
+                    f(c.and_then(|c| c.range_max), d.range_max),
+                )?,
+                noise_base: nonneg(
+                    "sensors.camera.noise_base",
+                    f(c.and_then(|c| c.noise_base), d.noise_base),
+                )?,
                 noise_lateral: nonneg(
                     "sensors.camera.noise_lateral",
                     f(c.and_then(|c| c.noise_lateral), d.noise_lateral),
                 )?,
-                noise_depth: nonneg("sensors.camera.noise_depth", f(c.and_then(|c| c.noise_depth), d.noise_depth))?,
+                noise_depth: nonneg(
+                    "sensors.camera.noise_depth",
+                    f(c.and_then(|c| c.noise_depth), d.noise_depth),
+                )?,
                 dropout: nonneg("sensors.camera.dropout", f(c.and_then(|c| c.dropout), d.dropout))?,
                 gimbal_rate: pos(
                     "sensors.camera.gimbal_rate",
@@ -341,7 +374,8 @@ pub fn build(
         )?,
         lidar_range_sigma: pos(
             "estimator.lidar_range_sigma",
-            e.and_then(|e| e.lidar_range_sigma).unwrap_or(de.lidar_range_sigma),
+            e.and_then(|e| e.lidar_range_sigma)
+                .unwrap_or(de.lidar_range_sigma),
         )?,
         lidar_bearing_sigma: pos(
             "estimator.lidar_bearing_sigma",
@@ -357,7 +391,10 @@ pub fn build(
             None => Vec3::zeros(),
         },
         turbulence: nonneg("wind.turbulence", w.and_then(|w| w.turbulence).unwrap_or(0.0))?,
-        time_constant: pos("wind.time_constant", w.and_then(|w| w.time_constant).unwrap_or(2.0))?,
+        time_constant: pos(
+            "wind.time_constant",
+            w.and_then(|w| w.time_constant).unwrap_or(2.0),
+        )?,
     };
     let ground = v.ground.unwrap_or(0.0);
     if !ground.is_finite() {
@@ -376,7 +413,9 @@ pub fn build(
     let tz = target_z.unwrap_or(altitude);
     let lift = |p: Vec2| Vec3::new(p.x, p.y, tz);
     let target = match *target {
-        Target::Stationary { position } => Target::Stationary { position: lift(position) },
+        Target::Stationary { position } => Target::Stationary {
+            position: lift(position),
+        },
         Target::Straight { position, velocity } => Target::Straight {
             position: lift(position),
             velocity: Vec3::new(velocity.x, velocity.y, 0.0),
@@ -435,7 +474,10 @@ fn apply_airframe(a: &mut Airframe, r: &RawAirframe) -> Result<(), FieldError> {
                 _ => cordon_vehicle::airframe::Layout::HexX,
             },
             Some(other) => {
-                return Err(err(&f("layout"), format!("unknown layout \"{other}\" (hex-x, quad-x)")));
+                return Err(err(
+                    &f("layout"),
+                    format!("unknown layout \"{other}\" (hex-x, quad-x)"),
+                ));
             }
         };
         let arm = match r.arm {
@@ -446,19 +488,38 @@ fn apply_airframe(a: &mut Airframe, r: &RawAirframe) -> Result<(), FieldError> {
     }
     let set = |slot: &mut f64, v: Option<f64>, name: &str, positive: bool| -> Result<(), FieldError> {
         if let Some(v) = v {
-            *slot = if positive { pos(&f(name), v)? } else { nonneg(&f(name), v)? };
+            *slot = if positive {
+                pos(&f(name), v)?
+            } else {
+                nonneg(&f(name), v)?
+            };
         }
         Ok(())
     };
     set(&mut a.motor_constant, r.motor_constant, "motor_constant", true)?;
-    set(&mut a.moment_constant, r.moment_constant, "moment_constant", false)?;
+    set(
+        &mut a.moment_constant,
+        r.moment_constant,
+        "moment_constant",
+        false,
+    )?;
     set(&mut a.max_rotor_speed, r.max_rotor_speed, "max_rotor_speed", true)?;
     set(&mut a.motor_time_up, r.motor_time_up, "motor_time_up", false)?;
-    set(&mut a.motor_time_down, r.motor_time_down, "motor_time_down", false)?;
+    set(
+        &mut a.motor_time_down,
+        r.motor_time_down,
+        "motor_time_down",
+        false,
+    )?;
     set(&mut a.rotor_drag, r.rotor_drag, "rotor_drag", false)?;
     set(&mut a.esc_offset, r.esc_offset, "esc_offset", false)?;
     set(&mut a.esc_scaling, r.esc_scaling, "esc_scaling", true)?;
-    set(&mut a.rotational_drag, r.rotational_drag, "rotational_drag", false)?;
+    set(
+        &mut a.rotational_drag,
+        r.rotational_drag,
+        "rotational_drag",
+        false,
+    )?;
     if let Some(d) = &r.linear_drag {
         a.linear_drag = vec3(&f("linear_drag"), d)?;
     }
@@ -516,18 +577,21 @@ pub fn simulate<R: Recorder<2>>(
         positions: vec![Vec2::zeros(); n],
         commands: vec![Vec2::zeros(); n],
     };
-    let report = match sc.law {
-        LawKind::Blf => with_law(&sc.formation, setup, &sc.blf(), &mut planar),
-        LawKind::Qlf => with_law(
-            &sc.formation,
-            setup,
-            &Qlf {
-                target_gain: sc.control.target_gain,
-                formation_gain: sc.control.formation_gain,
-            },
-            &mut planar,
-        ),
-    }?;
+    let law = match sc.law {
+        LawKind::Blf => PaperLaw::Blf(sc.blf()),
+        LawKind::Qlf => PaperLaw::Qlf(Qlf {
+            target_gain: sc.control.target_gain,
+            formation_gain: sc.control.formation_gain,
+        }),
+    };
+    let report = world::run_paper(
+        &sc.formation,
+        &setup.target,
+        &law,
+        &setup.world,
+        &setup.initial,
+        &mut planar,
+    )?;
     let planar_report = Report {
         steps: report.steps,
         wall_seconds: report.wall_seconds,
@@ -536,15 +600,6 @@ pub fn simulate<R: Recorder<2>>(
         solver: None,
     };
     Ok((planar_report, report))
-}
-
-fn with_law<L: Law<2>>(
-    f: &Formation,
-    setup: &VehicleSetup,
-    law: &L,
-    rec: &mut impl VehicleRecorder,
-) -> Result<VehicleReport, SimError> {
-    world::run(f, &setup.target, law, &setup.world, &setup.initial, rec)
 }
 
 /// `summary.json`'s `outcome` object.

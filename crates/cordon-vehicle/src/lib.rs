@@ -28,5 +28,6 @@ pub mod frames;
 pub mod mixer;
 pub mod outcome;
 pub mod sensors;
+pub mod step;
 pub mod vehicle;
 pub mod world;

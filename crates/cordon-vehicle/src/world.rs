@@ -472,3 +472,55 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
 fn agent_exact_fix<L: Law<2>>(agent: &mut Agent<'_, L>, t: f64, j: usize, p: Vec3) {
     agent.on_exact_fix(t, j, p);
 }
+
+/// The paper's two laws, as one type: a vehicle run of either is compiled
+/// once, in this crate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PaperLaw {
+    /// Eq. (blf_control).
+    Blf(cordon_core::law::Blf),
+    /// Eq. (qlf_control).
+    Qlf(cordon_core::law::Qlf),
+}
+
+impl Law<2> for PaperLaw {
+    #[inline]
+    fn command(&self, obs: &cordon_core::law::Observation<'_, 2>) -> cordon_core::Vec2 {
+        match self {
+            PaperLaw::Blf(l) => l.command(obs),
+            PaperLaw::Qlf(l) => l.command(obs),
+        }
+    }
+
+    fn lyapunov(&self) -> Option<Lyapunov> {
+        match self {
+            PaperLaw::Blf(l) => Law::<2>::lyapunov(l),
+            PaperLaw::Qlf(l) => Law::<2>::lyapunov(l),
+        }
+    }
+
+    fn name(&self) -> &'static str {
+        match self {
+            PaperLaw::Blf(l) => Law::<2>::name(l),
+            PaperLaw::Qlf(l) => Law::<2>::name(l),
+        }
+    }
+}
+
+impl VehicleRecorder for &mut dyn VehicleRecorder {
+    fn record(&mut self, f: &VehicleFrame<'_>) -> Result<(), RecordError> {
+        (**self).record(f)
+    }
+}
+
+/// [`run`] with one of the paper's laws and a scenario target.
+pub fn run_paper(
+    formation: &Formation,
+    target: &cordon_core::target::Target<3>,
+    law: &PaperLaw,
+    cfg: &WorldConfig,
+    initial: &[Vec3],
+    mut recorder: &mut dyn VehicleRecorder,
+) -> Result<VehicleReport, SimError> {
+    run(formation, target, law, cfg, initial, &mut recorder)
+}
