@@ -550,6 +550,9 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             nz.seed, nz.distance, nz.bearing, nz.target_velocity
         );
     }
+    if let Some(v) = &sc.vehicle {
+        s.push_str(&crate::vehicle::describe(v));
+    }
     let st = runner::stepping(&sc);
     let _ = writeln!(
         s,
@@ -592,8 +595,9 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
     let _ = writeln!(s, "    [{}] target speed < u_max", if slow { "x" } else { " " });
     let _ = writeln!(
         s,
-        "    [{}] exact measurements (no noise)",
-        if sc.noise.is_none() { "x" } else { " " }
+        "    [{}] exact measurements (no noise{})",
+        if sc.noise.is_none() && sc.vehicle.is_none() { "x" } else { " " },
+        if sc.vehicle.is_some() { "; the vehicles measure with their sensors" } else { "" }
     );
     let _ = writeln!(
         s,
@@ -606,6 +610,13 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
     );
     out!("{s}");
     Ok(())
+}
+
+/// `v` with up to six significant digits, trailing zeros dropped.
+pub fn short(v: f64) -> String {
+    let s = format!("{v:.6}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    s.to_string()
 }
 
 /// `cordon presets`.

@@ -651,3 +651,79 @@ pub fn summary_json(base: &str, setup: &VehicleSetup, r: &VehicleReport) -> Stri
 pub fn target_speed(setup: &VehicleSetup) -> f64 {
     setup.target.max_speed()
 }
+
+/// What `cordon check` prints about a vehicle set-up.
+pub fn describe(setup: &VehicleSetup) -> String {
+    use std::fmt::Write as _;
+    let w = &setup.world;
+    let a = &w.airframe;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "  vehicles: {} ({} rotors, {:.3} kg, full thrust {:.1} N, hovers at {:.3} of it, motor command {:.3})",
+        a.name,
+        a.rotors.len(),
+        a.mass,
+        a.max_thrust(),
+        a.hover_thrust(),
+        a.hover_command()
+    );
+    let _ = writeln!(
+        s,
+        "    take off to {} m, hover {} s, then the law at {} Hz; physics {} Hz, position loop {} Hz",
+        w.agent.altitude, w.settle, w.law_rate, w.physics_rate, w.position_rate
+    );
+    let d = cordon_vehicle::autopilot::Px4Params::default();
+    let changed: Vec<String> = cordon_vehicle::autopilot::Px4Params::NAMES
+        .iter()
+        .filter_map(|n| {
+            let (v, dv) = (w.params.get(n)?, d.get(n)?);
+            (v != dv).then(|| format!("{n} = {}", crate::app::short(v)))
+        })
+        .collect();
+    let _ = writeln!(s, "    PX4 parameters other than PX4's defaults: {}", changed.join(", "));
+    match &w.lidar {
+        Some(l) => {
+            let _ = writeln!(
+                s,
+                "    lidar: {} Hz, {} rays, {}-{} m, range noise {} m",
+                l.rate, l.beams, l.range_min, l.range_max, l.range_noise
+            );
+        }
+        None => {
+            let _ = writeln!(s, "    lidar: off");
+        }
+    }
+    match &w.camera {
+        Some(c) => {
+            let _ = writeln!(
+                s,
+                "    camera: {} Hz, {:.0}° field of view, {}-{} m, errors {} m + {} d across and {} m + {} d² along the sight line, {} dropouts, gimbal {:.0}°/s",
+                c.rate,
+                c.fov.to_degrees(),
+                c.range_min,
+                c.range_max,
+                c.noise_base,
+                c.noise_lateral,
+                c.noise_base,
+                c.noise_depth,
+                c.dropout,
+                c.gimbal_rate.to_degrees()
+            );
+        }
+        None => {
+            let _ = writeln!(s, "    camera: off (neighbours' positions known exactly)");
+        }
+    }
+    let t = &w.target_feed;
+    let _ = writeln!(
+        s,
+        "    target feed: {} Hz, noise {} m and {} m/s; wind {:?} m/s with gusts of {} m/s",
+        t.rate,
+        t.position_noise,
+        t.velocity_noise,
+        [w.wind.mean.x, w.wind.mean.y, w.wind.mean.z],
+        w.wind.turbulence
+    );
+    s
+}
