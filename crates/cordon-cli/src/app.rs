@@ -596,8 +596,16 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
     let _ = writeln!(
         s,
         "    [{}] exact measurements (no noise{})",
-        if sc.noise.is_none() && sc.vehicle.is_none() { "x" } else { " " },
-        if sc.vehicle.is_some() { "; the vehicles measure with their sensors" } else { "" }
+        if sc.noise.is_none() && sc.vehicle.is_none() {
+            "x"
+        } else {
+            " "
+        },
+        if sc.vehicle.is_some() {
+            "; the vehicles measure with their sensors"
+        } else {
+            ""
+        }
     );
     let _ = writeln!(
         s,

@@ -681,7 +681,11 @@ pub fn describe(setup: &VehicleSetup) -> String {
             (v != dv).then(|| format!("{n} = {}", crate::app::short(v)))
         })
         .collect();
-    let _ = writeln!(s, "    PX4 parameters other than PX4's defaults: {}", changed.join(", "));
+    let _ = writeln!(
+        s,
+        "    PX4 parameters other than PX4's defaults: {}",
+        changed.join(", ")
+    );
     match &w.lidar {
         Some(l) => {
             let _ = writeln!(

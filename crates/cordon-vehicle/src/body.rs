@@ -146,32 +146,25 @@ impl RigidBody {
 
     fn deriv(&self, s: &Raw, cmd: &[f64; MAX_ROTORS], wind: Vec3) -> Deriv {
         let a = &self.airframe;
-        let q = UnitQuaternion::new_unchecked(s.q);
-        // q is unnormalised inside a step: rotating by it scales by |q|².
-        let scale = 1.0 / s.q.norm_squared();
-        let air = q.inverse_transform_vector(&(s.v - wind)) * scale;
-        let mut f = self.rotor_thrusts(&s.omega);
+        // The attitude is the normalised quaternion (inside a step it drifts
+        // off the unit sphere by O(h⁵)).
+        let r = UnitQuaternion::new_normalize(s.q).to_rotation_matrix();
+        let air = r.inverse_transform_vector(&(s.v - wind));
         let axial = (1.0 - air.z.abs() / a.max_axial_airspeed).clamp(0.0, 1.0);
+        let mut thrust = 0.0;
         let mut spin_sum = 0.0;
-        for i in 0..self.n {
-            f[i] *= axial;
-            spin_sum += s.omega[i].abs();
-        }
-        let thrust: f64 = f[..self.n].iter().sum();
-        let drag = Vec3::new(air.x, air.y, 0.0) * (-a.rotor_drag * spin_sum);
-        let body_force = Vec3::new(0.0, 0.0, thrust) + drag - a.linear_drag.component_mul(&air);
-        let dv = q.transform_vector(&body_force) * (scale / a.mass) - Vec3::new(0.0, 0.0, GRAVITY);
         let mut torque = -s.w * a.rotational_drag;
-        for (r, &fi) in a.rotors.iter().zip(&f[..self.n]) {
-            torque += r.position.cross(&Vec3::new(0.0, 0.0, fi));
-            torque.z -= r.spin * a.moment_constant * fi;
-        }
-        let iw = a.inertia.component_mul(&s.w);
-        let dw = (torque - s.w.cross(&iw)).component_mul(&self.inv_inertia);
-        let dq = s.q * Quaternion::new(0.0, s.w.x, s.w.y, s.w.z) * 0.5;
         let mut domega = [0.0; MAX_ROTORS];
-        for i in 0..self.n {
-            let e = cmd[i] - s.omega[i];
+        for (i, rot) in a.rotors.iter().enumerate() {
+            let o = s.omega[i];
+            let fi = a.motor_constant * o * o * axial;
+            thrust += fi;
+            spin_sum += o.abs();
+            // r_i × (0, 0, f_i) and the reaction torque.
+            torque.x += rot.position.y * fi;
+            torque.y -= rot.position.x * fi;
+            torque.z -= rot.spin * a.moment_constant * fi;
+            let e = cmd[i] - o;
             let tau = if e > 0.0 {
                 a.motor_time_up
             } else {
@@ -179,6 +172,12 @@ impl RigidBody {
             };
             domega[i] = if tau > 0.0 { e / tau } else { 0.0 };
         }
+        let drag = Vec3::new(air.x, air.y, 0.0) * (-a.rotor_drag * spin_sum);
+        let body_force = Vec3::new(0.0, 0.0, thrust) + drag - a.linear_drag.component_mul(&air);
+        let dv = r * body_force / a.mass - Vec3::new(0.0, 0.0, GRAVITY);
+        let iw = a.inertia.component_mul(&s.w);
+        let dw = (torque - s.w.cross(&iw)).component_mul(&self.inv_inertia);
+        let dq = s.q * Quaternion::new(0.0, s.w.x, s.w.y, s.w.z) * 0.5;
         Deriv {
             dp: s.v,
             dv,

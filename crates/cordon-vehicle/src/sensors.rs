@@ -291,14 +291,33 @@ pub fn lidar_scan(
     scan.ranges.resize(cfg.beams, f64::INFINITY);
     let own = poses[me];
     let reach = cfg.range_max + shape.body_radius;
+    let n = cfg.beams;
+    let step = std::f64::consts::TAU / n as f64;
     for (j, other) in poses.iter().enumerate() {
-        if j == me || (other.position - own.position).norm() > reach {
+        let rel = other.position - own.position;
+        if j == me || rel.norm() > reach {
             continue;
         }
-        for (i, r) in scan.ranges.iter_mut().enumerate() {
-            let a = i as f64 * std::f64::consts::TAU / cfg.beams as f64;
+        // Only the rays whose bearing in the scan plane can meet the
+        // cylinder: its angular half-width seen from here, widened for tilt
+        // and one ray of margin, about its bearing.
+        let b = own.attitude.inverse_transform_vector(&rel);
+        let horizontal = b.xy().norm();
+        let (first, count) = if horizontal <= shape.body_radius * 1.5 {
+            (0, n)
+        } else {
+            let half = (shape.body_radius * 1.5 / horizontal).min(1.0).asin() + step;
+            let centre = b.y.atan2(b.x);
+            let lo = ((centre - half) / step).floor() as i64;
+            let hi = ((centre + half) / step).ceil() as i64;
+            (lo.rem_euclid(n as i64) as usize, ((hi - lo + 1) as usize).min(n))
+        };
+        for m in 0..count {
+            let i = (first + m) % n;
+            let a = i as f64 * step;
             let d = own.attitude * Vec3::new(a.cos(), a.sin(), 0.0);
             if let Some(s) = ray_cylinder(own.position, d, other.position, shape) {
+                let r = &mut scan.ranges[i];
                 if s >= cfg.range_min && s <= cfg.range_max && s < *r {
                     *r = s;
                 }
@@ -441,6 +460,55 @@ mod tests {
         let hits = scan.ranges.iter().filter(|r| r.is_finite()).count();
         // 0.3 m radius at 3 m subtends about 11.5°.
         assert!((9..=13).contains(&hits), "{hits} rays hit");
+    }
+
+    /// The scan visits only the rays that can meet each cylinder: it must
+    /// equal every ray tested against every vehicle.
+    #[test]
+    fn the_windowed_scan_equals_testing_every_ray() {
+        use rand::RngExt;
+        let cfg = LidarConfig {
+            range_noise: 0.0,
+            ..LidarConfig::default()
+        };
+        let shape = BodyShape::default();
+        let mut rng = Pcg64Mcg::seed_from_u64(9);
+        let mut scan = LidarScan {
+            t: 0.0,
+            ranges: vec![],
+        };
+        for _ in 0..200 {
+            let q = UnitQuaternion::from_euler_angles(
+                rng.random_range(-0.3..0.3),
+                rng.random_range(-0.3..0.3),
+                rng.random_range(-3.2..3.2),
+            );
+            let mut poses = vec![Pose {
+                position: Vec3::new(0.0, 0.0, 4.0),
+                attitude: q,
+            }];
+            for _ in 0..4 {
+                poses.push(level(
+                    Vec3::new(
+                        rng.random_range(-6.0..6.0),
+                        rng.random_range(-6.0..6.0),
+                        4.0 + rng.random_range(-0.2..0.2),
+                    ),
+                    0.0,
+                ));
+            }
+            lidar_scan(&cfg, &shape, &poses, 0, &mut rng, 0.0, &mut scan);
+            for (i, &r) in scan.ranges.iter().enumerate() {
+                let a = i as f64 * (std::f64::consts::TAU / cfg.beams as f64);
+                let d = q * Vec3::new(a.cos(), a.sin(), 0.0);
+                let want = poses[1..]
+                    .iter()
+                    .filter_map(|p| ray_cylinder(poses[0].position, d, p.position, &shape))
+                    .filter(|s| *s >= cfg.range_min && *s <= cfg.range_max)
+                    .fold(f64::INFINITY, f64::min);
+                assert_eq!(r, want, "ray {i}");
+            }
+        }
     }
 
     #[test]

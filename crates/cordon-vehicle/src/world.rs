@@ -40,6 +40,7 @@ use cordon_core::target::TargetMotion;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_pcg::Pcg64Mcg;
+use rayon::prelude::*;
 
 use crate::agent::{Agent, AgentConfig, OwnState};
 use crate::airframe::Airframe;
@@ -166,6 +167,9 @@ pub struct VehicleReport {
     pub offboard_lost: usize,
 }
 
+/// Formations of at least this many vehicles sense and step in parallel.
+pub const PARALLEL_MIN_VEHICLES: usize = 8;
+
 /// A periodic event of period `1/rate`, due at the first tick at or after
 /// each multiple of its period.
 #[derive(Clone, Copy, Debug)]
@@ -254,10 +258,15 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
             attitude: v.state.attitude,
         })
         .collect();
-    let mut scan = LidarScan {
-        t: 0.0,
-        ranges: Vec::with_capacity(cfg.lidar.map_or(0, |l| l.beams)),
-    };
+    let mut scans: Vec<LidarScan> = (0..n)
+        .map(|_| LidarScan {
+            t: 0.0,
+            ranges: Vec::with_capacity(cfg.lidar.map_or(0, |l| l.beams)),
+        })
+        .collect();
+    // Vehicles are stepped and sense in parallel from this many on; each
+    // has its own stream, so the results do not depend on the thread count.
+    let parallel = n >= PARALLEL_MIN_VEHICLES;
     let mut law_clock = Every::new(cfg.law_rate);
     let mut target_clock = Every::new(cfg.target_feed.rate);
     let mut lidar_clock = cfg.lidar.map(|l| Every::new(l.rate));
@@ -314,44 +323,64 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
         let lidar_due = lidar_clock.as_mut().is_some_and(|c| c.due(t, h));
         let camera_due = camera_clock.as_mut().is_some_and(|c| c.due(t, h));
         let (xt, vt) = target.state(t);
-        for k in 0..n {
-            let v = &vehicles[k];
-            let agent = &mut agents[k];
-            if law_due {
-                agent.on_own_state(OwnState {
-                    t,
-                    position: v.state.position,
-                    velocity: v.state.velocity,
-                    attitude: v.state.attitude,
-                });
-            }
-            if target_due {
-                agent.on_target(target_message(&cfg.target_feed, &mut rngs[k], t, xt, vt));
-            }
-            if lidar_due {
-                if let Some(l) = &cfg.lidar {
-                    lidar_scan(l, &cfg.shape, &poses, k, &mut rngs[k], t, &mut scan);
-                    agent.on_lidar(&scan);
+        {
+            let vehicles = &vehicles;
+            let poses = &poses;
+            let gimbals = &gimbals;
+            let sense = |k: usize, agent: &mut Agent<'_, L>, rng: &mut Pcg64Mcg, scan: &mut LidarScan| {
+                let v = &vehicles[k];
+                if law_due {
+                    agent.on_own_state(OwnState {
+                        t,
+                        position: v.state.position,
+                        velocity: v.state.velocity,
+                        attitude: v.state.attitude,
+                    });
                 }
-            }
-            match &cfg.camera {
-                Some(c) if camera_due => {
-                    for &j in formation.neighbour_ids(k) {
-                        if let Some(det) =
-                            camera_detect(c, &cfg.shape, &poses, k, &gimbals[k], j as usize, &mut rngs[k], t)
-                        {
-                            agent.on_camera(&det);
+                if target_due {
+                    agent.on_target(target_message(&cfg.target_feed, rng, t, xt, vt));
+                }
+                if lidar_due {
+                    if let Some(l) = &cfg.lidar {
+                        lidar_scan(l, &cfg.shape, poses, k, rng, t, scan);
+                        agent.on_lidar(scan);
+                    }
+                }
+                match &cfg.camera {
+                    Some(c) if camera_due => {
+                        for &j in formation.neighbour_ids(k) {
+                            if let Some(det) =
+                                camera_detect(c, &cfg.shape, poses, k, &gimbals[k], j as usize, rng, t)
+                            {
+                                agent.on_camera(&det);
+                            }
                         }
                     }
-                }
-                None if law_due => {
-                    // No camera: the true neighbour positions, as if measured exactly.
-                    for &j in formation.neighbour_ids(k) {
-                        let p = vehicles[j as usize].state.position;
-                        agent_exact_fix(agent, t, j as usize, p);
+                    None if law_due => {
+                        // No camera: the true neighbour positions, as if measured exactly.
+                        for &j in formation.neighbour_ids(k) {
+                            agent.on_exact_fix(t, j as usize, poses[j as usize].position);
+                        }
                     }
+                    _ => {}
                 }
-                _ => {}
+            };
+            if parallel {
+                agents
+                    .par_iter_mut()
+                    .zip(rngs.par_iter_mut())
+                    .zip(scans.par_iter_mut())
+                    .enumerate()
+                    .for_each(|(k, ((a, r), s))| sense(k, a, r, s));
+            } else {
+                for (k, ((a, r), s)) in agents
+                    .iter_mut()
+                    .zip(rngs.iter_mut())
+                    .zip(scans.iter_mut())
+                    .enumerate()
+                {
+                    sense(k, a, r, s);
+                }
             }
         }
         // Start the law once every vehicle hovers and has settled.
@@ -437,10 +466,20 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
             steps += 1;
         }
         // Advance.
-        for (k, v) in vehicles.iter_mut().enumerate() {
+        let advance = |v: &mut Vehicle, g: &mut Gimbal| {
             v.step(t, h, wind);
             if let Some(c) = &cfg.camera {
-                gimbals[k].step(h, c.gimbal_rate);
+                g.step(h, c.gimbal_rate);
+            }
+        };
+        if parallel {
+            vehicles
+                .par_iter_mut()
+                .zip(gimbals.par_iter_mut())
+                .for_each(|(v, g)| advance(v, g));
+        } else {
+            for (v, g) in vehicles.iter_mut().zip(gimbals.iter_mut()) {
+                advance(v, g);
             }
         }
         physics_steps += 1;
@@ -466,11 +505,6 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
             .filter(|v| v.autopilot.offboard_lost_at().is_some())
             .count(),
     })
-}
-
-/// Hands agent `agent` the exact position `p` (m) of neighbour `j` at `t`.
-fn agent_exact_fix<L: Law<2>>(agent: &mut Agent<'_, L>, t: f64, j: usize, p: Vec3) {
-    agent.on_exact_fix(t, j, p);
 }
 
 /// The paper's two laws, as one type: a vehicle run of either is compiled
