@@ -24,6 +24,9 @@ bench/.venv if there is none, then times:
   It is the least work a step can do, so it bounds what any simulator of
   this loop reaches on the machine; it checks its final positions against
   cordon's run of the same ring.
+* vehicle runs (500 Hz physics, PX4-like autopilot, lidar and camera): two
+  hexarotors of Table 1 case 4 for 100 s, and a ring of 100 hexarotors for
+  60 s: simulated time, take-off included, against computing time.
 
 Prints a table of ratios and writes it to bench/out/results.json. Only the
 simulating is timed on either side (cordon's `wall_seconds`, NumPy's stepping
@@ -118,6 +121,31 @@ summary_lists = false
 """
 
 
+VEHICLE_RING = """name = "vehicle-ring-bench"
+duration = 60.0
+[control]
+target_gain = 0.0005
+formation_gain = 0.01
+max_speed = 1.0
+rate = 60.0
+[target]
+motion = "straight"
+position = [0.0, 0.0]
+velocity = [0.2, 0.0]
+[formation]
+kind = "ring"
+agents = 100
+spacing = 2.0
+neighbours = 1
+bounds = 0.3
+[vehicle]
+model = "typhoon-h480"
+[output]
+timeseries = false
+plots = false
+"""
+
+
 def machine() -> str:
     cpu = "unknown CPU"
     try:
@@ -196,6 +224,16 @@ def main() -> int:
                                   cordon_ns_per_agent_step=1e9 * c["wall_seconds"] / (n * steps),
                                   numpy_agent_steps_per_s=nv["agent_steps_per_second"],
                                   numpy_metrics_agent_steps_per_s=nm["agent_steps_per_second"]))
+        vehicle_rows = []
+        t1c4 = (ROOT / "scenarios" / "table1-case4.toml").read_text().replace("duration = 200.0", "duration = 100.0")
+        for case, text in [("2 hexarotors, Table 1 case 4, 100 s, lidar and camera", t1c4),
+                           ("100 hexarotors in a ring, 60 s, lidar and camera", VEHICLE_RING)]:
+            print(f"{case} ...", file=sys.stderr)
+            c = cordon_run(outputs_off(text) if "[output]" not in text else text, 3, tmp)
+            simulated = c["duration"] + c["vehicle"]["law_start"]
+            vehicle_rows.append(dict(case=case, simulated_s=simulated, cordon_s=c["wall_seconds"],
+                                     real_time_factor=simulated / c["wall_seconds"],
+                                     physics_steps=c["vehicle"]["physics_steps"]))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -235,7 +273,12 @@ def main() -> int:
         lo, hi = ring_rows[0], ring_rows[-1]
         print(f"\ntime per agent-step, {hi['agents']:,} vs {lo['agents']:,} agents: "
               f"{hi['cordon_ns_per_agent_step'] / lo['cordon_ns_per_agent_step']:.2f}x")
-    res = dict(machine=machine(), numpy=nl["numpy"], python=nl["python"], runs=rows, rings=ring_rows)
+    print("\n| vehicle run (500 Hz physics) | simulated, take-off included (s) | computing (s) | times real time |")
+    print("|---|---|---|---|")
+    for r in vehicle_rows:
+        print(f"| {r['case']} | {r['simulated_s']:.1f} | {r['cordon_s']:.3f} | {r['real_time_factor']:.0f}x |")
+    res = dict(machine=machine(), numpy=nl["numpy"], python=nl["python"], runs=rows, rings=ring_rows,
+               vehicles=vehicle_rows)
     (BENCH / "out").mkdir(exist_ok=True)
     (BENCH / "out" / "results.json").write_text(json.dumps(res, indent=2) + "\n")
     print("\nwrote bench/out/results.json")
