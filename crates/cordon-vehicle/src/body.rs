@@ -235,6 +235,14 @@ impl RigidBody {
         }
     }
 
+    /// The body's linear acceleration (world, m/s²) and angular
+    /// acceleration (body, rad/s²) in `state` with the wind `wind` (m/s):
+    /// the right-hand side the integrator steps.
+    pub fn accelerations(&self, state: &BodyState, wind: Vec3) -> (Vec3, Vec3) {
+        let d = self.deriv(&Raw::of(state), &state.rotor_speeds, wind);
+        (d.dv, d.dw)
+    }
+
     /// Total thrust (N) and body torque (N m) at the given rotor speeds.
     pub fn wrench(&self, speeds: &[f64; MAX_ROTORS]) -> (f64, Vec3) {
         let a = &self.airframe;

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# The whole test suite: the Rust tests, then the Python tests that check
+# cordon against implementations it did not write (RotorPy). Makes its own
+# virtual environment in .venv-test from tests/python/requirements*.txt.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+cargo test --workspace
+cargo build -q -p cordon-vehicle --example body_accelerations
+venv=.venv-test
+if [ ! -x "$venv/bin/python" ]; then
+    python3 -m venv "$venv"
+fi
+"$venv/bin/python" -m pip install -q --disable-pip-version-check -r tests/python/requirements.txt
+"$venv/bin/python" -m pip install -q --disable-pip-version-check --no-deps -r tests/python/requirements-nodeps.txt
+"$venv/bin/python" -m pytest -q tests/python
