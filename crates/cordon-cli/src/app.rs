@@ -9,11 +9,13 @@ use anyhow::{Context, Result};
 use cordon_core::sim::{Report, Timing};
 use cordon_core::target::{Target, TargetMotion};
 
-use crate::output::{check_out_dir, summary_json, CsvRecorder, PlotTrace, Staging, COMPARE_FILES, RUN_FILES};
+use crate::output::{summary_json, CsvRecorder, PlotTrace};
 use crate::plot::{self, Figure, Run};
 use crate::presets;
 use crate::runner;
 use crate::scenario::{self, LawKind, Overrides, Scenario, ScenarioError};
+use crate::show::{num, pair};
+use crate::staging::{check_out_dir, compare_names, Staging, RUN_FILES};
 
 /// An error with its exit status: 2 for bad input, 1 for everything else.
 #[derive(Debug)]
@@ -55,16 +57,40 @@ impl From<ScenarioError> for AppError {
     }
 }
 
-/// Reads a scenario from a file, or a built-in preset by name.
+/// Reads a scenario from a file, or a built-in preset by name. A directory
+/// is never a scenario: a directory named like a preset (an earlier run's
+/// `--out hexagon`, say) leaves the preset meant. Files are read up to
+/// [`MAX_SCENARIO_BYTES`](crate::limits::MAX_SCENARIO_BYTES).
 pub fn read_source(arg: &str) -> Result<(String, String), AppError> {
+    use std::io::Read as _;
     let path = Path::new(arg);
-    if path.exists() {
-        let bytes = std::fs::read(path).map_err(|e| AppError::Input(format!("{arg}: cannot read: {e}")))?;
+    let preset = presets::find(arg);
+    let is_dir = path.is_dir();
+    if path.exists() && !(is_dir && preset.is_some()) {
+        if is_dir {
+            return Err(AppError::Input(format!(
+                "{arg}: is a directory, not a scenario file or a built-in preset"
+            )));
+        }
+        let cannot = |e: std::io::Error| AppError::Input(format!("{arg}: cannot read: {e}"));
+        let limit = crate::limits::MAX_SCENARIO_BYTES;
+        let mut bytes = Vec::new();
+        std::fs::File::open(path)
+            .map_err(cannot)?
+            .take(limit + 1)
+            .read_to_end(&mut bytes)
+            .map_err(cannot)?;
+        if bytes.len() as u64 > limit {
+            return Err(AppError::Input(format!(
+                "{arg}: is larger than {} MB, the most a scenario file may hold",
+                limit >> 20
+            )));
+        }
         let text =
             String::from_utf8(bytes).map_err(|_| AppError::Input(format!("{arg}: is not UTF-8 text")))?;
         return Ok((text, arg.to_string()));
     }
-    if let Some(text) = presets::find(arg) {
+    if let Some(text) = preset {
         return Ok((text.to_string(), format!("{arg}.toml")));
     }
     let names: Vec<&str> = presets::PRESETS.iter().map(|p| p.0).collect();
@@ -110,7 +136,7 @@ fn report_graph(sc: &Scenario) {
 
 fn mode_text(sc: &Scenario) -> String {
     match sc.timing {
-        Timing::Sampled { rate } => format!("sampled at {rate} Hz"),
+        Timing::Sampled { rate } => format!("sampled at {} Hz", num(rate)),
         Timing::Continuous { rtol, atol, .. } => format!("continuous time, rtol {rtol:e}, atol {atol:e}"),
     }
 }
@@ -131,17 +157,19 @@ pub struct RunArgs {
     pub quiet: bool,
 }
 
-/// Runs one scenario and writes its outputs into `stage`, returning the report.
+/// Runs one scenario and writes its outputs into `stage`, each name after
+/// `prefix` (`""` or `"blf/"`), returning the report.
 fn run_into(
     sc: &Scenario,
     stage: &mut Staging,
+    prefix: &str,
     animate: bool,
     title: &str,
 ) -> Result<(Report<2>, PlotTrace)> {
     let mut trace = PlotTrace::new(sc);
     let want_trace = sc.output.plots || animate;
     let report = if sc.output.timeseries {
-        let w = stage.create("timeseries.csv")?;
+        let w = stage.create(&format!("{prefix}timeseries.csv"))?;
         let mut csv = CsvRecorder::new(w, sc)?;
         let report = if want_trace {
             runner::simulate(sc, &mut (&mut csv, &mut trace))
@@ -158,7 +186,10 @@ fn run_into(
         runner::simulate(sc, &mut cordon_core::sim::NoRecorder).context("the simulation stopped")?
     };
     trace.finish();
-    stage.write("summary.json", summary_json(sc, &report).as_bytes())?;
+    stage.write(
+        &format!("{prefix}summary.json"),
+        summary_json(sc, &report).as_bytes(),
+    )?;
     if sc.output.plots {
         let run = Run {
             title: title.to_string(),
@@ -166,7 +197,7 @@ fn run_into(
             trace: &trace,
         };
         for fig in [Figure::Distances, Figure::Trajectories, Figure::Controls] {
-            let p = stage.path(&format!("{}.png", fig.name()));
+            let p = stage.path(&format!("{prefix}{}.png", fig.name()));
             plot::write_png(&p, fig, std::slice::from_ref(&run))?;
         }
     }
@@ -176,7 +207,7 @@ fn run_into(
             scenario: sc,
             trace: &trace,
         };
-        let p = stage.path("animation.gif");
+        let p = stage.path(&format!("{prefix}animation.gif"));
         plot::write_gif(&p, &run, 120, 8)?;
     }
     Ok((report, trace))
@@ -204,11 +235,11 @@ pub fn run(args: &RunArgs) -> Result<(), AppError> {
         set: Vec::new(),
     };
     let sc = load(&args.scenario, &overrides)?;
-    check_out_dir(&args.out).map_err(AppError::Input)?;
+    check_out_dir(&args.out, RUN_FILES).map_err(AppError::Input)?;
     report_graph(&sc);
     let mut stage = Staging::new(&args.out, RUN_FILES)?;
     let title = format!("{} ({})", sc.name, sc.law.as_str().to_uppercase());
-    let (report, _) = run_into(&sc, &mut stage, args.animate, &title)?;
+    let (report, _) = run_into(&sc, &mut stage, "", args.animate, &title)?;
     let written = stage.commit()?;
     if !args.quiet {
         outln!(
@@ -216,17 +247,17 @@ pub fn run(args: &RunArgs) -> Result<(), AppError> {
             sc.name,
             sc.law.as_str(),
             mode_text(&sc),
-            simulated_time(&sc),
+            num(simulated_time(&sc)),
             report.steps,
             report.wall_seconds
-        );
-        outln!("  {}", verdict(&report));
-        out!("{}", edge_table(&sc, &report));
+        )?;
+        outln!("  {}", verdict(&report))?;
+        out!("{}", edge_table(&sc, &report))?;
         let names: Vec<String> = written
             .iter()
             .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
             .collect();
-        outln!("  wrote {}: {}", args.out.display(), names.join(", "));
+        outln!("  wrote {}: {}", args.out.display(), names.join(", "))?;
     }
     Ok(())
 }
@@ -239,12 +270,11 @@ fn edge_table(sc: &Scenario, report: &Report<2>) -> String {
         let [a, b] = sc.edge_ids(e);
         let _ = writeln!(
             s,
-            "  {a}-{b}: min {:.4} max {:.4} final {:.4} in ({}, {}){}",
+            "  {a}-{b}: min {:.4} max {:.4} final {:.4} in {}{}",
             st.min,
             st.max,
             st.final_distance,
-            e.bounds.lower,
-            e.bounds.upper,
+            pair(e.bounds.lower, e.bounds.upper),
             if st.violated {
                 format!("  violated for {:.2} s", st.time_outside)
             } else {
@@ -294,7 +324,7 @@ pub fn compare_table(runs: &[(&Scenario, &Report<2>)]) -> String {
         s,
         "{}, {} s, {} agents, {} edges.\n",
         mode_text(sc0),
-        sc0.duration,
+        num(sc0.duration),
         sc0.formation.len(),
         sc0.formation.edges().len()
     );
@@ -323,7 +353,8 @@ pub fn compare_table(runs: &[(&Scenario, &Report<2>)]) -> String {
             &mut s,
             &format!(
                 "{a}-{b} min / max (bounds {} / {})",
-                e.bounds.lower, e.bounds.upper
+                num(e.bounds.lower),
+                num(e.bounds.upper)
             ),
             &|_, r| {
                 let st = &r.metrics.edges()[i];
@@ -372,19 +403,19 @@ pub fn compare(args: &CompareArgs) -> Result<(), AppError> {
         scenarios.push(load(&args.scenario, &o)?);
     }
     report_graph(&scenarios[0]);
-    check_out_dir(&args.out).map_err(AppError::Input)?;
-    let mut stage = Staging::new(&args.out, COMPARE_FILES)?;
+    let owned = compare_names();
+    check_out_dir(&args.out, &owned).map_err(AppError::Input)?;
+    let mut stage = Staging::new(&args.out, &owned)?;
     let mut results = Vec::new();
     for sc in &scenarios {
-        let sub = args.out.join(sc.law.as_str());
-        let mut sub_stage = Staging::new(&sub, RUN_FILES)?;
+        let prefix = format!("{}/", sc.law.as_str());
         let title = format!("{} ({})", sc.name, sc.law.as_str().to_uppercase());
-        let (report, trace) = run_into(sc, &mut sub_stage, args.animate, &title)?;
-        results.push((sc, report, trace, sub_stage, title));
+        let (report, trace) = run_into(sc, &mut stage, &prefix, args.animate, &title)?;
+        results.push((sc, report, trace, title));
     }
     let runs: Vec<Run<'_>> = results
         .iter()
-        .map(|(sc, _, trace, _, title)| Run {
+        .map(|(sc, _, trace, title)| Run {
             title: title.clone(),
             scenario: sc,
             trace,
@@ -397,16 +428,12 @@ pub fn compare(args: &CompareArgs) -> Result<(), AppError> {
     let pairs: Vec<(&Scenario, &Report<2>)> = results.iter().map(|(sc, r, ..)| (*sc, r)).collect();
     let table = compare_table(&pairs);
     stage.write("compare.md", table.as_bytes())?;
-    drop(runs);
-    for (_, _, _, sub_stage, _) in results {
-        sub_stage.commit()?;
-    }
     stage.commit()?;
-    out!("{table}");
+    out!("{table}")?;
     outln!(
         "\nwrote {0}/compare.md, {0}/compare-distances.png, {0}/compare-trajectories.png, {0}/compare-controls.png, and each law's run in {0}/blf and {0}/qlf",
         args.out.display()
-    );
+    )?;
     Ok(())
 }
 
@@ -427,7 +454,7 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
         "  law {}, {}, duration {} s{}",
         sc.law.as_str(),
         mode_text(&sc),
-        sc.duration,
+        num(sc.duration),
         match sc.steps() {
             Some(n) => format!(", {n} steps"),
             None => String::new(),
@@ -437,13 +464,16 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
     let _ = writeln!(
         s,
         "  gains K_T = {}, K = {}, u_max = {} m/s",
-        c.target_gain, c.formation_gain, c.max_speed
+        num(c.target_gain),
+        num(c.formation_gain),
+        num(c.max_speed)
     );
     let target = match sc.target {
-        Target::Stationary { position } => format!("stationary at ({}, {})", position[0], position[1]),
+        Target::Stationary { position } => format!("stationary at {}", pair(position[0], position[1])),
         Target::Straight { position, velocity } => format!(
-            "straight from ({}, {}) at ({}, {}) m/s",
-            position[0], position[1], velocity[0], velocity[1]
+            "straight from {} at {} m/s",
+            pair(position[0], position[1]),
+            pair(velocity[0], velocity[1])
         ),
         Target::Circle {
             center,
@@ -452,8 +482,10 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             ..
         } => {
             format!(
-                "circle about ({}, {}), radius {radius} m, {speed} m/s",
-                center[0], center[1]
+                "circle about {}, radius {} m, {} m/s",
+                pair(center[0], center[1]),
+                num(radius),
+                num(speed)
             )
         }
     };
@@ -476,10 +508,9 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
         let d = (p - sc.target.position(0.0)).norm();
         let _ = writeln!(
             s,
-            "    {id}: at ({}, {}), standoff {} m, {:.4} m from the target",
-            p[0],
-            p[1],
-            sc.formation.standoffs()[k],
+            "    {id}: at {}, standoff {} m, {:.4} m from the target",
+            pair(p[0], p[1]),
+            num(sc.formation.standoffs()[k]),
             d
         );
     }
@@ -491,10 +522,9 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
         let d = (sc.initial[e.a] - sc.initial[e.b]).norm();
         let _ = writeln!(
             s,
-            "    {a}-{b}: desired {} in ({}, {}), margins {:.4} below / {:.4} above, initial {:.4} ({})",
-            e.bounds.desired,
-            e.bounds.lower,
-            e.bounds.upper,
+            "    {a}-{b}: desired {} in {}, margins {:.4} below / {:.4} above, initial {:.4} ({})",
+            num(e.bounds.desired),
+            pair(e.bounds.lower, e.bounds.upper),
             e.bounds.desired - e.bounds.lower,
             e.bounds.upper - e.bounds.desired,
             d,
@@ -512,7 +542,7 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
                     let _ = writeln!(
                         s,
                         "; distance noise {} m, gamma = {g:.2} (eq. dist-bnd-sel)",
-                        nz.distance
+                        num(nz.distance)
                     );
                 }
                 _ => {
@@ -528,7 +558,10 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
         let _ = writeln!(
             s,
             "  noise: seed {}, distance {} m, bearing {} rad, target velocity {} m/s",
-            nz.seed, nz.distance, nz.bearing, nz.target_velocity
+            nz.seed,
+            num(nz.distance),
+            num(nz.bearing),
+            num(nz.target_velocity)
         );
     }
     let st = runner::stepping(&sc);
@@ -585,13 +618,14 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             " "
         }
     );
-    out!("{s}");
-    Ok(())
+    out!("{s}")
 }
 
 /// `cordon presets`.
-pub fn list_presets() {
+pub fn list_presets() -> Result<(), AppError> {
+    let mut s = String::new();
     for (name, what, _) in presets::PRESETS {
-        outln!("{name:20} {what}");
+        let _ = writeln!(s, "{name:20} {what}");
     }
+    out!("{s}")
 }

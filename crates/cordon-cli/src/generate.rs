@@ -92,6 +92,19 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
         Kind::Lattice => 1,
         Kind::Disc => 2,
     });
+    // The memory the formation will need, before any of it is built.
+    let (edges, triangles) = size(g.kind, n as f64, k as f64);
+    crate::limits::check_memory(crate::limits::bytes_needed(n as f64, edges, triangles)).map_err(|m| {
+        let field = if g.neighbours.is_some() && edges > n as f64 {
+            "neighbours"
+        } else {
+            "agents"
+        };
+        err(
+            field,
+            format!("{m} ({n} agents, about {edges:.3e} edges and {triangles:.3e} triangles)"),
+        )
+    })?;
     let (positions, pairs) = match g.kind {
         Kind::Ring => ring(n, k, spacing)?,
         Kind::Lattice => {
@@ -148,6 +161,24 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
         .collect();
     let ids = (0..n).map(|i| format!("A{}", i + 1)).collect();
     Ok((ids, positions, standoffs, edges))
+}
+
+/// About how many edges and triangles a generated formation of `n` agents
+/// has, from its kind and `neighbours` = `k` alone.
+fn size(kind: Kind, n: f64, k: f64) -> (f64, f64) {
+    match kind {
+        // Offsets 1..k: N k edges; a triangle per pair of offsets a + b <= k.
+        Kind::Ring => (n * k.min(n), n * k.min(n) * (k.min(n) - 1.0) / 2.0),
+        // Three edges and two triangles per agent inside the patch.
+        Kind::Lattice => (3.0 * n, 2.0 * n),
+        // About pi k^2 neighbours each; two of them are linked with
+        // probability 1 - 3 sqrt(3) / (4 pi) (a random geometric graph).
+        Kind::Disc => {
+            let degree = (std::f64::consts::PI * k * k).min(n - 1.0);
+            let p = 1.0 - 3.0 * 3f64.sqrt() / (4.0 * std::f64::consts::PI);
+            (n * degree / 2.0, n * degree * degree * p / 6.0)
+        }
+    }
 }
 
 #[derive(Clone, Copy)]

@@ -4,29 +4,45 @@
 //! formation generators ([`generate`]), running them ([`runner`]), output
 //! files ([`output`]) and plots ([`plot`]). The binary is glue over these.
 
-/// Prints to standard output, ignoring a closed pipe (`cordon ... | head`).
+/// Writes `text` to standard output and flushes it. A closed pipe
+/// (`cordon ... | head`) ends the output quietly; any other write error (a
+/// full disk) is an error.
+pub fn print(text: &str) -> Result<(), app::AppError> {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(app::AppError::Failed(anyhow::anyhow!(
+            "cannot write to standard output: {e}"
+        ))),
+        _ => Ok(()),
+    }
+}
+
+/// [`print`] with `format!` arguments: `out!("{x}")?`.
 #[macro_export]
 macro_rules! out {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = write!(std::io::stdout().lock(), $($arg)*);
-    }};
+    ($($arg:tt)*) => {
+        $crate::print(&format!($($arg)*))
+    };
 }
 
 /// [`out!`] with a newline.
 #[macro_export]
 macro_rules! outln {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
-    }};
+    ($($arg:tt)*) => {
+        $crate::print(&format!("{}\n", format_args!($($arg)*)))
+    };
 }
 
 pub mod app;
 pub mod generate;
+pub mod interrupt;
+pub mod limits;
 pub mod output;
 pub mod plot;
 pub mod presets;
 pub mod runner;
 pub mod scenario;
+pub mod show;
+pub mod staging;
 pub mod sweep;

@@ -5,10 +5,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use cordon_cli::app::{self, AppError, CompareArgs, RunArgs};
+use cordon_cli::interrupt;
 use cordon_cli::scenario::LawKind;
 use cordon_cli::sweep::{sweep, SweepArgs};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 
 #[derive(Parser)]
 #[command(
@@ -113,6 +112,9 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // SIGINT, SIGTERM and SIGHUP abandon a command and leave no output;
+    // a sweep that is simulating writes the rows finished so far.
+    interrupt::install();
     let result: Result<(), AppError> = match cli.command {
         Command::Run {
             scenario,
@@ -150,10 +152,6 @@ fn main() -> ExitCode {
             threads,
             quiet,
         } => {
-            let stop = Arc::new(AtomicBool::new(false));
-            let flag = stop.clone();
-            // Ctrl-C stops starting new runs; finished rows are kept.
-            let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
             let args = SweepArgs {
                 scenario,
                 out,
@@ -163,7 +161,7 @@ fn main() -> ExitCode {
                 threads,
                 quiet,
             };
-            match sweep(&args, stop) {
+            match sweep(&args) {
                 Ok(true) => {
                     eprintln!("interrupted: the runs finished so far are written");
                     return ExitCode::from(130);
@@ -172,10 +170,7 @@ fn main() -> ExitCode {
                 Err(e) => Err(e),
             }
         }
-        Command::Presets => {
-            app::list_presets();
-            Ok(())
-        }
+        Command::Presets => app::list_presets(),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

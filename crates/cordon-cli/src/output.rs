@@ -1,11 +1,10 @@
 //! Output files: `summary.json`, the streamed time series, the in-memory
-//! plot trace, and all-or-nothing writing into the output directory.
+//! plot trace; all-or-nothing writing into the output directory is
+//! [`crate::staging`].
 
-use std::fs::{self, File};
-use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::io::Write;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use cordon_core::metrics::{Frame, Metrics};
 use cordon_core::sim::{RecordError, Recorder, Report, Timing};
 use cordon_core::Vec2;
@@ -13,132 +12,7 @@ use serde::Serialize;
 
 use crate::scenario::Scenario;
 
-/// Files written into a directory appear only once all are complete: each
-/// is written as a hidden `.NAME.partial` and renamed by [`Staging::commit`].
-/// Dropping an uncommitted `Staging` removes its partial files.
-pub struct Staging {
-    dir: PathBuf,
-    files: Vec<(PathBuf, PathBuf)>,
-    committed: bool,
-    created: bool,
-    owned: &'static [&'static str],
-}
-
-/// The names `cordon run` writes into its directory.
-pub const RUN_FILES: &[&str] = &[
-    "summary.json",
-    "timeseries.csv",
-    "distances.png",
-    "trajectories.png",
-    "controls.png",
-    "animation.gif",
-];
-/// The names `cordon compare` writes at the top of its directory.
-pub const COMPARE_FILES: &[&str] = &[
-    "compare.md",
-    "compare-distances.png",
-    "compare-trajectories.png",
-    "compare-controls.png",
-];
-/// The names `cordon sweep` writes.
-pub const SWEEP_FILES: &[&str] = &["runs.csv", "sweep.json", "sweep.png", "sweep-heatmap.png"];
-
-impl Staging {
-    /// Creates `dir` (and parents) if missing. `owned` are the names this
-    /// command writes: those it does not write this time are removed on
-    /// commit, so no stale file from an earlier run stays beside the new
-    /// ones.
-    pub fn new(dir: &Path, owned: &'static [&'static str]) -> Result<Self> {
-        let created = !dir.exists();
-        fs::create_dir_all(dir)
-            .with_context(|| format!("cannot create output directory {}", dir.display()))?;
-        Ok(Self {
-            dir: dir.to_path_buf(),
-            files: Vec::new(),
-            committed: false,
-            created,
-            owned,
-        })
-    }
-
-    /// The directory.
-    pub fn dir(&self) -> &Path {
-        &self.dir
-    }
-
-    /// A partial path for the final file `name`.
-    pub fn path(&mut self, name: &str) -> PathBuf {
-        let tmp = self.dir.join(format!(".{name}.partial"));
-        self.files.push((tmp.clone(), self.dir.join(name)));
-        tmp
-    }
-
-    /// Creates the partial file for `name`.
-    pub fn create(&mut self, name: &str) -> Result<BufWriter<File>> {
-        let p = self.path(name);
-        let f = File::create(&p).with_context(|| format!("cannot write {}", p.display()))?;
-        Ok(BufWriter::with_capacity(1 << 16, f))
-    }
-
-    /// Writes `bytes` as `name`.
-    pub fn write(&mut self, name: &str, bytes: &[u8]) -> Result<()> {
-        let mut w = self.create(name)?;
-        w.write_all(bytes)?;
-        w.flush()?;
-        Ok(())
-    }
-
-    /// Renames every partial file to its final name.
-    pub fn commit(mut self) -> Result<Vec<PathBuf>> {
-        for name in self.owned {
-            let p = self.dir.join(name);
-            if !self.files.iter().any(|(_, fin)| *fin == p) && p.is_file() {
-                let _ = fs::remove_file(&p);
-            }
-        }
-        let mut out = Vec::new();
-        for (tmp, fin) in &self.files {
-            if tmp.exists() {
-                fs::rename(tmp, fin).with_context(|| format!("cannot move {} into place", fin.display()))?;
-                out.push(fin.clone());
-            }
-        }
-        self.committed = true;
-        Ok(out)
-    }
-}
-
-impl Drop for Staging {
-    fn drop(&mut self) {
-        if !self.committed {
-            for (tmp, _) in &self.files {
-                let _ = fs::remove_file(tmp);
-            }
-            if self.created {
-                // Only removes the directory if it is empty.
-                let _ = fs::remove_dir(&self.dir);
-            }
-        }
-    }
-}
-
-/// Checks that `dir` can be an output directory: missing, or a directory.
-pub fn check_out_dir(dir: &Path) -> std::result::Result<(), String> {
-    // The nearest existing ancestor (or the directory itself) must be a directory.
-    for p in dir.ancestors().filter(|p| !p.as_os_str().is_empty()) {
-        if p.exists() {
-            if !p.is_dir() {
-                return Err(format!(
-                    "--out {}: {} exists and is not a directory",
-                    dir.display(),
-                    p.display()
-                ));
-            }
-            break;
-        }
-    }
-    Ok(())
-}
+pub use crate::staging::{check_out_dir, Staging, COMPARE_FILES, RUN_FILES, SWEEP_FILES};
 
 /// Streams every recorded instant to CSV as it comes; memory stays O(N + E).
 ///

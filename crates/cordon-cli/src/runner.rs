@@ -49,7 +49,10 @@ pub fn simulate_on<T: TargetMotion<2>>(
     simulate_once(scenario, target, recorder)
 }
 
-fn simulate_once<T: TargetMotion<2>>(
+/// One run of `scenario` with the target following `target`, handing
+/// recorded instants to `recorder`; `wall_seconds` excludes the time spent
+/// inside it (no timing replay, unlike [`simulate_on`]).
+pub fn simulate_once<T: TargetMotion<2>>(
     scenario: &Scenario,
     target: &T,
     recorder: &mut (impl Recorder<2> + Send),

@@ -16,12 +16,23 @@ use cordon_core::Vec2;
 use serde::Deserialize;
 
 use crate::generate::{self, RawGenerator};
+use crate::show::num;
 
 /// Most control samples a sampled run may have.
 pub const MAX_STEPS: f64 = 1e9;
 
 /// Largest time series a run may write, estimated before it starts (bytes).
 pub const MAX_TIMESERIES_BYTES: f64 = 20e9;
+
+/// Largest magnitude of any number a scenario gives (lengths in m, speeds
+/// in m/s, gains, durations in s, rates in Hz, angles in rad). The laws
+/// square distances and multiply them by gains (the BLF term is a ratio of
+/// fourth powers), and the saturation squares the command: beyond this the
+/// products overflow double precision long before a run ends.
+pub const MAX_MAGNITUDE: f64 = 1e12;
+
+/// Longest scenario `name`, in characters (it titles every plot).
+pub const MAX_NAME_CHARS: usize = 256;
 
 /// A scenario error: which field, what is wrong, and where.
 #[derive(Clone, Debug, PartialEq)]
@@ -280,8 +291,10 @@ pub struct Overrides {
 }
 
 impl Overrides {
+    /// Whether no override goes through the TOML table (`--seed` is set on
+    /// the parsed scenario, so all of u64 is allowed, as in a file).
     fn is_empty(&self) -> bool {
-        self.law.is_none() && self.seed.is_none() && self.set.is_empty()
+        self.law.is_none() && self.set.is_empty()
     }
 }
 
@@ -400,9 +413,33 @@ fn toml_error(e: &toml::de::Error, text: &str, source_name: &str) -> ScenarioErr
         .span()
         .map(|s| line_col(text, s.start))
         .map_or((None, None), |(l, c)| (Some(l), Some(c)));
+    let message = e.message().trim().to_string();
+    // A missing key's span is the table that lacks it: a header line, or
+    // the whole document for a top-level key, which no line holds.
+    if let Some(key) = message
+        .strip_prefix("missing field `")
+        .and_then(|r| r.split('`').next())
+    {
+        let header = line.filter(|&l| {
+            text.lines()
+                .nth(l - 1)
+                .is_some_and(|t| t.trim_start().starts_with('['))
+        });
+        let (field, line, column) = match header.and_then(|l| field_at(text, l)) {
+            Some(table) => (format!("{table}.{key}"), line, column),
+            None => (key.to_string(), None, None),
+        };
+        return ScenarioError {
+            field,
+            message: "is required".into(),
+            line,
+            column,
+            source_name: source_name.to_string(),
+        };
+    }
     ScenarioError {
         field: line.and_then(|l| field_at(text, l)).unwrap_or_default(),
-        message: e.message().trim().to_string(),
+        message,
         line,
         column,
         source_name: source_name.to_string(),
@@ -508,6 +545,20 @@ pub fn load(text: &str, source_name: &str, overrides: &Overrides) -> Result<Scen
             }
         }
     };
+    let mut raw = raw;
+    if let Some(seed) = overrides.seed {
+        match raw.noise.as_mut() {
+            Some(n) => n.seed = Some(seed),
+            None => {
+                raw.noise = Some(RawNoise {
+                    seed: Some(seed),
+                    target_velocity: None,
+                    distance: None,
+                    bearing: None,
+                })
+            }
+        }
+    }
     let ctx = Ctx::new(text, source_name);
     validate(raw, &ctx)
 }
@@ -518,15 +569,6 @@ fn override_steps(overrides: &Overrides) -> Result<Vec<(String, toml::Value)>, (
     let mut steps = Vec::new();
     if let Some(law) = overrides.law {
         steps.push(("law".to_string(), toml::Value::String(law.as_str().into())));
-    }
-    if let Some(seed) = overrides.seed {
-        let seed = i64::try_from(seed).map_err(|_| {
-            (
-                "noise.seed".to_string(),
-                format!("--seed {seed} is above the TOML integer range"),
-            )
-        })?;
-        steps.push(("noise.seed".to_string(), toml::Value::Integer(seed)));
     }
     for (key, value) in &overrides.set {
         steps.push((key.clone(), parse_value(value).map_err(|m| (key.clone(), m))?));
@@ -546,12 +588,23 @@ fn blame_override(mut table: toml::Table, steps: &[(String, toml::Value)]) -> St
     String::new()
 }
 
+/// Every number of a scenario enters here: finite, and at most
+/// [`MAX_MAGNITUDE`] in magnitude.
 fn finite(ctx: &Ctx, field: &str, v: f64) -> Result<f64, ScenarioError> {
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(ctx.err(field, format!("must be a finite number, got {v}")))
+    if !v.is_finite() {
+        return Err(ctx.err(field, format!("must be a finite number, got {v}")));
     }
+    if v.abs() > MAX_MAGNITUDE {
+        return Err(ctx.err(
+            field,
+            format!(
+                "{} is beyond what the laws can square in double precision; \
+                 numbers must be at most {MAX_MAGNITUDE:e} in magnitude",
+                num(v)
+            ),
+        ));
+    }
+    Ok(v)
 }
 
 fn positive(ctx: &Ctx, field: &str, v: f64) -> Result<f64, ScenarioError> {
@@ -559,7 +612,7 @@ fn positive(ctx: &Ctx, field: &str, v: f64) -> Result<f64, ScenarioError> {
     if v > 0.0 {
         Ok(v)
     } else {
-        Err(ctx.err(field, format!("must be > 0, got {v}")))
+        Err(ctx.err(field, format!("must be > 0, got {}", num(v))))
     }
 }
 
@@ -568,7 +621,7 @@ fn non_negative(ctx: &Ctx, field: &str, v: f64) -> Result<f64, ScenarioError> {
     if v >= 0.0 {
         Ok(v)
     } else {
-        Err(ctx.err(field, format!("must be >= 0, got {v}")))
+        Err(ctx.err(field, format!("must be >= 0, got {}", num(v))))
     }
 }
 
@@ -612,7 +665,7 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
                 if !(1e-9..0.5).contains(&v) {
                     return Err(ctx.err(
                         "control.barrier_clamp",
-                        format!("must be in [1e-9, 0.5), got {v}"),
+                        format!("must be in [1e-9, 0.5), got {}", num(v)),
                     ));
                 }
                 v
@@ -724,7 +777,16 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
                 "target.speed",
                 required(ctx, "target.speed", t.speed, "circle")?,
             )?,
-            phase: finite(ctx, "target.phase", t.phase.unwrap_or(0.0))?,
+            // An angle far from zero would swallow the motion's increments
+            // (at 1e17 rad one ulp is 16 rad): taken modulo 2 pi.
+            phase: {
+                let p = finite(ctx, "target.phase", t.phase.unwrap_or(0.0))?;
+                if p.abs() > std::f64::consts::TAU {
+                    p.rem_euclid(std::f64::consts::TAU)
+                } else {
+                    p
+                }
+            },
             direction: match t.direction.unwrap_or(RawDirection::Ccw) {
                 RawDirection::Ccw => Direction::Ccw,
                 RawDirection::Cw => Direction::Cw,
@@ -767,7 +829,12 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
             let center = target.position(0.0);
             generate::build(g, center).map_err(|(field, msg)| ctx.err(format!("formation.{field}"), msg))?
         }
-        None => explicit(ctx, &raw)?,
+        None => {
+            let parts = explicit(ctx, &raw)?;
+            let bytes = explicit_bytes(parts.1.len(), &parts.3);
+            crate::limits::check_memory(bytes).map_err(|m| ctx.err("agents", m))?;
+            parts
+        }
     };
     let formation = Formation::new(standoffs, edges).map_err(|e| formation_error(ctx, &raw, e))?;
 
@@ -814,6 +881,32 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
         }
     }
 
+    if law == LawKind::Blf {
+        let (k, clamp) = (control.formation_gain, control.barrier_clamp);
+        if let Some((i, e)) = formation
+            .edges()
+            .iter()
+            .enumerate()
+            .find(|(_, e)| !barrier_fits(&e.bounds, k, clamp))
+        {
+            let field = if raw.formation.is_some() {
+                "formation".to_string()
+            } else {
+                format!("edges[{i}].lower")
+            };
+            return Err(ctx.err(
+                field,
+                format!(
+                    "the bounds {} about {} with control.formation_gain = {} put the BLF term beyond double \
+                     precision near the bounds; widen the bounds or lower the gain",
+                    crate::show::pair(e.bounds.lower, e.bounds.upper),
+                    num(e.bounds.desired),
+                    num(k)
+                ),
+            ));
+        }
+    }
+
     let output = match &raw.output {
         None => OutputOptions {
             every: 1,
@@ -854,6 +947,18 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     }
 
     let name = match raw.name {
+        Some(n) if n.chars().count() > MAX_NAME_CHARS => {
+            return Err(ctx.err(
+                "name",
+                format!(
+                    "is {} characters long, more than {MAX_NAME_CHARS}",
+                    n.chars().count()
+                ),
+            ))
+        }
+        Some(n) if n.chars().any(|c| c.is_control() || is_format_char(c)) => {
+            return Err(ctx.err("name", "must not contain control or invisible format characters"))
+        }
         Some(n) => n,
         None => std::path::Path::new(ctx.source_name)
             .file_stem()
@@ -897,6 +1002,15 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
             return Err(ctx.err(
                 format!("agents[{i}].id"),
                 "must not contain control characters (newlines, tabs)",
+            ));
+        }
+        if let Some(c) = a.id.chars().find(|&c| is_format_char(c)) {
+            return Err(ctx.err(
+                format!("agents[{i}].id"),
+                format!(
+                    "contains the invisible format character U+{:04X}; ids that look the same must be the same",
+                    c as u32
+                ),
             ));
         }
         if a.id == "target" || a.id == "t" || a.id == "W" {
@@ -968,6 +1082,66 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
         }
     }
     Ok((ids, initial, standoffs, edges))
+}
+
+/// Peak bytes of a run of `n` listed agents and `edges`, with the
+/// triangles bounded by the sum over edges of the smaller end degree / 3.
+fn explicit_bytes(n: usize, edges: &[Edge]) -> f64 {
+    let mut degree = vec![0u32; n];
+    for e in edges {
+        degree[e.a] = degree[e.a].saturating_add(1);
+        degree[e.b] = degree[e.b].saturating_add(1);
+    }
+    let triangles: f64 = edges
+        .iter()
+        .map(|e| f64::from(degree[e.a].min(degree[e.b])))
+        .sum::<f64>()
+        / 3.0;
+    crate::limits::bytes_needed(n as f64, edges.len() as f64, triangles)
+}
+
+/// Whether the BLF term of an edge, eq. (blf_control), stays finite and
+/// squarable wherever the law evaluates it: the squared distance is clamped
+/// into [r_lo² + ε, r_hi² − ε] (see [`Blf`]), where the barrier's
+/// denominator b = (r_hi² − d²)(d² − r_lo²) is at least ε (r_hi² − r_lo² − ε),
+/// so |term| <= 4 K r_hi⁶ r_hi / b_min².
+fn barrier_fits(b: &EdgeBounds, k: f64, clamp: f64) -> bool {
+    let (lo2, r2, hi2) = (b.lower * b.lower, b.desired * b.desired, b.upper * b.upper);
+    let gap = (r2 - lo2).min(hi2 - r2);
+    let eps = clamp * gap;
+    let b_min = eps * (hi2 - lo2 - eps);
+    let worst = 4.0 * k * hi2 * hi2 * hi2 * b.upper / (b_min * b_min);
+    gap > 0.0 && b_min * b_min >= f64::MIN_POSITIVE && worst.is_finite() && worst < 1e150
+}
+
+/// Unicode format characters (general category Cf): zero-width spaces and
+/// joiners, direction marks, the byte-order mark, invisible operators, tags.
+/// They print as nothing, so `A1` and `A1` + U+200B would look the same.
+pub fn is_format_char(c: char) -> bool {
+    matches!(
+        c as u32,
+        0x00AD
+            | 0x0600..=0x0605
+            | 0x061C
+            | 0x06DD
+            | 0x070F
+            | 0x0890..=0x0891
+            | 0x08E2
+            | 0x180E
+            | 0x200B..=0x200F
+            | 0x202A..=0x202E
+            | 0x2060..=0x2064
+            | 0x2066..=0x206F
+            | 0xFEFF
+            | 0xFFF9..=0xFFFB
+            | 0x110BD
+            | 0x110CD
+            | 0x13430..=0x1343F
+            | 0x1BCA0..=0x1BCA3
+            | 0x1D173..=0x1D17A
+            | 0xE0001
+            | 0xE0020..=0xE007F
+    )
 }
 
 fn formation_error(ctx: &Ctx, raw: &RawScenario, e: FormationError) -> ScenarioError {

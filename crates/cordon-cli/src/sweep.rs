@@ -5,14 +5,15 @@
 //! key varies slowest) and seed `noise.seed + i`. Every grid point is
 //! validated before anything runs. Runs are spread over the cores with
 //! rayon; each run is deterministic, and rows are written in index order, so
-//! the files do not depend on the thread count. Ctrl-C stops starting new
-//! runs; the rows finished so far are written and marked interrupted.
+//! the files do not depend on the thread count. Ctrl-C (or SIGTERM, SIGHUP)
+//! while the runs go stops them, the running ones too; the rows finished so
+//! far are written and marked interrupted. A run whose state becomes
+//! non-finite is a row of its own, marked with its error; the others stand.
 
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context;
@@ -20,11 +21,13 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::app::{load, AppError};
-use crate::output::{check_out_dir, Staging, SWEEP_FILES};
+use crate::interrupt;
 use crate::plot;
 use crate::runner;
-use crate::scenario::{LawKind, Overrides, Scenario};
-use cordon_core::sim::Timing;
+use crate::scenario::{parse_value, LawKind, Overrides, Scenario};
+use crate::staging::{check_out_dir, Staging, SWEEP_FILES};
+use cordon_core::metrics::Frame;
+use cordon_core::sim::{RecordError, Recorder, SimError, Timing};
 use cordon_core::target::{Direction, Tabulated, Target};
 use std::collections::HashMap;
 
@@ -115,6 +118,8 @@ pub struct Row {
     pub time_outside: f64,
     /// Simulation time of this run (s).
     pub wall_seconds: f64,
+    /// Why the run failed (its metrics are then NaN), if it did.
+    pub error: Option<String>,
 }
 
 #[derive(Serialize)]
@@ -126,6 +131,14 @@ struct PointSummary {
     worst_margin: f64,
     median_margin: f64,
     mean_max_final_standoff_error: f64,
+}
+
+#[derive(Serialize)]
+struct FailedJson {
+    index: usize,
+    seed: u64,
+    values: Vec<String>,
+    error: String,
 }
 
 #[derive(Serialize)]
@@ -149,6 +162,7 @@ struct SweepJson<'a> {
     seconds_per_run: f64,
     vary: Vec<AxisJson<'a>>,
     points: Vec<PointSummary>,
+    failed_runs: Vec<FailedJson>,
 }
 
 fn grid(axes: &[Axis]) -> Vec<Vec<usize>> {
@@ -201,8 +215,12 @@ fn table_key(sc: &Scenario) -> Option<TableKey> {
 /// those runs: a circle costs a sine, a cosine and a division per step.
 /// Tables stop being made past `budget` bytes; the other points evaluate
 /// the target as they go, with the same bits.
-fn target_tables(scenarios: &[Scenario], runs: usize, budget: usize) -> Vec<Option<Tabulated<2, Target<2>>>> {
-    let keys: Vec<Option<TableKey>> = scenarios.iter().map(table_key).collect();
+fn target_tables(
+    scenarios: &[(Option<TableKey>, Target<2>)],
+    runs: usize,
+    budget: usize,
+) -> Vec<Option<Tabulated<2, Target<2>>>> {
+    let keys: Vec<Option<TableKey>> = scenarios.iter().map(|p| p.0).collect();
     let mut uses: HashMap<TableKey, usize> = HashMap::new();
     for k in keys.iter().flatten() {
         *uses.entry(*k).or_default() += runs;
@@ -212,7 +230,7 @@ fn target_tables(scenarios: &[Scenario], runs: usize, budget: usize) -> Vec<Opti
     scenarios
         .iter()
         .zip(&keys)
-        .map(|(sc, key)| {
+        .map(|((_, target), key)| {
             let key = (*key)?;
             if let Some(t) = made.get(&key) {
                 return Some(t.clone());
@@ -226,45 +244,92 @@ fn target_tables(scenarios: &[Scenario], runs: usize, budget: usize) -> Vec<Opti
                 return None;
             }
             bytes = total;
-            let t = Tabulated::new(sc.target, rate, steps);
+            let t = Tabulated::new(*target, rate, steps);
             made.insert(key, t.clone());
             Some(t)
         })
         .collect()
 }
 
+/// What a sweep needs of a grid point to plan its target tables.
+fn plan(sc: &Scenario) -> (Option<TableKey>, Target<2>) {
+    (table_key(sc), sc.target)
+}
+
+/// Stops a run once `stop` is set (polled every [`poll_every`] steps).
+struct Poll<'a>(&'a AtomicBool);
+
+#[derive(Debug, thiserror::Error)]
+#[error("interrupted")]
+struct Interrupted;
+
+impl Recorder<2> for Poll<'_> {
+    fn record(&mut self, _: &Frame<'_, 2>) -> Result<(), RecordError> {
+        if self.0.load(Ordering::Relaxed) {
+            return Err(RecordError(Box::new(Interrupted)));
+        }
+        Ok(())
+    }
+}
+
+/// Steps between two polls of the stop flag: about 2.5 · 10^5 agent-steps, so a
+/// poll (one evaluation of the distances, O(N + E)) costs under 1.6 % of
+/// a step's work however large the formation.
+fn poll_every(sc: &Scenario) -> usize {
+    (250_000 / sc.formation.len().max(1)).max(64)
+}
+
+/// Runs seed `i` of grid point `point`; `None` when `stop` ended it first.
 fn run_one(
     sc: &Scenario,
     table: Option<&Tabulated<2, Target<2>>>,
     point: usize,
     i: usize,
     runs: usize,
-) -> Result<Row, String> {
+    stop: &AtomicBool,
+) -> Option<Row> {
     let mut sc = sc.clone();
     let base = sc.noise.map_or(0, |n| n.seed);
     let seed = base.wrapping_add(i as u64);
     if let Some(n) = sc.noise.as_mut() {
         n.seed = seed;
     }
-    let mut none = cordon_core::sim::NoRecorder;
-    let report = match table {
-        Some(t) => runner::simulate_on(&sc, t, &mut none),
-        None => runner::simulate(&sc, &mut none),
-    }
-    .map_err(|e| e.to_string())?;
-    let m = &report.metrics;
-    Ok(Row {
+    sc.output.every = poll_every(&sc);
+    let mut poll = Poll(stop);
+    let result = match table {
+        Some(t) => runner::simulate_once(&sc, t, &mut poll),
+        None => runner::simulate_once(&sc, &sc.target, &mut poll),
+    };
+    let mut row = Row {
         index: point * runs + i,
         point,
         seed,
-        bounds_violated: m.bounds_violated(),
-        cyclic_order_preserved: m.cyclic_order_preserved(),
-        max_control_norm: m.max_command_norm(),
-        min_margin: m.min_margin().unwrap_or(f64::INFINITY),
-        max_final_standoff_error: m.max_final_standoff_error(),
-        time_outside: m.edges().iter().map(|e| e.time_outside).fold(0.0, |a, b| a + b),
-        wall_seconds: report.wall_seconds,
-    })
+        bounds_violated: false,
+        cyclic_order_preserved: false,
+        max_control_norm: f64::NAN,
+        min_margin: f64::NAN,
+        max_final_standoff_error: f64::NAN,
+        time_outside: f64::NAN,
+        wall_seconds: f64::NAN,
+        error: None,
+    };
+    let report = match result {
+        Ok(r) => r,
+        Err(SimError::Record(_)) if stop.load(Ordering::Relaxed) => return None,
+        Err(e) => {
+            row.error = Some(e.to_string());
+            return Some(row);
+        }
+    };
+    let m = &report.metrics;
+    row.bounds_violated = m.bounds_violated();
+    row.cyclic_order_preserved = m.cyclic_order_preserved();
+    row.max_control_norm = m.max_command_norm();
+    row.min_margin = m.min_margin().unwrap_or(f64::INFINITY);
+    row.max_final_standoff_error = m.max_final_standoff_error();
+    row.time_outside = m.edges().iter().map(|e| e.time_outside).fold(0.0, |a, b| a + b);
+    row.wall_seconds = report.wall_seconds;
+    Some(row)
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -289,8 +354,141 @@ fn num(v: f64) -> String {
     }
 }
 
-/// `cordon sweep`.
-pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> {
+/// Whether two `--vary` values are the same value (`0.01` and `1e-2`,
+/// `1` and `1.0`), not just the same text.
+fn same_value(a: &str, b: &str) -> bool {
+    match (parse_value(a), parse_value(b)) {
+        (Ok(x), Ok(y)) => match (as_number(&x), as_number(&y)) {
+            (Some(p), Some(q)) => p == q,
+            _ => x == y,
+        },
+        _ => a == b,
+    }
+}
+
+fn as_number(v: &toml::Value) -> Option<f64> {
+    match v {
+        toml::Value::Float(f) => Some(*f),
+        toml::Value::Integer(i) => Some(*i as f64),
+        _ => None,
+    }
+}
+
+/// Bytes of validated grid points a sweep keeps for its runs; past this it
+/// rebuilds each point's scenario as its runs come (same text, same bits).
+const MAX_KEPT_BYTES: usize = 512 << 20;
+
+/// Loads grid point `p`, without a time series (a sweep writes none).
+fn load_point(args: &SweepArgs, axes: &[Axis], p: &[usize]) -> Result<Scenario, AppError> {
+    let varied: Vec<(String, String)> = axes
+        .iter()
+        .zip(p)
+        .map(|(a, &i)| (a.key.clone(), a.values[i].clone()))
+        .collect();
+    let mut set = vec![("output.timeseries".to_string(), "false".to_string())];
+    set.extend(varied.iter().cloned());
+    let o = Overrides {
+        law: args.law,
+        seed: None,
+        set,
+    };
+    load(&args.scenario, &o).map_err(|e| match e {
+        AppError::Input(m) if !varied.is_empty() => {
+            let at: Vec<String> = varied.iter().map(|(k, v)| format!("{k}={v}")).collect();
+            AppError::Input(format!("{m} (at --vary point {})", at.join(" ")))
+        }
+        other => other,
+    })
+}
+
+/// Loads and validates every grid point. The scenarios are kept while
+/// their formations fit in `budget` bytes (`None` past it: each point is
+/// then rebuilt as its runs come); the plans (target tables) and the first
+/// scenario are kept always.
+#[allow(clippy::type_complexity)]
+fn validate_points(
+    args: &SweepArgs,
+    axes: &[Axis],
+    points: &[Vec<usize>],
+    budget: usize,
+) -> Result<
+    (
+        Option<Vec<Scenario>>,
+        Vec<(Option<TableKey>, Target<2>)>,
+        Scenario,
+    ),
+    AppError,
+> {
+    let mut kept: Option<Vec<Scenario>> = Some(Vec::new());
+    let mut plans = Vec::with_capacity(points.len());
+    let mut bytes = 0usize;
+    let mut first: Option<Scenario> = None;
+    for p in points {
+        if interrupt::stopped() {
+            interrupt::abandon();
+        }
+        let sc = load_point(args, axes, p)?;
+        plans.push(plan(&sc));
+        bytes = bytes.saturating_add(sc.formation.memory_bytes() + 64 * sc.formation.len());
+        if first.is_none() {
+            first = Some(sc.clone());
+        }
+        if bytes > budget {
+            kept = None;
+        }
+        if let Some(k) = kept.as_mut() {
+            k.push(sc);
+        }
+    }
+    let first = first.ok_or_else(|| AppError::Input("the sweep has no grid point".into()))?;
+    Ok((kept, plans, first))
+}
+
+/// Runs every planned run (`index = point · runs + i`) on the current
+/// rayon pool, in index order; `None` for the runs `stop` ended or kept
+/// from starting, `Err` where a point could not be rebuilt.
+fn run_all(
+    args: &SweepArgs,
+    axes: &[Axis],
+    points: &[Vec<usize>],
+    kept: Option<&[Scenario]>,
+    tables: &[Option<Tabulated<2, Target<2>>>],
+    stop: &AtomicBool,
+    done: &(dyn Fn() + Sync),
+) -> Vec<Option<Result<Row, String>>> {
+    let runs = args.runs;
+    (0..points.len() * runs)
+        .into_par_iter()
+        .map_init(
+            || None::<(usize, Scenario)>,
+            |cache, index| {
+                if stop.load(Ordering::Relaxed) {
+                    return None;
+                }
+                let (point, i) = (index / runs, index % runs);
+                let sc = match kept {
+                    Some(k) => &k[point],
+                    None => {
+                        if cache.as_ref().map(|c| c.0) != Some(point) {
+                            match load_point(args, axes, &points[point]) {
+                                Ok(sc) => *cache = Some((point, sc)),
+                                Err(e) => return Some(Err(e.to_string())),
+                            }
+                        }
+                        &cache.as_ref()?.1
+                    }
+                };
+                let r = run_one(sc, tables[point].as_ref(), point, i, runs, stop)?;
+                done();
+                Some(Ok(r))
+            },
+        )
+        .collect()
+}
+
+/// `cordon sweep`: `Ok(true)` when a signal stopped it (the rows finished
+/// so far are written).
+pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
     if args.runs == 0 {
         return Err(AppError::Input("--runs must be at least 1".into()));
     }
@@ -309,9 +507,14 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
             )));
         }
         for (i, v) in a.values.iter().enumerate() {
-            if a.values[..i].contains(v) {
+            if let Some(w) = a.values[..i].iter().find(|w| same_value(w, v)) {
+                let same = if w == v {
+                    String::new()
+                } else {
+                    format!(" (as {w})")
+                };
                 return Err(AppError::Input(format!(
-                    "--vary {}: the value {v} is given twice",
+                    "--vary {}: the value {v} is given twice{same}",
                     a.key
                 )));
             }
@@ -335,33 +538,16 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
             return Err(AppError::Input(format!("--threads must be in 1..=1024, got {t}")));
         }
     }
+    // From here a signal stops the sweep: while it validates, nothing is
+    // written; once it runs, the runs stop (the running ones at their next
+    // poll) and the rows finished so far are written.
+    interrupt::cooperative(true);
     // Validate every grid point before anything runs or is written.
-    let mut scenarios = Vec::with_capacity(points.len());
-    for p in &points {
-        let set = axes
-            .iter()
-            .zip(p)
-            .map(|(a, &i)| (a.key.clone(), a.values[i].clone()))
-            .collect::<Vec<_>>();
-        let o = Overrides {
-            law: args.law,
-            seed: None,
-            set: set.clone(),
-        };
-        let sc = load(&args.scenario, &o).map_err(|e| match e {
-            AppError::Input(m) if !set.is_empty() => {
-                let at: Vec<String> = set.iter().map(|(k, v)| format!("{k}={v}")).collect();
-                AppError::Input(format!("{m} (at --vary point {})", at.join(" ")))
-            }
-            other => other,
-        })?;
-        scenarios.push(sc);
-    }
-    let first = &scenarios[0];
+    let (kept, plans, first) = validate_points(args, &axes, &points, MAX_KEPT_BYTES)?;
     if first.noise.is_none() && args.runs > 1 && !args.quiet {
         eprintln!("warning: the scenario has no [noise]: every seed gives the same run");
     }
-    check_out_dir(&args.out).map_err(AppError::Input)?;
+    check_out_dir(&args.out, SWEEP_FILES).map_err(AppError::Input)?;
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads).max(1);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -382,28 +568,30 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
     }
     let start = Instant::now();
     let runs = args.runs;
-    let tables = target_tables(&scenarios, runs, MAX_TABLE_BYTES);
-    let results: Vec<Option<Result<Row, String>>> = pool.install(|| {
-        (0..planned)
-            .into_par_iter()
-            .map(|index| {
-                if stop.load(Ordering::Relaxed) {
-                    return None;
-                }
-                let (point, i) = (index / runs, index % runs);
-                let r = run_one(&scenarios[point], tables[point].as_ref(), point, i, runs);
-                bar.inc(1);
-                Some(r)
-            })
-            .collect()
+    let tables = target_tables(&plans, runs, MAX_TABLE_BYTES);
+    let stop = interrupt::stop_flag();
+    let results = pool.install(|| {
+        run_all(args, &axes, &points, kept.as_deref(), &tables, stop, &|| {
+            bar.inc(1)
+        })
     });
     let wall_seconds = start.elapsed().as_secs_f64();
+    // From here a signal abandons the sweep: its files are complete or absent.
+    interrupt::cooperative(false);
     bar.finish_and_clear();
+    drop(kept);
     let mut rows = Vec::with_capacity(planned);
     for r in results.into_iter().flatten() {
-        rows.push(r.map_err(|e| AppError::Failed(anyhow::anyhow!("a run failed: {e}")))?);
+        rows.push(r.map_err(|e| AppError::Failed(anyhow::anyhow!("a grid point failed to load: {e}")))?);
     }
-    let interrupted = rows.len() < planned;
+    // A signal that came as the last runs finished still marks the sweep.
+    let interrupted = rows.len() < planned || interrupt::stopped();
+    let values_of = |point: usize| -> Vec<String> {
+        axes.iter()
+            .zip(&points[point])
+            .map(|(a, &i)| a.values[i].clone())
+            .collect()
+    };
 
     // runs.csv
     let mut w = csv::Writer::from_writer(stage.create("runs.csv")?);
@@ -417,6 +605,7 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
             "min_margin",
             "max_final_standoff_error",
             "time_outside",
+            "error",
             "wall_seconds",
         ]
         .map(String::from),
@@ -424,17 +613,21 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
     w.write_record(&header).context("cannot write runs.csv")?;
     for r in &rows {
         let mut rec = vec![r.index.to_string(), r.seed.to_string()];
-        rec.extend(
-            axes.iter()
-                .zip(&points[r.point])
-                .map(|(a, &i)| a.values[i].clone()),
-        );
-        rec.push(r.bounds_violated.to_string());
-        rec.push(r.cyclic_order_preserved.to_string());
+        rec.extend(values_of(r.point));
+        let flag = |b: bool| {
+            if r.error.is_some() {
+                String::new()
+            } else {
+                b.to_string()
+            }
+        };
+        rec.push(flag(r.bounds_violated));
+        rec.push(flag(r.cyclic_order_preserved));
         rec.push(num(r.max_control_norm));
         rec.push(num(r.min_margin));
         rec.push(num(r.max_final_standoff_error));
         rec.push(num(r.time_outside));
+        rec.push(r.error.clone().unwrap_or_default());
         rec.push(num(r.wall_seconds));
         w.write_record(&rec).context("cannot write runs.csv")?;
     }
@@ -443,10 +636,14 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
         .map_err(|e| AppError::Failed(anyhow::anyhow!("cannot write runs.csv: {}", e.error())))?;
     inner.flush().context("cannot write runs.csv")?;
 
-    // Per-point summaries.
+    // Per-point summaries over the runs that finished without error, in
+    // one pass over the rows.
+    let mut by_point: Vec<Vec<&Row>> = vec![Vec::new(); points.len()];
+    for r in rows.iter().filter(|r| r.error.is_none()) {
+        by_point[r.point].push(r);
+    }
     let mut summaries = Vec::with_capacity(points.len());
-    for (pi, p) in points.iter().enumerate() {
-        let mine: Vec<&Row> = rows.iter().filter(|r| r.point == pi).collect();
+    for (pi, mine) in by_point.iter().enumerate() {
         let n = mine.len();
         let rate = |f: &dyn Fn(&Row) -> bool| {
             if n == 0 {
@@ -457,7 +654,7 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
         };
         let mut margins: Vec<f64> = mine.iter().map(|r| r.min_margin).collect();
         summaries.push(PointSummary {
-            values: axes.iter().zip(p).map(|(a, &i)| a.values[i].clone()).collect(),
+            values: values_of(pi),
             runs: n,
             violation_rate: rate(&|r| r.bounds_violated),
             order_changed_rate: rate(&|r| !r.cyclic_order_preserved),
@@ -470,8 +667,20 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
             },
         });
     }
-    let violated = rows.iter().filter(|r| r.bounds_violated).count();
-    let changed = rows.iter().filter(|r| !r.cyclic_order_preserved).count();
+    let ok = || rows.iter().filter(|r| r.error.is_none());
+    let violated = ok().filter(|r| r.bounds_violated).count();
+    let changed = ok().filter(|r| !r.cyclic_order_preserved).count();
+    let failed: Vec<FailedJson> = rows
+        .iter()
+        .filter_map(|r| {
+            Some(FailedJson {
+                index: r.index,
+                seed: r.seed,
+                values: values_of(r.point),
+                error: r.error.clone()?,
+            })
+        })
+        .collect();
     let json = SweepJson {
         runs: rows.len(),
         wall_seconds,
@@ -496,6 +705,7 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
             })
             .collect(),
         points: summaries,
+        failed_runs: failed,
     };
     let mut text = serde_json::to_string_pretty(&json).map_err(|e| AppError::Failed(e.into()))?;
     text.push('\n');
@@ -528,6 +738,26 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
         _ => {}
     }
     let written = stage.commit()?;
+    for f in json.failed_runs.iter().take(5) {
+        let at: Vec<String> = axes
+            .iter()
+            .zip(&f.values)
+            .map(|(a, v)| format!(" {}={v}", a.key))
+            .collect();
+        eprintln!(
+            "warning: run {} (seed {}{}) failed: {}",
+            f.index,
+            f.seed,
+            at.join(""),
+            f.error
+        );
+    }
+    if json.failed_runs.len() > 5 {
+        eprintln!(
+            "warning: {} runs failed in all; runs.csv marks each in its error column",
+            json.failed_runs.len()
+        );
+    }
     if !args.quiet {
         let mut s = String::new();
         let _ = writeln!(
@@ -542,7 +772,12 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
         );
         let _ = writeln!(
             s,
-            "  bounds violated in {violated} runs, cyclic order changed in {changed} runs"
+            "  bounds violated in {violated} runs, cyclic order changed in {changed} runs{}",
+            if json.failed_runs.is_empty() {
+                String::new()
+            } else {
+                format!(", {} runs failed", json.failed_runs.len())
+            }
         );
         if !axes.is_empty() {
             for p in &json.points {
@@ -566,7 +801,7 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
             .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
             .collect();
         let _ = writeln!(s, "  wrote {}: {}", args.out.display(), names.join(", "));
-        out!("{s}");
+        out!("{s}")?;
     }
     Ok(interrupted)
 }
@@ -648,12 +883,13 @@ mod tests {
     #[test]
     fn runs_on_a_target_table_give_the_rows_of_runs_without_one() {
         let [a, b, c] = three_points();
-        let tables = target_tables(&[a.clone(), b.clone(), c.clone()], 3, MAX_TABLE_BYTES);
+        let tables = target_tables(&[plan(&a), plan(&b), plan(&c)], 3, MAX_TABLE_BYTES);
+        let go = AtomicBool::new(false);
         for (point, sc) in [&a, &b, &c].into_iter().enumerate() {
             let t = tables[point].as_ref().expect("a table");
             for i in 0..3 {
-                let with = run_one(sc, Some(t), point, i, 3).unwrap();
-                let without = run_one(sc, None, point, i, 3).unwrap();
+                let with = run_one(sc, Some(t), point, i, 3, &go).unwrap();
+                let without = run_one(sc, None, point, i, 3, &go).unwrap();
                 assert_eq!(row_bits(&with), row_bits(&without), "point {point}, seed {i}");
             }
         }
@@ -662,7 +898,7 @@ mod tests {
     #[test]
     fn points_that_share_a_trajectory_share_one_table_within_the_budget() {
         let [a, b, c] = three_points();
-        let t = target_tables(&[a.clone(), b.clone(), c.clone()], 2, MAX_TABLE_BYTES);
+        let t = target_tables(&[plan(&a), plan(&b), plan(&c)], 2, MAX_TABLE_BYTES);
         let (ta, tb, tc) = (
             t[0].as_ref().unwrap(),
             t[1].as_ref().unwrap(),
@@ -672,13 +908,112 @@ mod tests {
         assert!(!ta.same_table(tc), "the target's speed differs");
         assert_eq!(ta.bytes(), 501 * 32);
         // A budget of one table: the second trajectory goes without.
-        let t = target_tables(&[a.clone(), c.clone()], 2, 501 * 32);
+        let t = target_tables(&[plan(&a), plan(&c)], 2, 501 * 32);
         assert!(t[0].is_some() && t[1].is_none());
         // One run of each trajectory: nothing to share.
-        let t = target_tables(&[a.clone(), c.clone()], 1, MAX_TABLE_BYTES);
+        let t = target_tables(&[plan(&a), plan(&c)], 1, MAX_TABLE_BYTES);
         assert!(t.iter().all(Option::is_none));
         // Straight-line and fixed targets are evaluated as they go.
-        assert!(target_tables(&[preset("paper-straight", &[])], 10, MAX_TABLE_BYTES)[0].is_none());
+        assert!(target_tables(&[plan(&preset("paper-straight", &[]))], 10, MAX_TABLE_BYTES)[0].is_none());
+    }
+
+    #[test]
+    fn polling_for_a_stop_leaves_the_rows_of_an_unpolled_run() {
+        for name in ["paper-circle-noisy", "paper-straight", "ring-large"] {
+            let sc = preset(name, &[("duration", "0.5")]);
+            let polled = run_one(&sc, None, 0, 1, 2, &AtomicBool::new(false)).unwrap();
+            let mut plain = sc.clone();
+            if let Some(n) = plain.noise.as_mut() {
+                n.seed += 1;
+            }
+            let r = runner::simulate(&plain, &mut cordon_core::sim::NoRecorder).unwrap();
+            let m = &r.metrics;
+            assert_eq!(
+                polled.min_margin.to_bits(),
+                m.min_margin().unwrap().to_bits(),
+                "{name}"
+            );
+            assert_eq!(
+                polled.max_control_norm.to_bits(),
+                m.max_command_norm().to_bits(),
+                "{name}"
+            );
+            assert_eq!(
+                polled.cyclic_order_preserved,
+                m.cyclic_order_preserved(),
+                "{name}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_set_stop_flag_ends_a_run_before_its_row() {
+        let sc = preset("ring-large", &[]);
+        assert!(run_one(&sc, None, 0, 0, 1, &AtomicBool::new(true)).is_none());
+    }
+
+    #[test]
+    fn a_run_that_goes_non_finite_is_a_row_with_its_error() {
+        let mut sc = preset("paper-straight", &[("duration", "1.0")]);
+        sc.control.formation_gain = 1e308;
+        sc.control.target_gain = 1e308;
+        let row = run_one(&sc, None, 4, 2, 3, &AtomicBool::new(false)).unwrap();
+        assert_eq!((row.index, row.seed), (14, 2));
+        assert!(
+            row.error.as_deref().unwrap_or("").contains("non-finite"),
+            "{row:?}"
+        );
+        assert!(row.max_control_norm.is_nan());
+    }
+
+    #[test]
+    fn vary_values_are_compared_as_values() {
+        assert!(same_value("0.01", "1e-2"));
+        assert!(same_value("1", "1.0"));
+        assert!(same_value("cw", "\"cw\""));
+        assert!(!same_value("0.01", "0.02"));
+        assert!(!same_value("[1, 2]", "[2, 1]"));
+    }
+
+    #[test]
+    fn past_the_budget_no_point_is_kept_and_the_rows_are_the_same() {
+        let dir = std::env::temp_dir().join(format!("cordon-sweep-budget-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("c.toml");
+        let text = include_str!("../../../scenarios/paper-circle-noisy.toml")
+            .replace("duration = 60.0", "duration = 2.0");
+        std::fs::write(&f, text).unwrap();
+        let args = SweepArgs {
+            scenario: f.to_string_lossy().into_owned(),
+            out: dir.join("out"),
+            runs: 3,
+            law: None,
+            vary: Vec::new(),
+            threads: None,
+            quiet: true,
+        };
+        let axes = [Axis {
+            key: "control.formation_gain".into(),
+            values: vec!["0.005".into(), "0.01".into(), "0.02".into()],
+        }];
+        let points = grid(&axes);
+        let go = AtomicBool::new(false);
+        let mut all = Vec::new();
+        for budget in [usize::MAX, 0] {
+            let (kept, plans, first) = validate_points(&args, &axes, &points, budget).unwrap();
+            assert_eq!(kept.is_some(), budget > 0);
+            assert_eq!(plans.len(), 3);
+            assert!(!first.output.timeseries, "a sweep writes no time series");
+            let tables = target_tables(&plans, args.runs, MAX_TABLE_BYTES);
+            let rows: Vec<_> = run_all(&args, &axes, &points, kept.as_deref(), &tables, &go, &|| {})
+                .into_iter()
+                .map(|r| row_bits(&r.unwrap().unwrap()))
+                .collect();
+            assert_eq!(rows.len(), 9);
+            all.push(rows);
+        }
+        assert_eq!(all[0], all[1]);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// A circling target that counts the instants it is asked for.

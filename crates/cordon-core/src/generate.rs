@@ -22,8 +22,11 @@ pub fn ring(n: usize, k: u64, spacing: f64) -> Result<Geometry, GenError> {
     if n < 3 {
         return Err(err("agents", format!("a ring needs at least 3 agents, got {n}")));
     }
-    let k = k as usize;
-    if k == 0 || 2 * k >= n {
+    // k <= (n - 1) / 2 is 2k < n without forming 2k, which can wrap.
+    let Some(k) = usize::try_from(k)
+        .ok()
+        .filter(|&k| (1..=(n - 1) / 2).contains(&k))
+    else {
         return Err(err(
             "neighbours",
             format!(
@@ -31,7 +34,7 @@ pub fn ring(n: usize, k: u64, spacing: f64) -> Result<Geometry, GenError> {
                 (n - 1) / 2
             ),
         ));
-    }
+    };
     let radius = n as f64 * spacing / std::f64::consts::TAU;
     let positions = (0..n)
         .map(|i| {
@@ -192,6 +195,14 @@ mod tests {
         let d01 = (p[0] - p[1]).norm();
         assert!((d01 - 1.0).abs() < 1e-3, "{d01}");
         assert!(ring(4, 2, 1.0).is_err());
+    }
+
+    #[test]
+    fn ring_refuses_neighbour_counts_whose_double_wraps() {
+        for k in [1u64 << 63, u64::MAX, (1u64 << 63) + 3, 3] {
+            assert!(ring(5, k, 1.0).is_err(), "k = {k}");
+        }
+        assert_eq!(ring(5, 2, 1.0).unwrap().1.len(), 10);
     }
 
     #[test]
