@@ -572,6 +572,20 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
         n,
         sc.formation.edges().len()
     );
+    let peak = crate::limits::bytes_needed(
+        n as f64,
+        sc.formation.edges().len() as f64,
+        sc.formation.triangles().len() as f64,
+    );
+    let _ = writeln!(
+        s,
+        "  memory at the peak of a run: about {}{}",
+        crate::limits::human_bytes(peak),
+        match crate::limits::bytes_available() {
+            Some(a) => format!(" of {} available", crate::limits::human_bytes(a)),
+            None => String::new(),
+        }
+    );
     let _ = writeln!(
         s,
         "  stepping: {}, {}",

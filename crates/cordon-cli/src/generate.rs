@@ -105,6 +105,22 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
             format!("{m} ({n} agents, about {edges:.3e} edges and {triangles:.3e} triangles)"),
         )
     })?;
+    // The cyclic-order check holds every triangle: a graph that would have
+    // far more than it may is refused before it is built, not after.
+    if triangles > 2.0 * cordon_core::formation::MAX_TRIANGLES as f64 {
+        return Err(err(
+            if g.neighbours.is_some() {
+                "neighbours"
+            } else {
+                "agents"
+            },
+            format!(
+                "the graph would have about {triangles:.3e} triangles, more than the {:e} whose \
+                 orientation a run can track",
+                cordon_core::formation::MAX_TRIANGLES as f64
+            ),
+        ));
+    }
     let (positions, pairs) = match g.kind {
         Kind::Ring => ring(n, k, spacing)?,
         Kind::Lattice => {

@@ -780,7 +780,10 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
             // An angle far from zero would swallow the motion's increments
             // (at 1e17 rad one ulp is 16 rad): taken modulo 2 pi.
             phase: {
-                let p = finite(ctx, "target.phase", t.phase.unwrap_or(0.0))?;
+                let p = t.phase.unwrap_or(0.0);
+                if !p.is_finite() {
+                    return Err(ctx.err("target.phase", format!("must be a finite number, got {p}")));
+                }
                 if p.abs() > std::f64::consts::TAU {
                     p.rem_euclid(std::f64::consts::TAU)
                 } else {

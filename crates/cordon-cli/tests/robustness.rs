@@ -420,3 +420,200 @@ fn a_sweep_writes_no_time_series_so_none_is_estimated() {
     assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
     assert!(!stderr(&o).contains("timeseries.csv would be"), "{}", stderr(&o));
 }
+
+/// `cordon check` on the straight preset with `from` replaced by `to`.
+fn check_edited(dir: &Path, name: &str, from: &str, to: &str) -> Output {
+    assert!(STRAIGHT.contains(from), "preset lacks {from:?}");
+    let f = write(dir, &format!("{name}.toml"), &STRAIGHT.replacen(from, to, 1));
+    cordon().arg("check").arg(&f).output().unwrap()
+}
+
+/// No number in a message is printed as a long string of digits.
+fn no_long_digits(e: &str) {
+    let longest = e
+        .split(|c: char| !c.is_ascii_digit())
+        .map(str::len)
+        .max()
+        .unwrap_or(0);
+    assert!(longest < 20, "a {longest}-digit number in {e}");
+}
+
+#[test]
+fn numbers_beyond_double_precision_are_refused_where_they_enter() {
+    let dir = scratch("magnitudes");
+    for (name, from, to, field, shown) in [
+        ("upper", "upper = 2.2", "upper = 1e200", "edges[0].upper", "1e200"),
+        (
+            "gain",
+            "formation_gain = 0.01",
+            "formation_gain = 1e308",
+            "control.formation_gain",
+            "1e308",
+        ),
+        (
+            "position",
+            "position = [4.0, 0.0]",
+            "position = [4e15, 0.0]",
+            "agents[2].position[0]",
+            "4e15",
+        ),
+    ] {
+        let o = check_edited(&dir, name, from, to);
+        let e = refused(&o, &[field, shown, "double precision"]);
+        no_long_digits(&e);
+    }
+    // Lengths so small that the barrier's denominator squared underflows.
+    let tiny = STRAIGHT
+        .replacen(
+            "position = [1.0, 1.7320508075688772]",
+            "position = [1e-80, 0.0]",
+            1,
+        )
+        .replacen(
+            "desired = 2.0\nlower = 1.8\nupper = 2.2",
+            "desired = 1e-80\nlower = 0.9e-80\nupper = 1.1e-80",
+            1,
+        )
+        .replace(
+            "[[edges]]\nbetween = [\"A2\", \"A3\"]",
+            "[[x]]\nbetween = [\"A2\", \"A3\"]",
+        );
+    let tiny = tiny.split("[[x]]").next().unwrap().to_string();
+    let f = write(&dir, "tiny.toml", &tiny);
+    let o = cordon().arg("check").arg(&f).output().unwrap();
+    refused(&o, &["edges[0].lower", "double precision"]);
+}
+
+#[test]
+fn ids_holding_invisible_format_characters_are_refused() {
+    let dir = scratch("ids");
+    for (id, code) in [
+        ("A1\u{200B}", "U+200B"),
+        ("\u{FEFF}A1", "U+FEFF"),
+        ("\u{200B}", "U+200B"),
+    ] {
+        let o = check_edited(&dir, "id", "id = \"A1\"", &format!("id = \"{id}\""));
+        refused(&o, &["agents[0].id", code]);
+    }
+}
+
+#[test]
+fn a_far_circle_phase_still_moves_the_target_at_its_speed() {
+    let dir = scratch("phase");
+    let text = include_str!("../../../scenarios/paper-circle-noisy.toml")
+        .replace("duration = 60.0", "duration = 5.0")
+        .replace("phase = -1.5707963267948966", "phase = 1e17");
+    let f = write(&dir, "c.toml", &text);
+    let out = dir.join("out");
+    let o = cordon()
+        .arg("run")
+        .arg(&f)
+        .arg("--out")
+        .arg(&out)
+        .arg("-q")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let xy = |line: &str| -> (f64, f64) {
+        let v: Vec<f64> = line
+            .split(',')
+            .skip(1)
+            .take(2)
+            .map(|s| s.parse().unwrap())
+            .collect();
+        (v[0], v[1])
+    };
+    let (a, b) = (xy(csv.lines().nth(1).unwrap()), xy(csv.lines().last().unwrap()));
+    // 1 m/s on a 5 m circle for 5 s: one radian, a chord of 2 * 5 * sin(1/2).
+    let chord = ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt();
+    assert!((chord - 10.0 * 0.5f64.sin()).abs() < 1e-6, "moved {chord} m");
+}
+
+#[test]
+fn vary_values_equal_as_numbers_are_refused_as_one_point_twice() {
+    let dir = scratch("vary-twice");
+    let o = cordon()
+        .args(["sweep", "paper-straight", "--out"])
+        .arg(dir.join("out"))
+        .args(["--runs", "1", "--vary", "control.formation_gain=0.01,1e-2"])
+        .output()
+        .unwrap();
+    refused(&o, &["control.formation_gain", "1e-2", "twice", "0.01"]);
+    assert!(!dir.join("out").exists());
+}
+
+#[test]
+fn a_missing_top_level_key_is_named_not_blamed_on_line_one() {
+    let dir = scratch("missing");
+    let text = STRAIGHT.replacen("duration = 100.0\n", "", 1);
+    let text = text
+        .split_once("name = ")
+        .map(|(_, r)| format!("name = {r}"))
+        .unwrap();
+    let f = write(&dir, "s.toml", &text);
+    let o = cordon().arg("check").arg(&f).output().unwrap();
+    let e = refused(&o, &["duration", "required"]);
+    assert!(!e.contains("name"), "{e}");
+    let o = check_edited(&dir, "gain", "max_speed = 3.0\n", "");
+    refused(&o, &["control.max_speed", "required", "gain.toml:8"]);
+}
+
+#[test]
+fn the_largest_seed_is_accepted_on_the_command_line_as_in_a_file() {
+    let dir = scratch("seed");
+    let text = include_str!("../../../scenarios/paper-circle-noisy.toml")
+        .replace("duration = 60.0", "duration = 1.0")
+        .replace("seed = 7", "seed = 18446744073709551615");
+    let f = write(&dir, "file.toml", &text);
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let o = cordon()
+        .arg("run")
+        .arg(&f)
+        .arg("--out")
+        .arg(&a)
+        .arg("-q")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = cordon()
+        .arg("run")
+        .arg(&f)
+        .arg("--out")
+        .arg(&b)
+        .args(["-q", "--seed", "18446744073709551615"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let read = |d: &Path| std::fs::read_to_string(d.join("timeseries.csv")).unwrap();
+    assert_eq!(read(&a), read(&b));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(b.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["seed"], u64::MAX);
+}
+
+#[test]
+fn a_huge_name_is_refused_before_it_titles_any_plot() {
+    let dir = scratch("name");
+    let long = "n".repeat(2 << 20);
+    let t = Instant::now();
+    let o = check_edited(
+        &dir,
+        "name",
+        "name = \"paper-straight\"",
+        &format!("name = \"{long}\""),
+    );
+    refused(&o, &["name", "2097152 characters"]);
+    assert!(t.elapsed() < Duration::from_secs(10));
+}
+
+#[test]
+fn terminal_numbers_are_shown_to_sensible_precision() {
+    let o = cordon().args(["check", "hexagon"]).output().unwrap();
+    assert!(o.status.success());
+    let s = String::from_utf8_lossy(&o.stdout);
+    // The preset's desired distances are 1.9999999999999998 and the like.
+    assert!(s.contains("desired 2 in (1.75, 2.25)"), "{s}");
+    assert!(!s.contains("1.999999999"), "{s}");
+    no_long_digits(&s);
+}
