@@ -107,7 +107,7 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
     })?;
     // The cyclic-order check holds every triangle: a graph that would have
     // far more than it may is refused before it is built, not after.
-    if triangles > 2.0 * cordon_core::formation::MAX_TRIANGLES as f64 {
+    if triangles > cordon_core::formation::MAX_TRIANGLES as f64 {
         return Err(err(
             if g.neighbours.is_some() {
                 "neighbours"
@@ -188,10 +188,11 @@ fn size(kind: Kind, n: f64, k: f64) -> (f64, f64) {
         // Three edges and two triangles per agent inside the patch.
         Kind::Lattice => (3.0 * n, 2.0 * n),
         // About pi k^2 neighbours each; two of them are linked with
-        // probability 1 - 3 sqrt(3) / (4 pi) (a random geometric graph).
+        // probability 1 - 3 sqrt(3) / (4 pi) in a random geometric graph,
+        // and up to 1 as the link radius takes in the whole disc.
         Kind::Disc => {
             let degree = (std::f64::consts::PI * k * k).min(n - 1.0);
-            let p = 1.0 - 3.0 * 3f64.sqrt() / (4.0 * std::f64::consts::PI);
+            let p = (1.0 - 3.0 * 3f64.sqrt() / (4.0 * std::f64::consts::PI)).max(degree / (n - 1.0).max(1.0));
             (n * degree / 2.0, n * degree * degree * p / 6.0)
         }
     }
