@@ -22,6 +22,8 @@ use cordon_core::generate::{disc, lattice, ring, GenError};
 use cordon_core::Vec2;
 use serde::Deserialize;
 
+use crate::show::num;
+
 /// The raw `[formation]` table.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -64,7 +66,10 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
     let n = g.agents as usize;
     let spacing = g.spacing.unwrap_or(1.0);
     if !(1e-6..=1e6).contains(&spacing) {
-        return Err(err("spacing", format!("must be in [1e-6, 1e6] m, got {spacing}")));
+        return Err(err(
+            "spacing",
+            format!("must be in [1e-6, 1e6] m, got {}", num(spacing)),
+        ));
     }
     let bound = match (g.bounds, g.margin) {
         (Some(_), Some(_)) => {
@@ -74,16 +79,21 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
             ))
         }
         (Some(f), None) if f.is_finite() && f > 0.0 && f < 1.0 => Bound::Fraction(f),
-        (Some(f), None) => return Err(err("bounds", format!("must be in (0, 1), got {f}"))),
+        (Some(f), None) => return Err(err("bounds", format!("must be in (0, 1), got {}", num(f)))),
         (None, Some(m)) if m.is_finite() && m > 0.0 && m < spacing * 1e6 => Bound::Margin(m),
-        (None, Some(m)) => return Err(err("margin", format!("must be a finite number > 0, got {m}"))),
+        (None, Some(m)) => {
+            return Err(err(
+                "margin",
+                format!("must be a finite number in (0, 1e6 spacings), got {}", num(m)),
+            ))
+        }
         (None, None) => Bound::Fraction(0.1),
     };
     if let Some(r) = g.standoff {
         if !(r.is_finite() && r > 0.0 && r < 1e12) {
             return Err(err(
                 "standoff",
-                format!("must be a number in (0, 1e12) m, got {r}"),
+                format!("must be a number in (0, 1e12) m, got {}", num(r)),
             ));
         }
     }
@@ -163,7 +173,7 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
                 } else {
                     "bounds"
                 },
-                format!("edge between agents {a} and {b} (distance {d} m): {e}"),
+                format!("edge between agents {a} and {b} (distance {} m): {e}", num(d)),
             )
         })?;
         edges.push(Edge { a, b, bounds });

@@ -9,14 +9,17 @@ pub const MAX_SCENARIO_BYTES: u64 = 256 << 20;
 
 /// Peak bytes per agent while a formation is built and run: ids, positions,
 /// standoffs, the adjacency offsets, metrics, the simulator's state and the
-/// plot trace, measured on rings and lattices of 2 · 10^5 agents with margin.
+/// plot trace and the time-series header. Fitted, with margin, to the peak
+/// resident memory of `cordon run` on rings of 5 · 10^4 to 2 · 10^5 agents
+/// (1 to 8 neighbours each side) and a disc of 10^5 agents.
 const BYTES_PER_AGENT: f64 = 800.0;
 /// Peak bytes per edge: the generator's pairs, the edge list, both
-/// half-edges, the bound indices, the edge metrics and the edge-once terms.
-const BYTES_PER_EDGE: f64 = 650.0;
+/// half-edges, the bound indices, the edge metrics, the edge-once terms and
+/// the edge's time-series column name.
+const BYTES_PER_EDGE: f64 = 800.0;
 /// Peak bytes per triangle: its indices, its orientation sign, and the list
 /// doubling as it grows.
-const BYTES_PER_TRIANGLE: f64 = 28.0;
+const BYTES_PER_TRIANGLE: f64 = 40.0;
 
 /// Bytes a run of `agents` agents, `edges` edges and about `triangles`
 /// triangles holds at its peak (the triangles are capped at what a

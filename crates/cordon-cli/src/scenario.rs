@@ -690,7 +690,7 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
             if (duration * rate).round() < 1.0 {
                 return Err(ctx.err(
                     "control.rate",
-                    format!("duration * rate = {} gives no control step", duration * rate),
+                    format!("duration * rate = {} gives no control step", num(duration * rate)),
                 ));
             }
             if (duration * rate).round() > MAX_STEPS {
@@ -807,9 +807,10 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
         return Err(ctx.err(
             field,
             format!(
-                "target speed {target_speed} m/s is at or above control.max_speed = {} m/s, so the agents cannot keep up \
+                "target speed {} m/s is at or above control.max_speed = {} m/s, so the agents cannot keep up \
                  (Theorem 1 needs |v_T| < u_max); set target.allow_fast = true to run it anyway",
-                control.max_speed
+                num(target_speed),
+                num(control.max_speed)
             ),
         ));
     }
@@ -875,9 +876,12 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
                 return Err(ctx.err(
                     field,
                     format!(
-                        "initial distance {d:.6} m between {} and {} is outside (lower, upper) = ({}, {}); \
+                        "initial distance {} m between {} and {} is outside (lower, upper) = {}; \
                          the BLF law needs every edge to start inside its bounds (Theorem 1)",
-                        agent_ids[e.a], agent_ids[e.b], e.bounds.lower, e.bounds.upper
+                        num(d),
+                        agent_ids[e.a],
+                        agent_ids[e.b],
+                        crate::show::pair(e.bounds.lower, e.bounds.upper)
                     ),
                 ));
             }
@@ -1061,9 +1065,17 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
         finite(ctx, &f("upper"), e.upper)?;
         let bounds = EdgeBounds::new(e.desired, e.lower, e.upper).map_err(|b| match b {
             BoundsError::NonFinite => ctx.err(f("desired"), "must be finite"),
-            BoundsError::LowerNotPositive { .. } => ctx.err(f("lower"), b.to_string()),
-            BoundsError::LowerNotBelowDesired { .. } => ctx.err(f("lower"), b.to_string()),
-            BoundsError::DesiredNotBelowUpper { .. } => ctx.err(f("desired"), b.to_string()),
+            BoundsError::LowerNotPositive { lower } => {
+                ctx.err(f("lower"), format!("lower = {} must be > 0", num(lower)))
+            }
+            BoundsError::LowerNotBelowDesired { lower, desired } => ctx.err(
+                f("lower"),
+                format!("lower = {} must be < desired = {}", num(lower), num(desired)),
+            ),
+            BoundsError::DesiredNotBelowUpper { desired, upper } => ctx.err(
+                f("desired"),
+                format!("desired = {} must be < upper = {}", num(desired), num(upper)),
+            ),
         })?;
         edges.push(Edge {
             a: ends[0],
