@@ -549,6 +549,15 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
     }
     check_out_dir(&args.out, SWEEP_FILES).map_err(AppError::Input)?;
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads).max(1);
+    // Each worker holds a grid point's scenario and the copy its run steps.
+    let f = &first.formation;
+    let per_run =
+        crate::limits::bytes_needed(f.len() as f64, f.edges().len() as f64, f.triangles().len() as f64);
+    crate::limits::check_memory(per_run * (2 * threads + 1) as f64).map_err(|m| {
+        AppError::Input(format!(
+            "--threads {threads}: {m} ({threads} runs at once); use fewer threads"
+        ))
+    })?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()

@@ -617,3 +617,20 @@ fn terminal_numbers_are_shown_to_sensible_precision() {
     assert!(!s.contains("1.999999999"), "{s}");
     no_long_digits(&s);
 }
+
+#[test]
+fn a_sweep_whose_parallel_runs_exceed_the_memory_is_refused_before_running() {
+    let dir = scratch("sweep-memory");
+    let f = write(&dir, "ring.toml", &generated("kind = \"ring\"\nagents = 100000"));
+    let out = dir.join("out");
+    let o = cordon()
+        .args(["sweep"])
+        .arg(&f)
+        .arg("--out")
+        .arg(&out)
+        .args(["--runs", "1", "--threads", "1024", "-q"])
+        .output()
+        .unwrap();
+    refused(&o, &["--threads 1024", "memory", "fewer threads"]);
+    assert!(!out.exists());
+}
