@@ -1,8 +1,11 @@
 //! # cordon-cli
 //!
 //! The `cordon` command as a library: scenario files ([`scenario`]),
-//! formation generators ([`generate`]), running them ([`runner`]), output
-//! files ([`output`]) and plots ([`plot`]). The binary is glue over these.
+//! formation generators ([`generate`]) and the memory they need
+//! ([`limits`]), running them ([`runner`], [`sweep`]), output files
+//! ([`output`]) written all or nothing ([`staging`]), signals
+//! ([`interrupt`]), numbers on the terminal ([`show`]) and plots ([`plot`]).
+//! The binary is glue over these.
 
 /// Writes `text` to standard output and flushes it. A closed pipe
 /// (`cordon ... | head`) ends the output quietly; any other write error (a

@@ -544,6 +544,9 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
     interrupt::cooperative(true);
     // Validate every grid point before anything runs or is written.
     let (kept, plans, first) = validate_points(args, &axes, &points, MAX_KEPT_BYTES)?;
+    if interrupt::stopped() {
+        interrupt::abandon();
+    }
     if first.noise.is_none() && args.runs > 1 && !args.quiet {
         eprintln!("warning: the scenario has no [noise]: every seed gives the same run");
     }
