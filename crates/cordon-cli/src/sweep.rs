@@ -272,11 +272,11 @@ impl Recorder<2> for Poll<'_> {
     }
 }
 
-/// Steps between two polls of the stop flag: about 2.5 · 10^5 agent-steps, so a
+/// Steps between two polls of the stop flag: about 5 · 10^4 agent-steps, so a
 /// poll (one evaluation of the distances, O(N + E)) costs under 1.6 % of
 /// a step's work however large the formation.
 fn poll_every(sc: &Scenario) -> usize {
-    (250_000 / sc.formation.len().max(1)).max(64)
+    (50_000 / sc.formation.len().max(1)).max(64)
 }
 
 /// Runs seed `i` of grid point `point`; `None` when `stop` ended it first.

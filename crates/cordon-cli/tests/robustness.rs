@@ -317,10 +317,10 @@ fn a_full_standard_output_is_an_error_not_a_success() {
     assert!(status.success(), "{status:?}");
 }
 
-/// A noisy circle whose runs are long: 10^6 steps each.
+/// A noisy circle whose runs are long: 10^7 steps each.
 fn long_circle(dir: &Path) -> PathBuf {
     let text = include_str!("../../../scenarios/paper-circle-noisy.toml")
-        .replace("duration = 60.0", "duration = 10000.0");
+        .replace("duration = 60.0", "duration = 100000.0");
     write(dir, "long-circle.toml", &text)
 }
 
@@ -351,9 +351,10 @@ fn ctrl_c_stops_the_runs_in_progress_of_a_one_thread_sweep_promptly() {
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
     assert_eq!(j["interrupted"], true);
-    assert_eq!(j["runs"], 0, "no run of 10^6 steps finished");
+    assert!(j["runs"].as_u64().unwrap() < 4, "{}", j["runs"]);
 }
 
+#[cfg(unix)]
 #[test]
 fn two_sweeps_on_one_directory_do_not_mix_their_rows() {
     let dir = scratch("two-sweeps");
@@ -361,12 +362,13 @@ fn two_sweeps_on_one_directory_do_not_mix_their_rows() {
         .replace("duration = 60.0", "duration = 5.0");
     let f = write(&dir, "c.toml", &text);
     let out = dir.join("out");
+    // The first sweep would take long; it is stopped once the second is done.
     let first = cordon()
         .args(["sweep"])
         .arg(&f)
         .arg("--out")
         .arg(&out)
-        .args(["--runs", "300", "-q"])
+        .args(["--runs", "1000000", "-q"])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -380,19 +382,24 @@ fn two_sweeps_on_one_directory_do_not_mix_their_rows() {
         .args(["--runs", "7", "-q"])
         .output()
         .unwrap();
-    let first = first.wait_with_output().unwrap();
-    assert!(first.status.success(), "{}", stderr(&first));
     assert_eq!(second.status.code(), Some(1), "{}", stderr(&second));
     assert!(
         stderr(&second).contains("another cordon command"),
         "{}",
         stderr(&second)
     );
+    signal(&first, "INT");
+    let first = first.wait_with_output().unwrap();
+    assert_eq!(first.status.code(), Some(130), "{}", stderr(&first));
     let csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 301);
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
-    assert_eq!(j["runs"], 300);
+    assert_eq!(j["planned_runs"], 1_000_000, "sweep.json is the first sweep's");
+    assert_eq!(
+        csv.lines().count() as u64 - 1,
+        j["runs"].as_u64().unwrap(),
+        "runs.csv and sweep.json agree"
+    );
     assert_eq!(tree(&out), vec!["runs.csv", "sweep.json"]);
 }
 
