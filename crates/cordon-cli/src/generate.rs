@@ -22,6 +22,8 @@ use cordon_core::generate::{disc, lattice, ring, GenError};
 use cordon_core::Vec2;
 use serde::Deserialize;
 
+use crate::show::num;
+
 /// The raw `[formation]` table.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -64,7 +66,10 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
     let n = g.agents as usize;
     let spacing = g.spacing.unwrap_or(1.0);
     if !(1e-6..=1e6).contains(&spacing) {
-        return Err(err("spacing", format!("must be in [1e-6, 1e6] m, got {spacing}")));
+        return Err(err(
+            "spacing",
+            format!("must be in [1e-6, 1e6] m, got {}", num(spacing)),
+        ));
     }
     let bound = match (g.bounds, g.margin) {
         (Some(_), Some(_)) => {
@@ -74,16 +79,21 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
             ))
         }
         (Some(f), None) if f.is_finite() && f > 0.0 && f < 1.0 => Bound::Fraction(f),
-        (Some(f), None) => return Err(err("bounds", format!("must be in (0, 1), got {f}"))),
+        (Some(f), None) => return Err(err("bounds", format!("must be in (0, 1), got {}", num(f)))),
         (None, Some(m)) if m.is_finite() && m > 0.0 && m < spacing * 1e6 => Bound::Margin(m),
-        (None, Some(m)) => return Err(err("margin", format!("must be a finite number > 0, got {m}"))),
+        (None, Some(m)) => {
+            return Err(err(
+                "margin",
+                format!("must be a finite number in (0, 1e6 spacings), got {}", num(m)),
+            ))
+        }
         (None, None) => Bound::Fraction(0.1),
     };
     if let Some(r) = g.standoff {
         if !(r.is_finite() && r > 0.0 && r < 1e12) {
             return Err(err(
                 "standoff",
-                format!("must be a number in (0, 1e12) m, got {r}"),
+                format!("must be a number in (0, 1e12) m, got {}", num(r)),
             ));
         }
     }
@@ -92,6 +102,35 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
         Kind::Lattice => 1,
         Kind::Disc => 2,
     });
+    // The memory the formation will need, before any of it is built.
+    let (edges, triangles) = size(g.kind, n as f64, k as f64);
+    crate::limits::check_memory(crate::limits::bytes_needed(n as f64, edges, triangles)).map_err(|m| {
+        let field = if g.neighbours.is_some() && edges > n as f64 {
+            "neighbours"
+        } else {
+            "agents"
+        };
+        err(
+            field,
+            format!("{m} ({n} agents, about {edges:.3e} edges and {triangles:.3e} triangles)"),
+        )
+    })?;
+    // The cyclic-order check holds every triangle: a graph that would have
+    // far more than it may is refused before it is built, not after.
+    if triangles > cordon_core::formation::MAX_TRIANGLES as f64 {
+        return Err(err(
+            if g.neighbours.is_some() {
+                "neighbours"
+            } else {
+                "agents"
+            },
+            format!(
+                "the graph would have about {triangles:.3e} triangles, more than the {:e} whose \
+                 orientation a run can track",
+                cordon_core::formation::MAX_TRIANGLES as f64
+            ),
+        ));
+    }
     let (positions, pairs) = match g.kind {
         Kind::Ring => ring(n, k, spacing)?,
         Kind::Lattice => {
@@ -134,7 +173,7 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
                 } else {
                     "bounds"
                 },
-                format!("edge between agents {a} and {b} (distance {d} m): {e}"),
+                format!("edge between agents {a} and {b} (distance {} m): {e}", num(d)),
             )
         })?;
         edges.push(Edge { a, b, bounds });
@@ -148,6 +187,25 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
         .collect();
     let ids = (0..n).map(|i| format!("A{}", i + 1)).collect();
     Ok((ids, positions, standoffs, edges))
+}
+
+/// About how many edges and triangles a generated formation of `n` agents
+/// has, from its kind and `neighbours` = `k` alone.
+fn size(kind: Kind, n: f64, k: f64) -> (f64, f64) {
+    match kind {
+        // Offsets 1..k: N k edges; a triangle per pair of offsets a + b <= k.
+        Kind::Ring => (n * k.min(n), n * k.min(n) * (k.min(n) - 1.0) / 2.0),
+        // Three edges and two triangles per agent inside the patch.
+        Kind::Lattice => (3.0 * n, 2.0 * n),
+        // About pi k^2 neighbours each; two of them are linked with
+        // probability 1 - 3 sqrt(3) / (4 pi) in a random geometric graph,
+        // and up to 1 as the link radius takes in the whole disc.
+        Kind::Disc => {
+            let degree = (std::f64::consts::PI * k * k).min(n - 1.0);
+            let p = (1.0 - 3.0 * 3f64.sqrt() / (4.0 * std::f64::consts::PI)).max(degree / (n - 1.0).max(1.0));
+            (n * degree / 2.0, n * degree * degree * p / 6.0)
+        }
+    }
 }
 
 #[derive(Clone, Copy)]

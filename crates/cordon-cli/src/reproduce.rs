@@ -14,9 +14,9 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use crate::app::{self, AppError};
-use crate::output::Staging;
 use crate::plot::{colour, perr, register_font, save_rgb, FONT};
 use crate::scenario::{LawKind, Overrides};
+use crate::staging::{check_out_dir, Staging, RUN_FILES};
 
 /// Options of `cordon vehicle step`.
 pub struct StepArgs {
@@ -98,7 +98,7 @@ pub fn step(args: &StepArgs) -> Result<(), AppError> {
             "--physics-rate must be in [100, 20000] Hz".into(),
         ));
     }
-    crate::output::check_out_dir(&args.out).map_err(AppError::Input)?;
+    check_out_dir(&args.out, STEP_FILES).map_err(AppError::Input)?;
     let r = velocity_step(&airframe, &params, sp, 4.0, 3.0, args.duration, args.physics_rate);
     let mut stage = Staging::new(&args.out, STEP_FILES)?;
     let json = StepJson {
@@ -131,8 +131,8 @@ pub fn step(args: &StepArgs) -> Result<(), AppError> {
         100.0 * r.steady_state_error,
         r.hover_thrust,
         r.hover_command
-    );
-    outln!("  wrote {}: step.json, step.png", args.out.display());
+    )?;
+    outln!("  wrote {}: step.json, step.png", args.out.display())?;
     Ok(())
 }
 
@@ -290,9 +290,23 @@ fn check(claim: &Claim, o: &Outcome) -> Vec<String> {
 /// The names `cordon reproduce tables` writes at the top of its directory.
 pub const TABLE_FILES: &[&str] = &["tables.md", "tables.json"];
 
-/// `cordon reproduce tables`.
+/// The relative names `cordon reproduce tables` owns: its tables and each
+/// row's run in its own directory.
+pub fn table_names() -> Vec<String> {
+    let mut v: Vec<String> = TABLE_FILES.iter().map(|s| s.to_string()).collect();
+    let mut dirs: Vec<String> = ROWS.iter().map(|(t, c, _)| format!("table{t}-case{c}")).collect();
+    dirs.push("table1-case4-qlf".into());
+    for d in dirs {
+        v.extend(RUN_FILES.iter().map(|f| format!("{d}/{f}")));
+    }
+    v
+}
+
+/// `cordon reproduce tables`: every file staged and moved into place only
+/// once all rows have run.
 pub fn tables(out: &Path, quiet: bool) -> Result<(), AppError> {
-    crate::output::check_out_dir(out).map_err(AppError::Input)?;
+    let owned = table_names();
+    check_out_dir(out, &owned).map_err(AppError::Input)?;
     // Validate every row first.
     let mut rows = Vec::new();
     for (t, c, claim) in ROWS {
@@ -307,7 +321,7 @@ pub fn tables(out: &Path, quiet: bool) -> Result<(), AppError> {
             ..Overrides::default()
         },
     )?;
-    let mut stage = Staging::new(out, TABLE_FILES)?;
+    let mut stage = Staging::new(out, &owned)?;
     let mut json = Vec::new();
     let mut md = String::new();
     let _ = writeln!(md, "# The paper's Tables 1-3 on cordon's hexarotors\n");
@@ -321,10 +335,8 @@ pub fn tables(out: &Path, quiet: bool) -> Result<(), AppError> {
     );
     let fmt_t = |v: Option<f64>| v.map_or("never".to_string(), |v| format!("{v:.1}"));
     let mut blf_case4_settle = None;
-    let mut subs = Vec::new();
     for (t, c, claim, name, sc) in &rows {
-        let sub = out.join(name);
-        let (report, vehicle) = app::run_vehicle_into_dir(sc, &sub)?;
+        let (_, vehicle) = app::run_vehicle_into(sc, &mut stage, &format!("{name}/"))?;
         let o = vehicle.outcome;
         if (*t, *c) == (1, 4) {
             blf_case4_settle = Some(o.settle_time);
@@ -355,7 +367,6 @@ pub fn tables(out: &Path, quiet: bool) -> Result<(), AppError> {
             agrees,
             disagreements: d,
         });
-        subs.push(report.steps);
         if !quiet {
             outln!(
                 "{name}: {}",
@@ -364,12 +375,11 @@ pub fn tables(out: &Path, quiet: bool) -> Result<(), AppError> {
                 } else {
                     "differs from the paper"
                 }
-            );
+            )?;
         }
     }
     // BLF beside QLF on Table 1 case 4 (Fig. ROS_sim).
-    let sub = out.join("table1-case4-qlf");
-    let (_, vq) = app::run_vehicle_into_dir(&qlf, &sub)?;
+    let (_, vq) = app::run_vehicle_into(&qlf, &mut stage, "table1-case4-qlf/")?;
     let oq = vq.outcome;
     let slower = match (blf_case4_settle.flatten(), oq.settle_time) {
         (Some(b), Some(q)) => q > b,
@@ -416,11 +426,11 @@ pub fn tables(out: &Path, quiet: bool) -> Result<(), AppError> {
     stage.write("tables.md", md.as_bytes())?;
     stage.commit()?;
     if !quiet {
-        out!("{md}");
+        out!("{md}")?;
         outln!(
             "wrote {}: tables.md, tables.json and one directory per row",
             out.display()
-        );
+        )?;
     }
     Ok(())
 }
