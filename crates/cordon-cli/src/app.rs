@@ -207,7 +207,7 @@ pub fn run(args: &RunArgs) -> Result<(), AppError> {
     check_out_dir(&args.out).map_err(AppError::Input)?;
     report_graph(&sc);
     let mut stage = Staging::new(&args.out, RUN_FILES)?;
-    let title = format!("{} ({})", sc.name, sc.law.as_str().to_uppercase());
+    let title = plot::run_title(&sc.name, sc.law.as_str());
     let (report, _) = run_into(&sc, &mut stage, args.animate, &title)?;
     let written = stage.commit()?;
     if !args.quiet {
@@ -378,7 +378,7 @@ pub fn compare(args: &CompareArgs) -> Result<(), AppError> {
     for sc in &scenarios {
         let sub = args.out.join(sc.law.as_str());
         let mut sub_stage = Staging::new(&sub, RUN_FILES)?;
-        let title = format!("{} ({})", sc.name, sc.law.as_str().to_uppercase());
+        let title = plot::run_title(&sc.name, sc.law.as_str());
         let (report, trace) = run_into(sc, &mut sub_stage, args.animate, &title)?;
         results.push((sc, report, trace, sub_stage, title));
     }

@@ -140,15 +140,86 @@ pub fn check_out_dir(dir: &Path) -> std::result::Result<(), String> {
     Ok(())
 }
 
+/// Rows a continuous-time run writes at most (beside the last): at most
+/// one solver step in each interval `[i, i + 1) · duration / 10⁴`.
+pub const CONTINUOUS_ROWS: usize = 10_000;
+
+/// An agent id as it appears in a column name: unchanged when it is made of
+/// ASCII letters, digits and `.` only; otherwise every byte outside that
+/// set is written `%XX` (upper-case hexadecimal, as in URLs). The encoding
+/// is injective and its output holds no `_` or `-`, so column names built
+/// from it are unambiguous whatever the ids (the ids `t`, `target` and `W`
+/// are reserved).
+pub fn column_id(id: &str) -> String {
+    let plain = |b: u8| b.is_ascii_alphanumeric() || b == b'.';
+    let mut out = String::with_capacity(id.len());
+    for b in id.bytes() {
+        if plain(b) {
+            out.push(b as char);
+        } else {
+            out.push_str(&format!("%{b:02X}"));
+        }
+    }
+    out
+}
+
+/// The header of `timeseries.csv` for `scenario` (see [`CsvRecorder`]).
+pub fn timeseries_header(scenario: &Scenario) -> Vec<String> {
+    let mut header: Vec<String> = ["t", "target_x", "target_y", "target_vx", "target_vy"]
+        .into_iter()
+        .map(String::from)
+        .collect();
+    let noisy = scenario.noise.is_some();
+    let ids: Vec<String> = scenario.agent_ids.iter().map(|id| column_id(id)).collect();
+    for id in &ids {
+        for s in ["x", "y", "ux", "uy", "sat", "dT"] {
+            header.push(format!("{id}_{s}"));
+        }
+        if noisy {
+            header.push(format!("{id}_mT"));
+        }
+    }
+    for e in scenario.formation.edges() {
+        let (a, b) = (&ids[e.a], &ids[e.b]);
+        header.push(format!("d_{a}-{b}"));
+        header.push(format!("margin_{a}-{b}"));
+        if noisy {
+            header.push(format!("dm_{a}-{b}"));
+            header.push(format!("dm_{b}-{a}"));
+        }
+    }
+    header.push("W".into());
+    header
+}
+
 /// Streams every recorded instant to CSV as it comes; memory stays O(N + E).
 ///
-/// Columns: `t` (s); `target_x`, `target_y` (m); for each agent `ID`:
-/// `ID_x`, `ID_y` (m), `ID_ux`, `ID_uy` (m/s, saturated command held from
-/// `t`), `ID_dT` (m, distance to the target); for each edge `A-B`:
-/// `d_A-B` (m); `W` (empty where undefined).
+/// Columns (agent ids as [`column_id`] writes them):
+/// * `t` (s); `target_x`, `target_y` (m); `target_vx`, `target_vy` (m/s,
+///   the true target velocity);
+/// * per agent `ID`: `ID_x`, `ID_y` (m); `ID_ux`, `ID_uy` (m/s, saturated
+///   command held from `t`); `ID_sat` (1 when that command is at the speed
+///   limit, |u| ≥ u_max (1 − 10⁻¹²), else 0); `ID_dT` (m, true distance to
+///   the target); with noise, `ID_mT` (m, the distance to the target the
+///   agent measured);
+/// * per edge `A-B`: `d_A-B` (m, true distance); `margin_A-B` (m,
+///   min(d − lower, upper − d), negative outside the bounds); with noise,
+///   `dm_A-B` (m, the distance to B that A measured) and `dm_B-A`;
+/// * `W` (empty where undefined).
+///
+/// In continuous time, rows come at accepted solver steps (every
+/// `output.every`-th): the first step in each interval of
+/// `duration /` [`CONTINUOUS_ROWS`] s, and always the last.
 pub struct CsvRecorder<W: Write> {
     w: csv::Writer<W>,
     buf: ryu::Buffer,
+    max_speed2: f64,
+    bounds: Vec<cordon_core::formation::EdgeBounds>,
+    /// Half-edge slots of (A measuring B, B measuring A) per edge, with noise.
+    slots: Option<Vec<[usize; 2]>>,
+    /// Continuous time: the least spacing of rows (s) and the next row time.
+    spacing: Option<f64>,
+    next: f64,
 }
 
 impl<W: Write> CsvRecorder<W> {
@@ -157,21 +228,31 @@ impl<W: Write> CsvRecorder<W> {
         let mut w = csv::WriterBuilder::new()
             .buffer_capacity(1 << 16)
             .from_writer(inner);
-        let mut header = vec!["t".to_string(), "target_x".into(), "target_y".into()];
-        for id in &scenario.agent_ids {
-            for s in ["x", "y", "ux", "uy", "dT"] {
-                header.push(format!("{id}_{s}"));
-            }
-        }
-        for e in scenario.formation.edges() {
-            let [a, b] = scenario.edge_ids(e);
-            header.push(format!("d_{a}-{b}"));
-        }
-        header.push("W".into());
-        w.write_record(&header)?;
+        w.write_record(timeseries_header(scenario))?;
+        let f = &scenario.formation;
+        let slot = |k: usize, j: usize| -> usize {
+            let ids = f.neighbour_ids(k);
+            f.offsets()[k] + ids.iter().position(|&n| n as usize == j).unwrap_or(0)
+        };
+        let slots = scenario.noise.is_some().then(|| {
+            f.edges()
+                .iter()
+                .map(|e| [slot(e.a, e.b), slot(e.b, e.a)])
+                .collect()
+        });
+        let spacing = match scenario.timing {
+            Timing::Continuous { .. } => Some(scenario.duration / CONTINUOUS_ROWS as f64),
+            Timing::Sampled { .. } => None,
+        };
+        let m = scenario.control.max_speed * (1.0 - 1e-12);
         Ok(Self {
             w,
             buf: ryu::Buffer::new(),
+            max_speed2: m * m,
+            bounds: f.edges().iter().map(|e| e.bounds).collect(),
+            slots,
+            spacing,
+            next: 0.0,
         })
     }
 
@@ -194,24 +275,52 @@ impl<W: Write> CsvRecorder<W> {
 
 impl<W: Write> Recorder<2> for CsvRecorder<W> {
     fn record(&mut self, f: &Frame<'_, 2>) -> Result<(), RecordError> {
+        if let Some(dt) = self.spacing {
+            if f.applied && f.t < self.next {
+                return Ok(());
+            }
+            self.next = (f.t / dt).floor() * dt + dt;
+        }
+        let noisy = self.slots.is_some();
         let mut go = || -> csv::Result<()> {
             self.num(f.t)?;
-            self.num(f.target_position[0])?;
-            self.num(f.target_position[1])?;
+            for v in [f.target_position, f.target_velocity] {
+                self.num(v[0])?;
+                self.num(v[1])?;
+            }
             for k in 0..f.positions.len() {
+                let u = f.commands[k];
                 self.num(f.positions[k][0])?;
                 self.num(f.positions[k][1])?;
-                self.num(f.commands[k][0])?;
-                self.num(f.commands[k][1])?;
+                self.num(u[0])?;
+                self.num(u[1])?;
+                self.w.write_field(if u.norm_squared() >= self.max_speed2 {
+                    "1"
+                } else {
+                    "0"
+                })?;
                 self.num(f.target_distances[k])?;
+                if noisy {
+                    self.num(f.measured.map_or(f64::NAN, |m| m.target_distances[k]))?;
+                }
             }
-            for &d in f.edge_distances {
+            for (i, &d) in f.edge_distances.iter().enumerate() {
                 self.num(d)?;
+                self.num(self.bounds[i].margin_at(d))?;
+                if let Some([ab, ba]) = self.slots.as_ref().map(|s| s[i]) {
+                    let m = f.measured.map(|m| m.neighbour_distances);
+                    self.num(m.map_or(f64::NAN, |m| m[ab]))?;
+                    self.num(m.map_or(f64::NAN, |m| m[ba]))?;
+                }
             }
             self.num(f.lyapunov.unwrap_or(f64::NAN))?;
             self.w.write_record(None::<&[u8]>)
         };
         go().map_err(|e| RecordError(Box::new(e)))
+    }
+
+    fn wants_measurements(&self) -> bool {
+        self.slots.is_some()
     }
 }
 

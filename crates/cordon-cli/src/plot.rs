@@ -62,6 +62,24 @@ fn colour(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
 }
 
+/// Characters of a scenario name that plot titles show at most.
+pub const TITLE_CHARS: usize = 60;
+
+/// `name` as a plot title shows it: at most [`TITLE_CHARS`] characters,
+/// cut with an ellipsis (a long name would cost its length in glyph
+/// lookups for every caption drawn).
+pub fn short_name(name: &str) -> String {
+    match name.char_indices().nth(TITLE_CHARS) {
+        Some((i, _)) => format!("{}…", &name[..i]),
+        None => name.to_string(),
+    }
+}
+
+/// The panel title of a run of scenario `name` under `law`.
+pub fn run_title(name: &str, law: &str) -> String {
+    format!("{} ({})", short_name(name), law.to_uppercase())
+}
+
 /// One run to draw.
 pub struct Run<'a> {
     /// Panel title.
@@ -881,6 +899,7 @@ pub fn write_sweep_line(
     runs: usize,
 ) -> Result<()> {
     register_font();
+    let name = &short_name(name);
     let (w, h) = (1100u32, 900u32);
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
@@ -988,6 +1007,7 @@ pub fn write_sweep_heatmap(
     runs: usize,
 ) -> Result<()> {
     register_font();
+    let name = &short_name(name);
     let (w, h) = (1500u32, 720u32);
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
@@ -1072,4 +1092,18 @@ pub fn write_sweep_heatmap(
         root.present().map_err(perr)?;
     }
     save_rgb(path, &buf, w, h)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plot_titles_cut_long_scenario_names() {
+        let long = "é".repeat(1 << 20);
+        let t = run_title(&long, "blf");
+        assert_eq!(t.chars().count(), TITLE_CHARS + 1 + " (BLF)".len());
+        assert!(t.ends_with("… (BLF)"));
+        assert_eq!(run_title("paper-straight", "qlf"), "paper-straight (QLF)");
+    }
 }

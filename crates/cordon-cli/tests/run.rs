@@ -97,8 +97,13 @@ fn run_writes_the_contract_summary_timeseries_and_plots() {
     let ts = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
     let mut lines = ts.lines();
     let header = lines.next().unwrap();
-    assert!(header.starts_with("t,target_x,target_y,A1_x,A1_y,A1_ux,A1_uy,A1_dT"));
-    assert!(header.ends_with("d_A1-A2,d_A2-A3,d_A3-A1,W"));
+    assert_eq!(
+        header,
+        "t,target_x,target_y,target_vx,target_vy,\
+         A1_x,A1_y,A1_ux,A1_uy,A1_sat,A1_dT,A2_x,A2_y,A2_ux,A2_uy,A2_sat,A2_dT,\
+         A3_x,A3_y,A3_ux,A3_uy,A3_sat,A3_dT,\
+         d_A1-A2,margin_A1-A2,d_A2-A3,margin_A2-A3,d_A3-A1,margin_A3-A1,W"
+    );
     assert_eq!(lines.count(), 10_001);
     for f in ["distances.png", "trajectories.png", "controls.png"] {
         assert!(is_png(&out.join(f)), "{f}");
@@ -370,4 +375,160 @@ fn loose_solver_tolerance_still_keeps_blf_bounds_in_continuous_mode() {
     run_ok(&["run", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"]);
     let s = json(&out.join("summary.json"));
     assert_eq!(s["bounds_violated"], false, "A1-A2 min {}", s["edges"][0]["min"]);
+}
+
+/// The time series as a header and rows of numbers (empty fields as NaN).
+fn read_series(path: &std::path::Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap_or(f64::NAN)).collect())
+        .collect();
+    (header, rows)
+}
+
+fn col(header: &[String], name: &str) -> usize {
+    header
+        .iter()
+        .position(|h| h == name)
+        .unwrap_or_else(|| panic!("no column {name} in {header:?}"))
+}
+
+#[test]
+fn timeseries_columns_stay_unambiguous_for_ids_with_dashes_and_underscores() {
+    let dir = scratch("ids");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = r#"
+name = "ids"
+duration = 0.5
+[control]
+target_gain = 0.03
+formation_gain = 0.01
+max_speed = 3.0
+rate = 10.0
+[target]
+motion = "stationary"
+position = [0.0, 0.0]
+[[agents]]
+id = "A"
+position = [2.0, 0.0]
+standoff = 2.0
+[[agents]]
+id = "C_x"
+position = [0.0, 2.0]
+standoff = 2.0
+[[agents]]
+id = "d_A-C"
+position = [-2.0, 0.0]
+standoff = 2.0
+[[agents]]
+id = "x y"
+position = [0.0, -2.0]
+standoff = 2.0
+[[edges]]
+between = ["A", "C_x"]
+desired = 2.8284271247461903
+lower = 2.0
+upper = 4.0
+[[edges]]
+between = ["d_A-C", "x y"]
+desired = 2.8284271247461903
+lower = 2.0
+upper = 4.0
+[output]
+plots = false
+"#;
+    let f = dir.join("s.toml");
+    std::fs::write(&f, text).unwrap();
+    let out = dir.join("out");
+    run_ok(&["run", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"]);
+    let (header, rows) = read_series(&out.join("timeseries.csv"));
+    let distinct: std::collections::HashSet<&String> = header.iter().collect();
+    assert_eq!(distinct.len(), header.len(), "repeated column in {header:?}");
+    for name in [
+        "A_x",
+        "C%5Fx_x",
+        "d%5FA%2DC_x",
+        "x%20y_x",
+        "d_A-C%5Fx",
+        "margin_A-C%5Fx",
+        "d_d%5FA%2DC-x%20y",
+    ] {
+        col(&header, name);
+    }
+    assert!(rows.iter().all(|r| r.len() == header.len()));
+    // The edge A-C_x starts at 2 sqrt(2).
+    let d = rows[0][col(&header, "d_A-C%5Fx")];
+    assert!((d - 8f64.sqrt()).abs() < 1e-12, "{d}");
+}
+
+#[test]
+fn timeseries_records_target_velocity_margins_and_saturation() {
+    let out = scratch("ts-columns");
+    run_ok(&["run", "paper-straight", "--out", out.to_str().unwrap(), "-q"]);
+    let (h, rows) = read_series(&out.join("timeseries.csv"));
+    let (vx, vy) = (col(&h, "target_vx"), col(&h, "target_vy"));
+    let (d, m) = (col(&h, "d_A1-A2"), col(&h, "margin_A1-A2"));
+    let (ux, uy, sat) = (col(&h, "A2_ux"), col(&h, "A2_uy"), col(&h, "A2_sat"));
+    let mut saturated = 0;
+    for r in &rows {
+        assert_eq!((r[vx], r[vy]), (0.2, 0.2));
+        assert_eq!(r[m], (r[d] - 1.8).min(2.2 - r[d]));
+        let speed = r[ux].hypot(r[uy]);
+        assert_eq!(
+            r[sat] == 1.0,
+            speed > 3.0 * (1.0 - 1e-9),
+            "|u| = {speed}, sat = {}",
+            r[sat]
+        );
+        saturated += r[sat] as usize;
+    }
+    // The agents start far from their standoff and saturate at first, then not.
+    assert!(rows[0][sat] == 1.0 && rows.last().unwrap()[sat] == 0.0);
+    assert!(saturated > 0 && saturated < rows.len());
+}
+
+#[test]
+fn timeseries_holds_each_agents_measured_distances_beside_the_true_ones() {
+    let out = scratch("ts-measured");
+    run_ok(&["run", "paper-circle-noisy", "--out", out.to_str().unwrap(), "-q"]);
+    let (h, rows) = read_series(&out.join("timeseries.csv"));
+    let d = col(&h, "d_A1-A2");
+    let (ab, ba) = (col(&h, "dm_A1-A2"), col(&h, "dm_A2-A1"));
+    let (dt, mt) = (col(&h, "A1_dT"), col(&h, "A1_mT"));
+    let sd = |k: usize, truth: usize| {
+        let e: Vec<f64> = rows.iter().map(|r| r[k] - r[truth]).collect();
+        (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt()
+    };
+    // The scenario's distance noise is 0.02 m, drawn by each end separately.
+    for (k, truth) in [(ab, d), (ba, d), (mt, dt)] {
+        let s = sd(k, truth);
+        assert!((0.018..0.022).contains(&s), "{} error sd {s}", h[k]);
+    }
+    assert!(rows.iter().filter(|r| r[ab] != r[ba]).count() > rows.len() - 2);
+}
+
+#[test]
+fn continuous_time_series_is_bounded_in_rows() {
+    let dir = scratch("ts-continuous");
+    std::fs::create_dir_all(&dir).unwrap();
+    // Small steps forced by max_step: 40,000 solver steps in 4 s.
+    let text = include_str!("../../../scenarios/paper-straight.toml")
+        .replace("duration = 100.0", "duration = 4.0")
+        .replace("rate = 100.0", "max_step = 1e-4")
+        + "\n[output]\nplots = false\n";
+    let f = dir.join("s.toml");
+    std::fs::write(&f, text).unwrap();
+    let out = dir.join("out");
+    run_ok(&["run", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"]);
+    let steps = json(&out.join("summary.json"))["steps"].as_u64().unwrap();
+    assert!(steps >= 40_000, "{steps} steps");
+    let (_, rows) = read_series(&out.join("timeseries.csv"));
+    assert!(rows.len() <= 10_002 && rows.len() > 9_000, "{} rows", rows.len());
+    let t: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+    assert_eq!((t[0], *t.last().unwrap()), (0.0, 4.0));
+    // At most one row in each interval of duration / 10^4, except the last.
+    let slot = |t: f64| (t / (4.0 / 10_000.0)).floor();
+    assert!(t[..t.len() - 1].windows(2).all(|w| slot(w[1]) > slot(w[0])));
 }

@@ -43,6 +43,22 @@ pub struct Frame<'a, const D: usize> {
     pub full: bool,
     /// Whether `commands` are applied after this instant (false at the end).
     pub applied: bool,
+    /// What the agents measured at this instant when their measurements are
+    /// noisy and a recorder asked for them ([`crate::sim::Recorder::wants_measurements`]);
+    /// `None` otherwise (exact measurements are the true values).
+    pub measured: Option<Measured<'a>>,
+}
+
+/// The distances the agents measured at one instant, the values their laws
+/// used: `|measured offset|` (m), noise included.
+#[derive(Clone, Copy, Debug)]
+pub struct Measured<'a> {
+    /// Agent k's measured distance to the target, per agent (m).
+    pub target_distances: &'a [f64],
+    /// Agent k's measured distance to each neighbour, in the order of
+    /// [`Formation::neighbour_ids`], all agents concatenated
+    /// ([`Formation::offsets`] indexes it) (m).
+    pub neighbour_distances: &'a [f64],
 }
 
 /// Per-edge results.

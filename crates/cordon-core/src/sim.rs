@@ -53,7 +53,7 @@ use crate::geometry::Vector;
 use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
 use crate::law::{combine, Law, NeighbourObservation, Observation};
 use crate::lyapunov::Lyapunov;
-use crate::metrics::{triangle_pass, Frame, Metrics};
+use crate::metrics::{triangle_pass, Frame, Measured, Metrics};
 use crate::sensing::{MeasurementModel, Perfect};
 use crate::target::TargetMotion;
 
@@ -124,6 +124,13 @@ pub trait Recorder<const D: usize> {
     fn wants_frames(&self) -> bool {
         true
     }
+
+    /// Whether this recorder wants the agents' measured distances
+    /// ([`Frame::measured`]) at the instants it sees (default false; they
+    /// cost a second pass over the measurements at those instants only).
+    fn wants_measurements(&self) -> bool {
+        false
+    }
 }
 
 /// Records nothing.
@@ -149,6 +156,10 @@ impl<const D: usize, A: Recorder<D>, B: Recorder<D>> Recorder<D> for (A, B) {
     fn wants_frames(&self) -> bool {
         self.0.wants_frames() || self.1.wants_frames()
     }
+
+    fn wants_measurements(&self) -> bool {
+        self.0.wants_measurements() || self.1.wants_measurements()
+    }
 }
 
 impl<const D: usize, R: Recorder<D> + ?Sized> Recorder<D> for &mut R {
@@ -158,6 +169,10 @@ impl<const D: usize, R: Recorder<D> + ?Sized> Recorder<D> for &mut R {
 
     fn wants_frames(&self) -> bool {
         (**self).wants_frames()
+    }
+
+    fn wants_measurements(&self) -> bool {
+        (**self).wants_measurements()
     }
 }
 
@@ -250,6 +265,10 @@ pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentD
     scratch: Vec<Vec<NeighbourObservation<'a, D>>>,
     edge_distances: Vec<f64>,
     target_distances: Vec<f64>,
+    /// Measured distances at recorded instants (to the target, per agent;
+    /// to each neighbour, per half-edge), allocated when a recorder asks.
+    measured_target: Vec<f64>,
+    measured_neighbours: Vec<f64>,
     lyapunov: Option<Lyapunov>,
     parallel: bool,
     /// A pairwise law's form and edge constants (any measurements).
@@ -372,6 +391,8 @@ where
             scratch: vec![vec![blank; max_degree]; n.div_ceil(CHUNK).max(1)],
             edge_distances: vec![0.0; sys.formation.edges().len()],
             target_distances: vec![0.0; n],
+            measured_target: Vec::new(),
+            measured_neighbours: Vec::new(),
             lyapunov: sys.law.lyapunov(),
             parallel: n >= PARALLEL_MIN_AGENTS,
             pairwise,
@@ -578,6 +599,29 @@ where
         }
     }
 
+    /// Every agent's measured distances at the current positions, as its
+    /// next [`Self::decide`] will draw them: each stream is copied and the
+    /// copy draws in the order `decide` does (target offset, target
+    /// velocity, then each neighbour's offset), so the agents' own streams
+    /// are untouched. O(N + E), no allocation.
+    fn measure_into(&mut self, xt: Vector<D>, vt: Vector<D>) {
+        let f = self.sys.formation;
+        let sensing = self.sys.sensing;
+        let offsets = f.offsets();
+        for k in 0..self.positions.len() {
+            let mut stream = self.streams[k].clone();
+            let p = self.positions[k];
+            self.measured_target[k] = sensing.relative(&mut stream, p - xt).norm();
+            let _ = sensing.target_velocity(&mut stream, vt);
+            let out = &mut self.measured_neighbours[offsets[k]..offsets[k + 1]];
+            for (m, &j) in out.iter_mut().zip(f.neighbour_ids(k)) {
+                *m = sensing
+                    .relative(&mut stream, p - self.positions[j as usize])
+                    .norm();
+            }
+        }
+    }
+
     /// Runs the sampled-data loop of the module docs from t = 0.
     ///
     /// A parallel run executes its whole loop on a worker of rayon's pool,
@@ -616,11 +660,19 @@ where
         let start = Instant::now();
         let mut in_recorder = 0.0;
         let fused = self.edge_once();
+        let measure = recorder.wants_measurements() && !self.sys.sensing.is_exact();
+        if measure {
+            self.measured_target = vec![0.0; self.positions.len()];
+            self.measured_neighbours = vec![0.0; self.sys.formation.half_edges().len()];
+        }
         for n in 0..=steps {
             let t = n as f64 * dt;
             let (xt, vt) = self.sys.target.state(t);
             let record = (wants && n % every == 0) || n == 0 || n == steps;
             let applied = n < steps;
+            if measure && record {
+                self.measure_into(xt, vt);
+            }
             // The edge-once path observes while it decides, and advances in
             // the same pass at instants no recorder sees.
             let mut advanced = false;
@@ -657,6 +709,10 @@ where
                 lyapunov: w,
                 full: record,
                 applied,
+                measured: (measure && record).then_some(Measured {
+                    target_distances: &self.measured_target,
+                    neighbour_distances: &self.measured_neighbours,
+                }),
             };
             match fused_result {
                 Some((edges, changed, commands)) => {
@@ -1010,6 +1066,7 @@ pub fn run_continuous<const D: usize, T: TargetMotion<D>, L: Law<D>>(
             lyapunov: w,
             full: true,
             applied: !last,
+            measured: None,
         };
         metrics.observe(formation, &frame);
         if metrics.non_finite_at().is_some() {

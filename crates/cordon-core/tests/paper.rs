@@ -454,3 +454,75 @@ fn collinear_start_takes_its_first_orientation_as_reference() {
         r.metrics.order_changed_at()
     );
 }
+
+/// Records the agents' measured distances and their commands.
+#[derive(Default)]
+struct Measurements {
+    target: Vec<Vec<f64>>,
+    neighbours: Vec<Vec<f64>>,
+    commands: Vec<[Vec2; 3]>,
+}
+
+impl Recorder<2> for Measurements {
+    fn record(&mut self, f: &Frame<'_, 2>) -> Result<(), RecordError> {
+        let m = f.measured.expect("measured distances with noise");
+        self.target.push(m.target_distances.to_vec());
+        self.neighbours.push(m.neighbour_distances.to_vec());
+        self.commands.push([f.commands[0], f.commands[1], f.commands[2]]);
+        Ok(())
+    }
+
+    fn wants_measurements(&self) -> bool {
+        true
+    }
+}
+
+#[test]
+fn measured_distances_are_the_ones_the_agents_decide_on() {
+    use cordon_core::dynamics::saturate;
+    use cordon_core::law::{NeighbourObservation, Observation};
+    use cordon_core::target::TargetMotion;
+    let noise = GaussianNoise {
+        seed: 3,
+        distance: 0.02,
+        bearing: 0.01,
+        target_velocity: 0.02,
+    };
+    let law = Blf::new(0.03, 0.01);
+    let mut m = Measurements::default();
+    let r = sampled(&law, &circle(), &noise, 1.0, &mut m);
+    // Asking for the measurements does not change the run.
+    let r0 = sampled(&law, &circle(), &noise, 1.0, &mut NoRecorder);
+    assert_eq!(report_bits(&r), report_bits(&r0));
+    assert_eq!(m.target.len(), 101);
+    // At t = 0, each agent's first draws from its own stream, in the order
+    // the agent measures: the recorded distances are those the law used.
+    let f = paper_formation();
+    let x0 = paper_initial();
+    let (xt, vt) = circle().state(0.0);
+    for k in 0..3 {
+        let mut s = MeasurementModel::<2>::stream(&noise, k);
+        let to_target = noise.relative(&mut s, x0[k] - xt);
+        let target_velocity = noise.target_velocity(&mut s, vt);
+        let neighbours: Vec<NeighbourObservation<'_, 2>> = f
+            .neighbours(k)
+            .iter()
+            .map(|h| NeighbourObservation {
+                offset: noise.relative(&mut s, x0[k] - x0[h.neighbour as usize]),
+                bounds: &f.edges()[h.edge as usize].bounds,
+            })
+            .collect();
+        let obs = Observation {
+            to_target,
+            target_velocity,
+            standoff: 2.0,
+            neighbours: &neighbours,
+        };
+        assert_eq!(saturate(law.command(&obs), U_MAX), m.commands[0][k]);
+        assert_eq!(m.target[0][k], to_target.norm());
+        assert_ne!(m.target[0][k], (x0[k] - xt).norm());
+        for (i, n) in neighbours.iter().enumerate() {
+            assert_eq!(m.neighbours[0][f.offsets()[k] + i], n.offset.norm());
+        }
+    }
+}
