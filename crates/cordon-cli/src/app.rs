@@ -10,7 +10,7 @@ use cordon_core::sim::{Report, Timing};
 use cordon_core::target::{Target, TargetMotion};
 
 use crate::output::{check_out_dir, summary_json, CsvRecorder, PlotTrace, Staging, COMPARE_FILES, RUN_FILES};
-use crate::plot::{self, Figure, Run};
+use crate::plot::{self, Figure, Playback, Run};
 use crate::presets;
 use crate::runner;
 use crate::scenario::{self, LawKind, Overrides, Scenario, ScenarioError};
@@ -125,21 +125,26 @@ pub struct RunArgs {
     pub law: Option<LawKind>,
     /// Seed override.
     pub seed: Option<u64>,
-    /// Also write an animated GIF.
-    pub animate: bool,
+    /// Also write an animated GIF, played as this says.
+    pub animate: Option<Playback>,
     /// Print nothing on standard output (warnings and errors still go to standard error).
     pub quiet: bool,
 }
 
-/// Runs one scenario and writes its outputs into `stage`, returning the report.
+/// Runs one scenario and writes its outputs into `stage`, returning the
+/// report and the plot trace (recorded if the figures, the animation or
+/// `keep_trace` want it). Writes the figures if the scenario asks for them,
+/// and `animation.gif` if `animate` is given.
 fn run_into(
     sc: &Scenario,
     stage: &mut Staging,
-    animate: bool,
+    animate: Option<Playback>,
     title: &str,
+    progress: bool,
+    keep_trace: bool,
 ) -> Result<(Report<2>, PlotTrace)> {
     let mut trace = PlotTrace::new(sc);
-    let want_trace = sc.output.plots || animate;
+    let want_trace = sc.output.plots || animate.is_some() || keep_trace;
     let report = if sc.output.timeseries {
         let w = stage.create("timeseries.csv")?;
         let mut csv = CsvRecorder::new(w, sc)?;
@@ -159,27 +164,51 @@ fn run_into(
     };
     trace.finish();
     stage.write("summary.json", summary_json(sc, &report).as_bytes())?;
+    let run = Run {
+        title: title.to_string(),
+        scenario: sc,
+        trace: &trace,
+        order_changed_at: report.metrics.order_changed_at(),
+    };
+    let runs = std::slice::from_ref(&run);
     if sc.output.plots {
-        let run = Run {
-            title: title.to_string(),
-            scenario: sc,
-            trace: &trace,
-        };
-        for fig in [Figure::Distances, Figure::Trajectories, Figure::Controls] {
-            let p = stage.path(&format!("{}.png", fig.name()));
-            plot::write_png(&p, fig, std::slice::from_ref(&run))?;
-        }
+        write_figures(stage, "", runs)?;
     }
-    if animate {
-        let run = Run {
-            title: title.to_string(),
-            scenario: sc,
-            trace: &trace,
-        };
+    if let Some(playback) = animate {
         let p = stage.path("animation.gif");
-        plot::write_gif(&p, &run, 120, 8)?;
+        write_animation(&p, runs, playback, progress)?;
     }
     Ok((report, trace))
+}
+
+/// Writes every figure of `runs` side by side into `stage`, as PNG and SVG,
+/// named `{prefix}{figure}.png` and `.svg`.
+fn write_figures(stage: &mut Staging, prefix: &str, runs: &[Run<'_>]) -> Result<()> {
+    for fig in Figure::ALL {
+        let png = stage.path(&format!("{prefix}{}.png", fig.name()));
+        let svg = stage.path(&format!("{prefix}{}.svg", fig.name()));
+        plot::write_figure(&png, Some(&svg), fig, runs)?;
+    }
+    Ok(())
+}
+
+/// Writes the animated GIF of `runs`, with a progress bar on a terminal.
+fn write_animation(path: &Path, runs: &[Run<'_>], playback: Playback, progress: bool) -> Result<()> {
+    let bar = if progress {
+        indicatif::ProgressBar::new(0)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("encoding animation {bar:30} {pos}/{len} frames, {eta} left")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let result = plot::write_gif(path, runs, playback, &|done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    bar.finish_and_clear();
+    result
 }
 
 fn verdict(report: &Report<2>) -> String {
@@ -208,7 +237,7 @@ pub fn run(args: &RunArgs) -> Result<(), AppError> {
     report_graph(&sc);
     let mut stage = Staging::new(&args.out, RUN_FILES)?;
     let title = plot::run_title(&sc.name, sc.law.as_str());
-    let (report, _) = run_into(&sc, &mut stage, args.animate, &title)?;
+    let (report, _) = run_into(&sc, &mut stage, args.animate, &title, !args.quiet, false)?;
     let written = stage.commit()?;
     if !args.quiet {
         outln!(
@@ -273,8 +302,9 @@ pub struct CompareArgs {
     pub out: PathBuf,
     /// Seed override.
     pub seed: Option<u64>,
-    /// Also write animated GIFs.
-    pub animate: bool,
+    /// Also write `compare-animation.gif`, both laws side by side, played
+    /// as this says.
+    pub animate: Option<Playback>,
 }
 
 fn yes_no(b: bool) -> &'static str {
@@ -379,20 +409,24 @@ pub fn compare(args: &CompareArgs) -> Result<(), AppError> {
         let sub = args.out.join(sc.law.as_str());
         let mut sub_stage = Staging::new(&sub, RUN_FILES)?;
         let title = plot::run_title(&sc.name, sc.law.as_str());
-        let (report, trace) = run_into(sc, &mut sub_stage, args.animate, &title)?;
+        let (report, trace) = run_into(sc, &mut sub_stage, None, &title, false, args.animate.is_some())?;
         results.push((sc, report, trace, sub_stage, title));
     }
     let runs: Vec<Run<'_>> = results
         .iter()
-        .map(|(sc, _, trace, _, title)| Run {
+        .map(|(sc, report, trace, _, title)| Run {
             title: title.clone(),
             scenario: sc,
             trace,
+            order_changed_at: report.metrics.order_changed_at(),
         })
         .collect();
-    for fig in [Figure::Distances, Figure::Trajectories, Figure::Controls] {
-        let p = stage.path(&format!("compare-{}.png", fig.name()));
-        plot::write_png(&p, fig, &runs)?;
+    if scenarios[0].output.plots {
+        write_figures(&mut stage, "compare-", &runs)?;
+    }
+    if let Some(playback) = args.animate {
+        let p = stage.path("compare-animation.gif");
+        write_animation(&p, &runs, playback, true)?;
     }
     let pairs: Vec<(&Scenario, &Report<2>)> = results.iter().map(|(sc, r, ..)| (*sc, r)).collect();
     let table = compare_table(&pairs);
@@ -401,11 +435,16 @@ pub fn compare(args: &CompareArgs) -> Result<(), AppError> {
     for (_, _, _, sub_stage, _) in results {
         sub_stage.commit()?;
     }
-    stage.commit()?;
+    let written = stage.commit()?;
     out!("{table}");
+    let names: Vec<String> = written
+        .iter()
+        .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .collect();
     outln!(
-        "\nwrote {0}/compare.md, {0}/compare-distances.png, {0}/compare-trajectories.png, {0}/compare-controls.png, and each law's run in {0}/blf and {0}/qlf",
-        args.out.display()
+        "\nwrote {0}: {1}, and each law's run in {0}/blf and {0}/qlf",
+        args.out.display(),
+        names.join(", ")
     );
     Ok(())
 }

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use cordon_cli::app::{self, AppError, CompareArgs, RunArgs};
+use cordon_cli::plot::Playback;
 use cordon_cli::scenario::LawKind;
 use cordon_cli::sweep::{sweep, SweepArgs};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -38,6 +39,34 @@ impl From<LawArg> for LawKind {
     }
 }
 
+/// How `--animate` plays.
+#[derive(clap::Args)]
+struct PlaybackArgs {
+    /// Frames per second of the animation (1 to 50); a run longer than
+    /// 600 frames plays at fewer, keeping its duration.
+    #[arg(long, value_name = "N", default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=50))]
+    fps: u32,
+    /// Simulated seconds per second of the animation (default 1: real time).
+    #[arg(long, value_name = "X", default_value_t = 1.0, value_parser = positive_speed, allow_negative_numbers = true)]
+    speed: f64,
+}
+
+fn positive_speed(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("`{s}` is not a positive number")),
+    }
+}
+
+impl PlaybackArgs {
+    fn when(&self, animate: bool) -> Option<Playback> {
+        animate.then_some(Playback {
+            fps: self.fps,
+            speed: self.speed,
+        })
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Run a scenario: summary.json, timeseries.csv and plots in DIR.
@@ -56,6 +85,8 @@ enum Command {
         /// Also write animation.gif of the formation moving.
         #[arg(long)]
         animate: bool,
+        #[command(flatten)]
+        playback: PlaybackArgs,
         /// Print nothing but errors.
         #[arg(long, short)]
         quiet: bool,
@@ -70,9 +101,11 @@ enum Command {
         /// Override noise.seed.
         #[arg(long, value_name = "N")]
         seed: Option<u64>,
-        /// Also write each law's animation.gif.
+        /// Also write compare-animation.gif, both laws side by side.
         #[arg(long)]
         animate: bool,
+        #[command(flatten)]
+        playback: PlaybackArgs,
     },
     /// Validate a scenario and print what it describes.
     Check {
@@ -120,13 +153,14 @@ fn main() -> ExitCode {
             law,
             seed,
             animate,
+            playback,
             quiet,
         } => app::run(&RunArgs {
             scenario,
             out,
             law: law.map(Into::into),
             seed,
-            animate,
+            animate: playback.when(animate),
             quiet,
         }),
         Command::Compare {
@@ -134,11 +168,12 @@ fn main() -> ExitCode {
             out,
             seed,
             animate,
+            playback,
         } => app::compare(&CompareArgs {
             scenario,
             out,
             seed,
-            animate,
+            animate: playback.when(animate),
         }),
         Command::Check { scenario, law } => app::check(&scenario, law.map(Into::into)),
         Command::Sweep {

@@ -29,19 +29,37 @@ pub const RUN_FILES: &[&str] = &[
     "summary.json",
     "timeseries.csv",
     "distances.png",
+    "distances.svg",
     "trajectories.png",
+    "trajectories.svg",
     "controls.png",
+    "controls.svg",
+    "lyapunov.png",
+    "lyapunov.svg",
     "animation.gif",
 ];
 /// The names `cordon compare` writes at the top of its directory.
 pub const COMPARE_FILES: &[&str] = &[
     "compare.md",
     "compare-distances.png",
+    "compare-distances.svg",
     "compare-trajectories.png",
+    "compare-trajectories.svg",
     "compare-controls.png",
+    "compare-controls.svg",
+    "compare-lyapunov.png",
+    "compare-lyapunov.svg",
+    "compare-animation.gif",
 ];
 /// The names `cordon sweep` writes.
-pub const SWEEP_FILES: &[&str] = &["runs.csv", "sweep.json", "sweep.png", "sweep-heatmap.png"];
+pub const SWEEP_FILES: &[&str] = &[
+    "runs.csv",
+    "sweep.json",
+    "sweep.png",
+    "sweep.svg",
+    "sweep-heatmap.png",
+    "sweep-heatmap.svg",
+];
 
 impl Staging {
     /// Creates `dir` (and parents) if missing. `owned` are the names this
@@ -350,8 +368,30 @@ pub struct TracePoint {
     pub edge_distances: Vec<f64>,
     /// Smallest signed margin to a bound over all edges (m).
     pub min_margin: f64,
+    /// Margin to the nearer bound, min(d − lower, upper − d), over all
+    /// edges: smallest, median, largest (m); NaN without edges.
+    pub margin: [f64; 3],
+    /// Standoff error d_kT − R_k over all agents: smallest, median, largest (m).
+    pub standoff_error: [f64; 3],
+    /// Command magnitude |u_k| over all agents: smallest, median, largest (m/s).
+    pub speed: [f64; 3],
+    /// Fraction of agents whose command is at the speed limit.
+    pub saturated: f64,
     /// W, if defined.
     pub lyapunov: Option<f64>,
+}
+
+/// Smallest, median (the upper one for an even count) and largest of
+/// `v`, reordering it; NaN for an empty slice. O(len).
+fn spread(v: &mut [f64]) -> [f64; 3] {
+    if v.is_empty() {
+        return [f64::NAN; 3];
+    }
+    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let mid = v.len() / 2;
+    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
+    [lo, *m, hi]
 }
 
 /// A bounded in-memory trace for plots: when full it drops every other
@@ -369,6 +409,9 @@ pub struct PlotTrace {
     stride: usize,
     seen: usize,
     bounds: Vec<cordon_core::formation::EdgeBounds>,
+    standoffs: Vec<f64>,
+    max_speed2: f64,
+    scratch: Vec<f64>,
     pending_last: Option<TracePoint>,
 }
 
@@ -383,6 +426,9 @@ impl PlotTrace {
             stride: 1,
             seen: 0,
             bounds: scenario.formation.edges().iter().map(|e| e.bounds).collect(),
+            standoffs: scenario.formation.standoffs().to_vec(),
+            max_speed2: (scenario.control.max_speed * (1.0 - 1e-12)).powi(2),
+            scratch: Vec::with_capacity(scenario.formation.len().max(scenario.formation.edges().len())),
             pending_last: None,
         }
     }
@@ -407,6 +453,31 @@ impl Recorder<2> for PlotTrace {
             .zip(&self.bounds)
             .map(|(&d, b)| b.margin_at(d))
             .fold(f64::INFINITY, f64::min);
+        let s = &mut self.scratch;
+        s.clear();
+        s.extend(
+            f.edge_distances
+                .iter()
+                .zip(&self.bounds)
+                .map(|(&d, b)| b.margin_at(d)),
+        );
+        let margin = spread(s);
+        s.clear();
+        s.extend(
+            f.target_distances
+                .iter()
+                .zip(&self.standoffs)
+                .map(|(&d, &r)| d - r),
+        );
+        let standoff_error = spread(s);
+        s.clear();
+        s.extend(f.commands.iter().map(|u| u.norm()));
+        let speed = spread(s);
+        let at_limit = f
+            .commands
+            .iter()
+            .filter(|u| u.norm_squared() >= self.max_speed2)
+            .count();
         let point = TracePoint {
             t: f.t,
             target: f.target_position,
@@ -416,6 +487,10 @@ impl Recorder<2> for PlotTrace {
             target_distances: f.target_distances[..na].to_vec(),
             edge_distances: f.edge_distances[..ne].to_vec(),
             min_margin,
+            margin,
+            standoff_error,
+            speed,
+            saturated: at_limit as f64 / f.commands.len().max(1) as f64,
             lyapunov: f.lyapunov,
         };
         if !f.applied {
@@ -575,4 +650,25 @@ pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
     let mut out = serde_json::to_string_pretty(&s).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
     out.push('\n');
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spread_gives_smallest_median_and_largest() {
+        assert_eq!(spread(&mut [3.0, -1.0, 2.0, 7.0, 0.5]), [-1.0, 2.0, 7.0]);
+        assert_eq!(spread(&mut [4.0, 1.0]), [1.0, 4.0, 4.0]);
+        assert!(spread(&mut []).iter().all(|v| v.is_nan()));
+    }
+
+    #[test]
+    fn column_ids_are_plain_for_plain_ids_and_escaped_otherwise() {
+        assert_eq!(column_id("A12.b"), "A12.b");
+        assert_eq!(column_id("C_x"), "C%5Fx");
+        assert_eq!(column_id("d_A-C"), "d%5FA%2DC");
+        assert_eq!(column_id("%"), "%25");
+        assert_eq!(column_id("é"), "%C3%A9");
+    }
 }

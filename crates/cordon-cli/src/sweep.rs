@@ -508,22 +508,30 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
         .map(|p| (p.violation_rate, p.order_changed_rate, p.worst_margin))
         .collect();
     let medians: Vec<f64> = json.points.iter().map(|p| p.median_margin).collect();
+    let counts: Vec<usize> = json.points.iter().map(|p| p.runs).collect();
     match axes.len() {
         1 if !rows.is_empty() => {
-            let p = stage.path("sweep.png");
-            plot::write_sweep_line(
-                &p,
-                &first.name,
-                &axes[0].key,
-                &axes[0].values,
-                &rates,
-                &medians,
+            let (png, svg) = (stage.path("sweep.png"), stage.path("sweep.svg"));
+            let line = plot::SweepLine {
+                name: &first.name,
+                key: &axes[0].key,
+                values: &axes[0].values,
+                rates: &rates,
+                medians: &medians,
+                counts: &counts,
                 runs,
-            )?;
+            };
+            plot::write_sweep_line(&png, Some(&svg), &line)?;
         }
         2 if !rows.is_empty() => {
-            let p = stage.path("sweep-heatmap.png");
-            plot::write_sweep_heatmap(&p, &first.name, (&axes[0], &axes[1]), &rates, runs)?;
+            let (png, svg) = (stage.path("sweep-heatmap.png"), stage.path("sweep-heatmap.svg"));
+            let grid = plot::SweepGrid {
+                name: &first.name,
+                axes: (&axes[0], &axes[1]),
+                rates: &rates,
+                runs,
+            };
+            plot::write_sweep_heatmap(&png, Some(&svg), &grid)?;
         }
         _ => {}
     }

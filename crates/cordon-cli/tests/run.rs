@@ -28,6 +28,12 @@ fn json(path: &PathBuf) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
+fn is_svg(p: &PathBuf) -> bool {
+    std::fs::read_to_string(p)
+        .map(|t| t.starts_with("<svg") && t.trim_end().ends_with("</svg>") && t.contains("<text"))
+        .unwrap_or(false)
+}
+
 fn is_png(p: &PathBuf) -> bool {
     std::fs::read(p)
         .map(|b| b.starts_with(b"\x89PNG\r\n\x1a\n") && b.len() > 10_000)
@@ -105,8 +111,9 @@ fn run_writes_the_contract_summary_timeseries_and_plots() {
          d_A1-A2,margin_A1-A2,d_A2-A3,margin_A2-A3,d_A3-A1,margin_A3-A1,W"
     );
     assert_eq!(lines.count(), 10_001);
-    for f in ["distances.png", "trajectories.png", "controls.png"] {
-        assert!(is_png(&out.join(f)), "{f}");
+    for f in ["distances", "trajectories", "controls", "lyapunov"] {
+        assert!(is_png(&out.join(format!("{f}.png"))), "{f}");
+        assert!(is_svg(&out.join(format!("{f}.svg"))), "{f}");
     }
     // No partial files are left behind.
     let leftovers: Vec<_> = std::fs::read_dir(&out)
@@ -186,8 +193,33 @@ fn law_flag_runs_qlf_which_breaks_the_paper_straight_formation() {
     assert!(s["edges"][0]["time_outside"].as_f64().unwrap() > 1.0);
 }
 
+/// A GIF's frames composed onto one canvas: (width, height, each frame's
+/// delay in hundredths of a second, the composed palette indices of the
+/// first and the last frame).
+fn read_gif(path: &std::path::Path) -> (u16, u16, Vec<u16>, Vec<u8>, Vec<u8>) {
+    let mut opts = gif::DecodeOptions::new();
+    opts.set_color_output(gif::ColorOutput::Indexed);
+    let mut d = opts.read_info(std::fs::File::open(path).unwrap()).unwrap();
+    let (w, h) = (d.width(), d.height());
+    let mut canvas = vec![0u8; w as usize * h as usize];
+    let (mut delays, mut first) = (Vec::new(), Vec::new());
+    while let Some(f) = d.read_next_frame().unwrap() {
+        assert_eq!((f.left, f.top, f.width, f.height), (0, 0, w, h));
+        for (c, &i) in canvas.iter_mut().zip(f.buffer.iter()) {
+            if Some(i) != f.transparent {
+                *c = i;
+            }
+        }
+        if delays.is_empty() {
+            first = canvas.clone();
+        }
+        delays.push(f.delay);
+    }
+    (w, h, delays, first, canvas)
+}
+
 #[test]
-fn animate_writes_a_gif() {
+fn animation_plays_in_real_time_at_the_frame_rate_asked_for() {
     let dir = scratch("gif");
     std::fs::create_dir_all(&dir).unwrap();
     let text =
@@ -201,10 +233,77 @@ fn animate_writes_a_gif() {
         "--out",
         out.to_str().unwrap(),
         "--animate",
+        "--fps",
+        "4",
         "-q",
     ]);
-    let g = std::fs::read(out.join("animation.gif")).unwrap();
-    assert!(g.starts_with(b"GIF89a") && g.len() > 50_000, "{} bytes", g.len());
+    let (w, h, delays, first, last) = read_gif(&out.join("animation.gif"));
+    assert_eq!((w, h), (640, 640));
+    // 20 s at 4 frames per second: 81 frames 25 cs apart, 20 s of playback.
+    assert_eq!(delays.len(), 81);
+    assert!(delays.iter().all(|&d| d == 25), "{delays:?}");
+    assert_ne!(first, last, "the formation does not move");
+    // Twice the speed: half the frames.
+    let out2 = dir.join("out2");
+    run_ok(&[
+        "run",
+        f.to_str().unwrap(),
+        "--out",
+        out2.to_str().unwrap(),
+        "--animate",
+        "--fps",
+        "4",
+        "--speed",
+        "2",
+        "-q",
+    ]);
+    assert_eq!(read_gif(&out2.join("animation.gif")).2.len(), 41);
+}
+
+#[test]
+fn animation_options_out_of_range_are_refused() {
+    for args in [
+        ["--fps", "0"],
+        ["--fps", "51"],
+        ["--speed", "0"],
+        ["--speed", "-1"],
+    ] {
+        let out = scratch("gif-bad");
+        let o = cordon()
+            .args(["run", "stationary", "--out", out.to_str().unwrap(), "--animate"])
+            .args(args)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(args[0]), "{args:?}: {err}");
+        assert!(!out.exists(), "{args:?} wrote {}", out.display());
+    }
+}
+
+#[test]
+fn compare_animate_writes_one_side_by_side_gif() {
+    let dir = scratch("compare-gif");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text =
+        include_str!("../../../scenarios/paper-straight.toml").replace("duration = 100.0", "duration = 5.0");
+    let f = dir.join("s.toml");
+    std::fs::write(&f, text).unwrap();
+    let out = dir.join("out");
+    run_ok(&[
+        "compare",
+        f.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--animate",
+        "--fps",
+        "4",
+    ]);
+    let (w, h, delays, ..) = read_gif(&out.join("compare-animation.gif"));
+    assert_eq!((w, h), (1280, 640));
+    assert_eq!(delays.len(), 21);
+    assert!(!out.join("blf/animation.gif").exists());
+    assert!(!out.join("qlf/animation.gif").exists());
 }
 
 #[test]
@@ -218,12 +317,10 @@ fn compare_writes_side_by_side_plots_and_a_table() {
     );
     let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
     assert!(md.contains("A1-A2 min / max"));
-    for f in [
-        "compare-distances.png",
-        "compare-trajectories.png",
-        "compare-controls.png",
-    ] {
-        assert!(is_png(&out.join(f)), "{f}");
+    for f in ["distances", "trajectories", "controls", "lyapunov"] {
+        assert!(is_png(&out.join(format!("compare-{f}.png"))), "{f}");
+        assert!(is_svg(&out.join(format!("compare-{f}.svg"))), "{f}");
+        assert!(is_svg(&out.join(format!("blf/{f}.svg"))), "{f}");
     }
     assert_eq!(json(&out.join("blf/summary.json"))["law"], "blf");
     assert_eq!(json(&out.join("qlf/summary.json"))["law"], "qlf");
