@@ -29,7 +29,9 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::series::DashedLineSeries;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::FontStyle;
+use rayon::prelude::*;
 
 use cordon_core::Vec2;
 
@@ -1079,6 +1081,9 @@ impl Default for Playback {
     }
 }
 
+/// Frames compressed together (in parallel) when writing an animation.
+const GIF_BATCH: usize = 16;
+
 /// Frames an animation holds at most; a longer one plays at fewer frames
 /// per second (same duration), so encoding stays bounded.
 pub const MAX_FRAMES: usize = 600;
@@ -1397,6 +1402,7 @@ pub fn write_gif(
             root.present().map_err(perr)?;
         }
         let mut rgb = background.clone();
+        let mut batch: Vec<gif::Frame<'static>> = Vec::with_capacity(GIF_BATCH);
         let mut prev = vec![255u8; (w * h) as usize];
         let mut idx = vec![0u8; (w * h) as usize];
         for (f, &t) in times.iter().enumerate() {
@@ -1418,23 +1424,62 @@ pub fn write_gif(
                 }
                 root.present().map_err(perr)?;
             }
-            // Pixels unchanged since the previous frame are transparent:
-            // long runs of one index, which LZW packs into little.
-            for ((px, out), last) in rgb.chunks_exact(3).zip(idx.iter_mut()).zip(prev.iter_mut()) {
-                let key =
-                    ((px[0] as usize >> 3) << 10) | ((px[1] as usize >> 3) << 5) | (px[2] as usize >> 3);
-                let c = lut[key];
-                if f > 0 && c == *last {
-                    *out = 255;
-                } else {
-                    *out = c;
-                    *last = c;
+            // Pixels unchanged since the previous frame are transparent, and
+            // the frame holds only the rectangle around those that changed.
+            let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
+            for (y, (row, (out, last))) in rgb
+                .chunks_exact(3 * w as usize)
+                .zip(
+                    idx.chunks_exact_mut(w as usize)
+                        .zip(prev.chunks_exact_mut(w as usize)),
+                )
+                .enumerate()
+            {
+                for (x, ((px, out), last)) in row
+                    .chunks_exact(3)
+                    .zip(out.iter_mut())
+                    .zip(last.iter_mut())
+                    .enumerate()
+                {
+                    let key =
+                        ((px[0] as usize >> 3) << 10) | ((px[1] as usize >> 3) << 5) | (px[2] as usize >> 3);
+                    let c = lut[key];
+                    if f > 0 && c == *last {
+                        *out = 255;
+                    } else {
+                        *out = c;
+                        *last = c;
+                        x0 = x0.min(x);
+                        x1 = x1.max(x);
+                        y0 = y0.min(y);
+                        y1 = y1.max(y);
+                    }
                 }
             }
-            let mut frame = gif::Frame::from_indexed_pixels(w as u16, h as u16, &idx, (f > 0).then_some(255));
+            if x0 > x1 {
+                // Nothing changed: one transparent pixel.
+                (x0, x1, y0, y1) = (0, 0, 0, 0);
+            }
+            let part: Vec<u8> = (y0..=y1)
+                .flat_map(|y| idx[y * w as usize + x0..=y * w as usize + x1].iter().copied())
+                .collect();
+            let mut frame = gif::Frame::from_indexed_pixels(
+                (x1 - x0 + 1) as u16,
+                (y1 - y0 + 1) as u16,
+                &part,
+                (f > 0).then_some(255),
+            );
+            (frame.left, frame.top) = (x0 as u16, y0 as u16);
             frame.delay = delay;
             frame.dispose = gif::DisposalMethod::Keep;
-            enc.write_frame(&frame).map_err(perr)?;
+            batch.push(frame);
+            if batch.len() == GIF_BATCH || f + 1 == times.len() {
+                // Compressing is most of the work: a batch of frames at once.
+                batch.par_iter_mut().for_each(|fr| fr.make_lzw_pre_encoded());
+                for fr in batch.drain(..) {
+                    enc.write_lzw_pre_encoded_frame(&fr).map_err(perr)?;
+                }
+            }
             progress(f + 1, times.len());
         }
     }
@@ -1598,7 +1643,7 @@ fn draw_sweep_line<DB: DrawingBackend>(root: Area<DB>, s: &SweepLine<'_>) -> Res
             label,
         )?;
     }
-    draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
+    draw_labels(&mut chart, SeriesLabelPosition::UpperLeft)?;
     let y = range(
         s.rates
             .iter()
@@ -1766,12 +1811,12 @@ fn draw_sweep_heatmap<DB: DrawingBackend>(root: Area<DB>, s: &SweepGrid<'_>) -> 
                 } else {
                     format!("{:.0} %", 100.0 * v)
                 };
+                let centred = (FONT, 18)
+                    .into_font()
+                    .color(&BLACK)
+                    .pos(Pos::new(HPos::Center, VPos::Center));
                 chart
-                    .draw_series(std::iter::once(Text::new(
-                        text,
-                        (x - 0.22, y + 0.05),
-                        (FONT, 18).into_font().color(&BLACK),
-                    )))
+                    .draw_series(std::iter::once(Text::new(text, (x, y), centred)))
                     .map_err(perr)?;
             }
         }

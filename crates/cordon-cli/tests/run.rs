@@ -204,10 +204,16 @@ fn read_gif(path: &std::path::Path) -> (u16, u16, Vec<u16>, Vec<u8>, Vec<u8>) {
     let mut canvas = vec![0u8; w as usize * h as usize];
     let (mut delays, mut first) = (Vec::new(), Vec::new());
     while let Some(f) = d.read_next_frame().unwrap() {
-        assert_eq!((f.left, f.top, f.width, f.height), (0, 0, w, h));
-        for (c, &i) in canvas.iter_mut().zip(f.buffer.iter()) {
+        // Each frame is a rectangle of the canvas; transparent pixels keep
+        // what the frames before drew.
+        assert!(f.left + f.width <= w && f.top + f.height <= h);
+        for (k, &i) in f.buffer.iter().enumerate() {
+            let (x, y) = (
+                f.left as usize + k % f.width as usize,
+                f.top as usize + k / f.width as usize,
+            );
             if Some(i) != f.transparent {
-                *c = i;
+                canvas[y * w as usize + x] = i;
             }
         }
         if delays.is_empty() {
