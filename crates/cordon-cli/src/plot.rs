@@ -17,8 +17,9 @@
 //!
 //! Side-by-side panels (a comparison) share their axis ranges, and the
 //! instant the cyclic order changed is marked. Sizes and fonts are chosen
-//! so that a figure scaled to a column's width (a panel about 8.5 cm wide)
-//! keeps its text at about 6 to 7 pt.
+//! so that a panel scaled to a column's width (8.5 cm for 860 to 900
+//! pixels) keeps its tick labels near 6 pt, axis labels near 6.5 pt and
+//! titles near 7.5 pt.
 
 use std::io::Write as _;
 use std::path::Path;
@@ -40,10 +41,10 @@ use crate::scenario::Scenario;
 
 const FONT: &str = "sans-serif";
 /// Font sizes (pixels) of captions, tick labels, axis descriptions, legends.
-const CAPTION: u32 = 26;
-const TICKS: u32 = 21;
-const DESC: u32 = 23;
-const LEGEND: u32 = 19;
+const CAPTION: u32 = 28;
+const TICKS: u32 = 23;
+const DESC: u32 = 25;
+const LEGEND: u32 = 20;
 static FONT_ONCE: Once = Once::new();
 
 fn register_font() {
@@ -181,7 +182,7 @@ fn styled_chart<'a, DB: DrawingBackend>(
         .caption(caption, (FONT, CAPTION))
         .margin(12)
         .margin_right(30)
-        .x_label_area_size(52)
+        .x_label_area_size(62)
         .y_label_area_size(y_label_width(y0, y1))
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(perr)?;
@@ -612,7 +613,7 @@ pub fn draw_trajectories<DB: DrawingBackend>(area: &Area<DB>, i: usize, runs: &[
         .caption(format!("{}: trajectories", run.title), (FONT, CAPTION))
         .margin(14)
         .margin_right(30)
-        .x_label_area_size(52)
+        .x_label_area_size(62)
         .y_label_area_size(y_label_width(y0, y1))
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(perr)?;
@@ -922,7 +923,7 @@ pub fn draw_lyapunov<DB: DrawingBackend>(area: &Area<DB>, i: usize, runs: &[Run<
         )
         .margin(12)
         .margin_right(30)
-        .x_label_area_size(52)
+        .x_label_area_size(62)
         .y_label_area_size(100)
         .build_cartesian_2d(t0..t1, (lo..hi).log_scale())
         .map_err(perr)?;
@@ -1288,7 +1289,7 @@ fn draw_moving<DB: DrawingBackend>(
     plot.draw(&TriangleMarker::new(xy(p.target), 9, TARGET.filled()))
         .map_err(perr)?;
     // The time, and the linked pairs' distances against their bounds, in
-    // the plotting area's corners.
+    // the plotting area's upper left corner.
     let font = (FONT, 15).into_font();
     root.draw(&Text::new(
         format!("t = {:.1} s", p.t),
@@ -1297,7 +1298,9 @@ fn draw_moving<DB: DrawingBackend>(
     ))
     .map_err(perr)?;
     let rows = listed.len().min(6);
-    let bottom = pyr.end - 8;
+    // Below the time, so that what changes from frame to frame stays in
+    // few rows (a frame holds the rectangle that changed).
+    let top = pyr.start + 34;
     for (row, &(i, d, c)) in listed.iter().take(rows).enumerate() {
         let e = &sc.formation.edges()[i];
         let [a, b] = sc.edge_ids(e);
@@ -1308,12 +1311,12 @@ fn draw_moving<DB: DrawingBackend>(
             tick(e.bounds.lower),
             tick(e.bounds.upper)
         );
-        let y = bottom - 18 * (rows - row) as i32;
+        let y = top + 18 * (row + 1) as i32;
         root.draw(&Text::new(text, (pxr.start + 8, y), font.clone().color(&c)))
             .map_err(perr)?;
     }
     if !listed.is_empty() {
-        let y = bottom - 18 * (rows + 1) as i32;
+        let y = top;
         let more = if listed.len() > rows {
             format!(", first {rows} of {}", listed.len())
         } else {
@@ -1404,6 +1407,7 @@ pub fn write_gif(
         let mut rgb = background.clone();
         let mut batch: Vec<gif::Frame<'static>> = Vec::with_capacity(GIF_BATCH);
         let mut prev = vec![255u8; (w * h) as usize];
+        let mut prev_rgb = vec![0u8; (w * h * 3) as usize];
         let mut idx = vec![0u8; (w * h) as usize];
         for (f, &t) in times.iter().enumerate() {
             rgb.copy_from_slice(&background);
@@ -1427,14 +1431,21 @@ pub fn write_gif(
             // Pixels unchanged since the previous frame are transparent, and
             // the frame holds only the rectangle around those that changed.
             let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
-            for (y, (row, (out, last))) in rgb
-                .chunks_exact(3 * w as usize)
+            let row_len = 3 * w as usize;
+            for (y, ((row, last_row), (out, last))) in rgb
+                .chunks_exact(row_len)
+                .zip(prev_rgb.chunks_exact_mut(row_len))
                 .zip(
                     idx.chunks_exact_mut(w as usize)
                         .zip(prev.chunks_exact_mut(w as usize)),
                 )
                 .enumerate()
             {
+                if f > 0 && row == &last_row[..] {
+                    out.fill(255);
+                    continue;
+                }
+                last_row.copy_from_slice(row);
                 for (x, ((px, out), last)) in row
                     .chunks_exact(3)
                     .zip(out.iter_mut())
