@@ -240,14 +240,14 @@ fn animation_plays_in_real_time_at_the_frame_rate_asked_for() {
         out.to_str().unwrap(),
         "--animate",
         "--fps",
-        "4",
+        "2",
         "-q",
     ]);
     let (w, h, delays, first, last) = read_gif(&out.join("animation.gif"));
     assert_eq!((w, h), (640, 640));
-    // 20 s at 4 frames per second: 81 frames 25 cs apart, 20 s of playback.
-    assert_eq!(delays.len(), 81);
-    assert!(delays.iter().all(|&d| d == 25), "{delays:?}");
+    // 20 s at 2 frames per second: 41 frames 50 cs apart, 20 s of playback.
+    assert_eq!(delays.len(), 41);
+    assert!(delays.iter().all(|&d| d == 50), "{delays:?}");
     assert_ne!(first, last, "the formation does not move");
     // Twice the speed: half the frames.
     let out2 = dir.join("out2");
@@ -258,12 +258,12 @@ fn animation_plays_in_real_time_at_the_frame_rate_asked_for() {
         out2.to_str().unwrap(),
         "--animate",
         "--fps",
-        "4",
+        "2",
         "--speed",
         "2",
         "-q",
     ]);
-    assert_eq!(read_gif(&out2.join("animation.gif")).2.len(), 41);
+    assert_eq!(read_gif(&out2.join("animation.gif")).2.len(), 21);
 }
 
 #[test]
