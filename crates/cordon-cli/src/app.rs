@@ -10,7 +10,7 @@ use cordon_core::sim::{Report, Timing};
 use cordon_core::target::{Target, TargetMotion};
 
 use crate::output::{summary_json, CsvRecorder, PlotTrace};
-use crate::plot::{self, Figure, Run};
+use crate::plot::{self, Figure, Playback, Run};
 use crate::presets;
 use crate::runner;
 use crate::scenario::{self, LawKind, Overrides, Scenario, ScenarioError};
@@ -151,23 +151,28 @@ pub struct RunArgs {
     pub law: Option<LawKind>,
     /// Seed override.
     pub seed: Option<u64>,
-    /// Also write an animated GIF.
-    pub animate: bool,
+    /// Also write an animated GIF, played as this says.
+    pub animate: Option<Playback>,
     /// Print nothing on standard output (warnings and errors still go to standard error).
     pub quiet: bool,
 }
 
 /// Runs one scenario and writes its outputs into `stage`, each name after
-/// `prefix` (`""` or `"blf/"`), returning the report.
+/// `prefix` (`""` or `"blf/"`), returning the report, the plot trace
+/// (recorded if the figures, the animation or `keep_trace` want it) and,
+/// for a vehicle run, its vehicle report. Writes the figures if the
+/// scenario asks for them, and `animation.gif` if `animate` is given.
 fn run_into(
     sc: &Scenario,
     stage: &mut Staging,
     prefix: &str,
-    animate: bool,
+    animate: Option<Playback>,
     title: &str,
+    progress: bool,
+    keep_trace: bool,
 ) -> Result<(Report<2>, PlotTrace, Option<cordon_vehicle::world::VehicleReport>)> {
     let mut trace = PlotTrace::new(sc);
-    let want_trace = sc.output.plots || animate;
+    let want_trace = sc.output.plots || animate.is_some() || keep_trace;
     let (report, vehicle) = if sc.output.timeseries {
         let w = stage.create(&format!("{prefix}timeseries.csv"))?;
         let mut csv = CsvRecorder::new(w, sc)?;
@@ -192,41 +197,65 @@ fn run_into(
         _ => summary,
     };
     stage.write(&format!("{prefix}summary.json"), summary.as_bytes())?;
+    let run = Run {
+        title: title.to_string(),
+        scenario: sc,
+        trace: &trace,
+        order_changed_at: report.metrics.order_changed_at(),
+    };
+    let runs = std::slice::from_ref(&run);
     if sc.output.plots {
-        let run = Run {
-            title: title.to_string(),
-            scenario: sc,
-            trace: &trace,
-        };
-        for fig in [Figure::Distances, Figure::Trajectories, Figure::Controls] {
-            let p = stage.path(&format!("{prefix}{}.png", fig.name()));
-            plot::write_png(&p, fig, std::slice::from_ref(&run))?;
-        }
+        write_figures(stage, prefix, runs)?;
     }
-    if animate {
-        let run = Run {
-            title: title.to_string(),
-            scenario: sc,
-            trace: &trace,
-        };
+    if let Some(playback) = animate {
         let p = stage.path(&format!("{prefix}animation.gif"));
-        plot::write_gif(&p, &run, 120, 8)?;
+        write_animation(&p, runs, playback, progress)?;
     }
     Ok((report, trace, vehicle))
 }
 
 /// Runs the vehicle scenario `sc` into `stage` under `prefix` as `cordon
-/// run` writes its directory (plots on, no animation): its planar and
+/// run` writes its directory (figures on, no animation): its planar and
 /// vehicle reports.
 pub fn run_vehicle_into(
     sc: &Scenario,
     stage: &mut Staging,
     prefix: &str,
 ) -> Result<(Report<2>, cordon_vehicle::world::VehicleReport), AppError> {
-    let title = format!("{} ({})", sc.name, sc.law.as_str().to_uppercase());
-    let (report, _, vehicle) = run_into(sc, stage, prefix, false, &title)?;
+    let title = plot::run_title(&sc.name, sc.law.as_str());
+    let (report, _, vehicle) = run_into(sc, stage, prefix, None, &title, false, false)?;
     let vehicle = vehicle.ok_or_else(|| AppError::Input(format!("{}: has no [vehicle] section", sc.name)))?;
     Ok((report, vehicle))
+}
+
+/// Writes every figure of `runs` side by side into `stage`, as PNG and SVG,
+/// named `{prefix}{figure}.png` and `.svg`.
+fn write_figures(stage: &mut Staging, prefix: &str, runs: &[Run<'_>]) -> Result<()> {
+    for fig in Figure::ALL {
+        let png = stage.path(&format!("{prefix}{}.png", fig.name()));
+        let svg = stage.path(&format!("{prefix}{}.svg", fig.name()));
+        plot::write_figure(&png, Some(&svg), fig, runs)?;
+    }
+    Ok(())
+}
+
+/// Writes the animated GIF of `runs`, with a progress bar on a terminal.
+fn write_animation(path: &Path, runs: &[Run<'_>], playback: Playback, progress: bool) -> Result<()> {
+    let bar = if progress {
+        indicatif::ProgressBar::new(0)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("encoding animation {bar:30} {pos}/{len} frames, {eta} left")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let result = plot::write_gif(path, runs, playback, &|done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    bar.finish_and_clear();
+    result
 }
 
 fn verdict(report: &Report<2>) -> String {
@@ -254,8 +283,8 @@ pub fn run(args: &RunArgs) -> Result<(), AppError> {
     check_out_dir(&args.out, RUN_FILES).map_err(AppError::Input)?;
     report_graph(&sc);
     let mut stage = Staging::new(&args.out, RUN_FILES)?;
-    let title = format!("{} ({})", sc.name, sc.law.as_str().to_uppercase());
-    let (report, _, _) = run_into(&sc, &mut stage, "", args.animate, &title)?;
+    let title = plot::run_title(&sc.name, sc.law.as_str());
+    let (report, _, _) = run_into(&sc, &mut stage, "", args.animate, &title, !args.quiet, false)?;
     let written = stage.commit()?;
     if !args.quiet {
         outln!(
@@ -319,8 +348,9 @@ pub struct CompareArgs {
     pub out: PathBuf,
     /// Seed override.
     pub seed: Option<u64>,
-    /// Also write animated GIFs.
-    pub animate: bool,
+    /// Also write `compare-animation.gif`, both laws side by side, played
+    /// as this says.
+    pub animate: Option<Playback>,
 }
 
 fn yes_no(b: bool) -> &'static str {
@@ -425,30 +455,53 @@ pub fn compare(args: &CompareArgs) -> Result<(), AppError> {
     let mut results = Vec::new();
     for sc in &scenarios {
         let prefix = format!("{}/", sc.law.as_str());
-        let title = format!("{} ({})", sc.name, sc.law.as_str().to_uppercase());
-        let (report, trace, _) = run_into(sc, &mut stage, &prefix, args.animate, &title)?;
+        let title = plot::run_title(&sc.name, sc.law.as_str());
+        let (report, trace, _) = run_into(
+            sc,
+            &mut stage,
+            &prefix,
+            None,
+            &title,
+            false,
+            args.animate.is_some(),
+        )?;
         results.push((sc, report, trace, title));
     }
     let runs: Vec<Run<'_>> = results
         .iter()
-        .map(|(sc, _, trace, title)| Run {
+        .map(|(sc, report, trace, title)| Run {
             title: title.clone(),
             scenario: sc,
             trace,
+            order_changed_at: report.metrics.order_changed_at(),
         })
         .collect();
-    for fig in [Figure::Distances, Figure::Trajectories, Figure::Controls] {
-        let p = stage.path(&format!("compare-{}.png", fig.name()));
-        plot::write_png(&p, fig, &runs)?;
+    if scenarios[0].output.plots {
+        write_figures(&mut stage, "compare-", &runs)?;
+    }
+    if let Some(playback) = args.animate {
+        let p = stage.path("compare-animation.gif");
+        write_animation(&p, &runs, playback, true)?;
     }
     let pairs: Vec<(&Scenario, &Report<2>)> = results.iter().map(|(sc, r, ..)| (*sc, r)).collect();
     let table = compare_table(&pairs);
     stage.write("compare.md", table.as_bytes())?;
-    stage.commit()?;
+    drop(runs);
+    let written = stage.commit()?;
     out!("{table}")?;
+    let names: Vec<String> = written
+        .iter()
+        .filter_map(|p| {
+            p.strip_prefix(&args.out)
+                .ok()
+                .map(|n| n.to_string_lossy().into_owned())
+        })
+        .filter(|n| !n.contains('/'))
+        .collect();
     outln!(
-        "\nwrote {0}/compare.md, {0}/compare-distances.png, {0}/compare-trajectories.png, {0}/compare-controls.png, and each law's run in {0}/blf and {0}/qlf",
-        args.out.display()
+        "\nwrote {0}: {1}, and each law's run in {0}/blf and {0}/qlf",
+        args.out.display(),
+        names.join(", ")
     )?;
     Ok(())
 }

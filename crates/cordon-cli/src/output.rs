@@ -14,15 +14,93 @@ use crate::scenario::Scenario;
 
 pub use crate::staging::{check_out_dir, Staging, COMPARE_FILES, RUN_FILES, SWEEP_FILES};
 
+/// Rows a continuous-time run writes at most (beside the last): at most
+/// one solver step in each interval `[i, i + 1) · duration / 10⁴`.
+pub const CONTINUOUS_ROWS: usize = 10_000;
+
+/// An agent id as it appears in a column name: unchanged when it is made of
+/// ASCII letters, digits and `.` only; otherwise every byte outside that
+/// set is written `%XX` (upper-case hexadecimal, as in URLs). The encoding
+/// is injective and its output holds no `_` or `-`, so column names built
+/// from it are unambiguous whatever the ids (the ids `t`, `target` and `W`
+/// are reserved).
+pub fn column_id(id: &str) -> String {
+    let plain = |b: u8| b.is_ascii_alphanumeric() || b == b'.';
+    let mut out = String::with_capacity(id.len());
+    for b in id.bytes() {
+        if plain(b) {
+            out.push(b as char);
+        } else {
+            out.push_str(&format!("%{b:02X}"));
+        }
+    }
+    out
+}
+
+/// Whether the agents' measured distances differ from the true ones and
+/// get columns of their own: with `[noise]`, and in a vehicle run (the
+/// agents' estimates from their sensors).
+fn measured_columns(scenario: &Scenario) -> bool {
+    scenario.noise.is_some() || scenario.vehicle.is_some()
+}
+
+/// The header of `timeseries.csv` for `scenario` (see [`CsvRecorder`]).
+pub fn timeseries_header(scenario: &Scenario) -> Vec<String> {
+    let mut header: Vec<String> = ["t", "target_x", "target_y", "target_vx", "target_vy"]
+        .into_iter()
+        .map(String::from)
+        .collect();
+    let noisy = measured_columns(scenario);
+    let ids: Vec<String> = scenario.agent_ids.iter().map(|id| column_id(id)).collect();
+    for id in &ids {
+        for s in ["x", "y", "ux", "uy", "sat", "dT"] {
+            header.push(format!("{id}_{s}"));
+        }
+        if noisy {
+            header.push(format!("{id}_mT"));
+        }
+    }
+    for e in scenario.formation.edges() {
+        let (a, b) = (&ids[e.a], &ids[e.b]);
+        header.push(format!("d_{a}-{b}"));
+        header.push(format!("margin_{a}-{b}"));
+        if noisy {
+            header.push(format!("dm_{a}-{b}"));
+            header.push(format!("dm_{b}-{a}"));
+        }
+    }
+    header.push("W".into());
+    header
+}
+
 /// Streams every recorded instant to CSV as it comes; memory stays O(N + E).
 ///
-/// Columns: `t` (s); `target_x`, `target_y` (m); for each agent `ID`:
-/// `ID_x`, `ID_y` (m), `ID_ux`, `ID_uy` (m/s, saturated command held from
-/// `t`), `ID_dT` (m, distance to the target); for each edge `A-B`:
-/// `d_A-B` (m); `W` (empty where undefined).
+/// Columns (agent ids as [`column_id`] writes them):
+/// * `t` (s); `target_x`, `target_y` (m); `target_vx`, `target_vy` (m/s,
+///   the true target velocity);
+/// * per agent `ID`: `ID_x`, `ID_y` (m); `ID_ux`, `ID_uy` (m/s, saturated
+///   command held from `t`); `ID_sat` (1 when that command is at the speed
+///   limit, |u| ≥ u_max (1 − 10⁻¹²), else 0); `ID_dT` (m, true distance to
+///   the target); with noise or vehicles, `ID_mT` (m, the distance to the target the
+///   agent measured);
+/// * per edge `A-B`: `d_A-B` (m, true distance); `margin_A-B` (m,
+///   min(d − lower, upper − d), negative outside the bounds); with noise or vehicles,
+///   `dm_A-B` (m, the distance to B that A measured) and `dm_B-A`;
+/// * `W` (empty where undefined).
+///
+/// In continuous time, rows come at accepted solver steps (every
+/// `output.every`-th): the first step in each interval of
+/// `duration /` [`CONTINUOUS_ROWS`] s, and always the last.
 pub struct CsvRecorder<W: Write> {
     w: csv::Writer<W>,
     buf: ryu::Buffer,
+    max_speed2: f64,
+    bounds: Vec<cordon_core::formation::EdgeBounds>,
+    /// Half-edge slots of (A measuring B, B measuring A) per edge, with noise.
+    slots: Option<Vec<[usize; 2]>>,
+    /// Continuous time: the least spacing of rows (s) and the next row time.
+    spacing: Option<f64>,
+    next: f64,
 }
 
 impl<W: Write> CsvRecorder<W> {
@@ -31,21 +109,31 @@ impl<W: Write> CsvRecorder<W> {
         let mut w = csv::WriterBuilder::new()
             .buffer_capacity(1 << 16)
             .from_writer(inner);
-        let mut header = vec!["t".to_string(), "target_x".into(), "target_y".into()];
-        for id in &scenario.agent_ids {
-            for s in ["x", "y", "ux", "uy", "dT"] {
-                header.push(format!("{id}_{s}"));
-            }
-        }
-        for e in scenario.formation.edges() {
-            let [a, b] = scenario.edge_ids(e);
-            header.push(format!("d_{a}-{b}"));
-        }
-        header.push("W".into());
-        w.write_record(&header)?;
+        w.write_record(timeseries_header(scenario))?;
+        let f = &scenario.formation;
+        let slot = |k: usize, j: usize| -> usize {
+            let ids = f.neighbour_ids(k);
+            f.offsets()[k] + ids.iter().position(|&n| n as usize == j).unwrap_or(0)
+        };
+        let slots = measured_columns(scenario).then(|| {
+            f.edges()
+                .iter()
+                .map(|e| [slot(e.a, e.b), slot(e.b, e.a)])
+                .collect()
+        });
+        let spacing = match scenario.timing {
+            Timing::Continuous { .. } => Some(scenario.duration / CONTINUOUS_ROWS as f64),
+            Timing::Sampled { .. } => None,
+        };
+        let m = scenario.control.max_speed * (1.0 - 1e-12);
         Ok(Self {
             w,
             buf: ryu::Buffer::new(),
+            max_speed2: m * m,
+            bounds: f.edges().iter().map(|e| e.bounds).collect(),
+            slots,
+            spacing,
+            next: 0.0,
         })
     }
 
@@ -68,24 +156,52 @@ impl<W: Write> CsvRecorder<W> {
 
 impl<W: Write> Recorder<2> for CsvRecorder<W> {
     fn record(&mut self, f: &Frame<'_, 2>) -> Result<(), RecordError> {
+        if let Some(dt) = self.spacing {
+            if f.applied && f.t < self.next {
+                return Ok(());
+            }
+            self.next = (f.t / dt).floor() * dt + dt;
+        }
+        let noisy = self.slots.is_some();
         let mut go = || -> csv::Result<()> {
             self.num(f.t)?;
-            self.num(f.target_position[0])?;
-            self.num(f.target_position[1])?;
+            for v in [f.target_position, f.target_velocity] {
+                self.num(v[0])?;
+                self.num(v[1])?;
+            }
             for k in 0..f.positions.len() {
+                let u = f.commands[k];
                 self.num(f.positions[k][0])?;
                 self.num(f.positions[k][1])?;
-                self.num(f.commands[k][0])?;
-                self.num(f.commands[k][1])?;
+                self.num(u[0])?;
+                self.num(u[1])?;
+                self.w.write_field(if u.norm_squared() >= self.max_speed2 {
+                    "1"
+                } else {
+                    "0"
+                })?;
                 self.num(f.target_distances[k])?;
+                if noisy {
+                    self.num(f.measured.map_or(f64::NAN, |m| m.target_distances[k]))?;
+                }
             }
-            for &d in f.edge_distances {
+            for (i, &d) in f.edge_distances.iter().enumerate() {
                 self.num(d)?;
+                self.num(self.bounds[i].margin_at(d))?;
+                if let Some([ab, ba]) = self.slots.as_ref().map(|s| s[i]) {
+                    let m = f.measured.map(|m| m.neighbour_distances);
+                    self.num(m.map_or(f64::NAN, |m| m[ab]))?;
+                    self.num(m.map_or(f64::NAN, |m| m[ba]))?;
+                }
             }
             self.num(f.lyapunov.unwrap_or(f64::NAN))?;
             self.w.write_record(None::<&[u8]>)
         };
         go().map_err(|e| RecordError(Box::new(e)))
+    }
+
+    fn wants_measurements(&self) -> bool {
+        self.slots.is_some()
     }
 }
 
@@ -115,8 +231,30 @@ pub struct TracePoint {
     pub edge_distances: Vec<f64>,
     /// Smallest signed margin to a bound over all edges (m).
     pub min_margin: f64,
+    /// Margin to the nearer bound, min(d − lower, upper − d), over all
+    /// edges: smallest, median, largest (m); NaN without edges.
+    pub margin: [f64; 3],
+    /// Standoff error d_kT − R_k over all agents: smallest, median, largest (m).
+    pub standoff_error: [f64; 3],
+    /// Command magnitude |u_k| over all agents: smallest, median, largest (m/s).
+    pub speed: [f64; 3],
+    /// Fraction of agents whose command is at the speed limit.
+    pub saturated: f64,
     /// W, if defined.
     pub lyapunov: Option<f64>,
+}
+
+/// Smallest, median (the upper one for an even count) and largest of
+/// `v`, reordering it; NaN for an empty slice. O(len).
+fn spread(v: &mut [f64]) -> [f64; 3] {
+    if v.is_empty() {
+        return [f64::NAN; 3];
+    }
+    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let mid = v.len() / 2;
+    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
+    [lo, *m, hi]
 }
 
 /// A bounded in-memory trace for plots: when full it drops every other
@@ -134,6 +272,9 @@ pub struct PlotTrace {
     stride: usize,
     seen: usize,
     bounds: Vec<cordon_core::formation::EdgeBounds>,
+    standoffs: Vec<f64>,
+    max_speed2: f64,
+    scratch: Vec<f64>,
     pending_last: Option<TracePoint>,
 }
 
@@ -148,6 +289,9 @@ impl PlotTrace {
             stride: 1,
             seen: 0,
             bounds: scenario.formation.edges().iter().map(|e| e.bounds).collect(),
+            standoffs: scenario.formation.standoffs().to_vec(),
+            max_speed2: (scenario.control.max_speed * (1.0 - 1e-12)).powi(2),
+            scratch: Vec::with_capacity(scenario.formation.len().max(scenario.formation.edges().len())),
             pending_last: None,
         }
     }
@@ -172,6 +316,31 @@ impl Recorder<2> for PlotTrace {
             .zip(&self.bounds)
             .map(|(&d, b)| b.margin_at(d))
             .fold(f64::INFINITY, f64::min);
+        let s = &mut self.scratch;
+        s.clear();
+        s.extend(
+            f.edge_distances
+                .iter()
+                .zip(&self.bounds)
+                .map(|(&d, b)| b.margin_at(d)),
+        );
+        let margin = spread(s);
+        s.clear();
+        s.extend(
+            f.target_distances
+                .iter()
+                .zip(&self.standoffs)
+                .map(|(&d, &r)| d - r),
+        );
+        let standoff_error = spread(s);
+        s.clear();
+        s.extend(f.commands.iter().map(|u| u.norm()));
+        let speed = spread(s);
+        let at_limit = f
+            .commands
+            .iter()
+            .filter(|u| u.norm_squared() >= self.max_speed2)
+            .count();
         let point = TracePoint {
             t: f.t,
             target: f.target_position,
@@ -181,6 +350,10 @@ impl Recorder<2> for PlotTrace {
             target_distances: f.target_distances[..na].to_vec(),
             edge_distances: f.edge_distances[..ne].to_vec(),
             min_margin,
+            margin,
+            standoff_error,
+            speed,
+            saturated: at_limit as f64 / f.commands.len().max(1) as f64,
             lyapunov: f.lyapunov,
         };
         if !f.applied {
@@ -340,4 +513,25 @@ pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
     let mut out = serde_json::to_string_pretty(&s).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
     out.push('\n');
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spread_gives_smallest_median_and_largest() {
+        assert_eq!(spread(&mut [3.0, -1.0, 2.0, 7.0, 0.5]), [-1.0, 2.0, 7.0]);
+        assert_eq!(spread(&mut [4.0, 1.0]), [1.0, 4.0, 4.0]);
+        assert!(spread(&mut []).iter().all(|v| v.is_nan()));
+    }
+
+    #[test]
+    fn column_ids_are_plain_for_plain_ids_and_escaped_otherwise() {
+        assert_eq!(column_id("A12.b"), "A12.b");
+        assert_eq!(column_id("C_x"), "C%5Fx");
+        assert_eq!(column_id("d_A-C"), "d%5FA%2DC");
+        assert_eq!(column_id("%"), "%25");
+        assert_eq!(column_id("é"), "%C3%A9");
+    }
 }

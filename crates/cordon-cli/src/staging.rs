@@ -44,8 +44,13 @@ pub const RUN_FILES: &[&str] = &[
     "summary.json",
     "timeseries.csv",
     "distances.png",
+    "distances.svg",
     "trajectories.png",
+    "trajectories.svg",
     "controls.png",
+    "controls.svg",
+    "lyapunov.png",
+    "lyapunov.svg",
     "animation.gif",
 ];
 /// The names `cordon compare` writes at the top of its directory (and
@@ -53,11 +58,24 @@ pub const RUN_FILES: &[&str] = &[
 pub const COMPARE_FILES: &[&str] = &[
     "compare.md",
     "compare-distances.png",
+    "compare-distances.svg",
     "compare-trajectories.png",
+    "compare-trajectories.svg",
     "compare-controls.png",
+    "compare-controls.svg",
+    "compare-lyapunov.png",
+    "compare-lyapunov.svg",
+    "compare-animation.gif",
 ];
 /// The names `cordon sweep` writes.
-pub const SWEEP_FILES: &[&str] = &["runs.csv", "sweep.json", "sweep.png", "sweep-heatmap.png"];
+pub const SWEEP_FILES: &[&str] = &[
+    "runs.csv",
+    "sweep.json",
+    "sweep.png",
+    "sweep.svg",
+    "sweep-heatmap.png",
+    "sweep-heatmap.svg",
+];
 
 /// The relative names `cordon compare` owns.
 pub fn compare_names() -> Vec<String> {

@@ -559,6 +559,7 @@ impl<R: Recorder<2>> VehicleRecorder for Planar<'_, R> {
             lyapunov: fr.lyapunov,
             full: fr.full,
             applied: fr.applied,
+            measured: fr.measured,
         };
         self.inner.record(&frame)
     }

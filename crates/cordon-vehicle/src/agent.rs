@@ -242,6 +242,18 @@ impl<'a, L: Law<2>> Agent<'a, L> {
         }
     }
 
+    /// The distance to the target (m) this agent sees at `t` (s): from its
+    /// own state to the target's last message moved on by its velocity
+    /// (NaN before both are known).
+    pub fn target_distance(&self, t: f64) -> f64 {
+        match (self.own, self.target) {
+            (Some(own), Some(tg)) => {
+                (own.position - (tg.position + tg.velocity * (t - tg.t).max(0.0))).norm()
+            }
+            _ => f64::NAN,
+        }
+    }
+
     /// The velocity setpoint (ENU, m/s) at `t` (s), from the law on this
     /// agent's own observation.
     pub fn decide(&mut self, t: f64) -> Result<Vec3, NotReady> {

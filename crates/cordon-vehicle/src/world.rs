@@ -34,7 +34,7 @@ use std::time::Instant;
 use cordon_core::formation::Formation;
 use cordon_core::law::Law;
 use cordon_core::lyapunov::Lyapunov;
-use cordon_core::metrics::{Frame, Metrics};
+use cordon_core::metrics::{Frame, Measured, Metrics};
 use cordon_core::sim::{RecordError, SimError};
 use cordon_core::target::TargetMotion;
 use rand::{RngExt, SeedableRng};
@@ -119,7 +119,9 @@ pub struct VehicleFrame<'f> {
     /// The core frame (t counted from the law's start; 3D positions).
     pub frame: &'f Frame<'f, 3>,
     /// Each agent's estimated distance to each of its neighbours, in CSR
-    /// order of the formation (m; NaN before the first measurement).
+    /// order of the formation (m; NaN before the first measurement); also
+    /// the core frame's `measured`, with each agent's distance to the
+    /// target as it sees it.
     pub estimated: &'f [f64],
     /// The vehicles' attitudes (FLU to ENU).
     pub attitudes: &'f [nalgebra::UnitQuaternion<f64>],
@@ -284,6 +286,7 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
     let mut edge_d = vec![0.0; formation.edges().len()];
     let mut target_d = vec![0.0; n];
     let mut estimated = vec![f64::NAN; formation.half_edges().len()];
+    let mut believed_target = vec![f64::NAN; n];
     let offsets = formation.offsets().to_vec();
     let mut hover_since: Option<f64> = None;
     let mut law_start: Option<f64> = None;
@@ -422,6 +425,7 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
                 *d = (positions[e.a] - positions[e.b]).norm();
             }
             for k in 0..n {
+                believed_target[k] = agents[k].target_distance(t);
                 for (slot, he) in (offsets[k]..offsets[k + 1]).enumerate() {
                     let j = formation.neighbour_ids(k)[slot] as usize;
                     let est = agents[k].estimated_distance(slot);
@@ -449,6 +453,10 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
                 lyapunov: w,
                 full: true,
                 applied: !last,
+                measured: Some(Measured {
+                    target_distances: &believed_target,
+                    neighbour_distances: &estimated,
+                }),
             };
             metrics.observe(formation, &frame);
             if let Some(t) = metrics.non_finite_at() {
