@@ -641,3 +641,23 @@ fn a_sweep_whose_parallel_runs_exceed_the_memory_is_refused_before_running() {
     refused(&o, &["--threads 1024", "memory", "fewer threads"]);
     assert!(!out.exists());
 }
+
+#[test]
+fn continuous_runs_of_short_durations_complete_instead_of_underflowing() {
+    let dir = scratch("short-continuous");
+    for (i, d) in [0.01, 0.0137, 0.023, 0.031, 0.0449, 0.0613, 0.069].iter().enumerate() {
+        let text = STRAIGHT
+            .replace("rate = 100.0\n", "")
+            .replace("duration = 100.0", &format!("duration = {d}"));
+        let f = write(&dir, &format!("short{i}.toml"), &text);
+        let out = dir.join(format!("out{i}"));
+        let o = cordon()
+            .args(["run", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "duration {d}: {}", stderr(&o));
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(s["mode"], "continuous");
+    }
+}

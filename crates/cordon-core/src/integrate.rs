@@ -210,7 +210,10 @@ impl Dopri5 {
                 });
             }
             let remaining = t_end - t;
-            let last = h >= remaining;
+            // A step that would leave less than 1 % of itself to go is
+            // stretched to the end, so the run never ends on a sliver
+            // (rounding can leave one as small as an ulp of t).
+            let last = h * 1.01 >= remaining;
             if last {
                 h = remaining;
             }
@@ -306,6 +309,26 @@ impl Dopri5 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Durations whose last step rounding once left as a sliver of an ulp
+    /// end exactly at `t_end`, without a step-size underflow.
+    #[test]
+    fn short_integrations_end_exactly_without_a_sliver_step() {
+        for k in 1..=200 {
+            let t_end = k as f64 * 0.00037;
+            let mut d = Dopri5::new(1, 1e-8, 1e-10);
+            d.max_step = t_end / 7.3;
+            let mut y = [1.0];
+            let mut last = 0.0;
+            d.integrate(&mut Decay(0.7), 0.0, t_end, &mut y, |t, _, _| {
+                last = t;
+                true
+            })
+            .unwrap_or_else(|e| panic!("t_end = {t_end}: {e}"));
+            assert_eq!(last, t_end);
+            assert!((y[0] - (-0.7 * t_end).exp()).abs() < 1e-9);
+        }
+    }
 
     struct Decay(f64);
     impl OdeSystem for Decay {
