@@ -645,7 +645,10 @@ fn a_sweep_whose_parallel_runs_exceed_the_memory_is_refused_before_running() {
 #[test]
 fn continuous_runs_of_short_durations_complete_instead_of_underflowing() {
     let dir = scratch("short-continuous");
-    for (i, d) in [0.01, 0.0137, 0.023, 0.031, 0.0449, 0.0613, 0.069].iter().enumerate() {
+    for (i, d) in [0.01, 0.0137, 0.023, 0.031, 0.0449, 0.0613, 0.069]
+        .iter()
+        .enumerate()
+    {
         let text = STRAIGHT
             .replace("rate = 100.0\n", "")
             .replace("duration = 100.0", &format!("duration = {d}"));
