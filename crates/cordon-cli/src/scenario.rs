@@ -117,6 +117,7 @@ struct RawScenario {
     formation: Option<RawGenerator>,
     noise: Option<RawNoise>,
     output: Option<RawOutput>,
+    collision_radius: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -235,6 +236,8 @@ pub struct Scenario {
     pub output: OutputOptions,
     /// Whether the target speed may reach u_max.
     pub allow_fast_target: bool,
+    /// Two agents closer than this count as colliding (m).
+    pub collision_radius: Option<f64>,
 }
 
 impl Scenario {
@@ -258,6 +261,13 @@ impl Scenario {
             formation_gain: self.control.formation_gain,
             clamp: self.control.barrier_clamp,
         }
+    }
+
+    /// Whether the run's closest approach of two agents came within
+    /// `collision_radius`; `None` without a radius or without a pair.
+    pub fn collided(&self, m: &cordon_core::metrics::Metrics) -> Option<bool> {
+        let r = self.collision_radius?;
+        Some(m.closest_approach()?.distance < r)
     }
 
     /// γ = least operating margin / distance-noise std, eq. (dist-bnd-sel);
@@ -860,7 +870,12 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| "scenario".into()),
     };
+    let collision_radius = match raw.collision_radius {
+        Some(r) => Some(positive(ctx, "collision_radius", r)?),
+        None => None,
+    };
     Ok(Scenario {
+        collision_radius,
         name,
         duration,
         law,

@@ -103,8 +103,18 @@ pub struct Row {
     pub seed: u64,
     /// Any edge reached a bound.
     pub bounds_violated: bool,
-    /// Every triangle kept its orientation.
+    /// Every triangle kept its orientation and no new edge crossing.
     pub cyclic_order_preserved: bool,
+    /// First time the order changed (s).
+    pub order_changed_at: Option<f64>,
+    /// Closest approach of two agents: their indices, distance (m), time (s).
+    pub closest: Option<([usize; 2], f64, f64)>,
+    /// Closest approach to the target: agent index, distance (m), time (s).
+    pub closest_to_target: Option<(usize, f64, f64)>,
+    /// The closest approach came within `collision_radius`.
+    pub collision: Option<bool>,
+    /// Index of the edge that came closest to a bound.
+    pub min_margin_edge: Option<usize>,
     /// Peak applied command (m/s).
     pub max_control_norm: f64,
     /// Smallest signed distance to a bound over the run (m).
@@ -259,6 +269,16 @@ fn run_one(
         seed,
         bounds_violated: m.bounds_violated(),
         cyclic_order_preserved: m.cyclic_order_preserved(),
+        order_changed_at: m.order_changed_at(),
+        closest: m.closest_approach().map(|c| (c.agents, c.distance, c.time)),
+        closest_to_target: m.closest_to_target().map(|c| (c.agent, c.distance, c.time)),
+        collision: sc.collided(m),
+        min_margin_edge: m
+            .edges()
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.min_margin.total_cmp(&b.1.min_margin))
+            .map(|(i, _)| i),
         max_control_norm: m.max_command_norm(),
         min_margin: m.min_margin().unwrap_or(f64::INFINITY),
         max_final_standoff_error: m.max_final_standoff_error(),
@@ -417,12 +437,24 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
             "min_margin",
             "max_final_standoff_error",
             "time_outside",
+            "order_changed_at",
+            "min_margin_edge",
+            "min_margin_between",
+            "closest_approach",
+            "closest_agent_a",
+            "closest_agent_b",
+            "closest_approach_time",
+            "closest_to_target",
+            "closest_to_target_agent",
+            "closest_to_target_time",
+            "collision",
             "wall_seconds",
         ]
         .map(String::from),
     );
     w.write_record(&header).context("cannot write runs.csv")?;
     for r in &rows {
+        let sc = &scenarios[r.point];
         let mut rec = vec![r.index.to_string(), r.seed.to_string()];
         rec.extend(
             axes.iter()
@@ -435,6 +467,21 @@ pub fn sweep(args: &SweepArgs, stop: Arc<AtomicBool>) -> Result<bool, AppError> 
         rec.push(num(r.min_margin));
         rec.push(num(r.max_final_standoff_error));
         rec.push(num(r.time_outside));
+        let opt = |v: Option<f64>| v.map_or(String::new(), num);
+        rec.push(opt(r.order_changed_at));
+        let edge = r.min_margin_edge.map(|i| &sc.formation.edges()[i]);
+        rec.push(r.min_margin_edge.map_or(String::new(), |i| i.to_string()));
+        rec.push(edge.map_or(String::new(), |e| sc.edge_ids(e).join(" ")));
+        let id = |k: usize| sc.agent_ids[k].clone();
+        match r.closest {
+            Some((ab, d, t)) => rec.extend([num(d), id(ab[0]), id(ab[1]), num(t)]),
+            None => rec.extend([String::new(), String::new(), String::new(), String::new()]),
+        }
+        match r.closest_to_target {
+            Some((k, d, t)) => rec.extend([num(d), id(k), num(t)]),
+            None => rec.extend([String::new(), String::new(), String::new()]),
+        }
+        rec.push(r.collision.map_or(String::new(), |c| c.to_string()));
         rec.push(num(r.wall_seconds));
         w.write_record(&rec).context("cannot write runs.csv")?;
     }
