@@ -210,7 +210,9 @@ impl Dopri5 {
                 });
             }
             let remaining = t_end - t;
-            let last = h >= remaining;
+            // A step that would stop within rounding of the end takes the
+            // rest too: what it would leave is too short to step over.
+            let last = h >= remaining - 16.0 * f64::EPSILON * t_end.abs().max(1.0);
             if last {
                 h = remaining;
             }
@@ -339,6 +341,25 @@ mod tests {
             .unwrap();
         assert!((y[0] - (-6.0f64).exp()).abs() < 1e-10, "{}", y[0]);
         assert!(stats.accepted > 5);
+    }
+
+    #[test]
+    fn short_intervals_end_on_their_last_step_without_underflow() {
+        for i in 1..=400 {
+            let end = 0.07 * i as f64 / 400.0;
+            for max_step in [end / 1000.0, end / 7.0, 0.1] {
+                let mut y = [1.0, 0.0];
+                let mut s = Dopri5::new(2, 1e-9, 1e-12);
+                s.max_step = max_step;
+                let mut last = 0.0;
+                let r = s.integrate(&mut Oscillator, 0.0, end, &mut y, |t, _, _| {
+                    last = t;
+                    true
+                });
+                assert!(r.is_ok(), "end {end}, max_step {max_step}: {r:?}");
+                assert_eq!(last, end);
+            }
+        }
     }
 
     #[test]
