@@ -107,8 +107,11 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
-    /// List the built-in presets.
-    Presets,
+    /// List the built-in presets, or print one's TOML to start from.
+    Presets {
+        /// A preset whose scenario file to print.
+        name: Option<String>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -172,10 +175,13 @@ fn main() -> ExitCode {
                 Err(e) => Err(e),
             }
         }
-        Command::Presets => {
-            app::list_presets();
-            Ok(())
-        }
+        Command::Presets { name } => match name {
+            None => {
+                app::list_presets();
+                Ok(())
+            }
+            Some(n) => app::show_preset(&n),
+        },
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
