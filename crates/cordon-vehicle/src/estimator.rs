@@ -154,16 +154,7 @@ impl NeighbourFilter {
         let Some(si) = s.try_inverse() else {
             return false;
         };
-        if (y.transpose() * si * y)[0] > GATE3 {
-            self.rejected += 1;
-            return false;
-        }
-        let k = self.p * h.transpose() * si;
-        self.x += k * y;
-        self.p = (M6::identity() - k * h) * self.p;
-        self.p = (self.p + self.p.transpose()) * 0.5;
-        self.last_update = t;
-        true
+        self.correct(t, &h, &y, &si, GATE3)
     }
 
     /// A lidar fix: horizontal range `rho` (m) to the neighbour's centre
@@ -203,7 +194,22 @@ impl NeighbourFilter {
         let Some(si) = s.try_inverse() else {
             return false;
         };
-        if (y.transpose() * si * y)[0] > GATE2 {
+        self.correct(t, &h, &y, &si, GATE2)
+    }
+
+    /// The Kalman correction shared by every measurement: with innovation
+    /// `y`, measurement matrix `h` and inverse innovation covariance `si`,
+    /// rejects the measurement if `yᵀ S⁻¹ y` exceeds `gate`, else
+    /// `K = P Hᵀ S⁻¹`, `x += K y`, `P = (I − K H) P` (kept symmetric).
+    fn correct<const M: usize>(
+        &mut self,
+        t: f64,
+        h: &SMatrix<f64, M, 6>,
+        y: &SVector<f64, M>,
+        si: &SMatrix<f64, M, M>,
+        gate: f64,
+    ) -> bool {
+        if (y.transpose() * si * y)[0] > gate {
             self.rejected += 1;
             return false;
         }
