@@ -294,7 +294,7 @@ impl<L: Law<2>> Agent<'_, L> {
     /// without a camera.
     pub fn on_exact_fix(&mut self, t: f64, neighbour: usize, position: Vec3) {
         if let Some(slot) = self.neighbours().iter().position(|&j| j as usize == neighbour) {
-            self.filters[slot].update_position(&self.cfg.estimator, t, position, 1e-4);
+            self.filters[slot].set_exact(t, position);
         }
     }
 }

@@ -69,6 +69,8 @@ pub struct NeighbourFilter {
     pub last_update: f64,
     /// Measurements rejected by the gate.
     pub rejected: u64,
+    /// The last exact fix (ENU, m), for the difference quotient.
+    last_fix: Vec3,
 }
 
 impl Default for NeighbourFilter {
@@ -80,6 +82,7 @@ impl Default for NeighbourFilter {
             started: false,
             last_update: f64::NEG_INFINITY,
             rejected: 0,
+            last_fix: Vec3::zeros(),
         }
     }
 }
@@ -155,6 +158,26 @@ impl NeighbourFilter {
             return false;
         };
         self.correct(t, &h, &y, &si, GATE3)
+    }
+
+    /// The neighbour's position known exactly (ENU, m) at `t` (s): the
+    /// estimate becomes it, with no gate and no filtering, and the
+    /// velocity becomes the difference quotient since the previous fix
+    /// (zero at the first). For runs whose agents are handed true
+    /// positions instead of camera fixes.
+    pub fn set_exact(&mut self, t: f64, z: Vec3) {
+        let dt = t - self.last_update;
+        let v = if self.started && dt > 0.0 {
+            (z - self.last_fix) / dt
+        } else {
+            Vec3::zeros()
+        };
+        self.x = V6::new(z.x, z.y, z.z, v.x, v.y, v.z);
+        self.p = M6::identity() * 1e-12;
+        self.t = t;
+        self.started = true;
+        self.last_update = t;
+        self.last_fix = z;
     }
 
     /// A lidar fix: horizontal range `rho` (m) to the neighbour's centre

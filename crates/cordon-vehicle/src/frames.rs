@@ -57,9 +57,17 @@ fn t_flu_frd() -> Rotation3<f64> {
 }
 
 /// The attitude `q_enu_flu` (FLU body to ENU) as PX4's `q_ned_frd` (FRD body to NED).
+///
+/// `q_ned_frd = q_ned_enu ⊗ q_enu_flu ⊗ q_flu_frd` with the constant
+/// half-turns `q_ned_enu = (0, 1/√2, 1/√2, 0)` (about the axis between east
+/// and north) and `q_flu_frd = (0, 1, 0, 0)` (about forward): two
+/// quaternion products, done at every physics tick by the autopilot.
+#[inline]
 pub fn attitude_to_ned(q_enu_flu: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
-    let r = t_ned_enu() * q_enu_flu.to_rotation_matrix() * t_flu_frd();
-    UnitQuaternion::from_rotation_matrix(&r)
+    let s = std::f64::consts::FRAC_1_SQRT_2;
+    let a = nalgebra::Quaternion::new(0.0, s, s, 0.0);
+    let b = nalgebra::Quaternion::new(0.0, 1.0, 0.0, 0.0);
+    UnitQuaternion::new_unchecked(a * q_enu_flu.quaternion() * b)
 }
 
 /// PX4's `q_ned_frd` as cordon's `q_enu_flu`.

@@ -164,6 +164,11 @@ fn desaturate(u: &mut [f64], d: &[f64], max: f64, reduce_only: bool) {
         if reduce_only && k > 0.0 {
             k = 0.0;
         }
+        if k == 0.0 {
+            // Nothing saturated (or nothing that may move): the second
+            // half-step would find the same.
+            return;
+        }
         for (ui, &di) in u.iter_mut().zip(d) {
             *ui += half * k * di;
         }

@@ -23,6 +23,13 @@
 //!                body_k stepped by h (RK4); gimbal_k slewed by h
 //! ```
 //!
+//! Vehicles do not interact between events (sensor, target-feed and law
+//! instants), so the loop steps each vehicle alone through the ticks up to
+//! the next event (at most 64 at a time; the wind for them is drawn first,
+//! in tick order) and visits the clocks only there: the same arithmetic in
+//! the same order as one tick at a time, with one hand-off to the threads
+//! per event instead of per tick.
+//!
 //! Every vehicle takes off at t = 0 to the hold altitude and hovers; once
 //! all hover, and `settle` s later, the law starts (each autopilot switches
 //! to offboard with the agent's first setpoint) and runs for `duration` s.
@@ -169,6 +176,9 @@ pub struct VehicleReport {
     pub offboard_lost: usize,
 }
 
+/// The most physics ticks stepped between two looks at the clocks.
+const MAX_CHUNK: usize = 64;
+
 /// Formations of at least this many vehicles sense and step in parallel.
 pub const PARALLEL_MIN_VEHICLES: usize = 8;
 
@@ -186,6 +196,12 @@ impl Every {
             period: 1.0 / rate,
             next: 0.0,
         }
+    }
+
+    /// Whether the event is due at `t` (without consuming it).
+    #[inline]
+    fn peek(&self, t: f64, h: f64) -> bool {
+        t + 1e-9 * h >= self.next
     }
 
     #[inline]
@@ -288,7 +304,10 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
     let mut estimated = vec![f64::NAN; formation.half_edges().len()];
     let mut believed_target = vec![f64::NAN; n];
     let offsets = formation.offsets().to_vec();
-    let mut hover_since: Option<f64> = None;
+    // The tick since which each vehicle has hovered (at the start of the
+    // tick), while it has.
+    let mut hover_from: Vec<Option<u64>> = vec![None; n];
+    let mut winds = [Vec3::zeros(); MAX_CHUNK];
     let mut law_start: Option<f64> = None;
     let mut steps = 0usize;
     let mut physics_steps = 0usize;
@@ -297,16 +316,7 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
     let mut in_recorder = 0.0;
     let take_off_limit = 120.0;
     let mut tick: u64 = 0;
-    loop {
-        let t = tick as f64 * h;
-        if let Some(t0) = law_start {
-            if t > t0 + cfg.duration + 0.5 * h {
-                break;
-            }
-        } else if t > take_off_limit {
-            return Err(SimError::NonFinite { t });
-        }
-        // Wind gusts.
+    let mut next_gust = |gust: &mut Vec3| {
         if cfg.wind.turbulence > 0.0 {
             let tau = cfg.wind.time_constant;
             let a = (-h / tau).exp();
@@ -316,6 +326,20 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
                 gust[i] = a * gust[i] + s * z;
             }
         }
+    };
+    let past_end = |t: f64, law_start: Option<f64>| match law_start {
+        Some(t0) => t > t0 + cfg.duration + 0.5 * h,
+        None => false,
+    };
+    loop {
+        let t = tick as f64 * h;
+        if past_end(t, law_start) {
+            break;
+        } else if law_start.is_none() && t > take_off_limit {
+            return Err(SimError::NonFinite { t });
+        }
+        // Wind gusts.
+        next_gust(&mut gust);
         let wind = cfg.wind.mean + gust;
         for (p, v) in poses.iter_mut().zip(&vehicles) {
             p.position = v.state.position;
@@ -386,14 +410,14 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
                 }
             }
         }
-        // Start the law once every vehicle hovers and has settled.
-        if law_start.is_none() {
-            let all_hover = vehicles.iter().all(|v| v.autopilot.mode() == Mode::Hold);
-            match (all_hover, hover_since) {
-                (true, None) => hover_since = Some(t),
-                (true, Some(s)) if t >= s + cfg.settle && law_due => law_start = Some(t),
-                (false, _) => hover_since = None,
-                _ => {}
+        // Start the law once every vehicle hovers and has settled: at a law
+        // instant after the tick from which all have hovered.
+        if law_start.is_none() && law_due {
+            let since = hover_from.iter().try_fold(0u64, |m, f| f.map(|f| m.max(f)));
+            if let Some(s) = since {
+                if tick > s && t >= s as f64 * h + cfg.settle {
+                    law_start = Some(t);
+                }
             }
         }
         if law_due {
@@ -473,25 +497,59 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
             in_recorder += r0.elapsed().as_secs_f64();
             steps += 1;
         }
-        // Advance.
-        let advance = |v: &mut Vehicle, g: &mut Gimbal| {
-            v.step(t, h, wind);
-            if let Some(c) = &cfg.camera {
-                g.step(h, c.gimbal_rate);
+        // Advance this tick and the ticks after it at which nothing is due
+        // (vehicles do not interact between events, so each is stepped
+        // through them alone), at most MAX_CHUNK.
+        winds[0] = wind;
+        let mut m = 1usize;
+        while m < MAX_CHUNK {
+            let tn = (tick + m as u64) as f64 * h;
+            let event = law_clock.peek(tn, h)
+                || target_clock.peek(tn, h)
+                || lidar_clock.as_ref().is_some_and(|c| c.peek(tn, h))
+                || camera_clock.as_ref().is_some_and(|c| c.peek(tn, h));
+            if event || past_end(tn, law_start) || (law_start.is_none() && tn > take_off_limit) {
+                break;
+            }
+            next_gust(&mut gust);
+            winds[m] = cfg.wind.mean + gust;
+            m += 1;
+        }
+        let winds = &winds[..m];
+        let watch_hover = law_start.is_none();
+        let advance = |v: &mut Vehicle, g: &mut Gimbal, hover: &mut Option<u64>| {
+            for (j, &w) in winds.iter().enumerate() {
+                let tj = (tick + j as u64) as f64 * h;
+                v.step(tj, h, w);
+                if let Some(c) = &cfg.camera {
+                    g.step(h, c.gimbal_rate);
+                }
+                if watch_hover {
+                    if v.autopilot.mode() != Mode::Hold {
+                        *hover = None;
+                    } else if hover.is_none() {
+                        *hover = Some(tick + j as u64 + 1);
+                    }
+                }
             }
         };
         if parallel {
             vehicles
                 .par_iter_mut()
                 .zip(gimbals.par_iter_mut())
-                .for_each(|(v, g)| advance(v, g));
+                .zip(hover_from.par_iter_mut())
+                .for_each(|((v, g), f)| advance(v, g, f));
         } else {
-            for (v, g) in vehicles.iter_mut().zip(gimbals.iter_mut()) {
-                advance(v, g);
+            for ((v, g), f) in vehicles
+                .iter_mut()
+                .zip(gimbals.iter_mut())
+                .zip(hover_from.iter_mut())
+            {
+                advance(v, g, f);
             }
         }
-        physics_steps += 1;
-        tick += 1;
+        physics_steps += m;
+        tick += m as u64;
     }
     let wall_seconds = (start.elapsed().as_secs_f64() - in_recorder).max(0.0);
     Ok(VehicleReport {
