@@ -655,9 +655,21 @@ impl Autopilot {
         let qd = self.q_sp;
         let e_z = q * Vec3::z();
         let e_zd = qd * Vec3::z();
-        let qd_red = match UnitQuaternion::rotation_between(&e_z, &e_zd) {
-            Some(r) if r.coords.x.abs() <= 1.0 - 1e-5 && r.coords.y.abs() <= 1.0 - 1e-5 => r * q,
-            _ => qd,
+        // The shortest arc from e_z to e_zd, (1 + e_z·e_zd, e_z × e_zd)
+        // normalised, as PX4 builds it (no trigonometry); undefined for
+        // opposite axes, where the full setpoint is used.
+        let cr = e_z.cross(&e_zd);
+        let arc = Quaternion::new(1.0 + e_z.dot(&e_zd), cr.x, cr.y, cr.z);
+        let norm = arc.norm();
+        let qd_red = if norm > 1e-9 {
+            let r = UnitQuaternion::new_unchecked(arc / norm);
+            if r.coords.x.abs() <= 1.0 - 1e-5 && r.coords.y.abs() <= 1.0 - 1e-5 {
+                r * q
+            } else {
+                qd
+            }
+        } else {
+            qd
         };
         let mut mix = canonical(qd_red.inverse() * qd);
         mix.w = mix.w.clamp(-1.0, 1.0);

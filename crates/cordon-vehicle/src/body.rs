@@ -112,6 +112,10 @@ pub struct RigidBody {
     airframe: Airframe,
     n: usize,
     inv_inertia: Vec3,
+    inv_mass: f64,
+    /// 1/τ_up and 1/τ_down (1/s; 0 for an instant motor, which the step
+    /// sets to its command instead).
+    inv_tau: (f64, f64),
     /// Ground height (m).
     pub ground: f64,
 }
@@ -121,7 +125,10 @@ impl RigidBody {
     pub fn new(airframe: Airframe, ground: f64) -> Self {
         let n = airframe.rotors.len();
         let inv_inertia = airframe.inertia.map(|i| 1.0 / i);
+        let inv = |tau: f64| if tau > 0.0 { 1.0 / tau } else { 0.0 };
         Self {
+            inv_mass: 1.0 / airframe.mass,
+            inv_tau: (inv(airframe.motor_time_up), inv(airframe.motor_time_down)),
             airframe,
             n,
             inv_inertia,
@@ -165,16 +172,11 @@ impl RigidBody {
             torque.y -= rot.position.x * fi;
             torque.z -= rot.spin * a.moment_constant * fi;
             let e = cmd[i] - o;
-            let tau = if e > 0.0 {
-                a.motor_time_up
-            } else {
-                a.motor_time_down
-            };
-            domega[i] = if tau > 0.0 { e / tau } else { 0.0 };
+            domega[i] = e * if e > 0.0 { self.inv_tau.0 } else { self.inv_tau.1 };
         }
         let drag = Vec3::new(air.x, air.y, 0.0) * (-a.rotor_drag * spin_sum);
         let body_force = Vec3::new(0.0, 0.0, thrust) + drag - a.linear_drag.component_mul(&air);
-        let dv = r * body_force / a.mass - Vec3::new(0.0, 0.0, GRAVITY);
+        let dv = r * body_force * self.inv_mass - Vec3::new(0.0, 0.0, GRAVITY);
         let iw = a.inertia.component_mul(&s.w);
         let dw = (torque - s.w.cross(&iw)).component_mul(&self.inv_inertia);
         let dq = s.q * Quaternion::new(0.0, s.w.x, s.w.y, s.w.z) * 0.5;
