@@ -221,11 +221,11 @@ pub fn run_vehicle_into(
     sc: &Scenario,
     stage: &mut Staging,
     prefix: &str,
-) -> Result<(Report<2>, cordon_vehicle::world::VehicleReport), AppError> {
+) -> Result<(Report<2>, PlotTrace, cordon_vehicle::world::VehicleReport), AppError> {
     let title = plot::run_title(&sc.name, sc.law.as_str());
-    let (report, _, vehicle) = run_into(sc, stage, prefix, None, &title, false, false)?;
+    let (report, trace, vehicle) = run_into(sc, stage, prefix, None, &title, false, true)?;
     let vehicle = vehicle.ok_or_else(|| AppError::Input(format!("{}: has no [vehicle] section", sc.name)))?;
-    Ok((report, vehicle))
+    Ok((report, trace, vehicle))
 }
 
 /// Writes every figure of `runs` side by side into `stage`, as PNG and SVG,

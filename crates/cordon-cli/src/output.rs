@@ -229,6 +229,10 @@ pub struct TracePoint {
     pub target_distances: Vec<f64>,
     /// Distances of the first [`PLOT_EDGES`] edges (m).
     pub edge_distances: Vec<f64>,
+    /// Those edges' distances as their first agent measures or estimates
+    /// them (m; NaN before its first measurement); empty when the run
+    /// hands no measurements to recorders (exact sensing).
+    pub measured_edges: Vec<f64>,
     /// Smallest signed margin to a bound over all edges (m).
     pub min_margin: f64,
     /// Margin to the nearer bound, min(d − lower, upper − d), over all
@@ -272,6 +276,8 @@ pub struct PlotTrace {
     stride: usize,
     seen: usize,
     bounds: Vec<cordon_core::formation::EdgeBounds>,
+    /// The half-edge (CSR index) from each plotted edge's first agent to its second.
+    edge_half: Vec<usize>,
     standoffs: Vec<f64>,
     max_speed2: f64,
     scratch: Vec<f64>,
@@ -289,6 +295,17 @@ impl PlotTrace {
             stride: 1,
             seen: 0,
             bounds: scenario.formation.edges().iter().map(|e| e.bounds).collect(),
+            edge_half: {
+                let f = &scenario.formation;
+                f.edges()
+                    .iter()
+                    .take(PLOT_EDGES)
+                    .map(|e| {
+                        let slot = f.neighbour_ids(e.a).iter().position(|&j| j as usize == e.b);
+                        f.offsets()[e.a] + slot.expect("an edge's second agent is a neighbour of its first")
+                    })
+                    .collect()
+            },
             standoffs: scenario.formation.standoffs().to_vec(),
             max_speed2: (scenario.control.max_speed * (1.0 - 1e-12)).powi(2),
             scratch: Vec::with_capacity(scenario.formation.len().max(scenario.formation.edges().len())),
@@ -349,6 +366,13 @@ impl Recorder<2> for PlotTrace {
             commands: f.commands[..na].to_vec(),
             target_distances: f.target_distances[..na].to_vec(),
             edge_distances: f.edge_distances[..ne].to_vec(),
+            measured_edges: match &f.measured {
+                Some(m) => self.edge_half[..ne]
+                    .iter()
+                    .map(|&h| m.neighbour_distances[h])
+                    .collect(),
+                None => Vec::new(),
+            },
             min_margin,
             margin,
             standoff_error,

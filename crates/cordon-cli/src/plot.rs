@@ -400,6 +400,24 @@ pub fn draw_distances<DB: DrawingBackend>(area: &Area<DB>, i: usize, runs: &[Run
     for (i, e) in edges.iter().enumerate() {
         let c = colour(i);
         let [a, b] = sc.edge_ids(e);
+        if tr
+            .points
+            .iter()
+            .any(|p| p.measured_edges.get(i).is_some_and(|d| d.is_finite()))
+        {
+            // What the first agent estimates, drawn over the true distance.
+            data_line(
+                &mut chart,
+                tr.points.iter().filter_map(|p| {
+                    p.measured_edges
+                        .get(i)
+                        .filter(|d| d.is_finite())
+                        .map(|&d| (p.t, d))
+                }),
+                c.mix(0.45),
+                Some(format!("{a}'s estimate of d {a}-{b}")),
+            )?;
+        }
         data_line(
             &mut chart,
             tr.points.iter().map(|p| (p.t, p.edge_distances[i])),
@@ -1059,6 +1077,44 @@ pub fn write_figure(png: &Path, svg: Option<&Path>, figure: Figure, runs: &[Run<
         draw_panels(
             SVGBackend::with_string(&mut text, (w, h)).into_drawing_area(),
             figure,
+            runs,
+        )?;
+        std::fs::write(svg, text).map_err(|e| anyhow!("cannot write {}: {e}", svg.display()))?;
+    }
+    Ok(())
+}
+
+fn draw_paper_panels<DB: DrawingBackend>(root: Area<DB>, runs: &[Run<'_>]) -> Result<()> {
+    root.fill(&WHITE).map_err(perr)?;
+    let columns = root.split_evenly((1, runs.len().max(1)));
+    for (i, area) in columns.iter().enumerate().take(runs.len()) {
+        let (top, bottom) = area.split_vertically(PAPER_TOP);
+        draw_distances(&top, i, runs)?;
+        draw_controls(&bottom, i, runs)?;
+    }
+    root.present().map_err(perr)?;
+    Ok(())
+}
+
+/// Height of the distance panels in [`write_paper_panels`] (pixels).
+const PAPER_TOP: u32 = 900;
+
+/// The paper's six-panel comparison (Fig. ROS_sim), one column per run
+/// (BLF beside QLF): actual and estimated inter-vehicle distances with
+/// their bounds, vehicle-target distances with the standoffs, and the
+/// command's components and magnitude. PNG at `png`, SVG at `svg` if given.
+pub fn write_paper_panels(png: &Path, svg: Option<&Path>, runs: &[Run<'_>]) -> Result<()> {
+    let (w, h) = (900 * runs.len().max(1) as u32, PAPER_TOP + 700);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    draw_paper_panels(
+        BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area(),
+        runs,
+    )?;
+    save_rgb(png, &buf, w, h)?;
+    if let Some(svg) = svg {
+        let mut text = String::new();
+        draw_paper_panels(
+            SVGBackend::with_string(&mut text, (w, h)).into_drawing_area(),
             runs,
         )?;
         std::fs::write(svg, text).map_err(|e| anyhow!("cannot write {}: {e}", svg.display()))?;

@@ -288,7 +288,11 @@ fn check(claim: &Claim, o: &Outcome) -> Vec<String> {
 }
 
 /// The names `cordon reproduce tables` writes at the top of its directory.
-pub const TABLE_FILES: &[&str] = &["tables.md", "tables.json"];
+pub const TABLE_FILES: &[&str] = &["tables.md", "tables.json", PAPER_FIGURE_PNG, PAPER_FIGURE_SVG];
+
+/// Fig. ROS_sim's six panels: Table 1 case 4 under BLF beside QLF.
+const PAPER_FIGURE_PNG: &str = "table1-case4-blf-vs-qlf.png";
+const PAPER_FIGURE_SVG: &str = "table1-case4-blf-vs-qlf.svg";
 
 /// The relative names `cordon reproduce tables` owns: its tables and each
 /// row's run in its own directory.
@@ -335,11 +339,13 @@ pub fn tables(out: &Path, quiet: bool) -> Result<(), AppError> {
     );
     let fmt_t = |v: Option<f64>| v.map_or("never".to_string(), |v| format!("{v:.1}"));
     let mut blf_case4_settle = None;
+    let mut blf_case4_trace = None;
     for (t, c, claim, name, sc) in &rows {
-        let (_, vehicle) = app::run_vehicle_into(sc, &mut stage, &format!("{name}/"))?;
+        let (_, trace, vehicle) = app::run_vehicle_into(sc, &mut stage, &format!("{name}/"))?;
         let o = vehicle.outcome;
         if (*t, *c) == (1, 4) {
             blf_case4_settle = Some(o.settle_time);
+            blf_case4_trace = Some((trace, sc));
         }
         let d = check(claim, &o);
         let agrees = d.is_empty();
@@ -379,8 +385,29 @@ pub fn tables(out: &Path, quiet: bool) -> Result<(), AppError> {
         }
     }
     // BLF beside QLF on Table 1 case 4 (Fig. ROS_sim).
-    let (_, vq) = app::run_vehicle_into(&qlf, &mut stage, "table1-case4-qlf/")?;
+    let (_, qlf_trace, vq) = app::run_vehicle_into(&qlf, &mut stage, "table1-case4-qlf/")?;
     let oq = vq.outcome;
+    if let Some((blf_trace, blf_sc)) = &blf_case4_trace {
+        let runs = [
+            crate::plot::Run {
+                title: "Table 1 case 4, BLF".into(),
+                scenario: blf_sc,
+                trace: blf_trace,
+                order_changed_at: None,
+            },
+            crate::plot::Run {
+                title: "Table 1 case 4, QLF".into(),
+                scenario: &qlf,
+                trace: &qlf_trace,
+                order_changed_at: None,
+            },
+        ];
+        crate::plot::write_paper_panels(
+            &stage.path(PAPER_FIGURE_PNG),
+            Some(&stage.path(PAPER_FIGURE_SVG)),
+            &runs,
+        )?;
+    }
     let slower = match (blf_case4_settle.flatten(), oq.settle_time) {
         (Some(b), Some(q)) => q > b,
         (Some(_), None) => true,
@@ -418,7 +445,7 @@ pub fn tables(out: &Path, quiet: bool) -> Result<(), AppError> {
     });
     let _ = writeln!(
         md,
-        "\nEach row's run (summary.json, timeseries.csv, distances.png, controls.png, trajectories.png) is in its own directory; table1-case4-qlf is the QLF run of Fig. ROS_sim. Settling: every edge within 5 % of its bound width of its desired distance, every agent within 5 % of its standoff; fast up to 60 s. A row oscillates when its peak-to-peak standoff error over the last third of the run is {OSCILLATION} m or more."
+        "\nEach row's run (summary.json, timeseries.csv, distances.png, controls.png, trajectories.png) is in its own directory; table1-case4-qlf is the QLF run of Fig. ROS_sim, and {PAPER_FIGURE_PNG} is that figure's six panels, BLF beside QLF: actual and estimated inter-vehicle distances with the bounds, vehicle-target distances, command components and magnitude. Settling: every edge within 5 % of its bound width of its desired distance, every agent within 5 % of its standoff; fast up to 60 s. A row oscillates when its peak-to-peak standoff error over the last third of the run is {OSCILLATION} m or more."
     );
     let mut js = serde_json::to_string_pretty(&json).context("cannot encode tables.json")?;
     js.push('\n');
