@@ -167,3 +167,20 @@ fn standoff_oscillates_more_at_the_higher_target_speed_on_a_circle() {
     );
     assert!(b > a, "0.6 m/s: {b} m against 0.17 m/s: {a} m");
 }
+
+/// The paper's "slower convergence to the desired distances" for Table 1
+/// case 4 (K_T = 0.004, K = 0.002) than case 1 (K_T = 0.02, K = 0.004), in
+/// the part the paper attributes to the reduced gains: the vehicle-target
+/// distance. (The inter-vehicle distance is no slower here: case 4's
+/// tighter bounds make the barrier steeper about its desired distance,
+/// which offsets the smaller K; docs/vehicles.md gives both times.)
+#[test]
+fn table1_case4_settles_onto_its_standoff_slower_than_case1() {
+    let c1 = row(Motion::Stationary, 2.0, (0.5, 2.0), 0.02, 0.004, false);
+    let c4 = row(Motion::Stationary, 2.0, (0.5, 1.2), 0.004, 0.002, false);
+    let (s1, s4) = (
+        c1.outcome.standoff_settle_time.expect("case 1 settles onto its standoff"),
+        c4.outcome.standoff_settle_time.expect("case 4 settles onto its standoff"),
+    );
+    assert!(s4 > 2.0 * s1, "standoff settles at {s4} s in case 4, {s1} s in case 1");
+}
