@@ -179,8 +179,15 @@ fn table1_case4_settles_onto_its_standoff_slower_than_case1() {
     let c1 = row(Motion::Stationary, 2.0, (0.5, 2.0), 0.02, 0.004, false);
     let c4 = row(Motion::Stationary, 2.0, (0.5, 1.2), 0.004, 0.002, false);
     let (s1, s4) = (
-        c1.outcome.standoff_settle_time.expect("case 1 settles onto its standoff"),
-        c4.outcome.standoff_settle_time.expect("case 4 settles onto its standoff"),
+        c1.outcome
+            .standoff_settle_time
+            .expect("case 1 settles onto its standoff"),
+        c4.outcome
+            .standoff_settle_time
+            .expect("case 4 settles onto its standoff"),
     );
-    assert!(s4 > 2.0 * s1, "standoff settles at {s4} s in case 4, {s1} s in case 1");
+    assert!(
+        s4 > 2.0 * s1,
+        "standoff settles at {s4} s in case 4, {s1} s in case 1"
+    );
 }
