@@ -877,6 +877,16 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
                 "does not apply to a vehicle run: its sensors' errors are set in [sensors]",
             ))
         }
+        // A [noise] without any noise (only a seed, as `--seed` gives) has
+        // no effect, in continuous time too.
+        Some(n)
+            if c.rate.is_none()
+                && [n.distance, n.bearing, n.target_velocity]
+                    .iter()
+                    .all(|v| v.unwrap_or(0.0) == 0.0) =>
+        {
+            None
+        }
         Some(n) => {
             if c.rate.is_none() {
                 return Err(ctx.err(

@@ -635,3 +635,38 @@ fn continuous_time_series_is_bounded_in_rows() {
     let slot = |t: f64| (t / (4.0 / 10_000.0)).floor();
     assert!(t[..t.len() - 1].windows(2).all(|w| slot(w[1]) > slot(w[0])));
 }
+
+#[test]
+fn seed_has_no_effect_on_a_noise_free_continuous_scenario() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scenarios/paper-straight.toml"
+    ))
+    .unwrap()
+    .lines()
+    .filter(|l| !l.trim_start().starts_with("rate"))
+    .collect::<Vec<_>>()
+    .join("\n")
+    .replacen("duration = 100.0", "duration = 2.0", 1);
+    let file = std::env::temp_dir().join(format!("cordon-seed-{}.toml", std::process::id()));
+    std::fs::write(&file, text).unwrap();
+    let (a, b) = (scratch("quiet-seed-a"), scratch("quiet-seed-b"));
+    run_ok(&["run", file.to_str().unwrap(), "--out", a.to_str().unwrap(), "-q"]);
+    run_ok(&[
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+        "--seed",
+        "7",
+        "-q",
+    ]);
+    let (sa, sb) = (json(&a.join("summary.json")), json(&b.join("summary.json")));
+    assert_eq!(sa["mode"], "continuous");
+    assert_eq!(sa["agents"], sb["agents"]);
+    assert_eq!(sa["edges"], sb["edges"]);
+    for d in [&a, &b] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+    let _ = std::fs::remove_file(&file);
+}
