@@ -27,6 +27,14 @@ pub trait OdeSystem {
     fn admissible(&mut self, _t: f64, _y: &[f64]) -> bool {
         true
     }
+
+    /// The point the relative tolerance is measured from at `t`, per
+    /// component (zeros by default). A system whose solution is invariant
+    /// under translation gives the moving frame's origin here, so the error
+    /// control, and the steps it picks, do not depend on where the scene is.
+    fn origin(&mut self, _t: f64, out: &mut [f64]) {
+        out.fill(0.0);
+    }
 }
 
 /// Why integration stopped early.
@@ -118,6 +126,7 @@ pub struct Dopri5 {
     k: [Vec<f64>; 7],
     ytmp: Vec<f64>,
     ynew: Vec<f64>,
+    origin: Vec<f64>,
 }
 
 impl Dopri5 {
@@ -131,15 +140,19 @@ impl Dopri5 {
             k: std::array::from_fn(|_| vec![0.0; n]),
             ytmp: vec![0.0; n],
             ynew: vec![0.0; n],
+            origin: vec![0.0; n],
         }
     }
 
     fn initial_step(&mut self, sys: &mut impl OdeSystem, t0: f64, y: &[f64], span: f64) -> f64 {
         // Hairer's heuristic (HNW I, II.4).
         let n = y.len().max(1) as f64;
+        sys.origin(t0, &mut self.origin);
+        // Components measured from the system's origin.
+        let rel: Vec<f64> = y.iter().zip(&self.origin).map(|(v, o)| v - o).collect();
         let sc = |yi: f64| self.atol + self.rtol * yi.abs();
-        let d0 = (y.iter().map(|&v| (v / sc(v)).powi(2)).sum::<f64>() / n).sqrt();
-        let d1 = (y
+        let d0 = (rel.iter().map(|&v| (v / sc(v)).powi(2)).sum::<f64>() / n).sqrt();
+        let d1 = (rel
             .iter()
             .zip(&self.k[0])
             .map(|(&v, &f)| (f / sc(v)).powi(2))
@@ -157,7 +170,7 @@ impl Dopri5 {
         }
         let (k0, rest) = self.k.split_at_mut(1);
         sys.rhs(t0 + h0, &self.ytmp, &mut rest[0]);
-        let d2 = (y
+        let d2 = (rel
             .iter()
             .zip(k0[0].iter().zip(&rest[0]))
             .map(|(&v, (&a, &b))| ((b - a) / sc(v)).powi(2))
@@ -222,6 +235,7 @@ impl Dopri5 {
             }
             self.stages(sys, t, h, y);
             stats.evaluations += 6;
+            sys.origin(t, &mut self.origin);
             let mut err = 0.0;
             for i in 0..n {
                 let k = &self.k;
@@ -232,7 +246,8 @@ impl Dopri5 {
                         + E5 * k[4][i]
                         + E6 * k[5][i]
                         + E7 * k[6][i]);
-                let sc = self.atol + self.rtol * y[i].abs().max(self.ynew[i].abs());
+                let o = self.origin[i];
+                let sc = self.atol + self.rtol * (y[i] - o).abs().max((self.ynew[i] - o).abs());
                 err += (e / sc) * (e / sc);
             }
             let err = (err / n.max(1) as f64).sqrt();

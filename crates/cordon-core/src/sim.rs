@@ -983,6 +983,14 @@ impl<const D: usize, T: TargetMotion<D>, L: Law<D>> OdeSystem for ClosedLoop<'_,
             .iter()
             .all(|e| e.bounds.contains((p(e.a) - p(e.b)).norm()))
     }
+    /// The target's position: the closed loop is invariant under a
+    /// translation of the agents and the target together.
+    fn origin(&mut self, t: f64, out: &mut [f64]) {
+        let (xt, _) = self.target.state(t);
+        for c in out.chunks_exact_mut(D) {
+            c.copy_from_slice(xt.as_slice());
+        }
+    }
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) {
         unflatten(y, &mut self.positions);
         let (xt, vt) = self.target.state(t);
