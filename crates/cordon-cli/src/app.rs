@@ -731,3 +731,20 @@ pub fn list_presets() -> Result<(), AppError> {
     }
     out!("{s}")
 }
+
+/// `cordon presets NAME`: the preset's scenario file, to start from.
+pub fn show_preset(name: &str) -> Result<(), AppError> {
+    match presets::find(name) {
+        Some(text) => {
+            out!("{text}")?;
+            Ok(())
+        }
+        None => {
+            let names: Vec<&str> = presets::PRESETS.iter().map(|p| p.0).collect();
+            Err(AppError::Input(format!(
+                "no preset called {name:?}; the presets are {}",
+                names.join(", ")
+            )))
+        }
+    }
+}

@@ -139,8 +139,11 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
-    /// List the built-in presets.
-    Presets,
+    /// List the built-in presets, or print one's TOML to start from.
+    Presets {
+        /// A preset whose scenario file to print.
+        name: Option<String>,
+    },
     /// Vehicle tools: the airframe's response to a velocity step.
     Vehicle {
         #[command(subcommand)]
@@ -252,7 +255,10 @@ fn main() -> ExitCode {
                 Err(e) => Err(e),
             }
         }
-        Command::Presets => app::list_presets(),
+        Command::Presets { name } => match name {
+            None => app::list_presets(),
+            Some(n) => app::show_preset(&n),
+        },
         Command::Vehicle {
             command:
                 VehicleCommand::Step {

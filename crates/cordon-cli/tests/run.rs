@@ -670,3 +670,17 @@ fn seed_has_no_effect_on_a_noise_free_continuous_scenario() {
     }
     let _ = std::fs::remove_file(&file);
 }
+
+#[test]
+fn presets_name_prints_a_scenario_that_runs_as_a_file() {
+    let text = run_ok(&["presets", "paper-straight"]);
+    assert!(text.contains("[control]") && text.contains("name = \"paper-straight\""));
+    let file = std::env::temp_dir().join(format!("cordon-preset-{}.toml", std::process::id()));
+    std::fs::write(&file, &text).unwrap();
+    let o = cordon().args(["check", file.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bad = cordon().args(["presets", "no-such"]).output().unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("paper-straight"));
+    let _ = std::fs::remove_file(&file);
+}
