@@ -134,6 +134,31 @@ fn report_graph(sc: &Scenario) {
     }
 }
 
+/// Under sampled-data control, two linked agents at u_max change their
+/// distance by up to 2 u_max / rate between two samples, while the
+/// barrier acts only at the samples. When that exceeds the least operating
+/// margin (desired distance to its nearer bound), one sample period can
+/// carry an edge from its desired distance past a bound: the warning says
+/// so, and the rate at which a period closes at most that margin,
+/// 2 u_max / margin.
+pub fn sampling_warning(sc: &Scenario) -> Option<String> {
+    let Timing::Sampled { rate } = sc.timing else {
+        return None;
+    };
+    let margin = sc.formation.least_margin()?;
+    let closing = 2.0 * sc.control.max_speed / rate;
+    (closing >= margin).then(|| {
+        format!(
+            "at {} Hz two agents at u_max = {} m/s close {:.4} m per sample period, at least the least operating margin {:.4} m: the barrier acts too late to keep that bound; {} Hz or more keeps the closing within it",
+            num(rate),
+            num(sc.control.max_speed),
+            closing,
+            margin,
+            num((2.0 * sc.control.max_speed / margin * 1.0001).ceil())
+        )
+    })
+}
+
 fn mode_text(sc: &Scenario) -> String {
     match sc.timing {
         Timing::Sampled { rate } => format!("sampled at {} Hz", num(rate)),
@@ -622,6 +647,10 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
         None => {
             let _ = writeln!(s, "  no edges");
         }
+    }
+    if let Some(w) = sampling_warning(&sc) {
+        let _ = writeln!(s, "  warning: {w}");
+        eprintln!("warning: {w}");
     }
     if let Some(nz) = sc.noise {
         let _ = writeln!(

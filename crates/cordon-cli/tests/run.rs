@@ -684,3 +684,41 @@ fn presets_name_prints_a_scenario_that_runs_as_a_file() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("paper-straight"));
     let _ = std::fs::remove_file(&file);
 }
+
+/// paper-straight with its control rate replaced, written to a scratch file.
+fn paper_straight_at(rate: &str, dir: &std::path::Path) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let f = dir.join(format!("paper-straight-{rate}.toml"));
+    let text = include_str!("../../../scenarios/paper-straight.toml")
+        .replace("rate = 100.0", &format!("rate = {rate}"));
+    std::fs::write(&f, text).unwrap();
+    f
+}
+
+#[test]
+fn check_warns_when_one_sample_period_can_close_the_least_margin_and_names_the_rate_needed() {
+    let dir = scratch("sampling-warning");
+    let slow = paper_straight_at("35.0", &dir);
+    let out = cordon().args(["check", slow.to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // 2 u_max / rate = 6/35 m against A2-A3's 0.1359 m above its desired distance.
+    assert!(stdout.contains("close 0.1714 m per sample period"), "{stdout}");
+    assert!(stdout.contains("45 Hz or more"), "{stdout}");
+    assert!(stderr.contains("warning: at 35 Hz"), "{stderr}");
+    let out = run_ok(&["check", "paper-straight"]);
+    assert!(!out.contains("per sample period"), "{out}");
+}
+
+#[test]
+fn paper_straight_leaves_its_bounds_below_the_warned_rate_and_keeps_them_above_it() {
+    let dir = scratch("sampling-rates");
+    for (rate, violated) in [("35.0", true), ("50.0", false)] {
+        let f = paper_straight_at(rate, &dir);
+        let out = dir.join(format!("out-{rate}"));
+        run_ok(&["run", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"]);
+        let s = json(&out.join("summary.json"));
+        assert_eq!(s["bounds_violated"], violated, "at {rate} Hz");
+    }
+}
