@@ -235,6 +235,29 @@ impl Blf {
     pub const DEFAULT_CLAMP: f64 = 1e-3;
 
     /// A BLF law with the default clamp.
+    ///
+    /// One agent's command from its own observation: 1 m outside its 2 m
+    /// standoff, with a neighbour 0.1 m short of the 2 m desired distance,
+    /// the target term pulls it in and the barrier pushes it away from the
+    /// neighbour.
+    ///
+    /// ```
+    /// use cordon_core::formation::EdgeBounds;
+    /// use cordon_core::law::{Blf, Law, NeighbourObservation, Observation};
+    /// use cordon_core::Vec2;
+    ///
+    /// let bounds = EdgeBounds::new(2.0, 1.8, 2.2).unwrap();
+    /// let neighbours = [NeighbourObservation { offset: Vec2::new(0.0, 1.9), bounds: &bounds }];
+    /// let obs = Observation {
+    ///     to_target: Vec2::new(3.0, 0.0), // from the target to this agent (m)
+    ///     target_velocity: Vec2::zeros(),
+    ///     standoff: 2.0,
+    ///     neighbours: &neighbours,
+    /// };
+    /// let u = Blf::new(0.03, 0.01).command(&obs);
+    /// assert!(u.x < 0.0, "toward the standoff circle");
+    /// assert!(u.y > 0.0, "away from the too-close neighbour");
+    /// ```
     pub fn new(target_gain: f64, formation_gain: f64) -> Self {
         Self {
             target_gain,
