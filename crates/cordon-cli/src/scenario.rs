@@ -454,11 +454,24 @@ fn toml_error(e: &toml::de::Error, text: &str, source_name: &str) -> ScenarioErr
 }
 
 /// Applies `key = value` on a TOML table by dotted path; `edges.0.upper`
-/// indexes arrays.
+/// indexes arrays, and an array of tables can also be indexed by name:
+/// `agents.A1.standoff` (the agent whose `id` is A1), `edges.A1-A2.lower`
+/// (the edge between A1 and A2, either way round).
 fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
         return Err(format!("`{key}` is not a dotted key"));
+    }
+    // A name in place of an index: resolve it against the array's tables.
+    if parts.len() >= 3 && parts[1].parse::<usize>().is_err() {
+        if let Some(arr) = table.get(parts[0]).and_then(|v| v.as_array()) {
+            if arr.iter().all(|v| v.is_table()) && !arr.is_empty() {
+                let ix = element_named(arr, parts[1])
+                    .ok_or_else(|| format!("`{}` has no entry named {}", parts[0], parts[1]))?;
+                let key = format!("{}.{ix}.{}", parts[0], parts[2..].join("."));
+                return set_path(table, &key, value);
+            }
+        }
     }
     let mut cur = table;
     for (i, part) in parts.iter().enumerate() {
@@ -496,6 +509,28 @@ fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<()
             .ok_or_else(|| format!("`{}` is not a table", parts[..=i].join(".")))?;
     }
     Ok(())
+}
+
+/// The index of the table in `arr` named `name`: by its `id`, or for an
+/// edge by its `between` pair written `A-B` (either order; ids may
+/// themselves contain `-`).
+fn element_named(arr: &[toml::Value], name: &str) -> Option<usize> {
+    arr.iter().position(|v| {
+        let t = match v.as_table() {
+            Some(t) => t,
+            None => return false,
+        };
+        if t.get("id").and_then(|v| v.as_str()) == Some(name) {
+            return true;
+        }
+        match t.get("between").and_then(|v| v.as_array()).map(|a| a.as_slice()) {
+            Some([a, b]) => match (a.as_str(), b.as_str()) {
+                (Some(a), Some(b)) => name == format!("{a}-{b}") || name == format!("{b}-{a}"),
+                _ => false,
+            },
+            _ => false,
+        }
+    })
 }
 
 /// Parses a `--vary`/override value as TOML (`0.01`, `true`, `"cw"`, `[1, 2]`);
@@ -1301,6 +1336,33 @@ mod tests {
         set_path(&mut t, "edges.1.upper", toml::Value::Float(3.0)).unwrap();
         assert_eq!(t["edges"][1]["upper"].as_float(), Some(3.0));
         assert!(set_path(&mut t, "edges.5.upper", toml::Value::Float(3.0)).is_err());
+    }
+
+    #[test]
+    fn set_path_names_agents_by_id_and_edges_by_their_agents_either_way_round() {
+        let mut t: toml::Table = toml::from_str(
+            r#"
+            [[agents]]
+            id = "A1"
+            [[agents]]
+            id = "lead-2"
+            [[edges]]
+            between = ["A1", "lead-2"]
+            [[edges]]
+            between = ["lead-2", "A1"]
+            "#,
+        )
+        .unwrap();
+        set_path(&mut t, "agents.lead-2.standoff", toml::Value::Float(3.0)).unwrap();
+        set_path(&mut t, "edges.lead-2-A1.upper", toml::Value::Float(2.5)).unwrap();
+        let agents = t["agents"].as_array().unwrap();
+        assert_eq!(agents[1]["standoff"].as_float(), Some(3.0));
+        assert!(agents[0].get("standoff").is_none());
+        // The first edge between them, whichever way round it is written.
+        let edges = t["edges"].as_array().unwrap();
+        assert_eq!(edges[0]["upper"].as_float(), Some(2.5));
+        let e = set_path(&mut t, "edges.A1-A9.upper", toml::Value::Float(2.5)).unwrap_err();
+        assert!(e.contains("no entry named A1-A9"), "{e}");
         set_path(&mut t, "control.formation_gain", toml::Value::Float(0.5)).unwrap();
         assert_eq!(t["control"]["formation_gain"].as_float(), Some(0.5));
     }

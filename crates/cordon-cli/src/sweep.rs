@@ -112,6 +112,9 @@ pub struct Row {
     pub max_control_norm: f64,
     /// Smallest signed distance to a bound over the run (m).
     pub min_margin: f64,
+    /// The edge that came closest to a bound, by its agents' ids
+    /// (`A1-A2`); empty without edges.
+    pub closest_edge: String,
     /// Largest |final standoff error| (m).
     pub max_final_standoff_error: f64,
     /// Total time outside bounds summed over edges (s).
@@ -124,7 +127,7 @@ pub struct Row {
 
 #[derive(Serialize)]
 struct PointSummary {
-    values: Vec<String>,
+    values: Vec<serde_json::Value>,
     runs: usize,
     violation_rate: f64,
     order_changed_rate: f64,
@@ -137,14 +140,14 @@ struct PointSummary {
 struct FailedJson {
     index: usize,
     seed: u64,
-    values: Vec<String>,
+    values: Vec<serde_json::Value>,
     error: String,
 }
 
 #[derive(Serialize)]
 struct AxisJson<'a> {
     key: &'a str,
-    values: &'a [String],
+    values: Vec<serde_json::Value>,
 }
 
 #[derive(Serialize)]
@@ -163,6 +166,15 @@ struct SweepJson<'a> {
     vary: Vec<AxisJson<'a>>,
     points: Vec<PointSummary>,
     failed_runs: Vec<FailedJson>,
+}
+
+/// A `--vary` value as JSON of its TOML type (a number, boolean, string or
+/// array), as the scenario reads it.
+fn typed_value(text: &str) -> serde_json::Value {
+    crate::scenario::parse_value(text)
+        .ok()
+        .and_then(|v| serde_json::to_value(v).ok())
+        .unwrap_or_else(|| serde_json::Value::String(text.to_string()))
 }
 
 fn grid(axes: &[Axis]) -> Vec<Vec<usize>> {
@@ -308,6 +320,7 @@ fn run_one(
         cyclic_order_preserved: false,
         max_control_norm: f64::NAN,
         min_margin: f64::NAN,
+        closest_edge: String::new(),
         max_final_standoff_error: f64::NAN,
         time_outside: f64::NAN,
         wall_seconds: f64::NAN,
@@ -327,7 +340,15 @@ fn run_one(
     row.max_control_norm = m.max_command_norm();
     row.min_margin = m.min_margin().unwrap_or(f64::INFINITY);
     row.max_final_standoff_error = m.max_final_standoff_error();
-    row.time_outside = m.edges().iter().map(|e| e.time_outside).fold(0.0, |a, b| a + b);
+    let edges = m.edges();
+    row.time_outside = edges.iter().map(|e| e.time_outside).fold(0.0, |a, b| a + b);
+    if let Some((k, _)) = edges
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.min_margin.total_cmp(&b.1.min_margin))
+    {
+        row.closest_edge = sc.edge_ids(&sc.formation.edges()[k]).join("-");
+    }
     row.wall_seconds = report.wall_seconds;
     Some(row)
 }
@@ -604,6 +625,12 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
             .map(|(a, &i)| a.values[i].clone())
             .collect()
     };
+    let typed_of = |point: usize| -> Vec<serde_json::Value> {
+        axes.iter()
+            .zip(&points[point])
+            .map(|(a, &i)| typed_value(&a.values[i]))
+            .collect()
+    };
 
     // runs.csv
     let mut w = csv::Writer::from_writer(stage.create("runs.csv")?);
@@ -615,6 +642,7 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
             "cyclic_order_preserved",
             "max_control_norm",
             "min_margin",
+            "closest_edge",
             "max_final_standoff_error",
             "time_outside",
             "error",
@@ -637,6 +665,7 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
         rec.push(flag(r.cyclic_order_preserved));
         rec.push(num(r.max_control_norm));
         rec.push(num(r.min_margin));
+        rec.push(r.closest_edge.clone());
         rec.push(num(r.max_final_standoff_error));
         rec.push(num(r.time_outside));
         rec.push(r.error.clone().unwrap_or_default());
@@ -666,7 +695,7 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
         };
         let mut margins: Vec<f64> = mine.iter().map(|r| r.min_margin).collect();
         summaries.push(PointSummary {
-            values: values_of(pi),
+            values: typed_of(pi),
             runs: n,
             violation_rate: rate(&|r| r.bounds_violated),
             order_changed_rate: rate(&|r| !r.cyclic_order_preserved),
@@ -688,7 +717,7 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
             Some(FailedJson {
                 index: r.index,
                 seed: r.seed,
-                values: values_of(r.point),
+                values: typed_of(r.point),
                 error: r.error.clone()?,
             })
         })
@@ -713,7 +742,7 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
             .iter()
             .map(|a| AxisJson {
                 key: &a.key,
-                values: &a.values,
+                values: a.values.iter().map(|v| typed_value(v)).collect(),
             })
             .collect(),
         points: summaries,
@@ -755,7 +784,14 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
             };
             plot::write_sweep_heatmap(&png, Some(&svg), &grid)?;
         }
-        _ => {}
+        n => {
+            if !args.quiet && !rows.is_empty() {
+                outln!(
+                    "note: no sweep plot: it needs one --vary key (sweep.png) or two (sweep-heatmap.png), and {n} {} given",
+                    if n == 1 { "was" } else { "were" }
+                )?;
+            }
+        }
     }
     let written = stage.commit()?;
     for f in json.failed_runs.iter().take(5) {

@@ -193,3 +193,56 @@ fn ctrl_c_stops_cleanly_and_keeps_finished_rows() {
     assert_eq!(j["interrupted"], true);
     assert_eq!(j["runs"], rows as u64);
 }
+
+#[test]
+fn vary_names_edges_by_their_agents_and_sweep_json_keeps_value_types() {
+    let dir = scratch("named");
+    let f = short_circle(&dir, 2.0);
+    let out = dir.join("out");
+    let o = sweep(&f, &out)
+        .args(["--runs", "2"])
+        .args(["--vary", "edges.A2-A1.upper=2.1,2.3"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(j["vary"][0]["key"], "edges.A2-A1.upper");
+    // Numbers, not strings.
+    assert_eq!(j["vary"][0]["values"], serde_json::json!([2.1, 2.3]));
+    assert_eq!(j["points"][1]["values"], serde_json::json!([2.3]));
+    // The named edge is the first one: its upper bound moved, so the
+    // runs differ between the two points only through it.
+    let csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = header
+        .iter()
+        .position(|c| *c == "closest_edge")
+        .expect("a closest_edge column");
+    for row in csv.lines().skip(1) {
+        let edge = row.split(',').nth(col).unwrap();
+        assert!(["A1-A2", "A2-A3", "A3-A1"].contains(&edge), "{row}");
+    }
+    let bad = sweep(&f, &dir.join("bad"))
+        .args(["--runs", "1", "--vary", "edges.A1-A9.upper=2.1"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("no entry named A1-A9"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+}
+
+#[test]
+fn a_sweep_with_no_vary_key_says_it_writes_no_plot() {
+    let dir = scratch("noplot");
+    let f = short_circle(&dir, 1.0);
+    let out = dir.join("out");
+    let o = sweep(&f, &out).args(["--runs", "2"]).output().unwrap();
+    assert!(o.status.success());
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("no sweep plot"), "{stdout}");
+    assert!(!out.join("sweep.png").exists() && !out.join("sweep-heatmap.png").exists());
+}
