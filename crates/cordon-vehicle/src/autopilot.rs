@@ -26,7 +26,9 @@
 //! **Modes** (as PX4's): disarmed (motors stopped), take-off (climb to an
 //! altitude at MPC_TKO_SPEED, ramped over MPC_TKO_RAMP_T), hold (position
 //! hold where the mode was entered) and offboard (track the velocity
-//! setpoints streamed to it). Offboard needs setpoints streaming before it
+//! setpoints streamed to it). Arming ([`Autopilot::arm`]) puts a landed
+//! vehicle in hold at idle thrust until take-off or offboard lifts it off.
+//! Offboard needs setpoints streaming before it
 //! is entered; if none arrives for COM_OF_LOSS_T the vehicle falls back
 //! to hold at the position where the last one left it.
 
@@ -472,6 +474,30 @@ impl Autopilot {
         self.mode = Mode::Takeoff { altitude, since: t };
     }
 
+    /// Arms on the ground in hold, as PX4 arms: the motors idle at
+    /// MPC_THR_MIN until a take-off or offboard mode lifts the vehicle off.
+    /// Arming an armed vehicle changes nothing.
+    pub fn arm(&mut self, state: &BodyState) {
+        if self.armed() {
+            return;
+        }
+        self.pos_sp = enu_to_ned(state.position);
+        self.yaw_sp = yaw_to_ned(yaw_of(&state.attitude));
+        self.landed = true;
+        self.mode = Mode::Hold;
+    }
+
+    /// Whether the autopilot considers the vehicle landed (disarmed, or
+    /// armed and not yet lifted off by take-off or offboard).
+    pub fn landed(&self) -> bool {
+        self.landed
+    }
+
+    /// When the last offboard setpoint arrived (s; −∞ before the first).
+    pub fn last_setpoint_at(&self) -> f64 {
+        self.last_setpoint
+    }
+
     /// Holds the current position.
     pub fn hold(&mut self, state: &BodyState) -> Result<(), ModeError> {
         if !self.armed() {
@@ -502,6 +528,7 @@ impl Autopilot {
             return Err(ModeError::NoSetpoints);
         }
         self.mode = Mode::Offboard;
+        self.landed = false;
         Ok(())
     }
 
@@ -571,6 +598,12 @@ impl Autopilot {
                     self.mode = Mode::Hold;
                 }
                 (Some(self.pos_sp), Vec3::zeros())
+            }
+            Mode::Hold if self.landed => {
+                // Armed on the ground: idle thrust, level, until lifted off.
+                self.thr_sp = Vec3::new(0.0, 0.0, -pr.MPC_THR_MIN);
+                self.q_sp = bodyz_to_attitude(-self.thr_sp, self.yaw_sp);
+                return;
             }
             Mode::Hold => (Some(self.pos_sp), Vec3::zeros()),
             Mode::Disarmed => return,

@@ -78,6 +78,40 @@ impl Default for WindConfig {
     }
 }
 
+/// The wind of a run, advanced tick by tick: the mean plus seeded
+/// Ornstein-Uhlenbeck gusts ([`WindConfig`]).
+#[derive(Clone, Debug)]
+pub struct Wind {
+    cfg: WindConfig,
+    rng: Pcg64Mcg,
+    gust: Vec3,
+}
+
+impl Wind {
+    /// Still gusts at the start of a run seeded with `seed`.
+    pub fn new(cfg: WindConfig, seed: u64) -> Self {
+        Wind {
+            cfg,
+            rng: Pcg64Mcg::seed_from_u64(mix(seed, 0)),
+            gust: Vec3::zeros(),
+        }
+    }
+
+    /// Advances the gusts by `h` (s) and returns the wind then (ENU, m/s).
+    pub fn step(&mut self, h: f64) -> Vec3 {
+        if self.cfg.turbulence > 0.0 {
+            let tau = self.cfg.time_constant;
+            let a = (-h / tau).exp();
+            let s = self.cfg.turbulence * (1.0 - a * a).sqrt();
+            for i in 0..3 {
+                let z: f64 = self.rng.sample(StandardNormal);
+                self.gust[i] = a * self.gust[i] + s * z;
+            }
+        }
+        self.cfg.mean + self.gust
+    }
+}
+
 /// Everything about a vehicle run that is not the formation, the law or the target.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WorldConfig {
@@ -251,8 +285,7 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
     let mut rngs: Vec<Pcg64Mcg> = (0..n)
         .map(|k| Pcg64Mcg::seed_from_u64(mix(cfg.seed, k as u64 + 1)))
         .collect();
-    let mut wind_rng = Pcg64Mcg::seed_from_u64(mix(cfg.seed, 0));
-    let mut gust = Vec3::zeros();
+    let mut wind_model = Wind::new(cfg.wind, cfg.seed);
     let mut poses: Vec<Pose> = vehicles
         .iter()
         .map(|v| Pose {
@@ -306,17 +339,7 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
         } else if t > take_off_limit {
             return Err(SimError::NonFinite { t });
         }
-        // Wind gusts.
-        if cfg.wind.turbulence > 0.0 {
-            let tau = cfg.wind.time_constant;
-            let a = (-h / tau).exp();
-            let s = cfg.wind.turbulence * (1.0 - a * a).sqrt();
-            for i in 0..3 {
-                let z: f64 = wind_rng.sample(StandardNormal);
-                gust[i] = a * gust[i] + s * z;
-            }
-        }
-        let wind = cfg.wind.mean + gust;
+        let wind = wind_model.step(h);
         for (p, v) in poses.iter_mut().zip(&vehicles) {
             p.position = v.state.position;
             p.attitude = v.state.attitude;

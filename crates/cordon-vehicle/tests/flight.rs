@@ -88,3 +88,33 @@ fn without_setpoints_offboard_falls_back_to_hold_after_com_of_loss_t() {
         v.state.velocity.norm()
     );
 }
+
+#[test]
+fn armed_on_the_ground_idles_there_until_offboard_climbs_it_off() {
+    let mut v = typhoon_at(Vec3::new(2.0, -1.0, 0.0));
+    v.autopilot.arm(&v.state);
+    assert!(v.autopilot.armed() && v.autopilot.landed());
+    assert_eq!(v.autopilot.mode(), Mode::Hold);
+    let t = fly(&mut v, 0.0, 3.0, |_, _| {});
+    assert!(
+        v.state.position.z.abs() < 1e-3,
+        "lifted to {} m",
+        v.state.position.z
+    );
+    assert!(v.autopilot.thrust() < v.autopilot.hover_thrust() / 2.0);
+    let up = Vec3::new(0.0, 0.0, 1.0);
+    v.autopilot.set_velocity(t, up);
+    v.autopilot.start_offboard(t).unwrap();
+    assert!(!v.autopilot.landed());
+    let mut t = t;
+    for _ in 0..30 {
+        v.autopilot.set_velocity(t, up);
+        t = fly(&mut v, t, 0.1, |_, _| {});
+    }
+    assert!(
+        (v.state.velocity.z - 1.0).abs() < 0.05,
+        "climbing at {} m/s",
+        v.state.velocity.z
+    );
+    assert!(v.state.position.z > 2.0, "at {} m after 3 s", v.state.position.z);
+}
