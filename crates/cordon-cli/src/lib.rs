@@ -5,6 +5,9 @@
 //! ([`limits`]), running them ([`runner`], [`sweep`]), output files
 //! ([`output`]) written all or nothing ([`staging`]), signals
 //! ([`interrupt`]), numbers on the terminal ([`show`]) and plots ([`plot`]).
+//! With the `mavlink` feature: `cordon world`'s PX4-like MAVLink faces
+//! (`mavlink_face`), `cordon agent`'s offboard link (`agent_link`) and the
+//! PX4 conventions both share (`px4`).
 //! The binary is glue over these.
 
 /// Writes `text` to standard output and flushes it. A closed pipe
@@ -37,13 +40,19 @@ macro_rules! outln {
     };
 }
 
+#[cfg(feature = "mavlink")]
+pub mod agent_link;
 pub mod app;
 pub mod generate;
 pub mod interrupt;
 pub mod limits;
+#[cfg(feature = "mavlink")]
+pub mod mavlink_face;
 pub mod output;
 pub mod plot;
 pub mod presets;
+#[cfg(feature = "mavlink")]
+pub mod px4;
 pub mod reproduce;
 pub mod runner;
 pub mod scenario;

@@ -565,6 +565,17 @@ impl<R: Recorder<2>> VehicleRecorder for Planar<'_, R> {
     }
 }
 
+/// The scenario's law as the vehicle model's agents run it.
+pub fn paper_law(sc: &Scenario) -> PaperLaw {
+    match sc.law {
+        LawKind::Blf => PaperLaw::Blf(sc.blf()),
+        LawKind::Qlf => PaperLaw::Qlf(Qlf {
+            target_gain: sc.control.target_gain,
+            formation_gain: sc.control.formation_gain,
+        }),
+    }
+}
+
 /// Runs a vehicle scenario: the planar report every output uses, and the
 /// vehicle report.
 pub fn simulate<R: Recorder<2>>(
@@ -578,13 +589,7 @@ pub fn simulate<R: Recorder<2>>(
         positions: vec![Vec2::zeros(); n],
         commands: vec![Vec2::zeros(); n],
     };
-    let law = match sc.law {
-        LawKind::Blf => PaperLaw::Blf(sc.blf()),
-        LawKind::Qlf => PaperLaw::Qlf(Qlf {
-            target_gain: sc.control.target_gain,
-            formation_gain: sc.control.formation_gain,
-        }),
-    };
+    let law = paper_law(sc);
     let report = world::run_paper(
         &sc.formation,
         &setup.target,

@@ -1,0 +1,747 @@
+//! `cordon agent`: one vehicle's on-board unit ([`cordon_vehicle::agent::Agent`])
+//! flying a PX4 autopilot over MAVLink, the way PX4's offboard API expects
+//! (docs/mavlink.md).
+//!
+//! The order of things:
+//!
+//! 1. send HEARTBEAT (an onboard controller) once a second, from the start;
+//! 2. wait for the autopilot's HEARTBEAT and LOCAL_POSITION_NED;
+//! 3. stream velocity setpoints (SET_POSITION_TARGET_LOCAL_NED, MAV_FRAME_LOCAL_NED)
+//!    for [`PRESTREAM`] before anything else, and from then on without a break;
+//! 4. arm (MAV_CMD_COMPONENT_ARM_DISARM), then OFFBOARD (MAV_CMD_DO_SET_MODE
+//!    1, 6, 0), each checked by its COMMAND_ACK and tried [`TRIES`] times;
+//! 5. climb: a vehicle found on the ground is flown straight up, by offboard
+//!    velocity setpoints, to the scenario's altitude (one found in the air
+//!    holds the altitude it is at);
+//! 6. the law at the scenario's rate for `duration` seconds of the agent's
+//!    clock, counted from the end of the climb;
+//! 7. stop streaming, AUTO.LOITER (MAV_CMD_DO_SET_MODE 1, 4, 3), exit.
+//!
+//! **Clock.** The agent's clock is the autopilot's: the `time_boot_ms` of
+//! its latest LOCAL_POSITION_NED, moved on by wall time at the rate that
+//! clock has been seen to run. On a vehicle that is wall time; against a
+//! `cordon world --speed X` it runs X times faster, so the law keeps its
+//! rate and duration in the world's time.
+
+use std::sync::atomic::AtomicBool;
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use cordon_core::formation::Formation;
+use cordon_core::target::{Target, TargetMotion};
+use cordon_vehicle::agent::{Agent, AgentConfig, OwnState};
+use cordon_vehicle::frames::{attitude_from_ned, enu_to_ned, ned_to_enu, Vec3};
+use cordon_vehicle::sensors::TargetState;
+use cordon_vehicle::world::PaperLaw;
+use mavlink::dialects::common::{
+    MavAutopilot, MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavResult, MavState, MavType,
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+};
+use mavlink::{Connectable, ConnectionAddress, MavConnection, MavHeader};
+use nalgebra::{Quaternion, UnitQuaternion};
+
+use crate::app::{self, AppError};
+use crate::interrupt;
+use crate::px4::{self, Px4Mode, Received};
+use crate::scenario::{Overrides, Scenario};
+
+/// MAVLink component id of an onboard computer (MAV_COMP_ID_ONBOARD_COMPUTER).
+pub const AGENT_COMPONENT: u8 = 191;
+/// Setpoints streamed before the first command (wall clock).
+pub const PRESTREAM: Duration = Duration::from_millis(500);
+/// Least setpoint rate on the link (Hz, wall clock): a setpoint is repeated
+/// when the law has not produced one for `1 / MIN_STREAM_RATE`.
+pub const MIN_STREAM_RATE: f64 = 20.0;
+/// Attempts of each command before giving up.
+pub const TRIES: u32 = 5;
+/// How long each attempt waits for its COMMAND_ACK (wall clock).
+pub const ACK_WAIT: Duration = Duration::from_millis(1000);
+/// No autopilot HEARTBEAT for this long (wall clock) is a lost link.
+pub const LINK_TIMEOUT: Duration = Duration::from_millis(1000);
+/// How long to wait for the autopilot at the start (wall clock).
+pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+/// Own state older than this (wall clock) is stale: the agent then asks
+/// for zero velocity (hold where it is) until a fresh one arrives.
+pub const STALE_STATE: Duration = Duration::from_millis(500);
+/// The climb ends within this of the hold altitude (m).
+pub const CLIMB_DONE: f64 = 0.3;
+
+/// `cordon agent`'s arguments.
+#[derive(Clone, Debug)]
+pub struct AgentArgs {
+    /// Scenario file or preset name.
+    pub scenario: String,
+    /// The agent: its id in the scenario, or its 0-based index.
+    pub id: String,
+    /// MAVLink address, as the `mavlink` crate takes it (`udpin:0.0.0.0:14540`).
+    pub mavlink: String,
+    /// Seconds of the law (agent clock); default the scenario's `duration`.
+    pub duration: Option<f64>,
+    /// Print nothing but errors and warnings.
+    pub quiet: bool,
+}
+
+/// The agent's clock: the autopilot's `time_boot_ms` (s) moved on by wall
+/// time at the rate the autopilot's clock is seen to run against it.
+#[derive(Clone, Copy, Debug)]
+pub struct Clock {
+    anchor: Option<(Instant, f64)>,
+    last: Option<(Instant, f64)>,
+    rate: f64,
+}
+
+impl Default for Clock {
+    fn default() -> Self {
+        Clock {
+            anchor: None,
+            last: None,
+            rate: 1.0,
+        }
+    }
+}
+
+impl Clock {
+    /// The autopilot said it is `t` (s) at wall time `at`.
+    pub fn observe(&mut self, at: Instant, t: f64) {
+        match (self.anchor, self.last) {
+            (Some((a_at, a_t)), Some((_, l_t))) if t >= l_t - 0.5 => {
+                let dw = at.saturating_duration_since(a_at).as_secs_f64();
+                if dw >= 0.5 {
+                    self.rate = ((t - a_t) / dw).clamp(0.01, 1000.0);
+                    self.anchor = Some((at, t));
+                }
+            }
+            // First time, or the autopilot restarted: start again.
+            _ => {
+                self.anchor = Some((at, t));
+                self.rate = 1.0;
+            }
+        }
+        self.last = Some((at, t));
+    }
+
+    /// The time (s) at wall time `now`; `None` before the first observation.
+    /// It is moved on from the last observation by at most [`STALE_STATE`].
+    pub fn now(&self, now: Instant) -> Option<f64> {
+        let (at, t) = self.last?;
+        let dw = now.saturating_duration_since(at).min(STALE_STATE).as_secs_f64();
+        Some(t + self.rate * dw)
+    }
+
+    /// Autopilot seconds per wall-clock second.
+    pub fn rate(&self) -> f64 {
+        self.rate
+    }
+}
+
+/// SET_POSITION_TARGET_LOCAL_NED of a velocity (ENU, m/s) at `t` (s).
+pub fn velocity_setpoint(t: f64, target: (u8, u8), v_enu: Vec3) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
+    let v = enu_to_ned(v_enu);
+    SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: (t.max(0.0) * 1000.0) as u32,
+        target_system: target.0,
+        target_component: target.1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        type_mask: px4::velocity_only_mask(),
+        vx: v.x as f32,
+        vy: v.y as f32,
+        vz: v.z as f32,
+        ..Default::default()
+    }
+}
+
+/// Which agent of `sc` `id` names: its id, else its 0-based index.
+pub fn agent_index(sc: &Scenario, id: &str) -> Result<usize, AppError> {
+    if let Some(i) = sc.agent_ids.iter().position(|a| a == id) {
+        return Ok(i);
+    }
+    match id.parse::<usize>() {
+        Ok(i) if i < sc.agent_ids.len() => Ok(i),
+        _ => Err(AppError::Input(format!(
+            "--id {id}: no such agent (the scenario's agents: {}; or an index 0..{})",
+            sc.agent_ids.join(", "),
+            sc.agent_ids.len()
+        ))),
+    }
+}
+
+/// What the agent knows of the autopilot.
+#[derive(Default)]
+struct Autopilot {
+    id: Option<(u8, u8)>,
+    heartbeat: Option<Instant>,
+    armed: bool,
+    mode: Option<Px4Mode>,
+    landed: Option<MavLandedState>,
+    own: Option<(Instant, OwnState)>,
+    attitude: Option<UnitQuaternion<f64>>,
+    clock: Clock,
+    ack: Option<(MavCmd, MavResult)>,
+}
+
+impl Autopilot {
+    fn take(&mut self, r: Received) {
+        let from = (r.header.system_id, r.header.component_id);
+        if let MavMessage::HEARTBEAT(hb) = &r.message {
+            // The autopilot is the first system that says it is one.
+            if hb.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID && self.id.is_none_or(|id| id == from) {
+                self.id = Some(from);
+                self.heartbeat = Some(r.at);
+                self.armed = hb.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                self.mode = Some(Px4Mode::from_custom_mode(hb.custom_mode));
+            }
+            return;
+        }
+        if self.id.is_some_and(|id| id.0 != from.0) {
+            return;
+        }
+        match r.message {
+            MavMessage::LOCAL_POSITION_NED(p) => {
+                let t = p.time_boot_ms as f64 / 1000.0;
+                self.clock.observe(r.at, t);
+                let own = OwnState {
+                    t,
+                    position: ned_to_enu(Vec3::new(p.x as f64, p.y as f64, p.z as f64)),
+                    velocity: ned_to_enu(Vec3::new(p.vx as f64, p.vy as f64, p.vz as f64)),
+                    attitude: self.attitude.unwrap_or_else(UnitQuaternion::identity),
+                };
+                self.own = Some((r.at, own));
+            }
+            MavMessage::ATTITUDE_QUATERNION(q) => {
+                let q = Quaternion::new(q.q1 as f64, q.q2 as f64, q.q3 as f64, q.q4 as f64);
+                if q.norm() > 0.5 {
+                    self.attitude = Some(attitude_from_ned(&UnitQuaternion::from_quaternion(q)));
+                }
+            }
+            MavMessage::EXTENDED_SYS_STATE(s) => self.landed = Some(s.landed_state),
+            MavMessage::COMMAND_ACK(a) => self.ack = Some((a.command, a.result)),
+            _ => {}
+        }
+    }
+
+    fn on_ground(&self) -> bool {
+        match self.landed {
+            Some(l) => l == MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+            None => !self.armed,
+        }
+    }
+}
+
+/// A command being tried.
+#[derive(Clone, Copy, Debug)]
+struct Pending {
+    what: Request,
+    tries: u32,
+    sent: Option<Instant>,
+    last: Option<MavResult>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Request {
+    Arm,
+    Offboard,
+    Hold,
+}
+
+impl Request {
+    fn name(self) -> &'static str {
+        match self {
+            Request::Arm => "arming",
+            Request::Offboard => "OFFBOARD",
+            Request::Hold => "AUTO.LOITER (hold)",
+        }
+    }
+
+    fn command(self, target: (u8, u8), confirmation: u8) -> COMMAND_LONG_DATA {
+        let custom = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as f32;
+        let (command, p1, p2, p3) = match self {
+            Request::Arm => (MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0, 0.0),
+            Request::Offboard => (
+                MavCmd::MAV_CMD_DO_SET_MODE,
+                custom,
+                px4::MAIN_OFFBOARD as f32,
+                0.0,
+            ),
+            Request::Hold => (
+                MavCmd::MAV_CMD_DO_SET_MODE,
+                custom,
+                px4::MAIN_AUTO as f32,
+                px4::SUB_LOITER as f32,
+            ),
+        };
+        COMMAND_LONG_DATA {
+            param1: p1,
+            param2: p2,
+            param3: p3,
+            command,
+            target_system: target.0,
+            target_component: target.1,
+            confirmation,
+            ..Default::default()
+        }
+    }
+}
+
+/// The link and the messages that come in on it.
+struct Link {
+    conn: Arc<mavlink::Connection<MavMessage>>,
+    rx: Receiver<Received>,
+    ap: Autopilot,
+    address: String,
+    lost_since: Option<Instant>,
+    last_heartbeat_sent: Option<Instant>,
+}
+
+impl Link {
+    fn send(&self, m: &MavMessage) {
+        let header = MavHeader {
+            system_id: self.ap.id.map_or(1, |id| id.0),
+            component_id: AGENT_COMPONENT,
+            sequence: 0,
+        };
+        let _ = self.conn.send(&header, m);
+    }
+
+    /// Takes what arrived in the next `wait` and keeps up the heartbeat.
+    fn pump(&mut self, wait: Duration) {
+        match self.rx.recv_timeout(wait) {
+            Ok(r) => self.ap.take(r),
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => std::thread::sleep(wait),
+        }
+        while let Ok(r) = self.rx.try_recv() {
+            self.ap.take(r);
+        }
+        let now = Instant::now();
+        if self
+            .last_heartbeat_sent
+            .is_none_or(|t| now - t >= Duration::from_secs(1))
+        {
+            self.last_heartbeat_sent = Some(now);
+            self.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                custom_mode: 0,
+                mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+                base_mode: MavModeFlag::empty(),
+                system_status: MavState::MAV_STATE_ACTIVE,
+                mavlink_version: 3,
+            }));
+        }
+        // A lost link is reported once, and its return.
+        if let Some(hb) = self.ap.heartbeat {
+            let silent = now.saturating_duration_since(hb);
+            match self.lost_since {
+                None if silent > LINK_TIMEOUT => {
+                    self.lost_since = Some(hb);
+                    eprintln!(
+                        "autopilot link lost: no HEARTBEAT on {} for {:.1} s; still streaming and listening",
+                        self.address,
+                        silent.as_secs_f64()
+                    );
+                }
+                Some(since) if silent <= LINK_TIMEOUT => {
+                    eprintln!(
+                        "autopilot link back after {:.1} s",
+                        hb.saturating_duration_since(since).as_secs_f64()
+                    );
+                    self.lost_since = None;
+                }
+                _ => {}
+            }
+        }
+    }
+
+    fn up(&self) -> bool {
+        self.lost_since.is_none() && self.ap.heartbeat.is_some()
+    }
+
+    /// Advances `p`: sends or resends its command, reads its ACK. `Ok(true)`
+    /// once accepted; an error names what was refused after [`TRIES`].
+    fn advance(&mut self, p: &mut Pending) -> Result<bool, AppError> {
+        let Some(target) = self.ap.id else {
+            return Ok(false);
+        };
+        let cmd = p.what.command(target, 0);
+        if let Some((c, result)) = self.ap.ack {
+            if c == cmd.command && p.sent.is_some() {
+                self.ap.ack = None;
+                match result {
+                    MavResult::MAV_RESULT_ACCEPTED => return Ok(true),
+                    MavResult::MAV_RESULT_IN_PROGRESS => {}
+                    other => {
+                        p.last = Some(other);
+                        p.sent = None;
+                    }
+                }
+            }
+        }
+        let due = match p.sent {
+            None => true,
+            Some(at) => at.elapsed() >= ACK_WAIT,
+        };
+        // A lost link does not use up the tries.
+        if due && self.up() {
+            if p.tries >= TRIES {
+                let why = match p.last {
+                    Some(r) => format!("refused with {r:?}"),
+                    None => "no COMMAND_ACK".to_string(),
+                };
+                return Err(AppError::Failed(anyhow::anyhow!(
+                    "the autopilot on {} did not accept {} ({}; {} tries)",
+                    self.address,
+                    p.what.name(),
+                    why,
+                    TRIES
+                )));
+            }
+            let cmd = p.what.command(target, p.tries.min(255) as u8);
+            self.send(&MavMessage::COMMAND_LONG(cmd));
+            p.tries += 1;
+            p.sent = Some(Instant::now());
+        }
+        Ok(false)
+    }
+}
+
+/// Where the flight is.
+#[derive(Clone, Copy, Debug)]
+enum Phase {
+    Prestream { since: Instant },
+    Command(Pending),
+    Flying,
+}
+
+fn pending(what: Request) -> Pending {
+    Pending {
+        what,
+        tries: 0,
+        sent: None,
+        last: None,
+    }
+}
+
+/// `cordon agent`.
+pub fn agent(args: &AgentArgs) -> Result<(), AppError> {
+    let sc = app::load(&args.scenario, &Overrides::default())?;
+    let index = agent_index(&sc, &args.id)?;
+    if !sc.formation.edges().is_empty() {
+        return Err(AppError::Input(format!(
+            "{}: has {} edge(s); an agent with neighbours needs their data over Zenoh, which `cordon agent` \
+             does not have yet: it flies scenarios without edges (one agent, or agents that ignore each other)",
+            args.scenario,
+            sc.formation.edges().len()
+        )));
+    }
+    let setup = sc.vehicle.as_ref().ok_or_else(|| {
+        AppError::Input(format!(
+            "{}: has no [vehicle] section; `cordon agent` takes its altitude, rates and gains from it (docs/scenario-v2.md)",
+            args.scenario
+        ))
+    })?;
+    let duration = match args.duration {
+        Some(d) if d.is_finite() && d > 0.0 => d,
+        Some(d) => {
+            return Err(AppError::Input(format!(
+                "--duration {d}: must be a positive number of seconds"
+            )))
+        }
+        None => sc.duration,
+    };
+    let address = ConnectionAddress::parse_address(&args.mavlink).map_err(|e| {
+        AppError::Input(format!(
+            "--mavlink {}: {e} (e.g. udpin:0.0.0.0:14540)",
+            args.mavlink
+        ))
+    })?;
+    let address = match address {
+        ConnectionAddress::Udp(u) => ConnectionAddress::Udp(u.read_timeout(Duration::from_millis(100))),
+        other => other,
+    };
+    let mut conn = address
+        .connect::<MavMessage>()
+        .map_err(|e| AppError::Failed(anyhow::anyhow!("--mavlink {}: cannot open: {e}", args.mavlink)))?;
+    conn.set_allow_recv_any_version(true);
+    let conn = Arc::new(conn);
+    let stop = Arc::new(AtomicBool::new(false));
+    let rx = px4::spawn_receiver(Arc::clone(&conn), Arc::clone(&stop));
+    let mut link = Link {
+        conn,
+        rx,
+        ap: Autopilot::default(),
+        address: args.mavlink.clone(),
+        lost_since: None,
+        last_heartbeat_sent: None,
+    };
+    interrupt::cooperative(true);
+    let result = fly(args, &sc, setup, index, duration, &mut link);
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    interrupt::cooperative(false);
+    result
+}
+
+fn say(quiet: bool, text: std::fmt::Arguments<'_>) {
+    if !quiet {
+        eprintln!("{text}");
+    }
+}
+
+fn fly(
+    args: &AgentArgs,
+    sc: &Scenario,
+    setup: &crate::vehicle::VehicleSetup,
+    index: usize,
+    duration: f64,
+    link: &mut Link,
+) -> Result<(), AppError> {
+    let quiet = args.quiet;
+    let law_rate = setup.world.law_rate;
+    let law: PaperLaw = crate::vehicle::paper_law(sc);
+    // Wait for the autopilot.
+    say(
+        quiet,
+        format_args!("waiting for an autopilot on {}", args.mavlink),
+    );
+    let started = Instant::now();
+    while link.ap.id.is_none() || link.ap.own.is_none() {
+        if interrupt::stopped() {
+            say(quiet, format_args!("interrupted before an autopilot was found"));
+            return Ok(());
+        }
+        if started.elapsed() > CONNECT_TIMEOUT {
+            let missing = if link.ap.id.is_none() {
+                "HEARTBEAT"
+            } else {
+                "LOCAL_POSITION_NED"
+            };
+            return Err(AppError::Failed(anyhow::anyhow!(
+                "no {missing} from an autopilot on {} within {} s",
+                args.mavlink,
+                CONNECT_TIMEOUT.as_secs()
+            )));
+        }
+        link.pump(Duration::from_millis(5));
+    }
+    let target_id = link.ap.id.unwrap_or((1, 1));
+    let z0 = link.ap.own.map_or(0.0, |(_, s)| s.position.z);
+    let mut cfg: AgentConfig = setup.world.agent;
+    let climb = link.ap.on_ground();
+    if !climb {
+        // Found in the air: hold the altitude it is at.
+        cfg.altitude = z0;
+    }
+    say(
+        quiet,
+        format_args!(
+            "autopilot: system {} component {}, {}, {}; hold altitude {:.2} m",
+            target_id.0,
+            target_id.1,
+            link.ap.mode.map_or("no mode".into(), |m| m.name()),
+            if climb { "on the ground" } else { "in the air" },
+            cfg.altitude
+        ),
+    );
+    // The formation of one agent, so the law sees this agent alone.
+    let formation: &Formation = &sc.formation;
+    let mut agent = Agent::new(index, formation, &law, cfg);
+    let target: &Target<3> = &setup.target;
+    let mut phase = Phase::Prestream {
+        since: Instant::now(),
+    };
+    let mut climbing = climb;
+    let mut law_start: Option<f64> = None;
+    let mut next_law = 0.0;
+    let mut last_sent: Option<Instant> = None;
+    let mut setpoint = Vec3::zeros();
+    let mut stale_reported = false;
+    let mut offboard_since: Option<Instant> = None;
+    let mut sent = 0u64;
+    let mut first_sent: Option<Instant> = None;
+    loop {
+        link.pump(Duration::from_millis(1));
+        let now = Instant::now();
+        let Some(t) = link.ap.clock.now(now) else {
+            continue;
+        };
+        if interrupt::stopped() {
+            say(quiet, format_args!("interrupted at t = {t:.2} s"));
+            break;
+        }
+        if law_start.is_some_and(|t0| t - t0 >= duration) {
+            say(
+                quiet,
+                format_args!("duration {duration} s reached at t = {t:.2} s"),
+            );
+            break;
+        }
+        // The setpoint: at each law instant of the agent's clock.
+        let (state_at, own) = link.ap.own.expect("known since the wait");
+        let stale = now.saturating_duration_since(state_at) > STALE_STATE;
+        if t + 1e-9 >= next_law {
+            next_law = ((t * law_rate).floor() + 1.0) / law_rate;
+            if stale {
+                if !stale_reported {
+                    eprintln!(
+                        "own state stale (no LOCAL_POSITION_NED for {:.1} s): asking for zero velocity",
+                        now.saturating_duration_since(state_at).as_secs_f64()
+                    );
+                    stale_reported = true;
+                }
+                setpoint = Vec3::zeros();
+            } else {
+                if stale_reported {
+                    eprintln!("own state fresh again");
+                    stale_reported = false;
+                }
+                agent.on_own_state(own);
+                if climbing && (cfg.altitude - own.position.z).abs() < CLIMB_DONE {
+                    climbing = false;
+                    say(
+                        quiet,
+                        format_args!(
+                            "at altitude {:.2} m at t = {t:.2} s: the law starts",
+                            own.position.z
+                        ),
+                    );
+                }
+                setpoint = if climbing {
+                    let vz = (cfg.altitude_gain * (cfg.altitude - own.position.z))
+                        .clamp(-cfg.max_climb, cfg.max_climb);
+                    Vec3::new(0.0, 0.0, vz)
+                } else if matches!(phase, Phase::Flying) {
+                    let t0 = *law_start.get_or_insert(t);
+                    let (p, v) = target.state(t - t0);
+                    agent.on_target(TargetState {
+                        t,
+                        position: p,
+                        velocity: v,
+                    });
+                    agent.decide(t).unwrap_or_else(|_| Vec3::zeros())
+                } else {
+                    Vec3::zeros()
+                };
+            }
+            link.send(&MavMessage::SET_POSITION_TARGET_LOCAL_NED(velocity_setpoint(
+                t, target_id, setpoint,
+            )));
+            last_sent = Some(now);
+            sent += 1;
+            first_sent.get_or_insert(now);
+        } else if last_sent.is_none_or(|s| now - s >= Duration::from_secs_f64(1.0 / MIN_STREAM_RATE)) {
+            link.send(&MavMessage::SET_POSITION_TARGET_LOCAL_NED(velocity_setpoint(
+                t, target_id, setpoint,
+            )));
+            last_sent = Some(now);
+            sent += 1;
+        }
+        phase = match phase {
+            Phase::Prestream { since } if since.elapsed() >= PRESTREAM => {
+                if link.ap.armed {
+                    Phase::Command(pending(Request::Offboard))
+                } else {
+                    Phase::Command(pending(Request::Arm))
+                }
+            }
+            Phase::Command(mut p) => {
+                if link.advance(&mut p)? {
+                    match p.what {
+                        Request::Arm => {
+                            say(quiet, format_args!("armed at t = {t:.2} s"));
+                            Phase::Command(pending(Request::Offboard))
+                        }
+                        _ => {
+                            say(quiet, format_args!("OFFBOARD at t = {t:.2} s"));
+                            offboard_since = Some(now);
+                            Phase::Flying
+                        }
+                    }
+                } else {
+                    Phase::Command(p)
+                }
+            }
+            Phase::Flying => {
+                // Left OFFBOARD (a failsafe, a pilot): ask again, once the
+                // heartbeat has had time to show the switch.
+                let settled = offboard_since.is_some_and(|s| s.elapsed() > Duration::from_millis(1500));
+                let fresh = link
+                    .ap
+                    .heartbeat
+                    .is_some_and(|h| offboard_since.is_some_and(|s| h > s));
+                if settled && fresh && link.up() {
+                    if !link.ap.armed {
+                        eprintln!("the vehicle disarmed at t = {t:.2} s; arming again");
+                        Phase::Command(pending(Request::Arm))
+                    } else if link.ap.mode != Some(Px4Mode::OFFBOARD) {
+                        eprintln!(
+                            "the vehicle left OFFBOARD for {} at t = {t:.2} s; asking for OFFBOARD again",
+                            link.ap.mode.map_or("?".into(), |m| m.name())
+                        );
+                        Phase::Command(pending(Request::Offboard))
+                    } else {
+                        Phase::Flying
+                    }
+                } else {
+                    Phase::Flying
+                }
+            }
+            other => other,
+        };
+    }
+    if let Some(first) = first_sent {
+        let secs = first.elapsed().as_secs_f64();
+        if secs > 0.0 {
+            say(
+                quiet,
+                format_args!(
+                    "{sent} setpoints in {secs:.2} s of wall time ({:.1} per second; autopilot clock at {:.2} x wall)",
+                    sent as f64 / secs,
+                    link.ap.clock.rate()
+                ),
+            );
+        }
+    }
+    // Stop streaming; leave the vehicle in hold.
+    let mut p = pending(Request::Hold);
+    loop {
+        if link.advance(&mut p)? {
+            say(quiet, format_args!("AUTO.LOITER: the vehicle holds; done"));
+            return Ok(());
+        }
+        link.pump(Duration::from_millis(5));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn setpoints_carry_the_enu_velocity_in_local_ned() {
+        let sp = velocity_setpoint(2.5, (3, 1), Vec3::new(1.0, 2.0, 0.5));
+        assert_eq!(sp.coordinate_frame, MavFrame::MAV_FRAME_LOCAL_NED);
+        assert_eq!((sp.vx, sp.vy, sp.vz), (2.0, 1.0, -0.5));
+        assert_eq!((sp.target_system, sp.target_component), (3, 1));
+        assert_eq!(sp.time_boot_ms, 2500);
+        assert!(px4::is_velocity_setpoint(sp.type_mask));
+    }
+
+    #[test]
+    fn the_clock_follows_an_autopilot_running_ten_times_faster() {
+        let mut c = Clock::default();
+        let w0 = Instant::now();
+        for k in 0..=20 {
+            let w = w0 + Duration::from_millis(50 * k);
+            c.observe(w, 100.0 + 0.5 * k as f64);
+        }
+        assert!((c.rate() - 10.0).abs() < 1e-6, "rate {}", c.rate());
+        let later = w0 + Duration::from_millis(1000 + 20);
+        assert!((c.now(later).unwrap() - 110.2).abs() < 1e-6);
+        // Never moved on by more than STALE_STATE of wall time.
+        let much_later = w0 + Duration::from_secs(60);
+        assert!((c.now(much_later).unwrap() - (110.0 + 10.0 * STALE_STATE.as_secs_f64())).abs() < 1e-6);
+        // A restarted autopilot starts the clock again.
+        c.observe(much_later, 0.1);
+        assert!((c.now(much_later).unwrap() - 0.1).abs() < 1e-9);
+        assert_eq!(c.rate(), 1.0);
+    }
+}

@@ -1,0 +1,377 @@
+//! `cordon world` and `cordon agent` over MAVLink on loopback: the agent
+//! flies a world's vehicle to its standoff circle, the world refuses
+//! OFFBOARD without a setpoint stream, and a vehicle whose agent dies falls
+//! back to hold after COM_OF_LOSS_T. Ports are chosen free by each test;
+//! every process is killed when its test ends.
+#![cfg(feature = "mavlink")]
+
+use std::io::{BufRead, BufReader};
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::common::{
+    MavCmd, MavMessage, MavModeFlag, MavResult, COMMAND_LONG_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+};
+use mavlink::{Connectable, MavConnection, MavHeader, UdpConfig, UdpMode};
+
+/// A child process killed when dropped.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Proc {
+    /// Waits up to `limit` for the process to end by itself.
+    fn wait_for(&mut self, limit: Duration) -> std::process::ExitStatus {
+        let start = Instant::now();
+        loop {
+            if let Some(s) = self.0.try_wait().unwrap() {
+                return s;
+            }
+            assert!(start.elapsed() < limit, "still running after {limit:?}");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+fn cordon() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_cordon"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("cordon-mavlink-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A UDP port free on loopback now.
+fn free_port() -> u16 {
+    UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// One Typhoon on the ground at the origin, a stationary target at (6, 2),
+/// standoff 3 m at 3 m altitude, no edges.
+const ONE_AGENT: &str = r#"
+name = "one-agent"
+duration = 25.0
+law = "blf"
+
+[control]
+target_gain = 0.05
+formation_gain = 0.004
+max_speed = 1.0
+rate = 60.0
+
+[target]
+motion = "stationary"
+position = [6.0, 2.0]
+
+[[agents]]
+id = "A1"
+position = [0.0, 0.0, 0.0]
+standoff = 3.0
+
+[vehicle]
+model = "typhoon-h480"
+altitude = 3.0
+"#;
+
+fn write_scenario(dir: &Path) -> String {
+    let p = dir.join("one-agent.toml");
+    std::fs::write(&p, ONE_AGENT).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+struct Ports {
+    client: u16,
+    vehicle: u16,
+}
+
+fn ports() -> Ports {
+    Ports {
+        client: free_port(),
+        vehicle: free_port(),
+    }
+}
+
+fn world(scenario: &str, p: &Ports, speed: f64, duration: f64, out: Option<&Path>) -> Proc {
+    let mut c = cordon();
+    c.args(["world", scenario, "-q", "--speed", &speed.to_string()])
+        .args(["--duration", &duration.to_string()])
+        .args(["--client-port-base", &p.client.to_string()])
+        .args(["--vehicle-port-base", &p.vehicle.to_string()])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null());
+    if let Some(o) = out {
+        c.args(["--out", o.to_str().unwrap()]);
+    }
+    Proc(c.spawn().unwrap())
+}
+
+fn agent(scenario: &str, p: &Ports, duration: f64) -> Proc {
+    Proc(
+        cordon()
+            .args(["agent", scenario, "--id", "A1"])
+            .args(["--mavlink", &format!("udpin:127.0.0.1:{}", p.client)])
+            .args(["--duration", &duration.to_string()])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    )
+}
+
+/// The agent's standard error, line by line, on a channel.
+fn lines(p: &mut Proc) -> mpsc::Receiver<String> {
+    let err = p.0.stderr.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(err).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                return;
+            }
+        }
+    });
+    rx
+}
+
+fn wait_line(rx: &mpsc::Receiver<String>, needle: &str, limit: Duration) -> Vec<String> {
+    let start = Instant::now();
+    let mut seen = Vec::new();
+    while start.elapsed() < limit {
+        match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(l) => {
+                let hit = l.contains(needle);
+                seen.push(l);
+                if hit {
+                    return seen;
+                }
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        }
+    }
+    panic!("no line with {needle:?} within {limit:?}; saw {seen:#?}");
+}
+
+fn world_json(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("world.json")).unwrap()).unwrap()
+}
+
+fn drain(rx: &mpsc::Receiver<String>) -> String {
+    rx.try_iter().collect::<Vec<_>>().join("\n")
+}
+
+#[test]
+fn an_agent_arms_takes_off_reaches_offboard_and_ends_on_its_standoff_circle() {
+    let dir = scratch("circle");
+    let sc = write_scenario(&dir);
+    let p = ports();
+    let out = dir.join("out");
+    let mut w = world(&sc, &p, 10.0, 45.0, Some(&out));
+    let mut a = agent(&sc, &p, 25.0);
+    let rx = lines(&mut a);
+    wait_line(&rx, "armed at", Duration::from_secs(20));
+    wait_line(&rx, "OFFBOARD at", Duration::from_secs(10));
+    wait_line(&rx, "the law starts", Duration::from_secs(20));
+    let status = a.wait_for(Duration::from_secs(40));
+    let rest = drain(&rx);
+    assert!(status.success(), "agent: {status}; {rest}");
+    assert!(rest.contains("AUTO.LOITER"), "{rest}");
+    assert!(w.wait_for(Duration::from_secs(40)).success());
+    let j = world_json(&out);
+    let v = &j["vehicles"][0];
+    let seen: Vec<&str> = v["modes_seen"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m.as_str().unwrap())
+        .collect();
+    assert_eq!(seen, ["disarmed", "hold", "offboard"], "{v}");
+    assert_eq!(v["mode"], "hold", "{v}");
+    assert_eq!(v["px4_mode"], "AUTO.LOITER");
+    assert_eq!(v["armed"], true);
+    let pos: Vec<f64> = v["position"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let r = ((pos[0] - 6.0).powi(2) + (pos[1] - 2.0).powi(2)).sqrt();
+    assert!((r - 3.0).abs() < 0.15, "{r} m from the target, standoff 3 m: {v}");
+    assert!((pos[2] - 3.0).abs() < 0.15, "altitude {} m", pos[2]);
+    // The law's 60 Hz in the world's clock (setpoints per simulated second).
+    let rate = v["setpoint_rate"].as_f64().unwrap();
+    assert!(rate > 55.0 && rate < 70.0, "setpoint rate {rate} Hz");
+    assert!(v["offboard_lost_at"].is_null(), "{v}");
+}
+
+fn client(port: u16) -> mavlink::Connection<MavMessage> {
+    let mut c = UdpConfig::new(format!("127.0.0.1:{port}"), UdpMode::Udpin)
+        .read_timeout(Duration::from_millis(100))
+        .connect::<MavMessage>()
+        .unwrap();
+    c.set_allow_recv_any_version(true);
+    c
+}
+
+const GCS: MavHeader = MavHeader {
+    system_id: 255,
+    component_id: 190,
+    sequence: 0,
+};
+
+/// Waits for a message `pick` accepts, up to `limit`.
+fn expect<T>(
+    c: &mavlink::Connection<MavMessage>,
+    limit: Duration,
+    mut pick: impl FnMut(&MavMessage) -> Option<T>,
+) -> T {
+    let start = Instant::now();
+    while start.elapsed() < limit {
+        if let Ok((_, m)) = c.recv() {
+            if let Some(x) = pick(&m) {
+                return x;
+            }
+        }
+    }
+    panic!("not received within {limit:?}");
+}
+
+fn command(c: &mavlink::Connection<MavMessage>, command: MavCmd, p1: f32, p2: f32, p3: f32) -> MavResult {
+    c.send(
+        &GCS,
+        &MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            command,
+            param1: p1,
+            param2: p2,
+            param3: p3,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        }),
+    )
+    .unwrap();
+    expect(c, Duration::from_secs(3), |m| match m {
+        MavMessage::COMMAND_ACK(a) if a.command == command => Some(a.result),
+        _ => None,
+    })
+}
+
+#[test]
+fn offboard_is_refused_until_setpoints_stream_then_accepted() {
+    let dir = scratch("refused");
+    let sc = write_scenario(&dir);
+    let p = ports();
+    let _w = world(&sc, &p, 1.0, 30.0, None);
+    let c = client(p.client);
+    let hb = expect(&c, Duration::from_secs(10), |m| match m {
+        MavMessage::HEARTBEAT(h) => Some(h.clone()),
+        _ => None,
+    });
+    assert!(!hb.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED));
+    assert_eq!(
+        command(&c, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0, 0.0),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    let offboard =
+        |c: &mavlink::Connection<MavMessage>| command(c, MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 6.0, 0.0);
+    assert_eq!(offboard(&c), MavResult::MAV_RESULT_TEMPORARILY_REJECTED);
+    // Now stream zero-velocity setpoints for a moment, as PX4 wants.
+    for _ in 0..15 {
+        let sp = SET_POSITION_TARGET_LOCAL_NED_DATA {
+            target_system: 1,
+            target_component: 1,
+            coordinate_frame: mavlink::dialects::common::MavFrame::MAV_FRAME_LOCAL_NED,
+            type_mask: mavlink::dialects::common::PositionTargetTypemask::from_bits_truncate(0x0DC7),
+            ..Default::default()
+        };
+        c.send(&GCS, &MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp))
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert_eq!(offboard(&c), MavResult::MAV_RESULT_ACCEPTED);
+    let mode = expect(&c, Duration::from_secs(5), |m| match m {
+        MavMessage::HEARTBEAT(h) if h.custom_mode == 6 << 16 => Some(h.base_mode),
+        _ => None,
+    });
+    assert!(mode
+        .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED | MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED));
+}
+
+#[test]
+fn a_vehicle_whose_agent_is_killed_falls_back_to_hold_after_com_of_loss_t() {
+    let dir = scratch("loss");
+    let sc = write_scenario(&dir);
+    let p = ports();
+    let out = dir.join("out");
+    let mut w = world(&sc, &p, 5.0, 30.0, Some(&out));
+    let mut a = agent(&sc, &p, 1000.0);
+    let rx = lines(&mut a);
+    wait_line(&rx, "OFFBOARD at", Duration::from_secs(30));
+    std::thread::sleep(Duration::from_millis(500));
+    drop(a);
+    assert!(w.wait_for(Duration::from_secs(40)).success());
+    let j = world_json(&out);
+    let v = &j["vehicles"][0];
+    assert_eq!(v["mode"], "hold", "{v}");
+    assert_eq!(v["armed"], true);
+    let lost = v["offboard_lost_at"].as_f64().expect("offboard lost");
+    let last = v["last_setpoint_at"].as_f64().unwrap();
+    // COM_OF_LOSS_T = 1 s, checked at the 100 Hz position loop.
+    let gap = lost - last;
+    assert!((1.0..1.02).contains(&gap), "lost {gap} s after the last setpoint");
+    let z = v["position"][2].as_f64().unwrap();
+    assert!(z > 0.5, "held at {z} m, not on the ground");
+    let vel: f64 = v["velocity"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap().powi(2))
+        .sum::<f64>();
+    assert!(vel.sqrt() < 0.1, "still moving at {} m/s", vel.sqrt());
+}
+
+#[test]
+fn an_agent_refuses_a_scenario_with_edges_and_says_zenoh_is_needed() {
+    let o = cordon()
+        .args([
+            "agent",
+            "table1-case1",
+            "--id",
+            "A1",
+            "--mavlink",
+            "udpin:127.0.0.1:9",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("edge") && err.contains("Zenoh"), "{err}");
+}
+
+#[test]
+fn an_agent_names_an_unknown_id_and_lists_the_scenarios_agents() {
+    let dir = scratch("id");
+    let sc = write_scenario(&dir);
+    let o = cordon()
+        .args(["agent", &sc, "--id", "B7", "--mavlink", "udpin:127.0.0.1:9"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("B7") && err.contains("A1"), "{err}");
+}
