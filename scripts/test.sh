@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
-# The whole test suite: the Rust tests, then the Python tests that check
-# cordon against implementations it did not write (RotorPy). Makes its own
+# The whole test suite: the Rust tests (with the `mavlink` feature, so the
+# workspace builds once), then the Python tests that check cordon against
+# implementations it did not write (RotorPy, pymavlink). Makes its own
 # virtual environment in .venv-test from tests/python/requirements*.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo test --workspace
+cargo test --workspace --features cordon-cli/mavlink
+# The binary the Python MAVLink tests drive: built by the line above.
+export CORDON_BIN="$PWD/target/debug/cordon"
 cargo build -q -p cordon-vehicle --example body_accelerations
 venv=.venv-test
 if [ ! -x "$venv/bin/python" ]; then
