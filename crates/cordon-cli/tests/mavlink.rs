@@ -171,8 +171,18 @@ fn world_json(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("world.json")).unwrap()).unwrap()
 }
 
+/// The rest of a process's lines, up to its end of output (or 10 s).
 fn drain(rx: &mpsc::Receiver<String>) -> String {
-    rx.try_iter().collect::<Vec<_>>().join("\n")
+    let start = Instant::now();
+    let mut rest = Vec::new();
+    while start.elapsed() < Duration::from_secs(10) {
+        match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(l) => rest.push(l),
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        }
+    }
+    rest.join("\n")
 }
 
 #[test]
@@ -181,7 +191,7 @@ fn an_agent_arms_takes_off_reaches_offboard_and_ends_on_its_standoff_circle() {
     let sc = write_scenario(&dir);
     let p = ports();
     let out = dir.join("out");
-    let mut w = world(&sc, &p, 10.0, 45.0, Some(&out));
+    let mut w = world(&sc, &p, 5.0, 45.0, Some(&out));
     let mut a = agent(&sc, &p, 25.0);
     let rx = lines(&mut a);
     wait_line(&rx, "armed at", Duration::from_secs(20));
@@ -213,9 +223,11 @@ fn an_agent_arms_takes_off_reaches_offboard_and_ends_on_its_standoff_circle() {
     let r = ((pos[0] - 6.0).powi(2) + (pos[1] - 2.0).powi(2)).sqrt();
     assert!((r - 3.0).abs() < 0.15, "{r} m from the target, standoff 3 m: {v}");
     assert!((pos[2] - 3.0).abs() < 0.15, "altitude {} m", pos[2]);
-    // The law's 60 Hz in the world's clock (setpoints per simulated second).
+    // The law's 60 Hz in the world's clock (setpoints per simulated second;
+    // 300 a wall-clock second at --speed 5), a few instants lost when the
+    // machine is busy; at the law's rate in wall time it would be 12.
     let rate = v["setpoint_rate"].as_f64().unwrap();
-    assert!(rate > 55.0 && rate < 70.0, "setpoint rate {rate} Hz");
+    assert!(rate > 50.0 && rate < 70.0, "setpoint rate {rate} Hz");
     assert!(v["offboard_lost_at"].is_null(), "{v}");
 }
 
@@ -374,4 +386,106 @@ fn an_agent_names_an_unknown_id_and_lists_the_scenarios_agents() {
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("B7") && err.contains("A1"), "{err}");
+}
+
+#[test]
+fn an_agent_whose_arming_is_denied_gives_up_after_its_tries_naming_the_refusal() {
+    use mavlink::dialects::common::{
+        MavAutopilot, MavState, MavType, COMMAND_ACK_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
+    };
+    let dir = scratch("denied");
+    let sc = write_scenario(&dir);
+    let port = free_port();
+    let mut a = Proc(
+        cordon()
+            .args([
+                "agent",
+                &sc,
+                "--id",
+                "A1",
+                "--mavlink",
+                &format!("udpin:127.0.0.1:{port}"),
+            ])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let rx = lines(&mut a);
+    // A stand-in autopilot that denies arming.
+    let ap = UdpConfig::new(format!("127.0.0.1:{port}"), UdpMode::Udpout)
+        .read_timeout(Duration::from_millis(5))
+        .connect::<MavMessage>()
+        .unwrap();
+    let me = MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence: 0,
+    };
+    let start = Instant::now();
+    let (mut arms, mut modes, mut setpoints_before_arm) = (0, 0, 0);
+    let mut next_hb = start;
+    let status = loop {
+        if let Some(s) = a.0.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the agent did not give up"
+        );
+        if Instant::now() >= next_hb {
+            next_hb += Duration::from_millis(100);
+            ap.send(
+                &me,
+                &MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                    custom_mode: 3 << 16,
+                    mavtype: MavType::MAV_TYPE_HEXAROTOR,
+                    autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+                    base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                    system_status: MavState::MAV_STATE_STANDBY,
+                    mavlink_version: 3,
+                }),
+            )
+            .unwrap();
+            ap.send(
+                &me,
+                &MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                    time_boot_ms: start.elapsed().as_millis() as u32,
+                    ..Default::default()
+                }),
+            )
+            .unwrap();
+        }
+        match ap.recv() {
+            Ok((_, MavMessage::COMMAND_LONG(c))) => {
+                if c.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM {
+                    arms += 1;
+                } else {
+                    modes += 1;
+                }
+                ap.send(
+                    &me,
+                    &MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                        command: c.command,
+                        result: MavResult::MAV_RESULT_DENIED,
+                    }),
+                )
+                .unwrap();
+            }
+            Ok((_, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_))) if arms == 0 => setpoints_before_arm += 1,
+            _ => {}
+        }
+    };
+    let err = drain(&rx);
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("did not accept arming") && err.contains("MAV_RESULT_DENIED") && err.contains("5 tries"),
+        "{err}"
+    );
+    assert_eq!((arms, modes), (5, 0), "{err}");
+    assert!(
+        setpoints_before_arm >= 5,
+        "{setpoints_before_arm} setpoints before arming"
+    );
 }
