@@ -175,6 +175,8 @@ struct Face {
     next_position: f64,
     setpoints: u64,
     first_setpoint: Option<f64>,
+    /// Wall time from a setpoint's arrival to the autopilot taking it (s): sum, largest.
+    latency: (f64, f64),
     warned: Vec<&'static str>,
     quiet: bool,
 }
@@ -314,6 +316,9 @@ impl Face {
                         self.vehicle.autopilot.set_velocity(t, v);
                         self.setpoints += 1;
                         self.first_setpoint.get_or_insert(t);
+                        let waited = r.at.elapsed().as_secs_f64();
+                        self.latency.0 += waited;
+                        self.latency.1 = self.latency.1.max(waited);
                     }
                     Err(why) => self.warn_once(why),
                 }
@@ -457,6 +462,10 @@ impl Face {
             "modes_seen": self.modes_seen,
             "setpoints": self.setpoints,
             "setpoint_rate": rate,
+            "setpoint_latency_ms": {
+                "mean": if self.setpoints > 0 { json!(1e3 * self.latency.0 / self.setpoints as f64) } else { json!(null) },
+                "max": 1e3 * self.latency.1,
+            },
             "last_setpoint_at": num(ap.last_setpoint_at()),
             "offboard_lost_at": ap.offboard_lost_at(),
             "t": t,
@@ -558,6 +567,7 @@ pub fn world(args: &WorldArgs) -> Result<(), AppError> {
             next_position: 0.0,
             setpoints: 0,
             first_setpoint: None,
+            latency: (0.0, 0.0),
             warned: Vec::new(),
             quiet: args.quiet,
         });
@@ -575,7 +585,7 @@ pub fn world(args: &WorldArgs) -> Result<(), AppError> {
         }
         let ahead = t - args.speed * start.elapsed().as_secs_f64();
         if ahead > 0.0 {
-            std::thread::sleep(Duration::from_secs_f64((ahead / args.speed).min(0.002)));
+            std::thread::sleep(Duration::from_secs_f64((ahead / args.speed).min(0.0005)));
             continue;
         }
         let w = wind.step(h);

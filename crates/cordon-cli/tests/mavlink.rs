@@ -229,6 +229,9 @@ fn an_agent_arms_takes_off_reaches_offboard_and_ends_on_its_standoff_circle() {
     let rate = v["setpoint_rate"].as_f64().unwrap();
     assert!(rate > 50.0 && rate < 70.0, "setpoint rate {rate} Hz");
     assert!(v["offboard_lost_at"].is_null(), "{v}");
+    // From a setpoint's arrival to the autopilot taking it (wall clock).
+    let latency = v["setpoint_latency_ms"]["mean"].as_f64().unwrap();
+    assert!(latency < 5.0, "{latency} ms on average");
 }
 
 fn client(port: u16) -> mavlink::Connection<MavMessage> {
