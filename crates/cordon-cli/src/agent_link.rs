@@ -380,8 +380,10 @@ impl Link {
             None => true,
             Some(at) => at.elapsed() >= ACK_WAIT,
         };
-        // A lost link does not use up the tries.
-        if due && self.up() {
+        // A lost link does not use up the tries, except at the end: the
+        // agent does not wait for a link that may never come back to ask
+        // for hold (the autopilot's failsafe holds without it).
+        if due && (self.up() || p.what == Request::Hold) {
             if p.tries >= TRIES {
                 let why = match p.last {
                     Some(r) => format!("refused with {r:?}"),
@@ -703,9 +705,19 @@ fn fly(
     // Stop streaming; leave the vehicle in hold.
     let mut p = pending(Request::Hold);
     loop {
-        if link.advance(&mut p)? {
-            say(quiet, format_args!("AUTO.LOITER: the vehicle holds; done"));
-            return Ok(());
+        match link.advance(&mut p) {
+            Ok(true) => {
+                say(quiet, format_args!("AUTO.LOITER: the vehicle holds; done"));
+                return Ok(());
+            }
+            Ok(false) => {}
+            Err(AppError::Failed(e)) => {
+                return Err(AppError::Failed(anyhow::anyhow!(
+                    "{e:#}; the setpoints have stopped, so the autopilot's offboard-loss failsafe \
+                     holds the vehicle COM_OF_LOSS_T after the last one"
+                )))
+            }
+            Err(e) => return Err(e),
         }
         link.pump(Duration::from_millis(5));
     }

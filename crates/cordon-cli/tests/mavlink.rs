@@ -492,3 +492,30 @@ fn an_agent_whose_arming_is_denied_gives_up_after_its_tries_naming_the_refusal()
         "{setpoints_before_arm} setpoints before arming"
     );
 }
+
+#[cfg(unix)]
+#[test]
+fn an_agent_reports_a_lost_autopilot_and_on_ctrl_c_gives_up_on_hold_naming_the_failsafe() {
+    let dir = scratch("lost-link");
+    let sc = write_scenario(&dir);
+    let p = ports();
+    let w = world(&sc, &p, 5.0, 100.0, None);
+    let mut a = agent(&sc, &p, 1000.0);
+    let rx = lines(&mut a);
+    wait_line(&rx, "OFFBOARD at", Duration::from_secs(30));
+    drop(w);
+    wait_line(&rx, "autopilot link lost", Duration::from_secs(5));
+    // Ctrl-C: stop streaming and ask for hold, which nobody answers.
+    let pid = a.0.id() as libc::pid_t;
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGINT) }, 0);
+    let status = a.wait_for(Duration::from_secs(20));
+    let err = drain(&rx);
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(err.contains("interrupted"), "{err}");
+    assert!(
+        err.contains("did not accept AUTO.LOITER")
+            && err.contains("no COMMAND_ACK")
+            && err.contains("failsafe"),
+        "{err}"
+    );
+}
