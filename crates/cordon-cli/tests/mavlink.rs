@@ -519,3 +519,54 @@ fn an_agent_reports_a_lost_autopilot_and_on_ctrl_c_gives_up_on_hold_naming_the_f
         "{err}"
     );
 }
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_ends_a_world_and_writes_its_final_state() {
+    let dir = scratch("sigint");
+    let sc = write_scenario(&dir);
+    let p = ports();
+    let out = dir.join("out");
+    let mut w = Proc(
+        cordon()
+            .args(["world", &sc, "--speed", "2", "--out", out.to_str().unwrap()])
+            .args(["--client-port-base", &p.client.to_string()])
+            .args(["--vehicle-port-base", &p.vehicle.to_string()])
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    // The ports are open once the vehicle is announced.
+    let mut first = String::new();
+    BufReader::new(w.0.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    assert!(
+        first.contains(&format!("listening on 127.0.0.1:{}", p.vehicle)),
+        "{first}"
+    );
+    std::thread::sleep(Duration::from_millis(700));
+    assert_eq!(unsafe { libc::kill(w.0.id() as libc::pid_t, libc::SIGINT) }, 0);
+    assert!(w.wait_for(Duration::from_secs(10)).success());
+    let j = world_json(&out);
+    let t = j["t"].as_f64().unwrap();
+    assert!(
+        t > 1.0 && t < 10.0,
+        "ran {t} simulated seconds in about 0.7 s at --speed 2"
+    );
+    let v = &j["vehicles"][0];
+    assert_eq!(v["mode"], "disarmed");
+    assert_eq!(v["position"], serde_json::json!([0.0, 0.0, 0.0]), "{v}");
+}
+
+#[test]
+fn a_world_refuses_a_scenario_without_vehicles_and_names_the_section() {
+    let o = cordon()
+        .args(["world", "stationary", "--duration", "1"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("[vehicle]"), "{err}");
+}
