@@ -68,6 +68,15 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.fixture(scope="module", autouse=True)
+def cordon_has_mavlink():
+    """The binary must have `cordon world`: a build without the feature fails here, not later."""
+    out = subprocess.run([CORDON, "world", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0, (
+        f"{CORDON} has no `world` command: build it with `--features cordon-cli/mavlink` "
+        f"or set CORDON_BIN ({out.stderr.strip()})")
+
+
 @pytest.fixture
 def scenario(tmp_path: Path) -> Path:
     p = tmp_path / "one-agent.toml"
