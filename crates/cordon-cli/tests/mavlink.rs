@@ -570,3 +570,55 @@ fn a_world_refuses_a_scenario_without_vehicles_and_names_the_section() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("[vehicle]"), "{err}");
 }
+
+#[test]
+fn a_restarted_agent_rejoins_its_held_vehicle_at_the_altitude_it_finds() {
+    let dir = scratch("rejoin");
+    let sc = write_scenario(&dir);
+    let p = ports();
+    let out = dir.join("out");
+    let mut w = world(&sc, &p, 5.0, 60.0, Some(&out));
+    let mut first = agent(&sc, &p, 1000.0);
+    let rx = lines(&mut first);
+    wait_line(&rx, "OFFBOARD at", Duration::from_secs(30));
+    std::thread::sleep(Duration::from_millis(100));
+    // It dies climbing; the vehicle climbs on at its last setpoint until
+    // the failsafe, then holds below the scenario's 3 m.
+    drop(first);
+    // COM_OF_LOSS_T passes (1 s simulated, 0.2 s of wall time) and the vehicle holds.
+    std::thread::sleep(Duration::from_millis(800));
+    let mut second = agent(&sc, &p, 20.0);
+    let rx = lines(&mut second);
+    let seen = wait_line(&rx, "hold altitude", Duration::from_secs(20));
+    let line = seen.last().unwrap();
+    assert!(
+        line.contains("in the air") && line.contains("AUTO.LOITER"),
+        "{line}"
+    );
+    let found: f64 = line
+        .rsplit("hold altitude ")
+        .next()
+        .and_then(|s| s.trim_end_matches(" m").parse().ok())
+        .unwrap_or_else(|| panic!("{line}"));
+    assert!(
+        found > 0.2 && found < 2.7,
+        "found at {found} m, climbing to 3 m when its agent died"
+    );
+    assert!(second.wait_for(Duration::from_secs(40)).success());
+    let rest = drain(&rx);
+    assert!(!rest.contains("armed at"), "armed an armed vehicle: {rest}");
+    assert!(rest.contains("OFFBOARD at"), "{rest}");
+    assert!(w.wait_for(Duration::from_secs(40)).success());
+    let v = &world_json(&out)["vehicles"][0];
+    assert!(v["offboard_lost_at"].is_f64(), "{v}");
+    assert_eq!(v["mode"], "hold");
+    let pos: Vec<f64> = v["position"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let r = ((pos[0] - 6.0).powi(2) + (pos[1] - 2.0).powi(2)).sqrt();
+    assert!((r - 3.0).abs() < 0.15, "{r} m from the target: {v}");
+    assert!((pos[2] - found).abs() < 0.15, "at {} m, held {found} m", pos[2]);
+}
