@@ -5,11 +5,11 @@
 //! [formation]
 //! kind = "ring"        # "ring" | "lattice" | "disc"
 //! agents = 100000      # N >= 1 (>= 3 for a ring)
-//! spacing = 1.0        # m: ring arc spacing, lattice pitch, disc mean spacing
-//! neighbours = 2       # ring: link offsets 1..k; disc: link radius = neighbours * spacing
+//! spacing = 1.0        # m: ring neighbours' straight distance, lattice pitch, disc mean spacing
+//! neighbours = 2       # ring: link offsets 1..k (a whole number); disc: link radius = neighbours * spacing (any number >= 1)
 //! bounds = 0.1         # lower/upper = desired * (1 -/+ bounds), in (0, 1) ...
 //! margin = 0.2         # ... or desired -/+ margin (m); give one of the two
-//! standoff = 2.0       # m, optional: default is each agent's initial distance to the target
+//! standoff = 2.0       # m, optional: default is each agent's initial distance to the target (exactly)
 //! seed = 0             # disc: placement of the points
 //! ```
 //!
@@ -31,7 +31,7 @@ pub struct RawGenerator {
     kind: Kind,
     agents: u64,
     spacing: Option<f64>,
-    neighbours: Option<u64>,
+    neighbours: Option<toml::Value>,
     bounds: Option<f64>,
     margin: Option<f64>,
     standoff: Option<f64>,
@@ -97,13 +97,25 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
             ));
         }
     }
-    let k = g.neighbours.unwrap_or(match g.kind {
-        Kind::Ring => 1,
-        Kind::Lattice => 1,
-        Kind::Disc => 2,
-    });
+    // Ring offsets are whole numbers; a disc's link radius (in spacings) any number.
+    let kf = match &g.neighbours {
+        None => match g.kind {
+            Kind::Disc => 2.0,
+            _ => 1.0,
+        },
+        Some(toml::Value::Integer(i)) if *i >= 0 => *i as f64,
+        Some(toml::Value::Float(f)) if g.kind == Kind::Disc => *f,
+        Some(toml::Value::Float(f)) => {
+            return Err(err(
+                "neighbours",
+                format!("must be a whole number for kind = \"ring\" (link offsets 1..k), got {f}"),
+            ))
+        }
+        Some(v) => return Err(err("neighbours", format!("must be a number >= 1, got {v}"))),
+    };
+    let k = kf as u64;
     // The memory the formation will need, before any of it is built.
-    let (edges, triangles) = size(g.kind, n as f64, k as f64);
+    let (edges, triangles) = size(g.kind, n as f64, kf);
     crate::limits::check_memory(crate::limits::bytes_needed(n as f64, edges, triangles)).map_err(|m| {
         let field = if g.neighbours.is_some() && edges > n as f64 {
             "neighbours"
@@ -142,14 +154,14 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
             }
             lattice(n, spacing)
         }
-        Kind::Disc => disc(n, k, spacing, g.seed.unwrap_or(0))?,
+        Kind::Disc => disc(n, kf, spacing, g.seed.unwrap_or(0))?,
     };
     if g.kind != Kind::Disc && g.seed.is_some() {
         return Err(err("seed", "applies only to kind = \"disc\""));
     }
     let positions: Vec<Vec2> = positions.into_iter().map(|p| p + center).collect();
     let mut edges = Vec::with_capacity(pairs.len());
-    let ring_radius = n as f64 * spacing / std::f64::consts::TAU;
+    let ring_radius = cordon_core::generate::ring_radius(n, spacing);
     for (a, b) in pairs {
         // Exact desired distances where the geometry has them (every ring
         // edge at offset o is the chord 2 R sin(pi o / N); lattice edges are
@@ -178,13 +190,25 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
         })?;
         edges.push(Edge { a, b, bounds });
     }
-    let standoffs = positions
-        .iter()
-        .map(|p| {
-            g.standoff
-                .unwrap_or_else(|| (p - center).norm().max(0.5 * spacing))
-        })
-        .collect();
+    let standoffs = match g.standoff {
+        Some(r) => vec![r; n],
+        None => {
+            // Each agent's own initial distance, exactly: an agent that
+            // starts on the target has none, and needs `standoff` given.
+            let mut v = Vec::with_capacity(n);
+            for (i, p) in positions.iter().enumerate() {
+                let d = (p - center).norm();
+                if d < 1e-9 * spacing {
+                    return Err(err(
+                        "standoff",
+                        format!("agent A{} starts on the target, so it has no initial distance to take as its standoff; give standoff", i + 1),
+                    ));
+                }
+                v.push(d);
+            }
+            v
+        }
+    };
     let ids = (0..n).map(|i| format!("A{}", i + 1)).collect();
     Ok((ids, positions, standoffs, edges))
 }

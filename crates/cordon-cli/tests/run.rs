@@ -722,3 +722,79 @@ fn paper_straight_leaves_its_bounds_below_the_warned_rate_and_keeps_them_above_i
         assert_eq!(s["bounds_violated"], violated, "at {rate} Hz");
     }
 }
+
+/// A generated formation's scenario text with `formation` as the body of
+/// its `[formation]` table.
+fn generated_text(formation: &str) -> String {
+    format!(
+        "duration = 1.0\n[control]\ntarget_gain = 0.0005\nformation_gain = 0.01\nmax_speed = 3.0\nrate = 50.0\n\
+         [target]\nmotion = \"stationary\"\nposition = [0.0, 0.0]\n[formation]\n{formation}\nbounds = 0.1\n"
+    )
+}
+
+#[test]
+fn generator_parameters_mean_what_their_names_say() {
+    let dir = scratch("gen-meaning");
+    std::fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, body: &str| {
+        let f = dir.join(name);
+        std::fs::write(&f, generated_text(body)).unwrap();
+        f
+    };
+    // Ring spacing is the straight distance between neighbours, also for
+    // a triangle (whose arc would be 21 % longer).
+    let f = write("ring.toml", "kind = \"ring\"\nagents = 3\nspacing = 2.0");
+    let out = run_ok(&["check", f.to_str().unwrap()]);
+    assert_eq!(out.matches("desired 2 in").count(), 3, "{out}");
+    // A disc's link radius may be fractional: 1.5 spacings links more
+    // pairs than 1 and fewer than 2.
+    let edges = |k: &str| {
+        let f = write(
+            &format!("disc-{k}.toml"),
+            &format!("kind = \"disc\"\nagents = 200\nseed = 1\nneighbours = {k}"),
+        );
+        let o = run_ok(&["check", f.to_str().unwrap()]);
+        let line = o.lines().find(|l| l.contains(" edges, ")).unwrap().to_string();
+        line.split_whitespace().nth(2).unwrap().parse::<usize>().unwrap()
+    };
+    let (e1, e15, e2) = (edges("1"), edges("1.5"), edges("2.0"));
+    assert!(e1 < e15 && e15 < e2, "{e1} {e15} {e2}");
+    // A ring's neighbours are offsets: a fraction is refused by name.
+    let f = write("ring-frac.toml", "kind = \"ring\"\nagents = 10\nneighbours = 1.5");
+    let o = cordon().args(["check", f.to_str().unwrap()]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("neighbours") && err.contains("whole number"),
+        "{err}"
+    );
+    // Without `standoff`, each agent's standoff is its initial distance,
+    // however close to the target it starts.
+    let f = write("lattice.toml", "kind = \"lattice\"\nagents = 7\nspacing = 2.0");
+    let out = run_ok(&["check", f.to_str().unwrap()]);
+    let mut seen = 0;
+    for l in out.lines().filter(|l| l.contains("m from the target")) {
+        // "    A1: at (x, y), standoff R m, D m from the target"
+        let r: f64 = l
+            .split("standoff ")
+            .nth(1)
+            .unwrap()
+            .split(' ')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        let d: f64 = l
+            .split(", ")
+            .last()
+            .unwrap()
+            .split(' ')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!((r - d).abs() < 1e-3, "{l}");
+        seen += 1;
+    }
+    assert_eq!(seen, 7, "{out}");
+}

@@ -16,8 +16,9 @@ fn err(field: &str, msg: impl Into<String>) -> GenError {
 /// Positions and the pairs to link.
 pub type Geometry = (Vec<Vec2>, Vec<(usize, usize)>);
 
-/// N agents on a circle of circumference N · spacing, agent i at angle
-/// 2π i / N, linked to agents i + 1, ..., i + k (mod N).
+/// N agents on a circle, agent i at angle 2π i / N, neighbours on the
+/// circle `spacing` apart in a straight line (the chord: radius
+/// `spacing / (2 sin(π/N))`), linked to agents i + 1, ..., i + k (mod N).
 pub fn ring(n: usize, k: u64, spacing: f64) -> Result<Geometry, GenError> {
     if n < 3 {
         return Err(err("agents", format!("a ring needs at least 3 agents, got {n}")));
@@ -35,7 +36,7 @@ pub fn ring(n: usize, k: u64, spacing: f64) -> Result<Geometry, GenError> {
             ),
         ));
     };
-    let radius = n as f64 * spacing / std::f64::consts::TAU;
+    let radius = ring_radius(n, spacing);
     let positions = (0..n)
         .map(|i| {
             let th = std::f64::consts::TAU * i as f64 / n as f64;
@@ -49,6 +50,12 @@ pub fn ring(n: usize, k: u64, spacing: f64) -> Result<Geometry, GenError> {
         }
     }
     Ok((positions, pairs))
+}
+
+/// The radius (m) of a ring of `n` agents whose neighbours are `spacing`
+/// (m) apart in a straight line: `spacing / (2 sin(π/n))`.
+pub fn ring_radius(n: usize, spacing: f64) -> f64 {
+    spacing / (2.0 * (std::f64::consts::PI / n as f64).sin())
 }
 
 /// A triangulated (hexagonal-packing) lattice of N agents with pitch
@@ -92,17 +99,18 @@ pub fn lattice(n: usize, spacing: f64) -> Geometry {
 
 /// N points uniform in a disc of area N · spacing² (mean spacing `spacing`),
 /// points closer than spacing / 4 to an earlier one are redrawn; pairs
-/// closer than `k · spacing` are linked (a random geometric graph), found
-/// with a uniform grid in O(N + E).
-pub fn disc(n: usize, k: u64, spacing: f64, seed: u64) -> Result<Geometry, GenError> {
-    if k == 0 {
+/// closer than `k · spacing` are linked (a random geometric graph; `k` the
+/// link radius in spacings, any real number ≥ 1), found with a uniform
+/// grid in O(N + E).
+pub fn disc(n: usize, k: f64, spacing: f64, seed: u64) -> Result<Geometry, GenError> {
+    if !(k.is_finite() && k >= 1.0) {
         return Err(err(
             "neighbours",
-            "must be >= 1 (link radius = neighbours * spacing)",
+            format!("must be a number >= 1 (link radius = neighbours * spacing), got {k}"),
         ));
     }
     // About pi k^2 neighbours per agent: keep the graph sparse.
-    let degree = (std::f64::consts::PI * (k as f64).powi(2)).min(n.saturating_sub(1) as f64);
+    let degree = (std::f64::consts::PI * k.powi(2)).min(n.saturating_sub(1) as f64);
     if degree > 1000.0 || degree * n as f64 / 2.0 > 5e7 {
         return Err(err(
             "neighbours",
@@ -114,7 +122,7 @@ pub fn disc(n: usize, k: u64, spacing: f64, seed: u64) -> Result<Geometry, GenEr
             ),
         ));
     }
-    let link = k as f64 * spacing;
+    let link = k * spacing;
     let radius = (n as f64 / std::f64::consts::PI).sqrt() * spacing;
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
     let cell = link.max(spacing);
@@ -193,8 +201,19 @@ mod tests {
         let (p, pairs) = ring(100, 2, 1.0).unwrap();
         assert_eq!(pairs.len(), 200);
         let d01 = (p[0] - p[1]).norm();
-        assert!((d01 - 1.0).abs() < 1e-3, "{d01}");
+        assert!((d01 - 1.0).abs() < 1e-12, "{d01}");
         assert!(ring(4, 2, 1.0).is_err());
+    }
+
+    #[test]
+    fn ring_spacing_is_the_straight_distance_between_neighbours_even_for_few_agents() {
+        for n in [3, 5, 8] {
+            let (p, _) = ring(n, 1, 2.0).unwrap();
+            for i in 0..n {
+                let d = (p[i] - p[(i + 1) % n]).norm();
+                assert!((d - 2.0).abs() < 1e-12, "{n} agents: {d}");
+            }
+        }
     }
 
     #[test]
@@ -228,7 +247,7 @@ mod tests {
 
     #[test]
     fn disc_graph_links_exactly_the_pairs_within_the_link_radius() {
-        let (p, pairs) = disc(300, 2, 1.0, 5).unwrap();
+        let (p, pairs) = disc(300, 2.0, 1.0, 5).unwrap();
         let mut brute = 0;
         for i in 0..p.len() {
             for j in i + 1..p.len() {
@@ -238,6 +257,6 @@ mod tests {
             }
         }
         assert_eq!(pairs.len(), brute);
-        assert_eq!(disc(300, 2, 1.0, 5).unwrap().0, p, "same seed, same points");
+        assert_eq!(disc(300, 2.0, 1.0, 5).unwrap().0, p, "same seed, same points");
     }
 }
