@@ -159,6 +159,38 @@ pub fn sampling_warning(sc: &Scenario) -> Option<String> {
     })
 }
 
+/// Under the BLF with sampled control, whether `barrier_clamp` caps the
+/// barrier's push below u_max on some edge (so the clamp, not the speed
+/// limit, decides how hard an agent is pushed back near that bound), with
+/// the largest clamp that would not. One pass over the distinct bounds.
+pub fn clamp_warning(sc: &Scenario) -> Option<String> {
+    if sc.law != LawKind::Blf || !matches!(sc.timing, Timing::Sampled { .. }) {
+        return None;
+    }
+    let blf = sc.blf();
+    let u_max = sc.control.max_speed;
+    let (worst, b) = sc
+        .formation
+        .bound_table()
+        .iter()
+        .map(|b| (blf.band_command(b), b))
+        .min_by(|x, y| x.0.total_cmp(&y.0))?;
+    if worst >= u_max {
+        return None;
+    }
+    let fix = match blf.largest_clamp_keeping(b, u_max) {
+        Some(c) => format!("barrier_clamp = {c:.1e} or less keeps it at u_max"),
+        None => "no clamp down to 1e-9 reaches u_max there: raise control.formation_gain".to_string(),
+    };
+    Some(format!(
+        "barrier_clamp = {} caps the barrier's push at {:.3} m/s next to the bounds {} (below u_max = {} m/s), so the clamp weakens the barrier there; {fix}",
+        num(sc.control.barrier_clamp),
+        worst,
+        pair(b.lower, b.upper),
+        num(u_max)
+    ))
+}
+
 fn mode_text(sc: &Scenario) -> String {
     match sc.timing {
         Timing::Sampled { rate } => format!("sampled at {} Hz", num(rate)),
@@ -648,7 +680,7 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             let _ = writeln!(s, "  no edges");
         }
     }
-    if let Some(w) = sampling_warning(&sc) {
+    for w in [sampling_warning(&sc), clamp_warning(&sc)].into_iter().flatten() {
         let _ = writeln!(s, "  warning: {w}");
         eprintln!("warning: {w}");
     }

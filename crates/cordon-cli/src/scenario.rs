@@ -269,12 +269,16 @@ impl Scenario {
         [&self.agent_ids[e.a], &self.agent_ids[e.b]]
     }
 
-    /// The BLF law of this scenario.
+    /// The BLF law of this scenario: with `barrier_clamp` when sampled,
+    /// the exact barrier ([`Blf::EXACT_CLAMP`]) in continuous time.
     pub fn blf(&self) -> Blf {
         Blf {
             target_gain: self.control.target_gain,
             formation_gain: self.control.formation_gain,
-            clamp: self.control.barrier_clamp,
+            clamp: match self.timing {
+                Timing::Sampled { .. } => self.control.barrier_clamp,
+                Timing::Continuous { .. } => Blf::EXACT_CLAMP,
+            },
         }
     }
 
@@ -726,6 +730,12 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
             }
         },
     };
+    if c.rate.is_none() && c.barrier_clamp.is_some() {
+        return Err(ctx.err(
+            "control.barrier_clamp",
+            "applies to sampled runs only (control.rate): continuous time integrates the exact barrier",
+        ));
+    }
     let timing = match c.rate {
         Some(rate) => {
             let rate = positive(ctx, "control.rate", rate)?;
@@ -967,7 +977,12 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     }
 
     if law == LawKind::Blf {
-        let (k, clamp) = (control.formation_gain, control.barrier_clamp);
+        let k = control.formation_gain;
+        let clamp = if c.rate.is_some() {
+            control.barrier_clamp
+        } else {
+            Blf::EXACT_CLAMP
+        };
         if let Some((i, e)) = formation
             .edges()
             .iter()

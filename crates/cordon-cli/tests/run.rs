@@ -798,3 +798,72 @@ fn generator_parameters_mean_what_their_names_say() {
     }
     assert_eq!(seen, 7, "{out}");
 }
+
+#[test]
+fn continuous_time_integrates_the_exact_barrier_so_a_tiny_formation_gain_keeps_its_bounds() {
+    // With K = 1e-6 the barrier's force near a bound is all that holds the
+    // agents: a capped (clamped) force let the solver's steps through it
+    // and the run ended in step-size underflow.
+    let dir = scratch("exact-barrier");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = include_str!("../../../scenarios/paper-straight.toml")
+        .replace("rate = 100.0", "rtol = 1e-6\natol = 1e-9")
+        .replace("formation_gain = 0.01", "formation_gain = 1e-6");
+    let f = dir.join("s.toml");
+    std::fs::write(&f, &text).unwrap();
+    let out = dir.join("out");
+    run_ok(&["run", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"]);
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["bounds_violated"], false);
+    for e in s["edges"].as_array().unwrap() {
+        assert!(e["min_margin"].as_f64().unwrap() > 0.0, "{e}");
+    }
+    // A clamp is a sampled-data policy: in continuous time it is refused.
+    let f2 = dir.join("clamped.toml");
+    std::fs::write(
+        &f2,
+        text.replace(
+            "formation_gain = 1e-6",
+            "formation_gain = 1e-6\nbarrier_clamp = 0.1",
+        ),
+    )
+    .unwrap();
+    let o = cordon().args(["check", f2.to_str().unwrap()]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("control.barrier_clamp") && err.contains("sampled runs only"),
+        "{err}"
+    );
+}
+
+#[test]
+fn check_warns_when_barrier_clamp_caps_the_push_below_u_max_and_names_a_clamp_that_does_not() {
+    let dir = scratch("clamp-warning");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = include_str!("../../../scenarios/paper-circle-noisy.toml").replace(
+        "formation_gain = 0.01",
+        "formation_gain = 0.01\nbarrier_clamp = 0.1",
+    );
+    let f = dir.join("s.toml");
+    std::fs::write(&f, &text).unwrap();
+    let out = run_ok(&["check", f.to_str().unwrap()]);
+    assert!(out.contains("caps the barrier's push at 1.135 m/s"), "{out}");
+    let fix: f64 = out
+        .split("barrier_clamp = ")
+        .nth(2)
+        .and_then(|s| s.split(' ').next())
+        .unwrap()
+        .parse()
+        .unwrap();
+    // The named clamp indeed reaches u_max: no warning with it.
+    std::fs::write(
+        &f,
+        text.replace("barrier_clamp = 0.1", &format!("barrier_clamp = {fix}")),
+    )
+    .unwrap();
+    let out = run_ok(&["check", f.to_str().unwrap()]);
+    assert!(!out.contains("caps the barrier's push"), "{out}");
+    // The default clamp does not warn.
+    assert!(!run_ok(&["check", "paper-circle-noisy"]).contains("caps the barrier's push"));
+}

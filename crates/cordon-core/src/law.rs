@@ -226,13 +226,58 @@ pub struct Blf {
     /// K (m²/s), > 0.
     pub formation_gain: f64,
     /// Fraction ε / min(r² - r_lo², r_hi² - r²) of the clamp at the bounds,
-    /// in [1e-9, 0.5).
+    /// in [1e-9, 0.5), or [`Blf::EXACT_CLAMP`].
     pub clamp: f64,
 }
 
 impl Blf {
     /// Default clamp fraction of the domain policy.
     pub const DEFAULT_CLAMP: f64 = 1e-3;
+
+    /// The clamp of the exact barrier: a band of 10⁻¹² of the smaller
+    /// margin (in squared distance), as close to a bound as double precision
+    /// resolves, so that inside the domain the term is the paper's
+    /// gradient and only a distance at or past a bound is clamped (the
+    /// force there is finite). Continuous-time runs use it: their true
+    /// state never reaches a bound (Theorem 1), and a capped force would
+    /// let the solver's trial steps through it.
+    pub const EXACT_CLAMP: f64 = 1e-12;
+
+    /// The command magnitude (m/s) that the barrier term alone gives an
+    /// agent whose neighbour is at the edge of the clamp's band by the
+    /// nearer bound: what the clamp caps the barrier's push at. A clamp
+    /// whose cap is below u_max can weaken the barrier; see
+    /// `Blf::largest_clamp_keeping`.
+    pub fn band_command(&self, bounds: &EdgeBounds) -> f64 {
+        let c = EdgeTerm::Barrier { clamp: self.clamp }.constants(bounds);
+        [c.s_min, c.s_max]
+            .iter()
+            .map(|&s| self.formation_gain * barrier_scale_clamped(s, &c).abs() * s.sqrt())
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// The largest clamp fraction in [1e-9, `self.clamp`] whose band
+    /// command ([`Blf::band_command`]) on `bounds` is at least `u_max`
+    /// (m/s), if one is; found by bisection on the logarithm.
+    pub fn largest_clamp_keeping(&self, bounds: &EdgeBounds, u_max: f64) -> Option<f64> {
+        let at = |clamp: f64| Blf { clamp, ..*self }.band_command(bounds);
+        if at(self.clamp) >= u_max {
+            return Some(self.clamp);
+        }
+        let (mut lo, mut hi) = (1e-9f64.ln(), self.clamp.ln());
+        if at(lo.exp()) < u_max {
+            return None;
+        }
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if at(mid.exp()) >= u_max {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        Some(lo.exp())
+    }
 
     /// A BLF law with the default clamp.
     ///
