@@ -159,6 +159,40 @@ pub fn sampling_warning(sc: &Scenario) -> Option<String> {
     })
 }
 
+/// Under sampled-data control, the target term alone moves an agent's
+/// distance to the target by `δ' = −2 K_T R² δ` about its standoff R (to
+/// first order in the error δ). Held for 1/rate, that update overshoots
+/// when `2 K_T R² / rate > 1` and diverges when it exceeds 2: the warning
+/// names the agent with the largest `K_T R²` and the rate above which the
+/// update no longer overshoots, `2 K_T R²`.
+pub fn target_term_warning(sc: &Scenario) -> Option<String> {
+    let Timing::Sampled { rate } = sc.timing else {
+        return None;
+    };
+    let kt = sc.control.target_gain;
+    let (k, r) = sc
+        .formation
+        .standoffs()
+        .iter()
+        .copied()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(&b.1))?;
+    let stiffness = 2.0 * kt * r * r;
+    (stiffness / rate > 1.0).then(|| {
+        format!(
+            "the target term is too stiff for {} Hz: 2 K_T R² = {} /s for {} (standoff {} m), so one sample period {} the standoff error (agents {} about their circles); {} Hz or more, or K_T below {}, keeps it from overshooting",
+            num(rate),
+            num(stiffness),
+            sc.agent_ids[k],
+            num(r),
+            if stiffness / rate > 2.0 { "more than reverses" } else { "reverses" },
+            if stiffness / rate > 2.0 { "diverge" } else { "oscillate" },
+            num(stiffness.ceil()),
+            num(rate / (2.0 * r * r))
+        )
+    })
+}
+
 /// Under the BLF with sampled control, whether `barrier_clamp` caps the
 /// barrier's push below u_max on some edge (so the clamp, not the speed
 /// limit, decides how hard an agent is pushed back near that bound), with
@@ -680,7 +714,14 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             let _ = writeln!(s, "  no edges");
         }
     }
-    for w in [sampling_warning(&sc), clamp_warning(&sc)].into_iter().flatten() {
+    for w in [
+        sampling_warning(&sc),
+        target_term_warning(&sc),
+        clamp_warning(&sc),
+    ]
+    .into_iter()
+    .flatten()
+    {
         let _ = writeln!(s, "  warning: {w}");
         eprintln!("warning: {w}");
     }

@@ -867,3 +867,36 @@ fn check_warns_when_barrier_clamp_caps_the_push_below_u_max_and_names_a_clamp_th
     // The default clamp does not warn.
     assert!(!run_ok(&["check", "paper-circle-noisy"]).contains("caps the barrier's push"));
 }
+
+#[test]
+fn check_warns_when_the_sampled_target_term_is_too_stiff_and_such_a_ring_diverges() {
+    let dir = scratch("stiff-target");
+    std::fs::create_dir_all(&dir).unwrap();
+    // 2000 agents 1 m apart: R = 318 m, so 2 K_T R² = 6079 /s at K_T = 0.03.
+    let ring = |kt: &str| {
+        format!(
+            "duration = 1.0\n[control]\ntarget_gain = {kt}\nformation_gain = 0.01\nmax_speed = 3.0\nrate = 100.0\n\
+             [target]\nmotion = \"stationary\"\nposition = [0.0, 0.0]\n\
+             [formation]\nkind = \"ring\"\nagents = 2000\nspacing = 1.0\nneighbours = 2\nbounds = 0.1\n\
+             [output]\nevery = 100\ntimeseries = false\nplots = false\n"
+        )
+    };
+    let run = |kt: &str| {
+        let f = dir.join(format!("ring-{kt}.toml"));
+        std::fs::write(&f, ring(kt)).unwrap();
+        let o = cordon().args(["check", f.to_str().unwrap()]).output().unwrap();
+        assert!(o.status.success());
+        let warned = String::from_utf8_lossy(&o.stdout).contains("the target term is too stiff for 100 Hz");
+        let out = dir.join(format!("out-{kt}"));
+        run_ok(&["run", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"]);
+        let s = json(&out.join("summary.json"));
+        (warned, s["lyapunov"]["max_increase"].as_f64().unwrap_or(0.0))
+    };
+    let (warned, rise) = run("0.03");
+    assert!(warned);
+    assert!(rise > 1.0, "W rose by {rise}: the ring should diverge");
+    // Below the named bound, K_T < rate / (2 R²) = 4.9e-4: no warning, W does not grow.
+    let (warned, rise) = run("4e-4");
+    assert!(!warned);
+    assert!(rise < 1e-12, "W rose by {rise}");
+}
