@@ -31,11 +31,21 @@ pub struct RawGenerator {
     kind: Kind,
     agents: u64,
     spacing: Option<f64>,
-    neighbours: Option<toml::Value>,
+    neighbours: Option<Neighbours>,
     bounds: Option<f64>,
     margin: Option<f64>,
     standoff: Option<f64>,
     seed: Option<u64>,
+}
+
+/// `neighbours`: a whole number (ring offsets; any u64, so that a huge
+/// one is refused by range rather than by the parser) or, for a disc, any
+/// number.
+#[derive(Clone, Copy, Debug, Deserialize)]
+#[serde(untagged)]
+enum Neighbours {
+    Whole(u64),
+    Real(f64),
 }
 
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
@@ -98,22 +108,26 @@ pub fn build(g: &RawGenerator, center: Vec2) -> Result<Parts, GenError> {
         }
     }
     // Ring offsets are whole numbers; a disc's link radius (in spacings) any number.
-    let kf = match &g.neighbours {
+    let (k, kf) = match g.neighbours {
         None => match g.kind {
-            Kind::Disc => 2.0,
-            _ => 1.0,
+            Kind::Disc => (2, 2.0),
+            _ => (1, 1.0),
         },
-        Some(toml::Value::Integer(i)) if *i >= 0 => *i as f64,
-        Some(toml::Value::Float(f)) if g.kind == Kind::Disc => *f,
-        Some(toml::Value::Float(f)) => {
+        Some(Neighbours::Whole(i)) => (i, i as f64),
+        Some(Neighbours::Real(f)) if g.kind == Kind::Disc => (f.max(0.0) as u64, f),
+        // A whole number written as a float, or a negative one: the
+        // generator's range check says what is allowed.
+        Some(Neighbours::Real(f)) if f.fract() == 0.0 => (if f >= 1.0 { f as u64 } else { 0 }, f.max(0.0)),
+        Some(Neighbours::Real(f)) => {
             return Err(err(
                 "neighbours",
-                format!("must be a whole number for kind = \"ring\" (link offsets 1..k), got {f}"),
+                format!(
+                    "must be a whole number for kind = \"{}\" (link offsets 1..k), got {f}",
+                    g.kind.name()
+                ),
             ))
         }
-        Some(v) => return Err(err("neighbours", format!("must be a number >= 1, got {v}"))),
     };
-    let k = kf as u64;
     // The memory the formation will need, before any of it is built.
     let (edges, triangles) = size(g.kind, n as f64, kf);
     crate::limits::check_memory(crate::limits::bytes_needed(n as f64, edges, triangles)).map_err(|m| {
@@ -228,6 +242,16 @@ fn size(kind: Kind, n: f64, k: f64) -> (f64, f64) {
             let degree = (std::f64::consts::PI * k * k).min(n - 1.0);
             let p = (1.0 - 3.0 * 3f64.sqrt() / (4.0 * std::f64::consts::PI)).max(degree / (n - 1.0).max(1.0));
             (n * degree / 2.0, n * degree * degree * p / 6.0)
+        }
+    }
+}
+
+impl Kind {
+    fn name(self) -> &'static str {
+        match self {
+            Kind::Ring => "ring",
+            Kind::Lattice => "lattice",
+            Kind::Disc => "disc",
         }
     }
 }
