@@ -43,6 +43,7 @@ macro_rules! outln {
 #[cfg(feature = "mavlink")]
 pub mod agent_link;
 pub mod app;
+pub mod bus;
 pub mod generate;
 pub mod interrupt;
 pub mod limits;
