@@ -42,6 +42,8 @@ use mavlink::{Connectable, ConnectionAddress, MavConnection, MavHeader};
 use nalgebra::{Quaternion, UnitQuaternion};
 
 use crate::app::{self, AppError};
+use crate::bus::{AgentPhase, Keys};
+use crate::faults::{DelayLine, Faults};
 use crate::interrupt;
 use crate::px4::{self, Px4Mode, Received};
 use crate::scenario::{Overrides, Scenario};
@@ -66,19 +68,46 @@ pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 pub const STALE_STATE: Duration = Duration::from_millis(500);
 /// The climb ends within this of the hold altitude (m).
 pub const CLIMB_DONE: f64 = 0.3;
+/// Target data older than this (s, the agent's clock) is stale: the agent
+/// holds where it is (zero horizontal velocity, its altitude kept) until a
+/// fresh message arrives.
+pub const STALE_TARGET: f64 = 1.0;
+/// A neighbour not measured for this long (s, the agent's clock) is stale:
+/// the agent holds where it is until it is measured again.
+pub const STALE_NEIGHBOUR: f64 = 1.0;
 
 /// `cordon agent`'s arguments.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, clap::Args)]
 pub struct AgentArgs {
-    /// Scenario file or preset name.
+    /// Scenario file or preset name (with a [vehicle] section).
     pub scenario: String,
     /// The agent: its id in the scenario, or its 0-based index.
+    #[arg(long, value_name = "ID")]
     pub id: String,
-    /// MAVLink address, as the `mavlink` crate takes it (`udpin:0.0.0.0:14540`).
+    /// The autopilot's MAVLink address (udpin:0.0.0.0:14540, udpout:HOST:PORT).
+    #[arg(long, value_name = "ADDRESS")]
     pub mavlink: String,
-    /// Seconds of the law (agent clock); default the scenario's `duration`.
+    /// The Zenoh router to take sensors, target and neighbours from and
+    /// publish the agent's state to (e.g. tcp/127.0.0.1:7447). Needed when
+    /// the agent has neighbours.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub zenoh: Option<String>,
+    /// The bus's key prefix.
+    #[arg(long, value_name = "PREFIX", default_value = crate::bus::DEFAULT_PREFIX)]
+    pub bus_prefix: String,
+    /// Seconds the law runs, in the autopilot's clock (default: the scenario's duration).
+    #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
+    /// Simulated faults on every message the agent receives (MAVLink and
+    /// bus): the probability that one is lost.
+    #[arg(long, value_name = "P", default_value_t = 0.0)]
+    pub loss: f64,
+    /// Simulated delay on every message the agent receives (ms), plus up
+    /// to half as much again at random, which reorders them.
+    #[arg(long, value_name = "MS", default_value_t = 0.0)]
+    pub delay: f64,
     /// Print nothing but errors and warnings.
+    #[arg(long, short)]
     pub quiet: bool,
 }
 
@@ -287,6 +316,8 @@ impl Request {
 struct Link {
     conn: Arc<mavlink::Connection<MavMessage>>,
     rx: Receiver<Received>,
+    /// What the link's simulated faults hold back.
+    line: DelayLine<Received>,
     ap: Autopilot,
     address: String,
     lost_since: Option<Instant>,
@@ -305,15 +336,22 @@ impl Link {
 
     /// Takes what arrived in the next `wait` and keeps up the heartbeat.
     fn pump(&mut self, wait: Duration) {
+        let wait = match self.line.next_release() {
+            Some(at) => wait.min(at.saturating_duration_since(Instant::now())),
+            None => wait,
+        };
         match self.rx.recv_timeout(wait) {
-            Ok(r) => self.ap.take(r),
+            Ok(r) => self.line.push(r.at, r),
             Err(RecvTimeoutError::Timeout) => {}
             Err(RecvTimeoutError::Disconnected) => std::thread::sleep(wait),
         }
         while let Ok(r) = self.rx.try_recv() {
-            self.ap.take(r);
+            self.line.push(r.at, r);
         }
         let now = Instant::now();
+        while let Some(r) = self.line.pop(now) {
+            self.ap.take(r);
+        }
         if self
             .last_heartbeat_sent
             .is_none_or(|t| now - t >= Duration::from_secs(1))
@@ -427,12 +465,14 @@ fn pending(what: Request) -> Pending {
 pub fn agent(args: &AgentArgs) -> Result<(), AppError> {
     let sc = app::load(&args.scenario, &Overrides::default())?;
     let index = agent_index(&sc, &args.id)?;
-    if !sc.formation.edges().is_empty() {
+    let faults = Faults::new(args.loss, args.delay).map_err(AppError::Input)?;
+    let keys = Keys::new(&args.bus_prefix).map_err(|e| AppError::Input(format!("--bus-prefix: {e}")))?;
+    let degree = sc.formation.neighbour_ids(index).len();
+    if degree > 0 && args.zenoh.is_none() {
         return Err(AppError::Input(format!(
-            "{}: has {} edge(s); an agent with neighbours needs their data over Zenoh, which `cordon agent` \
-             does not have yet: it flies scenarios without edges (one agent, or agents that ignore each other)",
-            args.scenario,
-            sc.formation.edges().len()
+            "{}: agent {} has {degree} neighbour(s); their measurements come over the bus: give --zenoh ENDPOINT \
+             (the `cordon world --zenoh` router)",
+            args.scenario, sc.agent_ids[index]
         )));
     }
     let setup = sc.vehicle.as_ref().ok_or_else(|| {
@@ -467,17 +507,30 @@ pub fn agent(args: &AgentArgs) -> Result<(), AppError> {
     let conn = Arc::new(conn);
     let stop = Arc::new(AtomicBool::new(false));
     let rx = px4::spawn_receiver(Arc::clone(&conn), Arc::clone(&stop));
+    let bus = match &args.zenoh {
+        Some(e) => Some(AgentBus::open(e, keys, &sc, index, faults, setup.world.seed)?),
+        None => None,
+    };
     let mut link = Link {
         conn,
         rx,
+        line: DelayLine::new(faults, setup.world.seed ^ (0xA6_0000 + index as u64)),
         ap: Autopilot::default(),
         address: args.mavlink.clone(),
         lost_since: None,
         last_heartbeat_sent: None,
     };
     interrupt::cooperative(true);
-    let result = fly(args, &sc, setup, index, duration, &mut link);
+    let mut bus = bus;
+    let result = fly(args, &sc, setup, index, duration, &mut link, bus.as_mut());
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    if let Some(b) = bus {
+        let (lost, passed) = b.inbox_counts();
+        if !args.quiet && (lost > 0 || !faults.is_none()) {
+            eprintln!("bus: {passed} messages taken, {lost} lost to the simulated faults");
+        }
+        b.close();
+    }
     interrupt::cooperative(false);
     result
 }
@@ -495,6 +548,7 @@ fn fly(
     index: usize,
     duration: f64,
     link: &mut Link,
+    mut bus: Option<&mut AgentBus>,
 ) -> Result<(), AppError> {
     let quiet = args.quiet;
     let law_rate = setup.world.law_rate;
@@ -556,6 +610,7 @@ fn fly(
     let mut last_sent: Option<Instant> = None;
     let mut setpoint = Vec3::zeros();
     let mut stale_reported = false;
+    let mut failsafe: Option<String> = None;
     let mut offboard_since: Option<Instant> = None;
     let mut sent = 0u64;
     let mut first_sent: Option<Instant> = None;
@@ -579,8 +634,20 @@ fn fly(
         // The setpoint: at each law instant of the agent's clock.
         let (state_at, own) = link.ap.own.expect("known since the wait");
         let stale = now.saturating_duration_since(state_at) > STALE_STATE;
+        if !stale {
+            agent.on_own_state(own);
+        }
+        if let Some(b) = bus.as_deref_mut() {
+            b.take(&mut agent);
+        }
         if t + 1e-9 >= next_law {
             next_law = ((t * law_rate).floor() + 1.0) / law_rate;
+            let hold = Vec3::new(
+                0.0,
+                0.0,
+                (cfg.altitude_gain * (cfg.altitude - own.position.z)).clamp(-cfg.max_climb, cfg.max_climb),
+            );
+            let mut doing = AgentPhase::Starting;
             if stale {
                 if !stale_reported {
                     eprintln!(
@@ -590,12 +657,14 @@ fn fly(
                     stale_reported = true;
                 }
                 setpoint = Vec3::zeros();
+                doing = AgentPhase::Failsafe;
+                failsafe = Some("own state stale".to_string());
             } else {
                 if stale_reported {
                     eprintln!("own state fresh again");
                     stale_reported = false;
+                    failsafe = None;
                 }
-                agent.on_own_state(own);
                 if climbing && (cfg.altitude - own.position.z).abs() < CLIMB_DONE {
                     climbing = false;
                     say(
@@ -607,18 +676,32 @@ fn fly(
                     );
                 }
                 setpoint = if climbing {
-                    let vz = (cfg.altitude_gain * (cfg.altitude - own.position.z))
-                        .clamp(-cfg.max_climb, cfg.max_climb);
-                    Vec3::new(0.0, 0.0, vz)
+                    doing = AgentPhase::Climbing;
+                    hold
                 } else if matches!(phase, Phase::Flying) {
                     let t0 = *law_start.get_or_insert(t);
-                    let (p, v) = target.state(t - t0);
-                    agent.on_target(TargetState {
-                        t,
-                        position: p,
-                        velocity: v,
-                    });
-                    agent.decide(t).unwrap_or_else(|_| Vec3::zeros())
+                    if bus.is_none() {
+                        let (p, v) = target.state(t - t0);
+                        agent.on_target(TargetState {
+                            t,
+                            position: p,
+                            velocity: v,
+                        });
+                    }
+                    let why = bus.as_deref().and_then(|b| b.stale(&agent, t));
+                    match (&why, &failsafe) {
+                        (Some(w), None) => eprintln!("failsafe at t = {t:.2} s: {w}; holding position"),
+                        (None, Some(_)) => eprintln!("failsafe cleared at t = {t:.2} s: the law resumes"),
+                        _ => {}
+                    }
+                    failsafe = why;
+                    if failsafe.is_some() {
+                        doing = AgentPhase::Failsafe;
+                        hold
+                    } else {
+                        doing = AgentPhase::Law;
+                        agent.decide(t).unwrap_or(hold)
+                    }
                 } else {
                     Vec3::zeros()
                 };
@@ -629,6 +712,9 @@ fn fly(
             last_sent = Some(now);
             sent += 1;
             first_sent.get_or_insert(now);
+            if let Some(b) = bus.as_deref_mut() {
+                b.publish(&agent, t, doing, law_start, setpoint, failsafe.clone());
+            }
         } else if last_sent.is_none_or(|s| now - s >= Duration::from_secs_f64(1.0 / MIN_STREAM_RATE)) {
             link.send(&MavMessage::SET_POSITION_TARGET_LOCAL_NED(velocity_setpoint(
                 t, target_id, setpoint,
@@ -720,6 +806,232 @@ fn fly(
             Err(e) => return Err(e),
         }
         link.pump(Duration::from_millis(5));
+    }
+}
+
+/// An agent's side of the data bus (docs/bus.md): it takes its target
+/// feed, lidar scans and camera frames (or, in a scenario without a
+/// camera, its neighbours' shared states as exact fixes) and publishes its
+/// own state and gimbal command.
+#[cfg(feature = "zenoh")]
+pub struct AgentBus {
+    bus: crate::zbus::Bus,
+    inbox: crate::zbus::Inbox,
+    keys: Keys,
+    ids: Vec<String>,
+    neighbours: Vec<usize>,
+    state: crate::zbus::Publisher,
+    gimbal: Option<crate::zbus::Publisher>,
+    shares_states: bool,
+    scan: cordon_vehicle::sensors::LidarScan,
+    last_target: Option<f64>,
+    gimbal_yaw: f64,
+    warned: bool,
+}
+
+#[cfg(feature = "zenoh")]
+impl AgentBus {
+    fn open(
+        endpoint: &str,
+        keys: Keys,
+        sc: &Scenario,
+        index: usize,
+        faults: Faults,
+        seed: u64,
+    ) -> Result<Self, AppError> {
+        use crate::zbus::{Bus, Inbox, Role};
+        let mut bus = Bus::open(&Role::Connect(endpoint.to_string()))?;
+        let ids = sc.agent_ids.clone();
+        let me = &ids[index];
+        let neighbours: Vec<usize> = sc
+            .formation
+            .neighbour_ids(index)
+            .iter()
+            .map(|&j| j as usize)
+            .collect();
+        let camera = sc.vehicle.as_ref().is_some_and(|v| v.world.camera.is_some());
+        let inbox = Inbox::new(faults, seed ^ (0xB0_0000 + index as u64));
+        inbox.subscribe(&mut bus, &keys.target(me))?;
+        inbox.subscribe(&mut bus, &keys.lidar(me))?;
+        inbox.subscribe(&mut bus, &keys.camera(me))?;
+        if !camera {
+            for &j in &neighbours {
+                inbox.subscribe(&mut bus, &keys.agent(&ids[j]))?;
+            }
+        }
+        let state = bus.publisher(keys.agent(me))?;
+        let gimbal = if camera {
+            Some(bus.publisher(keys.gimbal(me))?)
+        } else {
+            None
+        };
+        Ok(AgentBus {
+            bus,
+            inbox,
+            keys,
+            ids,
+            neighbours,
+            state,
+            gimbal,
+            shares_states: !camera,
+            scan: cordon_vehicle::sensors::LidarScan {
+                t: 0.0,
+                ranges: Vec::new(),
+            },
+            last_target: None,
+            gimbal_yaw: 0.0,
+            warned: false,
+        })
+    }
+
+    /// Hands the agent what has arrived.
+    fn take<L: cordon_core::law::Law<2>>(&mut self, agent: &mut Agent<'_, L>) {
+        use crate::bus::{decode, AgentMsg, CameraMsg, LidarMsg, TargetMsg, Topic};
+        let mut bad: Option<String> = None;
+        let (keys, ids, neighbours) = (&self.keys, &self.ids, &self.neighbours);
+        let (scan, last_target, gimbal_yaw) = (&mut self.scan, &mut self.last_target, &mut self.gimbal_yaw);
+        let shares = self.shares_states;
+        self.inbox.drain(|m| {
+            let Some((topic, id)) = keys.parse(&m.key) else {
+                return;
+            };
+            let r = match topic {
+                Topic::Target => decode::<TargetMsg>(&m.payload).map(|msg| {
+                    *last_target = Some(last_target.map_or(msg.t, |l: f64| l.max(msg.t)));
+                    agent.on_target(TargetState::from(&msg));
+                }),
+                Topic::Lidar => decode::<LidarMsg>(&m.payload).map(|msg| {
+                    msg.fill(scan);
+                    agent.on_lidar(scan);
+                }),
+                Topic::Camera => decode::<CameraMsg>(&m.payload).map(|msg| {
+                    *gimbal_yaw = msg.gimbal_yaw;
+                    for d in msg.detections(ids) {
+                        agent.on_camera(&d);
+                    }
+                }),
+                Topic::Agent if shares => decode::<AgentMsg>(&m.payload).map(|msg| {
+                    if let Some(&j) = neighbours.iter().find(|&&j| ids[j] == id) {
+                        agent.on_exact_fix(msg.t, j, msg.own().position);
+                    }
+                }),
+                _ => Ok(()),
+            };
+            if let Err(e) = r {
+                bad.get_or_insert(format!("{}: {e}", m.key));
+            }
+        });
+        if let (Some(b), false) = (bad, self.warned) {
+            eprintln!("bus: ignored a message that is not the documented layout ({b}); further ones are ignored silently");
+            self.warned = true;
+        }
+    }
+
+    /// Why the agent should hold rather than run its law at `t`, if it should.
+    fn stale<L: cordon_core::law::Law<2>>(&self, agent: &Agent<'_, L>, t: f64) -> Option<String> {
+        match self.last_target {
+            None => return Some("no target data yet".into()),
+            Some(tt) if t - tt > STALE_TARGET => {
+                return Some(format!(
+                    "target data {:.2} s old (stale after {STALE_TARGET} s)",
+                    t - tt
+                ))
+            }
+            _ => {}
+        }
+        for (f, &j) in agent.filters().iter().zip(agent.neighbours()) {
+            if f.started() && t - f.last_update > STALE_NEIGHBOUR {
+                return Some(format!(
+                    "neighbour {} not measured for {:.2} s (stale after {STALE_NEIGHBOUR} s)",
+                    self.ids[j as usize],
+                    t - f.last_update
+                ));
+            }
+        }
+        None
+    }
+
+    /// Publishes the agent's state (and gimbal command) at a law instant.
+    fn publish<L: cordon_core::law::Law<2>>(
+        &mut self,
+        agent: &Agent<'_, L>,
+        t: f64,
+        phase: AgentPhase,
+        law_start: Option<f64>,
+        setpoint: Vec3,
+        failsafe: Option<String>,
+    ) {
+        use crate::bus::{array, attitude_array, encode, AgentMsg, Estimate, GimbalMsg};
+        let Some(own) = agent.own() else {
+            return;
+        };
+        let msg = AgentMsg {
+            t,
+            phase,
+            law_start,
+            position: array(own.position),
+            velocity: array(own.velocity),
+            attitude: attitude_array(&own.attitude),
+            setpoint: array(setpoint),
+            target_distance: Some(agent.target_distance(t)).filter(|d| d.is_finite()),
+            estimates: agent
+                .neighbours()
+                .iter()
+                .enumerate()
+                .map(|(slot, &j)| Estimate {
+                    neighbour: self.ids[j as usize].clone(),
+                    distance: Some(agent.estimated_distance(slot)).filter(|d| d.is_finite()),
+                })
+                .collect(),
+            failsafe,
+        };
+        self.state.put(encode(&msg));
+        if let Some(g) = &self.gimbal {
+            let yaw = agent.gimbal_command(self.gimbal_yaw);
+            g.put(encode(&GimbalMsg { t, yaw }));
+        }
+    }
+
+    fn inbox_counts(&self) -> (u64, u64) {
+        self.inbox.counts()
+    }
+
+    fn close(self) {
+        self.bus.close();
+    }
+}
+
+/// Without the `zenoh` feature there is no bus: this type has no values.
+#[cfg(not(feature = "zenoh"))]
+pub enum AgentBus {}
+
+#[cfg(not(feature = "zenoh"))]
+impl AgentBus {
+    fn open(_: &str, _: Keys, _: &Scenario, _: usize, _: Faults, _: u64) -> Result<Self, AppError> {
+        Err(AppError::Input(crate::mavlink_face::NO_ZENOH.to_string()))
+    }
+    fn take<L: cordon_core::law::Law<2>>(&mut self, _: &mut Agent<'_, L>) {
+        match *self {}
+    }
+    fn stale<L: cordon_core::law::Law<2>>(&self, _: &Agent<'_, L>, _: f64) -> Option<String> {
+        match *self {}
+    }
+    fn publish<L: cordon_core::law::Law<2>>(
+        &mut self,
+        _: &Agent<'_, L>,
+        _: f64,
+        _: AgentPhase,
+        _: Option<f64>,
+        _: Vec3,
+        _: Option<String>,
+    ) {
+        match *self {}
+    }
+    fn inbox_counts(&self) -> (u64, u64) {
+        match *self {}
+    }
+    fn close(self) {
+        match self {}
     }
 }
 

@@ -265,6 +265,9 @@ pub struct Detection {
 pub struct CameraMsg {
     /// Time of the frame (s).
     pub t: f64,
+    /// The gimbal's yaw relative to the body at the frame, as its encoder
+    /// reads it (rad), whether or not a marker was seen.
+    pub gimbal_yaw: f64,
     /// The markers seen (possibly none).
     pub detections: Vec<Detection>,
 }
@@ -455,6 +458,7 @@ mod tests {
         };
         let mut m = CameraMsg {
             t: 2.0,
+            gimbal_yaw: 0.5,
             detections: vec![Detection::of(&d, &ids)],
         };
         assert_eq!(m.detections[0].marker, "A2");

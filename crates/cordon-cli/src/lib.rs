@@ -24,6 +24,14 @@ pub fn print(text: &str) -> Result<(), app::AppError> {
     }
 }
 
+/// A command-line number that must be positive and finite.
+pub fn positive_number(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("`{s}` is not a positive number")),
+    }
+}
+
 /// [`print`] with `format!` arguments: `out!("{x}")?`.
 #[macro_export]
 macro_rules! out {
@@ -44,6 +52,7 @@ macro_rules! outln {
 pub mod agent_link;
 pub mod app;
 pub mod bus;
+pub mod faults;
 pub mod generate;
 pub mod interrupt;
 pub mod limits;
@@ -61,3 +70,7 @@ pub mod show;
 pub mod staging;
 pub mod sweep;
 pub mod vehicle;
+#[cfg(all(feature = "zenoh", feature = "mavlink"))]
+pub mod world_bus;
+#[cfg(feature = "zenoh")]
+pub mod zbus;

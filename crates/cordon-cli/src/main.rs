@@ -155,49 +155,15 @@ enum Command {
         what: ReproduceCommand,
     },
     /// Simulate the scenario's vehicles, each with a PX4-like MAVLink face
-    /// on UDP (vehicle i sends to 127.0.0.1:14540+i, listens on 14580+i).
+    /// on UDP (vehicle i sends to 127.0.0.1:14540+i, listens on 14580+i),
+    /// and their sensors on the Zenoh bus (--zenoh).
     #[cfg(feature = "mavlink")]
-    World {
-        /// Scenario file or preset name (with a [vehicle] section).
-        scenario: String,
-        /// Simulated seconds per wall-clock second (default 1: real time).
-        #[arg(long, value_name = "X", default_value_t = 1.0, value_parser = positive_speed, allow_negative_numbers = true)]
-        speed: f64,
-        /// Vehicle i sends to 127.0.0.1:(PORT + i).
-        #[arg(long, value_name = "PORT", default_value_t = cordon_cli::mavlink_face::CLIENT_PORT_BASE)]
-        client_port_base: u16,
-        /// Vehicle i listens on 127.0.0.1:(PORT + i).
-        #[arg(long, value_name = "PORT", default_value_t = cordon_cli::mavlink_face::VEHICLE_PORT_BASE)]
-        vehicle_port_base: u16,
-        /// Simulated seconds to run (default: until interrupted).
-        #[arg(long, value_name = "SECONDS")]
-        duration: Option<f64>,
-        /// Write world.json (the final state of every vehicle) into DIR at the end.
-        #[arg(long, value_name = "DIR")]
-        out: Option<PathBuf>,
-        /// Print nothing but errors.
-        #[arg(long, short)]
-        quiet: bool,
-    },
+    World(cordon_cli::mavlink_face::WorldArgs),
     /// Fly one vehicle of the scenario through its PX4 autopilot over
-    /// MAVLink (offboard velocity setpoints), then leave it in hold.
+    /// MAVLink (offboard velocity setpoints), its sensors, target and
+    /// neighbours from the Zenoh bus (--zenoh), then leave it in hold.
     #[cfg(feature = "mavlink")]
-    Agent {
-        /// Scenario file or preset name (with a [vehicle] section, no edges).
-        scenario: String,
-        /// The agent: its id in the scenario, or its 0-based index.
-        #[arg(long, value_name = "ID")]
-        id: String,
-        /// The autopilot's MAVLink address (udpin:0.0.0.0:14540, udpout:HOST:PORT).
-        #[arg(long, value_name = "ADDRESS")]
-        mavlink: String,
-        /// Seconds the law runs, in the autopilot's clock (default: the scenario's duration).
-        #[arg(long, value_name = "SECONDS")]
-        duration: Option<f64>,
-        /// Print nothing but errors and warnings.
-        #[arg(long, short)]
-        quiet: bool,
-    },
+    Agent(cordon_cli::agent_link::AgentArgs),
 }
 
 #[derive(Subcommand)]
@@ -323,37 +289,9 @@ fn main() -> ExitCode {
             what: ReproduceCommand::Tables { out, quiet },
         } => cordon_cli::reproduce::tables(&out, quiet),
         #[cfg(feature = "mavlink")]
-        Command::World {
-            scenario,
-            speed,
-            client_port_base,
-            vehicle_port_base,
-            duration,
-            out,
-            quiet,
-        } => cordon_cli::mavlink_face::world(&cordon_cli::mavlink_face::WorldArgs {
-            scenario,
-            speed,
-            client_port_base,
-            vehicle_port_base,
-            duration,
-            out,
-            quiet,
-        }),
+        Command::World(args) => cordon_cli::mavlink_face::world(&args),
         #[cfg(feature = "mavlink")]
-        Command::Agent {
-            scenario,
-            id,
-            mavlink,
-            duration,
-            quiet,
-        } => cordon_cli::agent_link::agent(&cordon_cli::agent_link::AgentArgs {
-            scenario,
-            id,
-            mavlink,
-            duration,
-            quiet,
-        }),
+        Command::Agent(args) => cordon_cli::agent_link::agent(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

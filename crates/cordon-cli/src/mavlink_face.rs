@@ -32,6 +32,8 @@ use cordon_core::target::TargetMotion;
 use cordon_vehicle::autopilot::{Mode, ModeError};
 use cordon_vehicle::body::BodyState;
 use cordon_vehicle::frames::{attitude_to_ned, enu_to_ned, ned_to_enu, Vec3};
+#[cfg(feature = "zenoh")]
+use cordon_vehicle::sensors::Pose;
 use cordon_vehicle::vehicle::Vehicle;
 use cordon_vehicle::world::Wind;
 use mavlink::dialects::common::{
@@ -44,6 +46,10 @@ use mavlink::{Connectable, MavConnection, MavHeader, UdpConfig, UdpMode};
 use serde_json::json;
 
 use crate::app::{self, AppError};
+#[cfg(feature = "zenoh")]
+use crate::bus;
+use crate::bus::Keys;
+use crate::faults::{DelayLine, Faults};
 use crate::interrupt;
 use crate::px4::{self, Px4Mode, Received, FORCE_DISARM};
 use crate::scenario::Overrides;
@@ -62,21 +68,42 @@ pub const MIS_TAKEOFF_ALT: f64 = 2.5;
 pub const WORLD_FILE: &str = "world.json";
 
 /// `cordon world`'s arguments.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, clap::Args)]
 pub struct WorldArgs {
-    /// Scenario file or preset name.
+    /// Scenario file or preset name (with a [vehicle] section).
     pub scenario: String,
-    /// Simulated seconds per wall-clock second, > 0.
+    /// Simulated seconds per wall-clock second (default 1: real time).
+    #[arg(long, value_name = "X", default_value_t = 1.0, value_parser = crate::positive_number, allow_negative_numbers = true)]
     pub speed: f64,
-    /// Vehicle `i` sends to 127.0.0.1:(client_port_base + i).
+    /// Vehicle i sends to 127.0.0.1:(PORT + i).
+    #[arg(long, value_name = "PORT", default_value_t = CLIENT_PORT_BASE)]
     pub client_port_base: u16,
-    /// Vehicle `i` listens on 127.0.0.1:(vehicle_port_base + i).
+    /// Vehicle i listens on 127.0.0.1:(PORT + i).
+    #[arg(long, value_name = "PORT", default_value_t = VEHICLE_PORT_BASE)]
     pub vehicle_port_base: u16,
     /// Simulated seconds to run (default: until interrupted).
+    #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
-    /// Directory for `world.json` (the final state), written at the end.
+    /// Write world.json (the final state of every vehicle) into DIR at the end.
+    #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Publish the sensors, the target and the ground truth on Zenoh,
+    /// listening on this endpoint as a router (e.g. tcp/127.0.0.1:7447).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub zenoh: Option<String>,
+    /// The bus's key prefix.
+    #[arg(long, value_name = "PREFIX", default_value = crate::bus::DEFAULT_PREFIX)]
+    pub bus_prefix: String,
+    /// Simulated faults on every MAVLink message the vehicles receive:
+    /// the probability that one is lost.
+    #[arg(long, value_name = "P", default_value_t = 0.0)]
+    pub loss: f64,
+    /// Simulated delay on every MAVLink message the vehicles receive (ms),
+    /// plus up to half as much again at random, which reorders them.
+    #[arg(long, value_name = "MS", default_value_t = 0.0)]
+    pub delay: f64,
     /// Print nothing but errors.
+    #[arg(long, short)]
     pub quiet: bool,
 }
 
@@ -162,6 +189,8 @@ struct Face {
     vehicle: Vehicle,
     conn: Arc<mavlink::Connection<MavMessage>>,
     rx: Receiver<Received>,
+    /// What the link's simulated faults hold back.
+    line: DelayLine<Received>,
     mav_type: MavType,
     home: Vec3,
     ground: f64,
@@ -473,6 +502,43 @@ impl Face {
     }
 }
 
+#[cfg(feature = "zenoh")]
+fn open_bus(
+    args: &WorldArgs,
+    keys: Keys,
+    ids: &[String],
+    cfg: &cordon_vehicle::world::WorldConfig,
+) -> Result<Option<crate::world_bus::WorldBus>, AppError> {
+    match &args.zenoh {
+        Some(e) => {
+            let bus = crate::zbus::Bus::open(&crate::zbus::Role::Listen(e.clone()))?;
+            if !args.quiet {
+                crate::outln!("bus: Zenoh router on {e}, keys under {}/", keys.prefix())?;
+            }
+            Ok(Some(crate::world_bus::WorldBus::new(bus, keys, ids, cfg)?))
+        }
+        None => Ok(None),
+    }
+}
+
+/// Without the `zenoh` feature there is no bus to open.
+#[cfg(not(feature = "zenoh"))]
+fn open_bus(
+    args: &WorldArgs,
+    _keys: Keys,
+    _ids: &[String],
+    _cfg: &cordon_vehicle::world::WorldConfig,
+) -> Result<Option<std::convert::Infallible>, AppError> {
+    match &args.zenoh {
+        Some(_) => Err(AppError::Input(NO_ZENOH.to_string())),
+        None => Ok(None),
+    }
+}
+
+/// What a build without the bus says to `--zenoh`.
+pub const NO_ZENOH: &str =
+    "--zenoh: this cordon was built without the Zenoh bus; build it with `--features cordon-cli/zenoh`";
+
 /// `cordon world`.
 pub fn world(args: &WorldArgs) -> Result<(), AppError> {
     if !(args.speed.is_finite() && args.speed > 0.0) {
@@ -510,7 +576,11 @@ pub fn world(args: &WorldArgs) -> Result<(), AppError> {
     if let Some(dir) = &args.out {
         check_out_dir(dir, &[WORLD_FILE]).map_err(AppError::Input)?;
     }
+    let faults = Faults::new(args.loss, args.delay).map_err(AppError::Input)?;
+    let keys = Keys::new(&args.bus_prefix).map_err(|e| AppError::Input(format!("--bus-prefix: {e}")))?;
     let cfg = &setup.world;
+    #[cfg_attr(not(feature = "zenoh"), allow(unused_mut))]
+    let mut world_bus = open_bus(args, keys, &sc.agent_ids, cfg)?;
     let mav_type = match cfg.airframe.rotors.len() {
         4 => MavType::MAV_TYPE_QUADROTOR,
         6 => MavType::MAV_TYPE_HEXAROTOR,
@@ -554,6 +624,7 @@ pub fn world(args: &WorldArgs) -> Result<(), AppError> {
             vehicle,
             conn,
             rx,
+            line: DelayLine::new(faults, cfg.seed ^ (0xFA_0000 + i as u64)),
             mav_type,
             home: p,
             ground: cfg.ground,
@@ -589,8 +660,39 @@ pub fn world(args: &WorldArgs) -> Result<(), AppError> {
             continue;
         }
         let w = wind.step(h);
+        #[cfg(feature = "zenoh")]
+        if let Some(wb) = world_bus.as_mut() {
+            let poses: Vec<Pose> = faces
+                .iter()
+                .map(|f| Pose {
+                    position: f.vehicle.state.position,
+                    attitude: f.vehicle.state.attitude,
+                })
+                .collect();
+            let truths = || {
+                faces
+                    .iter()
+                    .map(|f| {
+                        let s = &f.vehicle.state;
+                        let id = &sc.agent_ids[f.index];
+                        bus::vehicle_truth(
+                            id,
+                            s.position,
+                            s.velocity,
+                            &s.attitude,
+                            mode_name(f.vehicle.autopilot.mode()),
+                        )
+                    })
+                    .collect()
+            };
+            wb.tick(t, h, cfg, &sc.formation, &poses, truths, setup.target.state(t), w);
+        }
+        let now = Instant::now();
         for f in faces.iter_mut() {
             while let Ok(r) = f.rx.try_recv() {
+                f.line.push(r.at, r);
+            }
+            while let Some(r) = f.line.pop(now) {
                 f.handle(t, r);
             }
             f.telemetry(t);
@@ -600,12 +702,22 @@ pub fn world(args: &WorldArgs) -> Result<(), AppError> {
         tick += 1;
     };
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    #[cfg(feature = "zenoh")]
+    let published = world_bus.map(|wb| {
+        let n = wb.published();
+        wb.close();
+        n
+    });
+    #[cfg(not(feature = "zenoh"))]
+    let published: Option<u64> = world_bus.map(|never| match never {});
     let (target, _) = setup.target.state(t);
     let report = json!({
         "t": t,
         "speed": args.speed,
         "target": [target.x, target.y, target.z],
         "vehicles": faces.iter().map(|f| f.report(t, &sc.agent_ids[f.index])).collect::<Vec<_>>(),
+        "bus_messages": published,
+        "faults": { "loss": args.loss, "delay_ms": args.delay },
     });
     if let Some(dir) = &args.out {
         let mut stage = Staging::new(dir, &[WORLD_FILE])?;

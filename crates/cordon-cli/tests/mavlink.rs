@@ -5,61 +5,18 @@
 //! every process is killed when its test ends.
 #![cfg(feature = "mavlink")]
 
+mod common;
+
 use std::io::{BufRead, BufReader};
-use std::net::UdpSocket;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
+use std::path::Path;
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
+use common::{cordon, drain, free_port, lines, scratch, wait_line, Proc};
 use mavlink::dialects::common::{
     MavCmd, MavMessage, MavModeFlag, MavResult, COMMAND_LONG_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use mavlink::{Connectable, MavConnection, MavHeader, UdpConfig, UdpMode};
-
-/// A child process killed when dropped.
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-impl Proc {
-    /// Waits up to `limit` for the process to end by itself.
-    fn wait_for(&mut self, limit: Duration) -> std::process::ExitStatus {
-        let start = Instant::now();
-        loop {
-            if let Some(s) = self.0.try_wait().unwrap() {
-                return s;
-            }
-            assert!(start.elapsed() < limit, "still running after {limit:?}");
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-}
-
-fn cordon() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_cordon"))
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cordon-mavlink-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// A UDP port free on loopback now.
-fn free_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
 
 /// One Typhoon on the ground at the origin, a stationary target at (6, 2),
 /// standoff 3 m at 3 m altitude, no edges.
@@ -134,55 +91,8 @@ fn agent(scenario: &str, p: &Ports, duration: f64) -> Proc {
     )
 }
 
-/// The agent's standard error, line by line, on a channel.
-fn lines(p: &mut Proc) -> mpsc::Receiver<String> {
-    let err = p.0.stderr.take().unwrap();
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(err).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                return;
-            }
-        }
-    });
-    rx
-}
-
-fn wait_line(rx: &mpsc::Receiver<String>, needle: &str, limit: Duration) -> Vec<String> {
-    let start = Instant::now();
-    let mut seen = Vec::new();
-    while start.elapsed() < limit {
-        match rx.recv_timeout(Duration::from_millis(100)) {
-            Ok(l) => {
-                let hit = l.contains(needle);
-                seen.push(l);
-                if hit {
-                    return seen;
-                }
-            }
-            Err(mpsc::RecvTimeoutError::Timeout) => {}
-            Err(mpsc::RecvTimeoutError::Disconnected) => break,
-        }
-    }
-    panic!("no line with {needle:?} within {limit:?}; saw {seen:#?}");
-}
-
 fn world_json(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("world.json")).unwrap()).unwrap()
-}
-
-/// The rest of a process's lines, up to its end of output (or 10 s).
-fn drain(rx: &mpsc::Receiver<String>) -> String {
-    let start = Instant::now();
-    let mut rest = Vec::new();
-    while start.elapsed() < Duration::from_secs(10) {
-        match rx.recv_timeout(Duration::from_millis(100)) {
-            Ok(l) => rest.push(l),
-            Err(mpsc::RecvTimeoutError::Timeout) => {}
-            Err(mpsc::RecvTimeoutError::Disconnected) => break,
-        }
-    }
-    rest.join("\n")
 }
 
 #[test]
@@ -361,7 +271,7 @@ fn a_vehicle_whose_agent_is_killed_falls_back_to_hold_after_com_of_loss_t() {
 }
 
 #[test]
-fn an_agent_refuses_a_scenario_with_edges_and_says_zenoh_is_needed() {
+fn an_agent_with_neighbours_but_no_bus_is_refused_and_told_to_give_zenoh() {
     let o = cordon()
         .args([
             "agent",
@@ -375,7 +285,7 @@ fn an_agent_refuses_a_scenario_with_edges_and_says_zenoh_is_needed() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("edge") && err.contains("Zenoh"), "{err}");
+    assert!(err.contains("neighbour") && err.contains("--zenoh"), "{err}");
 }
 
 #[test]

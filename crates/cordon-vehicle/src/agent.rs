@@ -211,18 +211,22 @@ impl<'a, L: Law<2>> Agent<'a, L> {
         self.filters[slot].update_position(&self.cfg.estimator, det.t, own.position + rel, sigma);
     }
 
-    /// Where the gimbal should point, as a yaw relative to the body (rad):
-    /// at the neighbour whose estimate is least certain (not yet started
-    /// ones first, at its last known bearing or straight ahead).
+    /// Where the gimbal should point, as a yaw relative to the body (rad),
+    /// given where it points now (`current`): while a neighbour has never
+    /// been measured, half a radian on from `current` at each call (a sweep
+    /// that finds it); then at the neighbour whose estimate is least certain.
     pub fn gimbal_command(&self, current: f64) -> f64 {
         let Some(own) = self.own else {
             return current;
         };
+        // A neighbour never measured yet: sweep until the camera finds it.
+        if self.filters.iter().any(|f| !f.started()) {
+            return wrap_pi(current + 0.5);
+        }
         let pick = self
             .filters
             .iter()
             .enumerate()
-            .filter(|(_, f)| f.started())
             .max_by(|a, b| a.1.position_sigma().total_cmp(&b.1.position_sigma()));
         match pick {
             Some((_, f)) => {
