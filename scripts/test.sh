@@ -1,12 +1,15 @@
 #!/usr/bin/env bash
-# The whole test suite: the Rust tests (with the `mavlink` feature, so the
-# workspace builds once), then the Python tests that check cordon against
-# implementations it did not write (RotorPy, pymavlink). Makes its own
-# virtual environment in .venv-test from tests/python/requirements*.txt.
+# The whole test suite: the Rust tests (with the `mavlink` and `mcap`
+# features, so the workspace builds once), then the Python tests that check
+# cordon against implementations it did not write (RotorPy, pymavlink, the
+# mcap reader). Makes its own virtual environment in .venv-test from
+# tests/python/requirements*.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo test --workspace --features cordon-cli/mavlink
-# The binary the Python MAVLink tests drive: built by the line above.
+# One feature list for the build, clippy (.ci/run) and the tests.
+features="${CORDON_FEATURES:-cordon-cli/mavlink,cordon-cli/mcap}"
+cargo test --workspace --features "$features"
+# The binary the Python MAVLink and MCAP tests drive: built by the line above.
 export CORDON_BIN="$PWD/target/debug/cordon"
 cargo build -q -p cordon-vehicle --example body_accelerations
 venv=.venv-test

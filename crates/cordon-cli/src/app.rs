@@ -225,7 +225,7 @@ pub fn clamp_warning(sc: &Scenario) -> Option<String> {
     ))
 }
 
-fn mode_text(sc: &Scenario) -> String {
+pub(crate) fn mode_text(sc: &Scenario) -> String {
     match sc.timing {
         Timing::Sampled { rate } => format!("sampled at {} Hz", num(rate)),
         Timing::Continuous { rtol, atol, .. } => format!("continuous time, rtol {rtol:e}, atol {atol:e}"),
@@ -246,13 +246,21 @@ pub struct RunArgs {
     pub animate: Option<Playback>,
     /// Print nothing on standard output (warnings and errors still go to standard error).
     pub quiet: bool,
+    /// Also write `log.mcap`, the run's bus messages (a vehicle scenario
+    /// and the `mcap` feature).
+    pub log: bool,
 }
+
+/// The log `cordon run --log` writes.
+pub const LOG_FILE: &str = "log.mcap";
 
 /// Runs one scenario and writes its outputs into `stage`, each name after
 /// `prefix` (`""` or `"blf/"`), returning the report, the plot trace
 /// (recorded if the figures, the animation or `keep_trace` want it) and,
 /// for a vehicle run, its vehicle report. Writes the figures if the
-/// scenario asks for them, and `animation.gif` if `animate` is given.
+/// scenario asks for them, and `animation.gif` if `animate` is given; a
+/// vehicle run hands each law instant to `extra` too (a log).
+#[allow(clippy::too_many_arguments)]
 fn run_into(
     sc: &Scenario,
     stage: &mut Staging,
@@ -261,6 +269,7 @@ fn run_into(
     title: &str,
     progress: bool,
     keep_trace: bool,
+    extra: Option<&mut dyn cordon_vehicle::world::VehicleRecorder>,
 ) -> Result<(Report<2>, PlotTrace, Option<cordon_vehicle::world::VehicleReport>)> {
     let mut trace = PlotTrace::new(sc);
     let want_trace = sc.output.plots || animate.is_some() || keep_trace;
@@ -268,18 +277,19 @@ fn run_into(
         let w = stage.create(&format!("{prefix}timeseries.csv"))?;
         let mut csv = CsvRecorder::new(w, sc)?;
         let report = if want_trace {
-            runner::simulate_full(sc, &mut (&mut csv, &mut trace))
+            runner::simulate_full_with(sc, &mut (&mut csv, &mut trace), extra)
         } else {
-            runner::simulate_full(sc, &mut csv)
+            runner::simulate_full_with(sc, &mut csv, extra)
         }
         .context("the simulation stopped")?;
         let mut inner = csv.finish()?;
         inner.flush().context("cannot write timeseries.csv")?;
         report
     } else if want_trace {
-        runner::simulate_full(sc, &mut trace).context("the simulation stopped")?
+        runner::simulate_full_with(sc, &mut trace, extra).context("the simulation stopped")?
     } else {
-        runner::simulate_full(sc, &mut cordon_core::sim::NoRecorder).context("the simulation stopped")?
+        runner::simulate_full_with(sc, &mut cordon_core::sim::NoRecorder, extra)
+            .context("the simulation stopped")?
     };
     trace.finish();
     let summary = summary_json(sc, &report);
@@ -314,14 +324,14 @@ pub fn run_vehicle_into(
     prefix: &str,
 ) -> Result<(Report<2>, PlotTrace, cordon_vehicle::world::VehicleReport), AppError> {
     let title = plot::run_title(&sc.name, sc.law.as_str());
-    let (report, trace, vehicle) = run_into(sc, stage, prefix, None, &title, false, true)?;
+    let (report, trace, vehicle) = run_into(sc, stage, prefix, None, &title, false, true, None)?;
     let vehicle = vehicle.ok_or_else(|| AppError::Input(format!("{}: has no [vehicle] section", sc.name)))?;
     Ok((report, trace, vehicle))
 }
 
 /// Writes every figure of `runs` side by side into `stage`, as PNG and SVG,
 /// named `{prefix}{figure}.png` and `.svg`.
-fn write_figures(stage: &mut Staging, prefix: &str, runs: &[Run<'_>]) -> Result<()> {
+pub(crate) fn write_figures(stage: &mut Staging, prefix: &str, runs: &[Run<'_>]) -> Result<()> {
     for fig in Figure::ALL {
         let png = stage.path(&format!("{prefix}{}.png", fig.name()));
         let svg = stage.path(&format!("{prefix}{}.svg", fig.name()));
@@ -349,7 +359,7 @@ fn write_animation(path: &Path, runs: &[Run<'_>], playback: Playback, progress: 
     result
 }
 
-fn verdict(report: &Report<2>) -> String {
+pub(crate) fn verdict(report: &Report<2>) -> String {
     let m = &report.metrics;
     format!(
         "bounds {}, cyclic order {}, max |u| = {:.4} m/s",
@@ -370,12 +380,74 @@ pub fn run(args: &RunArgs) -> Result<(), AppError> {
         seed: args.seed,
         set: Vec::new(),
     };
-    let sc = load(&args.scenario, &overrides)?;
+    let (text, name) = read_source(&args.scenario)?;
+    let sc = scenario::load(&text, &name, &overrides)?;
+    if args.log {
+        if sc.vehicle.is_none() {
+            return Err(AppError::Input(format!(
+                "--log: {} has no [vehicle] section; only a vehicle run has bus messages to log",
+                sc.name
+            )));
+        }
+        if !cfg!(feature = "mcap") {
+            return Err(AppError::Input(
+                "--log: this cordon was built without the `mcap` feature".into(),
+            ));
+        }
+    }
     check_out_dir(&args.out, RUN_FILES).map_err(AppError::Input)?;
     report_graph(&sc);
     let mut stage = Staging::new(&args.out, RUN_FILES)?;
     let title = plot::run_title(&sc.name, sc.law.as_str());
-    let (report, _, _) = run_into(&sc, &mut stage, "", args.animate, &title, !args.quiet, false)?;
+    #[cfg(feature = "mcap")]
+    let (report, _, _) = if args.log {
+        use crate::mcap_log::{McapLog, RunLogger, Source};
+        let source = Source {
+            text: &text,
+            name: &name,
+            law: args.law,
+            seed: args.seed,
+        };
+        let keys = crate::bus::Keys::new(crate::bus::DEFAULT_PREFIX).map_err(AppError::Input)?;
+        let mut log = McapLog::create(&stage.path(LOG_FILE), &source, keys)?;
+        let out = {
+            let mut logger = RunLogger::new(&mut log, &sc);
+            run_into(
+                &sc,
+                &mut stage,
+                "",
+                args.animate,
+                &title,
+                !args.quiet,
+                false,
+                Some(&mut logger),
+            )?
+        };
+        log.finish()?;
+        out
+    } else {
+        run_into(
+            &sc,
+            &mut stage,
+            "",
+            args.animate,
+            &title,
+            !args.quiet,
+            false,
+            None,
+        )?
+    };
+    #[cfg(not(feature = "mcap"))]
+    let (report, _, _) = run_into(
+        &sc,
+        &mut stage,
+        "",
+        args.animate,
+        &title,
+        !args.quiet,
+        false,
+        None,
+    )?;
     let written = stage.commit()?;
     if !args.quiet {
         outln!(
@@ -398,7 +470,7 @@ pub fn run(args: &RunArgs) -> Result<(), AppError> {
     Ok(())
 }
 
-fn edge_table(sc: &Scenario, report: &Report<2>) -> String {
+pub(crate) fn edge_table(sc: &Scenario, report: &Report<2>) -> String {
     let mut s = String::new();
     let edges = sc.formation.edges();
     let show = edges.len().min(12);
@@ -555,6 +627,7 @@ pub fn compare(args: &CompareArgs) -> Result<(), AppError> {
             &title,
             false,
             args.animate.is_some(),
+            None,
         )?;
         results.push((sc, report, trace, title));
     }

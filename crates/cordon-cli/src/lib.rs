@@ -7,7 +7,9 @@
 //! ([`interrupt`]), numbers on the terminal ([`show`]) and plots ([`plot`]).
 //! With the `mavlink` feature: `cordon world`'s PX4-like MAVLink faces
 //! (`mavlink_face`), `cordon agent`'s offboard link (`agent_link`) and the
-//! PX4 conventions both share (`px4`).
+//! PX4 conventions both share (`px4`). With the `mcap` feature: MCAP logs
+//! of the bus messages with Foxglove's schemas (`mcap_log`) and `cordon
+//! replay`, a run's outputs rebuilt from one (`replay`).
 //! The binary is glue over these.
 
 /// Writes `text` to standard output and flushes it. A closed pipe
@@ -49,11 +51,15 @@ pub mod interrupt;
 pub mod limits;
 #[cfg(feature = "mavlink")]
 pub mod mavlink_face;
+#[cfg(feature = "mcap")]
+pub mod mcap_log;
 pub mod output;
 pub mod plot;
 pub mod presets;
 #[cfg(feature = "mavlink")]
 pub mod px4;
+#[cfg(feature = "mcap")]
+pub mod replay;
 pub mod reproduce;
 pub mod runner;
 pub mod scenario;

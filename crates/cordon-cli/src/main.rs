@@ -89,6 +89,24 @@ enum Command {
         /// Print nothing but errors.
         #[arg(long, short)]
         quiet: bool,
+        /// Also write log.mcap: a vehicle run's bus messages (truth and
+        /// agent states at every law instant) with Foxglove's 3D scene
+        /// (needs the `mcap` feature).
+        #[arg(long)]
+        log: bool,
+    },
+    /// Rebuild a run's summary.json, timeseries.csv and plots from an MCAP
+    /// log (`cordon run --log`, or a fleet's).
+    #[cfg(feature = "mcap")]
+    Replay {
+        /// The log (.mcap).
+        log: PathBuf,
+        /// Output directory (created if missing).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Print nothing but errors.
+        #[arg(long, short)]
+        quiet: bool,
     },
     /// Run BLF and QLF on the same scenario and compare them side by side.
     Compare {
@@ -251,6 +269,7 @@ fn main() -> ExitCode {
             animate,
             playback,
             quiet,
+            log,
         } => app::run(&RunArgs {
             scenario,
             out,
@@ -258,7 +277,12 @@ fn main() -> ExitCode {
             seed,
             animate: playback.when(animate),
             quiet,
+            log,
         }),
+        #[cfg(feature = "mcap")]
+        Command::Replay { log, out, quiet } => {
+            cordon_cli::replay::replay(&cordon_cli::replay::ReplayArgs { log, out, quiet })
+        }
         Command::Compare {
             scenario,
             out,

@@ -35,8 +35,18 @@ pub fn simulate_full(
     scenario: &Scenario,
     recorder: &mut (impl Recorder<2> + Send),
 ) -> Result<(Report<2>, Option<VehicleReport>), SimError> {
+    simulate_full_with(scenario, recorder, None)
+}
+
+/// [`simulate_full`], a vehicle run handing every law instant to `extra`
+/// as well (a log; a kinematic run has none to hand).
+pub fn simulate_full_with(
+    scenario: &Scenario,
+    recorder: &mut (impl Recorder<2> + Send),
+    extra: Option<&mut dyn cordon_vehicle::world::VehicleRecorder>,
+) -> Result<(Report<2>, Option<VehicleReport>), SimError> {
     match &scenario.vehicle {
-        Some(v) => crate::vehicle::simulate(scenario, v, recorder).map(|(r, v)| (r, Some(v))),
+        Some(v) => crate::vehicle::simulate_with(scenario, v, recorder, extra).map(|(r, v)| (r, Some(v))),
         None => simulate(scenario, recorder).map(|r| (r, None)),
     }
 }

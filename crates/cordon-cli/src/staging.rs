@@ -52,6 +52,7 @@ pub const RUN_FILES: &[&str] = &[
     "lyapunov.png",
     "lyapunov.svg",
     "animation.gif",
+    "log.mcap",
 ];
 /// The names `cordon compare` writes at the top of its directory (and
 /// [`RUN_FILES`] in `blf/` and `qlf/`).

@@ -533,10 +533,38 @@ fn apply_airframe(a: &mut Airframe, r: &RawAirframe) -> Result<(), FieldError> {
 /// Hands a vehicle run's frames to a planar recorder: positions, commands
 /// and the target in the horizontal plane; distances as the vehicles have
 /// them (3D).
-struct Planar<'r, R> {
+pub(crate) struct Planar<'r, R> {
     inner: &'r mut R,
     positions: Vec<Vec2>,
     commands: Vec<Vec2>,
+}
+
+impl<'r, R> Planar<'r, R> {
+    /// Hands the frames of a run of `n` vehicles to `inner`.
+    pub(crate) fn new(inner: &'r mut R, n: usize) -> Self {
+        Planar {
+            inner,
+            positions: vec![Vec2::zeros(); n],
+            commands: vec![Vec2::zeros(); n],
+        }
+    }
+}
+
+/// A planar recorder's frames, and the same instants to a second vehicle
+/// recorder (a log) if there is one.
+struct Both<'r, 'x, R> {
+    planar: Planar<'r, R>,
+    extra: Option<&'x mut dyn VehicleRecorder>,
+}
+
+impl<R: Recorder<2>> VehicleRecorder for Both<'_, '_, R> {
+    fn record(&mut self, f: &VehicleFrame<'_>) -> Result<(), RecordError> {
+        self.planar.record(f)?;
+        match &mut self.extra {
+            Some(x) => x.record(f),
+            None => Ok(()),
+        }
+    }
 }
 
 impl<R: Recorder<2>> VehicleRecorder for Planar<'_, R> {
@@ -583,11 +611,20 @@ pub fn simulate<R: Recorder<2>>(
     setup: &VehicleSetup,
     recorder: &mut R,
 ) -> Result<(Report<2>, VehicleReport), SimError> {
+    simulate_with(sc, setup, recorder, None)
+}
+
+/// [`simulate`], handing every law instant to `extra` as well (a log).
+pub fn simulate_with<R: Recorder<2>>(
+    sc: &Scenario,
+    setup: &VehicleSetup,
+    recorder: &mut R,
+    extra: Option<&mut dyn VehicleRecorder>,
+) -> Result<(Report<2>, VehicleReport), SimError> {
     let n = sc.formation.len();
-    let mut planar = Planar {
-        inner: recorder,
-        positions: vec![Vec2::zeros(); n],
-        commands: vec![Vec2::zeros(); n],
+    let mut both = Both {
+        planar: Planar::new(recorder, n),
+        extra,
     };
     let law = paper_law(sc);
     let report = world::run_paper(
@@ -596,7 +633,7 @@ pub fn simulate<R: Recorder<2>>(
         &law,
         &setup.world,
         &setup.initial,
-        &mut planar,
+        &mut both,
     )?;
     let planar_report = Report {
         steps: report.steps,

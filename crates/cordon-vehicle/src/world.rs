@@ -159,6 +159,15 @@ pub struct WorldConfig {
 pub struct VehicleFrame<'f> {
     /// The core frame (t counted from the law's start; 3D positions).
     pub frame: &'f Frame<'f, 3>,
+    /// The simulation time of this instant (s after take-off began): the
+    /// law's start plus the frame's `t`, as the clocks count it.
+    pub time: f64,
+    /// When the law started (s after take-off began).
+    pub law_start: f64,
+    /// The vehicles' true velocities (ENU, m/s).
+    pub velocities: &'f [Vec3],
+    /// The autopilots' modes.
+    pub modes: &'f [Mode],
     /// Each agent's estimated distance to each of its neighbours, in CSR
     /// order of the formation (m; NaN before the first measurement); also
     /// the core frame's `measured`, with each agent's distance to the
@@ -332,6 +341,8 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
     let mut positions = vec![Vec3::zeros(); n];
     let mut commands = vec![Vec3::zeros(); n];
     let mut attitudes = vec![nalgebra::UnitQuaternion::identity(); n];
+    let mut velocities = vec![Vec3::zeros(); n];
+    let mut modes = vec![Mode::Disarmed; n];
     let mut edge_d = vec![0.0; formation.edges().len()];
     let mut target_d = vec![0.0; n];
     let mut estimated = vec![f64::NAN; formation.half_edges().len()];
@@ -463,6 +474,8 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
             for k in 0..n {
                 positions[k] = vehicles[k].state.position;
                 attitudes[k] = vehicles[k].state.attitude;
+                velocities[k] = vehicles[k].state.velocity;
+                modes[k] = vehicles[k].autopilot.mode();
                 target_d[k] = (positions[k] - xt).norm();
             }
             for (d, e) in edge_d.iter_mut().zip(formation.edges()) {
@@ -510,6 +523,10 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
             let r0 = Instant::now();
             recorder.record(&VehicleFrame {
                 frame: &frame,
+                time: t,
+                law_start: t0,
+                velocities: &velocities,
+                modes: &modes,
                 estimated: &estimated,
                 attitudes: &attitudes,
                 wind,
