@@ -110,6 +110,9 @@ pub struct McapLog {
     schemas: HashMap<&'static str, u16>,
     last_time: u64,
     finished: bool,
+    /// The partial file's entry in [`crate::interrupt`]'s list: a signal
+    /// removes it.
+    pending: u64,
 }
 
 impl McapLog {
@@ -121,7 +124,17 @@ impl McapLog {
             .file_name()
             .ok_or_else(|| AppError::Input(format!("{}: not a file name", path.display())))?;
         let partial = path.with_file_name(format!(".{}.partial", name.to_string_lossy()));
-        let file = File::create(&partial).map_err(|e| failed(path, e))?;
+        // A signal before `finish` removes the partial file (named as the
+        // file to remove, like a lock file).
+        let pending = crate::interrupt::register(crate::interrupt::Pending {
+            lock: Some(partial.clone()),
+            ..Default::default()
+        });
+        let unregister = || crate::interrupt::unregister(&mut crate::interrupt::hold(), pending);
+        let file = File::create(&partial).map_err(|e| {
+            unregister();
+            failed(path, e)
+        })?;
         let opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .profile(PROFILE)
@@ -130,6 +143,7 @@ impl McapLog {
             Ok(w) => w,
             Err(e) => {
                 let _ = std::fs::remove_file(&partial);
+                unregister();
                 return Err(failed(path, e));
             }
         };
@@ -143,6 +157,7 @@ impl McapLog {
             schemas: HashMap::new(),
             last_time: 0,
             finished: false,
+            pending,
         };
         log.w()
             .attach(&mcap::Attachment {
@@ -363,8 +378,10 @@ impl McapLog {
         let file = inner.into_inner().map_err(|e| failed(&self.path, e.error()))?;
         file.sync_all().map_err(|e| failed(&self.path, e))?;
         drop(file);
+        let mut list = crate::interrupt::hold();
         std::fs::rename(&self.partial, &self.path).map_err(|e| failed(&self.path, e))?;
         self.finished = true;
+        crate::interrupt::unregister(&mut list, self.pending);
         Ok(self.path.clone())
     }
 }
@@ -373,7 +390,9 @@ impl Drop for McapLog {
     fn drop(&mut self) {
         if !self.finished {
             drop(self.writer.take());
+            let mut list = crate::interrupt::hold();
             let _ = std::fs::remove_file(&self.partial);
+            crate::interrupt::unregister(&mut list, self.pending);
         }
     }
 }
