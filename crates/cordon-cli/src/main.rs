@@ -89,6 +89,24 @@ enum Command {
         /// Print nothing but errors.
         #[arg(long, short)]
         quiet: bool,
+        /// Also write log.mcap: a vehicle run's bus messages (truth and
+        /// agent states at every law instant) with Foxglove's 3D scene
+        /// (needs the `mcap` feature).
+        #[arg(long)]
+        log: bool,
+    },
+    /// Rebuild a run's summary.json, timeseries.csv and plots from an MCAP
+    /// log (`cordon run --log`, or a fleet's).
+    #[cfg(feature = "mcap")]
+    Replay {
+        /// The log (.mcap).
+        log: PathBuf,
+        /// Output directory (created if missing).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Print nothing but errors.
+        #[arg(long, short)]
+        quiet: bool,
     },
     /// Run BLF and QLF on the same scenario and compare them side by side.
     Compare {
@@ -164,6 +182,11 @@ enum Command {
     /// neighbours from the Zenoh bus (--zenoh), then leave it in hold.
     #[cfg(feature = "mavlink")]
     Agent(cordon_cli::agent_link::AgentArgs),
+    /// The world and one agent process per vehicle on loopback (MAVLink
+    /// and Zenoh), with simulated link faults; summary.json from the
+    /// world's ground truth and log.mcap.
+    #[cfg(feature = "fleet")]
+    Fleet(cordon_cli::fleet::FleetArgs),
 }
 
 #[derive(Subcommand)]
@@ -217,6 +240,7 @@ fn main() -> ExitCode {
             animate,
             playback,
             quiet,
+            log,
         } => app::run(&RunArgs {
             scenario,
             out,
@@ -224,7 +248,12 @@ fn main() -> ExitCode {
             seed,
             animate: playback.when(animate),
             quiet,
+            log,
         }),
+        #[cfg(feature = "mcap")]
+        Command::Replay { log, out, quiet } => {
+            cordon_cli::replay::replay(&cordon_cli::replay::ReplayArgs { log, out, quiet })
+        }
         Command::Compare {
             scenario,
             out,
@@ -292,6 +321,8 @@ fn main() -> ExitCode {
         Command::World(args) => cordon_cli::mavlink_face::world(&args),
         #[cfg(feature = "mavlink")]
         Command::Agent(args) => cordon_cli::agent_link::agent(&args),
+        #[cfg(feature = "fleet")]
+        Command::Fleet(args) => cordon_cli::fleet::fleet(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
