@@ -6,6 +6,7 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use cordon_core::metrics::OrderChangeKind;
 use cordon_core::sim::{Report, Timing};
 use cordon_core::target::{Target, TargetMotion};
 
@@ -349,18 +350,33 @@ fn write_animation(path: &Path, runs: &[Run<'_>], playback: Playback, progress: 
     result
 }
 
-fn verdict(report: &Report<2>) -> String {
+fn verdict(sc: &Scenario, report: &Report<2>) -> String {
     let m = &report.metrics;
-    format!(
+    let mut s = format!(
         "bounds {}, cyclic order {}, max |u| = {:.4} m/s",
         if m.bounds_violated() { "VIOLATED" } else { "kept" },
-        if m.cyclic_order_preserved() {
-            "preserved"
-        } else {
-            "CHANGED"
+        match m.order_changed_at() {
+            None => "preserved".to_string(),
+            Some(t) => format!("CHANGED at {t:.3} s"),
         },
         m.max_command_norm()
-    )
+    );
+    if let Some(c) = m.closest_approach() {
+        let _ = write!(
+            s,
+            ", closest approach {:.4} m ({} {} at {:.3} s){}",
+            c.distance,
+            sc.agent_ids[c.agents[0]],
+            sc.agent_ids[c.agents[1]],
+            c.time,
+            if sc.collided(m) == Some(true) {
+                ", COLLISION"
+            } else {
+                ""
+            }
+        );
+    }
+    s
 }
 
 /// `cordon run`.
@@ -387,7 +403,7 @@ pub fn run(args: &RunArgs) -> Result<(), AppError> {
             report.steps,
             report.wall_seconds
         )?;
-        outln!("  {}", verdict(&report))?;
+        outln!("  {}", verdict(&sc, &report))?;
         out!("{}", edge_table(&sc, &report))?;
         let names: Vec<String> = written
             .iter()
@@ -484,6 +500,47 @@ pub fn compare_table(runs: &[(&Scenario, &Report<2>)]) -> String {
     row(&mut s, "cyclic order preserved", &|_, r| {
         yes_no(r.metrics.cyclic_order_preserved()).into()
     });
+    row(
+        &mut s,
+        "order changed at (s)",
+        &|sc, r| match r.metrics.order_change() {
+            Some(c) => {
+                let ids: Vec<&str> = c.agents.iter().map(|&k| sc.agent_ids[k].as_str()).collect();
+                let how = match c.kind {
+                    OrderChangeKind::Triangle => "triangle",
+                    OrderChangeKind::Crossing => "edges crossed:",
+                };
+                format!("{:.3} ({how} {})", c.time, ids.join(" "))
+            }
+            None => "-".into(),
+        },
+    );
+    row(
+        &mut s,
+        "closest approach of two agents (m)",
+        &|sc, r| match r.metrics.closest_approach() {
+            Some(c) => format!(
+                "{:.4} ({} {} at {:.3} s){}",
+                c.distance,
+                sc.agent_ids[c.agents[0]],
+                sc.agent_ids[c.agents[1]],
+                c.time,
+                match sc.collided(&r.metrics) {
+                    Some(true) => " COLLISION",
+                    _ => "",
+                }
+            ),
+            None => "n/a".into(),
+        },
+    );
+    row(
+        &mut s,
+        "closest approach to the target (m)",
+        &|sc, r| match r.metrics.closest_to_target() {
+            Some(c) => format!("{:.4} ({} at {:.3} s)", c.distance, sc.agent_ids[c.agent], c.time),
+            None => "n/a".into(),
+        },
+    );
     for (i, e) in sc0.formation.edges().iter().enumerate().take(PLOT_TABLE_EDGES) {
         let [a, b] = sc0.edge_ids(e);
         row(

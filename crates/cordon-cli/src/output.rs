@@ -5,7 +5,7 @@
 use std::io::Write;
 
 use anyhow::Result;
-use cordon_core::metrics::{Frame, Metrics};
+use cordon_core::metrics::{Frame, Metrics, OrderChangeKind};
 use cordon_core::sim::{RecordError, Recorder, Report, Timing};
 use cordon_core::Vec2;
 use serde::Serialize;
@@ -457,13 +457,42 @@ struct Summary<'a> {
     rate: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     seed: Option<u64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
     order_changed_at: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    order_change: Option<OrderChangeSummary<'a>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    closest_approach: Option<ClosestSummary<'a>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    closest_to_target: Option<ClosestToTargetSummary<'a>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    collision_radius: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    collision: Option<bool>,
     #[serde(skip_serializing_if = "Option::is_none")]
     min_margin: Option<f64>,
     max_final_standoff_error: f64,
     graph_components: usize,
     triangles: usize,
+}
+
+#[derive(Serialize)]
+struct OrderChangeSummary<'a> {
+    kind: &'static str,
+    agents: Vec<&'a str>,
+}
+
+#[derive(Serialize)]
+struct ClosestSummary<'a> {
+    agents: [&'a str; 2],
+    distance: f64,
+    time: f64,
+}
+
+#[derive(Serialize)]
+struct ClosestToTargetSummary<'a> {
+    agent: &'a str,
+    distance: f64,
+    time: f64,
 }
 
 /// `summary.json` of a run, per the contract plus additions.
@@ -529,6 +558,25 @@ pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
         rate,
         seed: scenario.noise.map(|n| n.seed),
         order_changed_at: m.order_changed_at(),
+        order_change: m.order_change().map(|c| OrderChangeSummary {
+            kind: match c.kind {
+                OrderChangeKind::Triangle => "triangle",
+                OrderChangeKind::Crossing => "crossing",
+            },
+            agents: c.agents.iter().map(|&k| scenario.agent_ids[k].as_str()).collect(),
+        }),
+        closest_approach: m.closest_approach().map(|c| ClosestSummary {
+            agents: c.agents.map(|k| scenario.agent_ids[k].as_str()),
+            distance: c.distance,
+            time: c.time,
+        }),
+        closest_to_target: m.closest_to_target().map(|c| ClosestToTargetSummary {
+            agent: &scenario.agent_ids[c.agent],
+            distance: c.distance,
+            time: c.time,
+        }),
+        collision_radius: scenario.collision_radius,
+        collision: scenario.collided(m),
         min_margin: m.min_margin(),
         max_final_standoff_error: m.max_final_standoff_error(),
         graph_components: scenario.formation.components(),

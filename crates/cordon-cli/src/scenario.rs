@@ -132,6 +132,7 @@ struct RawScenario {
     sensors: Option<crate::vehicle::RawSensors>,
     estimator: Option<crate::vehicle::RawEstimator>,
     wind: Option<crate::vehicle::RawWind>,
+    collision_radius: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -253,6 +254,8 @@ pub struct Scenario {
     /// The vehicles, sensors and autopilots of a vehicle run (`[vehicle]`);
     /// `None` for the paper's kinematic model.
     pub vehicle: Option<crate::vehicle::VehicleSetup>,
+    /// Two agents closer than this count as colliding (m).
+    pub collision_radius: Option<f64>,
 }
 
 impl Scenario {
@@ -280,6 +283,13 @@ impl Scenario {
                 Timing::Continuous { .. } => Blf::EXACT_CLAMP,
             },
         }
+    }
+
+    /// Whether the run's closest approach of two agents came within
+    /// `collision_radius`; `None` without a radius or without a pair.
+    pub fn collided(&self, m: &cordon_core::metrics::Metrics) -> Option<bool> {
+        let r = self.collision_radius?;
+        Some(m.closest_approach()?.distance < r)
     }
 
     /// γ = least operating margin / distance-noise std, eq. (dist-bnd-sel);
@@ -1112,8 +1122,13 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
             )
         }
     };
+    let collision_radius = match raw.collision_radius {
+        Some(r) => Some(positive(ctx, "collision_radius", r)?),
+        None => None,
+    };
     Ok(Scenario {
         vehicle,
+        collision_radius,
         name,
         duration,
         law,

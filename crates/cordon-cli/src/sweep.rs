@@ -106,8 +106,18 @@ pub struct Row {
     pub seed: u64,
     /// Any edge reached a bound.
     pub bounds_violated: bool,
-    /// Every triangle kept its orientation.
+    /// Every triangle kept its orientation and no new edge crossing.
     pub cyclic_order_preserved: bool,
+    /// First time the order changed (s).
+    pub order_changed_at: Option<f64>,
+    /// Closest approach of two agents: their indices, distance (m), time (s).
+    pub closest: Option<([usize; 2], f64, f64)>,
+    /// Closest approach to the target: agent index, distance (m), time (s).
+    pub closest_to_target: Option<(usize, f64, f64)>,
+    /// The closest approach came within `collision_radius`.
+    pub collision: Option<bool>,
+    /// Index of the edge that came closest to a bound.
+    pub min_margin_edge: Option<usize>,
     /// Peak applied command (m/s).
     pub max_control_norm: f64,
     /// Smallest signed distance to a bound over the run (m).
@@ -319,6 +329,11 @@ fn run_one(
         bounds_violated: false,
         cyclic_order_preserved: false,
         max_control_norm: f64::NAN,
+        order_changed_at: None,
+        closest: None,
+        closest_to_target: None,
+        collision: None,
+        min_margin_edge: None,
         min_margin: f64::NAN,
         closest_edge: String::new(),
         max_final_standoff_error: f64::NAN,
@@ -337,6 +352,10 @@ fn run_one(
     let m = &report.metrics;
     row.bounds_violated = m.bounds_violated();
     row.cyclic_order_preserved = m.cyclic_order_preserved();
+    row.order_changed_at = m.order_changed_at();
+    row.closest = m.closest_approach().map(|c| (c.agents, c.distance, c.time));
+    row.closest_to_target = m.closest_to_target().map(|c| (c.agent, c.distance, c.time));
+    row.collision = sc.collided(m);
     row.max_control_norm = m.max_command_norm();
     row.min_margin = m.min_margin().unwrap_or(f64::INFINITY);
     row.max_final_standoff_error = m.max_final_standoff_error();
@@ -348,6 +367,7 @@ fn run_one(
         .min_by(|a, b| a.1.min_margin.total_cmp(&b.1.min_margin))
     {
         row.closest_edge = sc.edge_ids(&sc.formation.edges()[k]).join("-");
+        row.min_margin_edge = Some(k);
     }
     row.wall_seconds = report.wall_seconds;
     Some(row)
@@ -645,6 +665,15 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
             "closest_edge",
             "max_final_standoff_error",
             "time_outside",
+            "order_changed_at",
+            "closest_approach",
+            "closest_agent_a",
+            "closest_agent_b",
+            "closest_approach_time",
+            "closest_to_target",
+            "closest_to_target_agent",
+            "closest_to_target_time",
+            "collision",
             "error",
             "wall_seconds",
         ]
@@ -652,6 +681,9 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
     );
     w.write_record(&header).context("cannot write runs.csv")?;
     for r in &rows {
+        // Agent ids of the first grid point (a --vary key that changes the
+        // agents would change them; an index then stands in).
+        let sc = &first;
         let mut rec = vec![r.index.to_string(), r.seed.to_string()];
         rec.extend(values_of(r.point));
         let flag = |b: bool| {
@@ -668,6 +700,18 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
         rec.push(r.closest_edge.clone());
         rec.push(num(r.max_final_standoff_error));
         rec.push(num(r.time_outside));
+        let opt = |v: Option<f64>| v.map_or(String::new(), num);
+        rec.push(opt(r.order_changed_at));
+        let id = |k: usize| sc.agent_ids.get(k).cloned().unwrap_or_else(|| format!("#{k}"));
+        match r.closest {
+            Some((ab, d, t)) => rec.extend([num(d), id(ab[0]), id(ab[1]), num(t)]),
+            None => rec.extend([String::new(), String::new(), String::new(), String::new()]),
+        }
+        match r.closest_to_target {
+            Some((k, d, t)) => rec.extend([num(d), id(k), num(t)]),
+            None => rec.extend([String::new(), String::new(), String::new()]),
+        }
+        rec.push(r.collision.map_or(String::new(), |c| c.to_string()));
         rec.push(r.error.clone().unwrap_or_default());
         rec.push(num(r.wall_seconds));
         w.write_record(&rec).context("cannot write runs.csv")?;

@@ -900,3 +900,43 @@ fn check_warns_when_the_sampled_target_term_is_too_stiff_and_such_a_ring_diverge
     assert!(!warned);
     assert!(rise < 1e-12, "W rose by {rise}");
 }
+
+#[test]
+fn summary_reports_closest_approaches_order_change_agents_and_collisions() {
+    let out = scratch("closest");
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scenarios/paper-straight.toml"
+    ))
+    .unwrap()
+    .replacen("duration = ", "collision_radius = 1.0\nduration = ", 1);
+    let file = std::env::temp_dir().join(format!("cordon-closest-{}.toml", std::process::id()));
+    std::fs::write(&file, text).unwrap();
+    run_ok(&[
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--law",
+        "qlf",
+        "-q",
+    ]);
+    let s = json(&out.join("summary.json"));
+    let c = &s["closest_approach"];
+    let d = c["distance"].as_f64().unwrap();
+    // The closest pair is at most as far as every edge's nearest instant.
+    for e in s["edges"].as_array().unwrap() {
+        assert!(d <= e["min"].as_f64().unwrap(), "{d} above an edge minimum {e}");
+    }
+    assert_eq!(c["agents"].as_array().unwrap().len(), 2);
+    assert!(c["time"].as_f64().unwrap() >= 0.0);
+    assert_eq!(s["collision"].as_bool().unwrap(), d < 1.0);
+    let t = &s["closest_to_target"];
+    assert!(t["distance"].as_f64().unwrap() >= 0.0 && t["agent"].is_string());
+    // QLF changes the order of paper-straight: A2 crosses the line A1-A3.
+    assert!(s["order_changed_at"].as_f64().is_some());
+    assert_eq!(s["order_change"]["kind"], "triangle");
+    assert_eq!(s["order_change"]["agents"].as_array().unwrap().len(), 3);
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_file(&file);
+}

@@ -96,6 +96,15 @@ pub trait AgentDynamics<const D: usize>: Sync {
 
     /// Advances one agent by `dt` (s) with `command` (already saturated) held.
     fn advance(&self, position: &mut Vector<D>, extra: &mut Self::Extra, command: Vector<D>, dt: f64);
+
+    /// A bound on how far (m) any agent moves in `dt` (s) when no command
+    /// exceeds `max_command_norm` (m/s); infinite (the default) when the
+    /// model cannot bound it. The metrics' proximity lists are rebuilt
+    /// only when the accumulated bound exceeds their skin.
+    fn max_displacement(&self, max_command_norm: f64, dt: f64) -> f64 {
+        let _ = (max_command_norm, dt);
+        f64::INFINITY
+    }
 }
 
 /// `dx/dt = sat(u, u_max)`: a holonomic point with a speed limit, eq. (sys_model).
@@ -133,6 +142,11 @@ impl<const D: usize> AgentDynamics<D> for SingleIntegrator {
     #[inline(always)]
     fn advance(&self, position: &mut Vector<D>, _extra: &mut (), command: Vector<D>, dt: f64) {
         *position += command * dt;
+    }
+
+    /// `|u| dt` (rounding is bounded by the metrics).
+    fn max_displacement(&self, max_command_norm: f64, dt: f64) -> f64 {
+        max_command_norm * dt
     }
 }
 

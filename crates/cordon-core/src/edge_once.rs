@@ -26,7 +26,8 @@
 use crate::formation::Formation;
 use crate::geometry::Vector;
 use crate::law::{combine, EdgeConstants, EdgeTerm, Pairwise};
-use crate::metrics::{edge_update, EdgeAcc, Outside};
+use crate::metrics::{edge_update, nearest_edge, EdgeAcc, Outside};
+use crate::proximity::Nearest;
 
 /// Edges per vector block of the edge pass.
 pub const LANES: usize = 8;
@@ -143,6 +144,10 @@ pub(crate) struct EdgeObserver<'a> {
     /// Time (s) and the interval since the previous instant (s).
     pub t: f64,
     pub dt: f64,
+    /// Index of the first edge of these slices.
+    pub base: u32,
+    /// The nearest edge so far below the running closest approach.
+    pub near: Nearest,
 }
 
 /// Fills `out[i] = φ(x_a - x_b)` for the edges `ends[i]` with bound ids
@@ -162,7 +167,7 @@ pub(crate) fn edge_terms<const D: usize>(
     positions: &[Vector<D>],
     out: &mut [Vector<D>],
     observer: Option<EdgeObserver<'_>>,
-) -> bool {
+) -> (bool, Nearest) {
     // Small formations take small tiles: a tile's arrays are initialised
     // once per call.
     if out.len() >= TILE {
@@ -181,7 +186,7 @@ fn tiled<const D: usize, const T: usize>(
     positions: &[Vector<D>],
     out: &mut [Vector<D>],
     mut observer: Option<EdgeObserver<'_>>,
-) -> bool {
+) -> (bool, Nearest) {
     let mut finite = true;
     let mut v = [Vector::<D>::zeros(); T];
     let mut tile = Tile::<T>::new();
@@ -201,6 +206,7 @@ fn tiled<const D: usize, const T: usize>(
             if let Some(ob) = observer.as_mut() {
                 let e = start + i;
                 finite &= edge_update(&mut ob.acc[e], &mut ob.outside[e], s, k.lo2, k.hi2, ob.t, ob.dt);
+                nearest_edge(&mut ob.near, s, ob.base + e as u32);
             }
             v[i] = x;
             tile.set(i, s, k);
@@ -218,7 +224,10 @@ fn tiled<const D: usize, const T: usize>(
         }
         start += m;
     }
-    finite
+    (
+        finite,
+        observer.map_or(Nearest::above(f64::INFINITY), |ob| ob.near),
+    )
 }
 
 /// Edges (or agents) per tile of a vectorised pass.

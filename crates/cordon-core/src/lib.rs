@@ -73,6 +73,7 @@ pub mod integrate;
 pub mod law;
 pub mod lyapunov;
 pub mod metrics;
+pub mod proximity;
 pub mod sensing;
 pub mod sim;
 pub mod target;

@@ -11,6 +11,7 @@ use rayon::prelude::*;
 
 use crate::formation::{EdgeBounds, Formation};
 use crate::geometry::{orientation_sign, signed_area2, Vector};
+use crate::proximity::{Found, Nearest, Proximity};
 
 /// Formations with at least this many edges (or agents) update their
 /// metrics in parallel.
@@ -126,6 +127,71 @@ pub(crate) struct Parts<'a> {
     pub outside: &'a mut [Outside],
     pub signs: &'a mut [i8],
     pub max_command2: &'a mut [f64],
+    /// Running closest approach of two agents before this instant (m²).
+    pub closest2: f64,
+    /// Running closest approach to the target before this instant (m²).
+    pub target2: f64,
+    pub proximity: &'a mut Proximity,
+}
+
+/// What one instant's passes found, for [`Metrics::conclude`].
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Passes {
+    pub edges_finite: bool,
+    pub commands_finite: bool,
+    /// The nearest edge below the running closest approach (`a` its index).
+    pub edge: Nearest,
+    /// The first triangle whose orientation changed.
+    pub triangle: Option<u32>,
+    /// The proximity pass's findings.
+    pub found: Found,
+    /// The agent nearest the target below the running minimum (`a` it).
+    pub target: Nearest,
+    /// Largest |u|² applied from this instant on (m²/s²).
+    pub step_max_command2: f64,
+}
+
+/// The closest approach of two agents over a run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Closest {
+    /// The two agents (indices, the smaller first).
+    pub agents: [usize; 2],
+    /// Their distance (m).
+    pub distance: f64,
+    /// The first instant they were that close (s).
+    pub time: f64,
+}
+
+/// The closest approach of an agent to the target over a run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClosestToTarget {
+    /// The agent (index).
+    pub agent: usize,
+    /// Its distance to the target (m).
+    pub distance: f64,
+    /// The first instant it was that close (s).
+    pub time: f64,
+}
+
+/// How the cyclic order changed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OrderChangeKind {
+    /// A graph triangle's orientation differed from its reference.
+    Triangle,
+    /// Two edges sharing no agent, which did not meet at the start, crossed.
+    Crossing,
+}
+
+/// The first change of the cyclic order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OrderChange {
+    /// Time (s).
+    pub time: f64,
+    /// A flipped triangle or two crossing edges.
+    pub kind: OrderChangeKind,
+    /// The triangle's three agents, or the two edges' four (first edge's
+    /// ends, then the second's), as indices.
+    pub agents: Vec<usize>,
 }
 
 /// Accumulates the run's metrics.
@@ -143,6 +209,15 @@ pub struct Metrics {
     final_position: Vec<[f64; 3]>,
     triangle_sign: Vec<i8>,
     order_changed_at: Option<f64>,
+    order_change: Option<(OrderChangeKind, [u32; 4])>,
+    proximity: Proximity,
+    /// Running closest approach (agents) and its time (s).
+    closest: Nearest,
+    closest_t: f64,
+    /// Running closest approach to the target (`a` the agent) and its time.
+    target: Nearest,
+    target_t: f64,
+    last_max_command2: f64,
     non_finite_at: Option<f64>,
     lyapunov_initial: Option<f64>,
     lyapunov_final: Option<f64>,
@@ -166,6 +241,8 @@ struct EdgeInputs<'a, const D: usize> {
     /// Time (s) and the interval since the previous instant (s).
     t: f64,
     dt: f64,
+    /// Running closest approach before this instant (m²).
+    closest2: f64,
 }
 
 /// Updates the edges `acc`/`out`, which are `inp.ends[..]`'s edges, from
@@ -176,15 +253,27 @@ fn update_edges<const D: usize>(
     out: &mut [Outside],
     ends: &[[u32; 2]],
     ids: &[u32],
+    base: u32,
     inp: EdgeInputs<'_, D>,
-) -> bool {
+) -> (bool, Nearest) {
     let mut finite = true;
-    for (((a, o), &[i, j]), &b) in acc.iter_mut().zip(out.iter_mut()).zip(ends).zip(ids) {
+    let mut near = Nearest::above(inp.closest2);
+    for (e, (((a, o), &[i, j]), &b)) in acc.iter_mut().zip(out.iter_mut()).zip(ends).zip(ids).enumerate() {
         let s = (inp.positions[i as usize] - inp.positions[j as usize]).norm_squared();
         let [lo2, hi2] = inp.table2[b as usize];
         finite &= edge_update(a, o, s, lo2, hi2, inp.t, inp.dt);
+        nearest_edge(&mut near, s, base + e as u32);
     }
-    finite
+    (finite, near)
+}
+
+/// Keeps edge `e` in `near` if its squared distance `s` is below it (the
+/// first of equals).
+#[inline(always)]
+pub(crate) fn nearest_edge(near: &mut Nearest, s: f64, e: u32) {
+    if s < near.d2 {
+        *near = Nearest { d2: s, a: e, b: 0 };
+    }
 }
 
 /// One edge's update from its true squared distance `s` and squared bounds
@@ -212,31 +301,71 @@ pub(crate) fn edge_update(
 }
 
 /// Updates every edge's statistics, in parallel chunks or in one loop;
-/// returns whether all distances were finite.
+/// returns whether all distances were finite, and the nearest edge below
+/// the running closest approach.
 #[inline(always)]
 fn edge_pass<const D: usize>(
     parallel: bool,
     edges: &mut [EdgeAcc],
     outside: &mut [Outside],
     inp: EdgeInputs<'_, D>,
-) -> bool {
+) -> (bool, Nearest) {
     if parallel {
         edges
             .par_chunks_mut(CHUNK)
             .zip(outside.par_chunks_mut(CHUNK))
             .zip(inp.ends.par_chunks(CHUNK))
             .zip(inp.ids.par_chunks(CHUNK))
-            .map(|(((acc, out), ends), ids)| update_edges(acc, out, ends, ids, inp))
-            .reduce(|| true, |a, b| a && b)
+            .enumerate()
+            .map(|(c, (((acc, out), ends), ids))| update_edges(acc, out, ends, ids, (c * CHUNK) as u32, inp))
+            .reduce(
+                || (true, Nearest::above(inp.closest2)),
+                |a, b| (a.0 && b.0, a.1.nearer(b.1)),
+            )
     } else {
-        update_edges(edges, outside, inp.ends, inp.ids, inp)
+        update_edges(edges, outside, inp.ends, inp.ids, 0, inp)
+    }
+}
+
+/// The agent nearest the target whose squared distance is below `below`
+/// (m²), the first of equals.
+#[inline(always)]
+fn target_pass<const D: usize>(
+    parallel: bool,
+    positions: &[Vector<D>],
+    xt: Vector<D>,
+    below: f64,
+) -> Nearest {
+    let scan = |k0: usize, p: &[Vector<D>]| {
+        let mut near = Nearest::above(below);
+        for (k, p) in p.iter().enumerate() {
+            let d2 = (p - xt).norm_squared();
+            if d2 < near.d2 {
+                near = Nearest {
+                    d2,
+                    a: (k0 + k) as u32,
+                    b: 0,
+                };
+            }
+        }
+        near
+    };
+    if parallel {
+        positions
+            .par_chunks(CHUNK)
+            .enumerate()
+            .map(|(c, p)| scan(c * CHUNK, p))
+            .reduce(|| Nearest::above(below), Nearest::nearer)
+    } else {
+        scan(0, positions)
     }
 }
 
 /// Checks every triangle's orientation against its reference; returns
-/// whether one changed. At the first instant, and for a triangle that
-/// started collinear (sign 0), the orientation seen becomes the reference.
-/// Every reference is visited (no short circuit).
+/// the first (lowest-index) triangle whose orientation changed. At the
+/// first instant, and for a triangle that started collinear (sign 0), the
+/// orientation seen becomes the reference. Every reference is visited (no
+/// short circuit).
 #[inline(always)]
 pub(crate) fn triangle_pass<const D: usize>(
     parallel: bool,
@@ -244,8 +373,8 @@ pub(crate) fn triangle_pass<const D: usize>(
     signs: &mut [i8],
     positions: &[Vector<D>],
     first: bool,
-) -> bool {
-    let check = |(&[i, j, k], s0): (&[u32; 3], &mut i8)| {
+) -> Option<u32> {
+    let check = |n: usize, (&[i, j, k], s0): (&[u32; 3], &mut i8)| {
         let s = orientation_sign(signed_area2(
             &positions[i as usize],
             &positions[j as usize],
@@ -253,43 +382,54 @@ pub(crate) fn triangle_pass<const D: usize>(
         ));
         if first || *s0 == 0 {
             *s0 = s;
-            false
+            u32::MAX
+        } else if s != *s0 {
+            n as u32
         } else {
-            s != *s0
+            u32::MAX
         }
     };
-    if parallel {
+    let changed = if parallel {
         tri.par_iter()
             .zip(signs.par_iter_mut())
-            .map(check)
-            .reduce(|| false, |a, b| a || b)
+            .enumerate()
+            .map(|(n, p)| check(n, p))
+            .reduce(|| u32::MAX, u32::min)
     } else {
-        let mut changed = false;
-        for pair in tri.iter().zip(signs.iter_mut()) {
-            changed |= check(pair);
+        let mut changed = u32::MAX;
+        for (n, pair) in tri.iter().zip(signs.iter_mut()).enumerate() {
+            changed = changed.min(check(n, pair));
         }
         changed
-    }
+    };
+    (changed != u32::MAX).then_some(changed)
 }
 
-/// Updates every agent's largest |u|²; returns whether all commands were finite.
+/// Updates every agent's largest |u|²; returns whether all commands were
+/// finite, and the largest |u|² of this instant.
 #[inline(always)]
-fn command_pass<const D: usize>(parallel: bool, max_command2: &mut [f64], commands: &[Vector<D>]) -> bool {
+fn command_pass<const D: usize>(
+    parallel: bool,
+    max_command2: &mut [f64],
+    commands: &[Vector<D>],
+) -> (bool, f64) {
     let update = |m: &mut [f64], u: &[Vector<D>]| {
         let mut finite = true;
+        let mut step: f64 = 0.0;
         for (m, u) in m.iter_mut().zip(u) {
             let n2 = u.norm_squared();
             finite &= n2.is_finite();
             *m = m.max(n2);
+            step = step.max(n2);
         }
-        finite
+        (finite, step)
     };
     if parallel {
         max_command2
             .par_chunks_mut(CHUNK)
             .zip(commands.par_chunks(CHUNK))
             .map(|(m, u)| update(m, u))
-            .reduce(|| true, |a, b| a && b)
+            .reduce(|| (true, 0.0), |a, b| (a.0 && b.0, a.1.max(b.1)))
     } else {
         update(max_command2, commands)
     }
@@ -328,6 +468,13 @@ impl Metrics {
             final_position: vec![[f64::NAN; 3]; n],
             triangle_sign: vec![0; formation.triangles().len()],
             order_changed_at: None,
+            order_change: None,
+            proximity: Proximity::default(),
+            closest: Nearest::above(f64::INFINITY),
+            closest_t: f64::NAN,
+            target: Nearest::above(f64::INFINITY),
+            target_t: f64::NAN,
+            last_max_command2: 0.0,
             non_finite_at: None,
             lyapunov_initial: None,
             lyapunov_final: None,
@@ -340,8 +487,9 @@ impl Metrics {
 
     /// Takes one evaluated instant into account: every edge's true distance
     /// (from `frame.positions`; `frame.edge_distances` is not read), the
-    /// triangles' orientation, command norms, and, at full instants, W.
-    /// O(N + E + triangles).
+    /// cyclic order (triangles and edge crossings), the closest approaches,
+    /// command norms, and, at full instants, W. O(N + E + triangles) plus
+    /// the proximity lists (see [`crate::proximity`]).
     #[inline]
     pub fn observe<const D: usize>(&mut self, formation: &Formation, frame: &Frame<'_, D>) {
         let t = frame.t;
@@ -350,6 +498,7 @@ impl Metrics {
         let positions = frame.positions;
         let applied = frame.applied;
         let tri = formation.triangles();
+        let xt = frame.target_position;
         let p = self.parts(t);
         let inp = EdgeInputs {
             ends,
@@ -358,29 +507,63 @@ impl Metrics {
             positions,
             t,
             dt: p.dt,
+            closest2: p.closest2,
         };
-        let (first, watching) = (p.first, p.watching);
-        let (edges, outside, signs, max_command2) = (p.edges, p.outside, p.signs, p.max_command2);
-        let (edges_finite, (changed, commands_finite)) = if parallel {
+        let (first, watching, closest2, target2) = (p.first, p.watching, p.closest2, p.target2);
+        let (edges, outside, signs, max_command2, prox) =
+            (p.edges, p.outside, p.signs, p.max_command2, p.proximity);
+        let mut order = |par: bool| {
+            let triangle = if watching {
+                triangle_pass(par, tri, signs, positions, first)
+            } else {
+                None
+            };
+            (
+                triangle,
+                prox.pass(formation, positions, closest2, watching, first),
+            )
+        };
+        let mut agents = |par: bool| {
+            let (finite, step) = if applied {
+                command_pass(par, max_command2, frame.commands)
+            } else {
+                (true, 0.0)
+            };
+            (finite, step, target_pass(par, positions, xt, target2))
+        };
+        let ((edges_finite, edge), ((triangle, found), (commands_finite, step, target))) = if parallel {
             rayon::join(
                 || edge_pass(true, edges, outside, inp),
-                || {
-                    rayon::join(
-                        || watching && triangle_pass(true, tri, signs, positions, first),
-                        || !applied || command_pass(true, max_command2, frame.commands),
-                    )
-                },
+                || rayon::join(|| order(true), || agents(true)),
             )
         } else {
             (
                 edge_pass(false, edges, outside, inp),
-                (
-                    watching && triangle_pass(false, tri, signs, positions, first),
-                    !applied || command_pass(false, max_command2, frame.commands),
-                ),
+                (order(false), agents(false)),
             )
         };
-        self.conclude(formation, frame, edges_finite, changed, commands_finite);
+        let passes = Passes {
+            edges_finite,
+            commands_finite,
+            edge,
+            triangle,
+            found,
+            target,
+            step_max_command2: step,
+        };
+        self.conclude(formation, frame, passes);
+    }
+
+    /// Every agent moved at most `d` (m) since the previous observed
+    /// instant. Without this call before an instant, the proximity lists
+    /// are rebuilt there (exact either way, only slower).
+    pub fn allow_motion(&mut self, d: f64) {
+        self.proximity.allow_motion(d);
+    }
+
+    /// Largest |u| applied from the last observed instant on (m/s).
+    pub fn last_command_norm(&self) -> f64 {
+        self.last_max_command2.sqrt()
     }
 
     /// The per-instant state the passes of [`Self::observe`] update, for an
@@ -397,32 +580,61 @@ impl Metrics {
             outside: &mut self.outside,
             signs: &mut self.triangle_sign,
             max_command2: &mut self.max_command2,
+            closest2: self.closest.d2,
+            target2: self.target.d2,
+            proximity: &mut self.proximity,
         }
     }
 
-    /// Completes an instant whose passes ran: `edges_finite` and
-    /// `commands_finite` from the edge and command passes, `changed` from the
-    /// triangle pass. Reads `frame.positions` and `frame.target_distances`
-    /// only at the last instant (`!frame.applied`).
+    /// Completes an instant whose passes ran. Reads `frame.positions` and
+    /// `frame.target_distances` only at the last instant (`!frame.applied`).
     #[inline(always)]
     pub(crate) fn conclude<const D: usize>(
         &mut self,
         formation: &Formation,
         frame: &Frame<'_, D>,
-        edges_finite: bool,
-        changed: bool,
-        commands_finite: bool,
+        passes: Passes,
     ) {
         let t = frame.t;
         let ends = formation.endpoints();
         let positions = frame.positions;
         let applied = frame.applied;
-        if !(edges_finite && commands_finite) && self.non_finite_at.is_none() {
+        if !(passes.edges_finite && passes.commands_finite) && self.non_finite_at.is_none() {
             self.non_finite_at = Some(t);
         }
-        if changed && self.order_changed_at.is_none() {
-            self.order_changed_at = Some(t);
+        if self.order_changed_at.is_none() && self.instants > 0 {
+            let change = if let Some(k) = passes.triangle {
+                let [a, b, c] = formation.triangles()[k as usize];
+                Some((OrderChangeKind::Triangle, [a, b, c, u32::MAX]))
+            } else if let Some([e, g]) = passes.found.crossing {
+                let ([a, b], [c, d]) = (ends[e as usize], ends[g as usize]);
+                Some((OrderChangeKind::Crossing, [a, b, c, d]))
+            } else {
+                None
+            };
+            if let Some(change) = change {
+                self.order_changed_at = Some(t);
+                self.order_change = Some(change);
+            }
         }
+        let mut near = passes.found.pair;
+        if passes.edge.found() {
+            let [a, b] = ends[passes.edge.a as usize];
+            near = near.nearer(Nearest {
+                d2: passes.edge.d2,
+                a: a.min(b),
+                b: a.max(b),
+            });
+        }
+        if near.found() && near.d2 < self.closest.d2 {
+            self.closest = near;
+            self.closest_t = t;
+        }
+        if passes.target.found() && passes.target.d2 < self.target.d2 {
+            self.target = passes.target;
+            self.target_t = t;
+        }
+        self.last_max_command2 = passes.step_max_command2;
         if !applied {
             // The last instant: final distances, positions and standoff errors.
             for (d, &[i, j]) in self.final_distance.iter_mut().zip(ends) {
@@ -490,14 +702,63 @@ impl Metrics {
         })
     }
 
-    /// Whether every triangle kept its orientation (true without triangles).
+    /// Whether the cyclic order was kept: every triangle kept its
+    /// orientation and no two edges sharing no agent that did not meet at
+    /// the start crossed (first two axes).
     pub fn cyclic_order_preserved(&self) -> bool {
         self.order_changed_at.is_none()
     }
 
-    /// First instant a triangle's orientation differed from the initial one (s).
+    /// First instant the cyclic order changed (s).
     pub fn order_changed_at(&self) -> Option<f64> {
         self.order_changed_at
+    }
+
+    /// The first change of the cyclic order: when, how, which agents.
+    pub fn order_change(&self) -> Option<OrderChange> {
+        let (kind, agents) = self.order_change?;
+        Some(OrderChange {
+            time: self.order_changed_at?,
+            kind,
+            agents: agents
+                .iter()
+                .filter(|&&a| a != u32::MAX)
+                .map(|&a| a as usize)
+                .collect(),
+        })
+    }
+
+    /// The closest approach of two agents, linked or not, over the
+    /// evaluated instants (exact: the minimum of all pair distances at
+    /// every instant); `None` with fewer than two agents.
+    pub fn closest_approach(&self) -> Option<Closest> {
+        self.closest.found().then(|| Closest {
+            agents: [self.closest.a as usize, self.closest.b as usize],
+            distance: self.closest.d2.sqrt(),
+            time: self.closest_t,
+        })
+    }
+
+    /// The closest approach of an agent to the target over the evaluated
+    /// instants; `None` without agents.
+    pub fn closest_to_target(&self) -> Option<ClosestToTarget> {
+        self.target.found().then(|| ClosestToTarget {
+            agent: self.target.a as usize,
+            distance: self.target.d2.sqrt(),
+            time: self.target_t,
+        })
+    }
+
+    /// Whether edge crossings were part of the order check over the whole
+    /// run (false for graphs of edges far longer than their spacing, see
+    /// [`crate::proximity::CROSSING_BUDGET`]).
+    pub fn crossings_checked(&self) -> bool {
+        self.proximity.crossings_checked()
+    }
+
+    /// How many times the proximity lists were built.
+    pub fn proximity_builds(&self) -> usize {
+        self.proximity.builds()
     }
 
     /// First instant a distance or a command was NaN or infinite (s).
@@ -549,6 +810,7 @@ impl Metrics {
         self.edges.len() * (size_of::<EdgeAcc>() + size_of::<Outside>() + size_of::<u32>() + size_of::<f64>())
             + self.max_command2.len() * (2 * size_of::<f64>() + size_of::<[f64; 3]>())
             + self.triangle_sign.len()
+            + self.proximity.memory_bytes()
     }
 
     /// Number of instants observed.

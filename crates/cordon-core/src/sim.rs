@@ -53,7 +53,8 @@ use crate::geometry::Vector;
 use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
 use crate::law::{combine, Law, NeighbourObservation, Observation};
 use crate::lyapunov::Lyapunov;
-use crate::metrics::{triangle_pass, Frame, Measured, Metrics};
+use crate::metrics::{triangle_pass, Frame, Measured, Metrics, Passes};
+use crate::proximity::Nearest;
 use crate::sensing::{MeasurementModel, Perfect};
 use crate::target::TargetMotion;
 
@@ -517,15 +518,15 @@ where
             extra: &mut self.extra,
             commands: &mut self.commands,
         };
-        agents.pass(&self.sys, eo, pw, self.parallel, xt, vt, None, None);
+        agents.pass(&self.sys, eo, pw, self.parallel, xt, vt, None, -1.0, None);
     }
 
     /// One instant of the edge-once path with its metrics: the edge pass
     /// (terms and edge statistics from the same squared distances) beside
     /// the triangle pass, then the agent pass with the command statistics,
     /// advancing the agents by `advance` (s) if given. The same bits as
-    /// decide, [`Metrics::observe`] and [`Self::advance`] in turn. Returns
-    /// (edges finite, an orientation changed, commands finite).
+    /// decide, [`Metrics::observe`] and [`Self::advance`] in turn.
+    #[allow(clippy::too_many_arguments)]
     fn step_observed(
         &mut self,
         metrics: &mut Metrics,
@@ -534,32 +535,36 @@ where
         vt: Vector<D>,
         applied: bool,
         advance: Option<f64>,
-    ) -> (bool, bool, bool) {
+    ) -> Passes {
         let parallel = self.parallel;
         let f = self.sys.formation;
         let tri = f.triangles();
         let p = metrics.parts(t);
-        let (first, watching) = (p.first, p.watching);
-        let signs = p.signs;
+        let (first, watching, closest2, target2) = (p.first, p.watching, p.closest2, p.target2);
+        let (signs, prox) = (p.signs, p.proximity);
         let ob = EdgeObserver {
             acc: p.edges,
             outside: p.outside,
             t,
             dt: p.dt,
+            base: 0,
+            near: Nearest::above(closest2),
         };
         let eo = self.edge_once.as_mut().expect("edge-once state");
         let pw = self.pairwise.as_ref().expect("a pairwise law");
         let positions = &self.positions;
-        let (edges_finite, changed) = if parallel {
-            rayon::join(
-                || edge_pass(f, positions, eo, pw, true, Some(ob)),
-                || watching && triangle_pass(true, tri, signs, positions, first),
-            )
+        let mut order = |par: bool| {
+            let triangle = if watching {
+                triangle_pass(par, tri, signs, positions, first)
+            } else {
+                None
+            };
+            (triangle, prox.pass(f, positions, closest2, watching, first))
+        };
+        let ((edges_finite, edge), (triangle, found)) = if parallel {
+            rayon::join(|| edge_pass(f, positions, eo, pw, true, Some(ob)), || order(true))
         } else {
-            (
-                edge_pass(f, positions, eo, pw, false, Some(ob)),
-                watching && triangle_pass(false, tri, signs, positions, first),
-            )
+            (edge_pass(f, positions, eo, pw, false, Some(ob)), order(false))
         };
         let mut agents = Agents {
             positions: &mut self.positions,
@@ -569,8 +574,16 @@ where
         let max2 = applied.then_some(p.max_command2);
         // A non-finite distance stops the run before the agents move.
         let advance = advance.filter(|_| edges_finite);
-        let commands_finite = agents.pass(&self.sys, eo, pw, parallel, xt, vt, max2, advance);
-        (edges_finite, changed, !applied || commands_finite)
+        let r = agents.pass(&self.sys, eo, pw, parallel, xt, vt, max2, target2, advance);
+        Passes {
+            edges_finite,
+            commands_finite: !applied || r.finite,
+            edge,
+            triangle,
+            found,
+            target: r.target,
+            step_max_command2: r.max2,
+        }
     }
 
     /// Step 3: holds the commands for `dt` (s) and advances every agent.
@@ -715,10 +728,15 @@ where
                 }),
             };
             match fused_result {
-                Some((edges, changed, commands)) => {
-                    metrics.conclude(self.sys.formation, &frame, edges, changed, commands)
-                }
+                Some(passes) => metrics.conclude(self.sys.formation, &frame, passes),
                 None => metrics.observe(self.sys.formation, &frame),
+            }
+            if applied {
+                metrics.allow_motion(
+                    self.sys
+                        .dynamics
+                        .max_displacement(metrics.last_command_norm(), dt),
+                );
             }
             if let Some(t) = metrics.non_finite_at() {
                 return Err(SimError::NonFinite { t });
@@ -745,7 +763,8 @@ where
 
 /// The edge-once edge pass (see [`crate::edge_once`]) over every edge,
 /// updating the observer's edge statistics from the same squared distances
-/// when given; returns whether every distance was finite (true without one).
+/// when given; returns whether every distance was finite (true without
+/// one) and the observer's nearest edge.
 fn edge_pass<const D: usize>(
     f: &Formation,
     positions: &[Vector<D>],
@@ -753,7 +772,7 @@ fn edge_pass<const D: usize>(
     pw: &PairwiseTable,
     parallel: bool,
     observer: Option<EdgeObserver<'_>>,
-) -> bool {
+) -> (bool, Nearest) {
     let (terms, constants, term) = (eo.terms_mut(), &pw.constants[..], pw.form.term);
     let (ends, ids) = (f.endpoints(), f.edge_bound_ids());
     if !parallel {
@@ -764,23 +783,28 @@ fn edge_pass<const D: usize>(
         .par_chunks_mut(chunk)
         .zip(ends.par_chunks(chunk))
         .zip(ids.par_chunks(chunk));
+    let none = Nearest::above(f64::INFINITY);
+    let join = |a: (bool, Nearest), b: (bool, Nearest)| (a.0 && b.0, a.1.nearer(b.1));
     match observer {
         None => parts
             .map(|((out, ends), ids)| edge_terms(term, constants, ends, ids, positions, out, None))
-            .reduce(|| true, |a, b| a && b),
+            .reduce(|| (true, none), join),
         Some(ob) => parts
             .zip(ob.acc.par_chunks_mut(chunk))
             .zip(ob.outside.par_chunks_mut(chunk))
-            .map(|((((out, ends), ids), acc), outside)| {
+            .enumerate()
+            .map(|(c, ((((out, ends), ids), acc), outside))| {
                 let ob = EdgeObserver {
                     acc,
                     outside,
                     t: ob.t,
                     dt: ob.dt,
+                    base: ob.base + (c * chunk) as u32,
+                    near: ob.near,
                 };
                 edge_terms(term, constants, ends, ids, positions, out, Some(ob))
             })
-            .reduce(|| true, |a, b| a && b),
+            .reduce(|| (true, none), join),
     }
 }
 
@@ -791,10 +815,30 @@ struct Agents<'s, const D: usize, X> {
     commands: &'s mut [Vector<D>],
 }
 
+/// What the agent pass found: whether every command was finite (true
+/// without statistics), the largest |u|² (m²/s², 0 without statistics) and
+/// the agent nearest the target below the running minimum (when asked).
+#[derive(Clone, Copy, Debug)]
+struct AgentResult {
+    finite: bool,
+    max2: f64,
+    target: Nearest,
+}
+
+impl AgentResult {
+    fn join(self, o: Self) -> Self {
+        Self {
+            finite: self.finite && o.finite,
+            max2: self.max2.max(o.max2),
+            target: self.target.nearer(o.target),
+        }
+    }
+}
+
 impl<const D: usize, X: Send> Agents<'_, D, X> {
     /// The edge-once agent pass over the filled terms: every command, then,
-    /// when given, the largest-command statistics and the advance by `dt`
-    /// (s); returns whether every command was finite (true without statistics).
+    /// when given, the largest-command statistics, the agent nearest the
+    /// target below `target_below` (m²) and the advance by `dt` (s).
     #[allow(clippy::too_many_arguments)]
     fn pass<T, L, M, Y>(
         &mut self,
@@ -805,15 +849,21 @@ impl<const D: usize, X: Send> Agents<'_, D, X> {
         xt: Vector<D>,
         vt: Vector<D>,
         max_command2: Option<&mut [f64]>,
+        target_below: f64,
         advance: Option<f64>,
-    ) -> bool
+    ) -> AgentResult
     where
         Y: AgentDynamics<D, Extra = X>,
     {
         let f = sys.formation;
         let dynamics = sys.dynamics;
         let block = |k0: usize, a: Agents<'_, D, X>, max2: Option<&mut [f64]>| {
-            agent_block(f, eo, pw, dynamics, k0, a, max2, xt, vt, advance)
+            agent_block(f, eo, pw, dynamics, k0, a, max2, xt, vt, target_below, advance)
+        };
+        let none = AgentResult {
+            finite: true,
+            max2: 0.0,
+            target: Nearest::above(target_below),
         };
         if !parallel {
             let a = Agents {
@@ -839,17 +889,17 @@ impl<const D: usize, X: Send> Agents<'_, D, X> {
             Some(m) => chunks
                 .zip(m.par_chunks_mut(chunk))
                 .map(|((c, a), m)| block(c * chunk, agents(a), Some(m)))
-                .reduce(|| true, |a, b| a && b),
+                .reduce(|| none, AgentResult::join),
             None => chunks
                 .map(|(c, a)| block(c * chunk, agents(a), None))
-                .reduce(|| true, |a, b| a && b),
+                .reduce(|| none, AgentResult::join),
         }
     }
 }
 
 /// The agent pass over the agents `k0..` in `a`, [`TILE`] at a time:
-/// commands, saturation (vectorised by the dynamics), then statistics and
-/// the advance.
+/// commands, saturation (vectorised by the dynamics), then statistics, the
+/// agent nearest the target below `target_below` (m²) and the advance.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn agent_block<const D: usize, Y: AgentDynamics<D>>(
@@ -862,15 +912,27 @@ fn agent_block<const D: usize, Y: AgentDynamics<D>>(
     mut max2: Option<&mut [f64]>,
     xt: Vector<D>,
     vt: Vector<D>,
+    target_below: f64,
     advance: Option<f64>,
-) -> bool {
+) -> AgentResult {
     let mut finite = true;
+    let mut step: f64 = 0.0;
+    let mut target = Nearest::above(target_below);
     let mut finish = |i: usize, u: Vector<D>, a: &mut Agents<'_, D, Y::Extra>| {
         a.commands[i] = u;
         if let Some(m) = max2.as_deref_mut() {
             let n2 = u.norm_squared();
             finite &= n2.is_finite();
             m[i] = m[i].max(n2);
+            step = step.max(n2);
+        }
+        let d2 = (a.positions[i] - xt).norm_squared();
+        if d2 < target.d2 {
+            target = Nearest {
+                d2,
+                a: (k0 + i) as u32,
+                b: 0,
+            };
         }
         if let Some(dt) = advance {
             dynamics.advance(&mut a.positions[i], &mut a.extra[i], u, dt);
@@ -891,7 +953,11 @@ fn agent_block<const D: usize, Y: AgentDynamics<D>>(
         }
         start += m;
     }
-    finite
+    AgentResult {
+        finite,
+        max2: step,
+        target,
+    }
 }
 
 /// True edge distances (always), target distances and W (when asked).
@@ -1049,7 +1115,12 @@ pub fn run_continuous<const D: usize, T: TargetMotion<D>, L: Law<D>>(
     let mut record_error = None;
     let mut in_recorder = 0.0;
     let start = Instant::now();
+    let mut t_prev = 0.0;
     let result = stepper.integrate(&mut sys, 0.0, duration, &mut y, |t, y, dy| {
+        // A Dormand-Prince step moves each agent by h Σ b_i k_i with every
+        // |k_i| ≤ u_max and Σ |b_i| < 1.65.
+        metrics.allow_motion(2.0 * dynamics.max_speed * (t - t_prev));
+        t_prev = t;
         unflatten(y, &mut positions);
         unflatten(dy, &mut commands);
         let (xt, vt) = target.state(t);

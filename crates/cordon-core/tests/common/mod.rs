@@ -3,8 +3,9 @@
 use cordon_core::sim::Report;
 
 /// Every number a 2D run reports, as bits: final positions, each edge's
-/// statistics, each agent's, the order and non-finite instants and W at the
-/// first and last instants. Two runs are the same run when these are equal.
+/// statistics, each agent's, the order and non-finite instants (and which
+/// agents changed the order), the closest approaches of two agents and to
+/// the target (agents, distance, time) and W at the first and last instants. Two runs are the same run when these are equal.
 /// W's largest increase is left out: it is taken between the instants W is
 /// evaluated at, which are the recorded ones.
 pub fn report_bits(r: &Report<2>) -> Vec<u64> {
@@ -21,7 +22,23 @@ pub fn report_bits(r: &Report<2>) -> Vec<u64> {
         v.extend([a.max_command_norm, a.final_standoff_error].map(f64::to_bits));
     }
     v.push(r.metrics.order_changed_at().unwrap_or(-1.0).to_bits());
+    if let Some(c) = r.metrics.order_change() {
+        v.extend(c.agents.iter().map(|&a| a as u64));
+    }
     v.push(r.metrics.non_finite_at().unwrap_or(-1.0).to_bits());
+    match r.metrics.closest_approach() {
+        Some(c) => v.extend([
+            c.agents[0] as u64,
+            c.agents[1] as u64,
+            c.distance.to_bits(),
+            c.time.to_bits(),
+        ]),
+        None => v.push(u64::MAX),
+    }
+    match r.metrics.closest_to_target() {
+        Some(c) => v.extend([c.agent as u64, c.distance.to_bits(), c.time.to_bits()]),
+        None => v.push(u64::MAX),
+    }
     v.push(r.metrics.lyapunov_initial().unwrap_or(f64::NAN).to_bits());
     v.push(r.metrics.lyapunov_final().unwrap_or(f64::NAN).to_bits());
     v

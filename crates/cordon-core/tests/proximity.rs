@@ -1,0 +1,243 @@
+//! The order check that sees edge crossings and the closest approaches,
+//! against brute force over all pairs.
+
+use cordon_core::formation::{Edge, EdgeBounds, Formation};
+use cordon_core::geometry::{orientation_sign, signed_area2};
+use cordon_core::metrics::{Frame, Metrics, OrderChangeKind};
+use cordon_core::Vec2;
+
+/// A small deterministic generator in [0, 1).
+struct Lcg(u64);
+
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+fn edge(f: &[Vec2], a: usize, b: usize) -> Edge {
+    let d = (f[a] - f[b]).norm();
+    Edge {
+        a,
+        b,
+        bounds: EdgeBounds::new(d, 0.5 * d, 2.0 * d).unwrap(),
+    }
+}
+
+/// Feeds `frames` (positions per instant, `dt` apart) to fresh metrics,
+/// telling them each step's largest displacement when `bounded`.
+fn observe(f: &Formation, frames: &[Vec<Vec2>], target: &[Vec2], dt: f64, bounded: bool) -> Metrics {
+    let n = f.len();
+    let mut m = Metrics::new(f);
+    let commands = vec![Vec2::zeros(); n];
+    let edge_d = vec![0.0; f.edges().len()];
+    let target_d = vec![0.0; n];
+    for (i, p) in frames.iter().enumerate() {
+        if bounded && i > 0 {
+            let moved = p
+                .iter()
+                .zip(&frames[i - 1])
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max);
+            m.allow_motion(moved);
+        }
+        let frame = Frame {
+            t: i as f64 * dt,
+            positions: p,
+            commands: &commands,
+            target_position: target[i],
+            target_velocity: Vec2::zeros(),
+            edge_distances: &edge_d,
+            target_distances: &target_d,
+            lyapunov: None,
+            full: i + 1 == frames.len(),
+            applied: i + 1 < frames.len(),
+        };
+        m.observe(f, &frame);
+    }
+    m
+}
+
+/// Agent k of a pentagon of radius 1 at angle 2πk/5 · (1 + s): s = 0 is the
+/// pentagon, s = 1 the star (each agent where the pentagon's second
+/// neighbour was).
+fn folding(s: f64) -> Vec<Vec2> {
+    (0..5)
+        .map(|k| {
+            let th = std::f64::consts::TAU * k as f64 / 5.0 * (1.0 + s);
+            Vec2::new(th.cos(), th.sin())
+        })
+        .collect()
+}
+
+#[test]
+fn order_check_sees_a_ring_folding_into_a_star() {
+    let x0 = folding(0.0);
+    let f = Formation::new(vec![1.0; 5], (0..5).map(|k| edge(&x0, k, (k + 1) % 5)).collect()).unwrap();
+    assert!(
+        f.triangles().is_empty(),
+        "a ring of five has no triangle to watch"
+    );
+    let frames: Vec<Vec<Vec2>> = (0..=100).map(|i| folding(i as f64 / 100.0)).collect();
+    let target = vec![Vec2::zeros(); frames.len()];
+    for bounded in [true, false] {
+        let m = observe(&f, &frames, &target, 0.1, bounded);
+        assert!(!m.cyclic_order_preserved());
+        let c = m.order_change().unwrap();
+        assert_eq!(c.kind, OrderChangeKind::Crossing);
+        assert_eq!(c.agents.len(), 4);
+        assert_eq!(Some(c.time), m.order_changed_at());
+        // The star is reached at s = 1; edges start crossing well before.
+        assert!(c.time > 0.0 && c.time < 10.0, "{}", c.time);
+        // The first instant two edges cross, by brute force.
+        let first = frames.iter().position(|p| any_new_crossing(&f, &x0, p)).unwrap();
+        assert_eq!(c.time, first as f64 * 0.1);
+    }
+}
+
+#[test]
+fn order_check_keeps_a_rotating_ring() {
+    let x0 = folding(0.0);
+    let f = Formation::new(vec![1.0; 5], (0..5).map(|k| edge(&x0, k, (k + 1) % 5)).collect()).unwrap();
+    let frames: Vec<Vec<Vec2>> = (0..=50)
+        .map(|i| {
+            let r = i as f64 * 0.1;
+            x0.iter()
+                .map(|p| Vec2::new(p[0] * r.cos() - p[1] * r.sin(), p[0] * r.sin() + p[1] * r.cos()))
+                .collect()
+        })
+        .collect();
+    let m = observe(&f, &frames, &vec![Vec2::zeros(); frames.len()], 0.1, true);
+    assert!(m.cyclic_order_preserved());
+    assert_eq!(m.order_change(), None);
+}
+
+fn cross(p1: Vec2, p2: Vec2, p3: Vec2, p4: Vec2) -> bool {
+    let o = |a: Vec2, b: Vec2, c: Vec2| orientation_sign(signed_area2(&a, &b, &c));
+    o(p3, p4, p1) * o(p3, p4, p2) < 0 && o(p1, p2, p3) * o(p1, p2, p4) < 0
+}
+
+fn touch(p1: Vec2, p2: Vec2, p3: Vec2, p4: Vec2) -> bool {
+    // Random positions are never collinear: touching is crossing here.
+    cross(p1, p2, p3, p4)
+}
+
+/// Whether two edges sharing no agent, apart at `x0`, cross at `p`.
+fn any_new_crossing(f: &Formation, x0: &[Vec2], p: &[Vec2]) -> bool {
+    let e = f.endpoints();
+    for i in 0..e.len() {
+        for j in i + 1..e.len() {
+            let ([a, b], [c, d]) = (e[i].map(|v| v as usize), e[j].map(|v| v as usize));
+            if a == c || a == d || b == c || b == d {
+                continue;
+            }
+            if !touch(x0[a], x0[b], x0[c], x0[d]) && cross(p[a], p[b], p[c], p[d]) {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+fn any_flip(f: &Formation, x0: &[Vec2], p: &[Vec2]) -> bool {
+    f.triangles().iter().any(|&[i, j, k]| {
+        let s = |x: &[Vec2]| orientation_sign(signed_area2(&x[i as usize], &x[j as usize], &x[k as usize]));
+        s(p) != s(x0)
+    })
+}
+
+/// Agents scattered over a square with random links to near agents, then
+/// shaken by up to `step` per axis per instant.
+fn random_run(seed: u64, n: usize, instants: usize, step: f64) -> (Formation, Vec<Vec<Vec2>>, Vec<Vec2>) {
+    let mut r = Lcg(seed);
+    let side = (n as f64).sqrt() * 2.0;
+    let x0: Vec<Vec2> = (0..n)
+        .map(|_| Vec2::new(r.next() * side, r.next() * side))
+        .collect();
+    let mut edges = Vec::new();
+    for a in 0..n {
+        for b in a + 1..n {
+            if (x0[a] - x0[b]).norm() < 2.5 && r.next() < 0.5 {
+                edges.push(edge(&x0, a, b));
+            }
+        }
+    }
+    let f = Formation::new(vec![1.0; n], edges).unwrap();
+    let mut frames = vec![x0];
+    let mut target = vec![Vec2::new(side / 2.0, side / 2.0)];
+    for _ in 1..instants {
+        let last = frames.last().unwrap();
+        frames.push(
+            last.iter()
+                .map(|p| p + Vec2::new((r.next() - 0.5) * 2.0 * step, (r.next() - 0.5) * 2.0 * step))
+                .collect(),
+        );
+        let t = *target.last().unwrap();
+        target.push(t + Vec2::new((r.next() - 0.5) * step, (r.next() - 0.5) * step));
+    }
+    (f, frames, target)
+}
+
+#[test]
+fn closest_approach_is_the_exact_minimum_over_all_pairs_and_instants() {
+    for (seed, step, bounded) in [(1, 0.05, true), (2, 0.3, true), (3, 0.05, false), (4, 1.0, true)] {
+        let (f, frames, target) = random_run(seed, 150, 60, step);
+        let m = observe(&f, &frames, &target, 0.01, bounded);
+        // Brute force: every pair at every instant, earliest instant first.
+        let mut best = (f64::INFINITY, [0, 0], 0.0);
+        let mut best_target = (f64::INFINITY, 0, 0.0);
+        for (i, p) in frames.iter().enumerate() {
+            for a in 0..p.len() {
+                for b in a + 1..p.len() {
+                    let d = (p[a] - p[b]).norm_squared();
+                    if d < best.0 {
+                        best = (d, [a, b], i as f64 * 0.01);
+                    }
+                }
+                let d = (p[a] - target[i]).norm_squared();
+                if d < best_target.0 {
+                    best_target = (d, a, i as f64 * 0.01);
+                }
+            }
+        }
+        let c = m.closest_approach().unwrap();
+        assert_eq!(c.distance, best.0.sqrt(), "seed {seed}");
+        assert_eq!(c.agents, best.1, "seed {seed}");
+        assert_eq!(c.time, best.2, "seed {seed}");
+        let t = m.closest_to_target().unwrap();
+        assert_eq!(
+            (t.distance, t.agent, t.time),
+            (best_target.0.sqrt(), best_target.1, best_target.2)
+        );
+        if bounded && step < 0.1 {
+            assert!(
+                m.proximity_builds() < 20,
+                "{} builds for small steps",
+                m.proximity_builds()
+            );
+        }
+    }
+}
+
+#[test]
+fn order_check_agrees_with_brute_force_on_random_formations() {
+    let mut changed = 0;
+    for seed in 10..22 {
+        let (f, frames, target) = random_run(seed, 60, 40, 0.15);
+        let m = observe(&f, &frames, &target, 1.0, true);
+        let x0 = &frames[0];
+        let first = frames
+            .iter()
+            .position(|p| any_flip(&f, x0, p) || any_new_crossing(&f, x0, p));
+        assert_eq!(m.order_changed_at(), first.map(|i| i as f64), "seed {seed}");
+        changed += usize::from(first.is_some());
+    }
+    assert!(
+        changed >= 3,
+        "the shaking changes the order in some runs ({changed})"
+    );
+}
