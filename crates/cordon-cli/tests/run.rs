@@ -940,3 +940,67 @@ fn summary_reports_closest_approaches_order_change_agents_and_collisions() {
     let _ = std::fs::remove_dir_all(&out);
     let _ = std::fs::remove_file(&file);
 }
+
+/// A pentagon of side 2 m around the origin, linked only to its ring
+/// neighbours (no triangle), chasing the target of `hexagon`.
+fn pentagon_ring() -> String {
+    let r = 1.0 / (std::f64::consts::PI / 5.0).sin();
+    let mut s = String::from(
+        "name = \"pentagon-ring\"\nduration = 60.0\nlaw = \"blf\"\n\
+         [control]\ntarget_gain = 0.03\nformation_gain = 0.01\nmax_speed = 3.0\nrate = 200.0\n\
+         [target]\nmotion = \"straight\"\nposition = [8.0, 6.0]\nvelocity = [0.3, 0.15]\n\
+         [output]\nevery = 100\ntimeseries = false\nplots = false\n",
+    );
+    for k in 0..5 {
+        let th = std::f64::consts::TAU * k as f64 / 5.0;
+        s += &format!(
+            "[[agents]]\nid = \"A{}\"\nposition = [{}, {}]\nstandoff = 2.0\n",
+            k + 1,
+            r * th.cos(),
+            r * th.sin()
+        );
+    }
+    for k in 0..5 {
+        s += &format!(
+            "[[edges]]\nbetween = [\"A{}\", \"A{}\"]\ndesired = 2.0\nlower = 1.75\nupper = 2.25\n",
+            k + 1,
+            (k + 1) % 5 + 1
+        );
+    }
+    s
+}
+
+#[test]
+fn compare_reports_a_pentagon_ring_folding_under_qlf_as_order_not_preserved() {
+    let out = scratch("pentagon");
+    let file = std::env::temp_dir().join(format!("cordon-pentagon-{}.toml", std::process::id()));
+    std::fs::write(&file, pentagon_ring()).unwrap();
+    let stdout = run_ok(&["compare", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    // No triangle to watch: only the edge-crossing check can see the fold.
+    assert!(
+        stdout.contains("| cyclic order preserved | yes | no |"),
+        "{stdout}"
+    );
+    let s = json(&out.join("qlf/summary.json"));
+    assert_eq!(s["order_change"]["kind"], "crossing");
+    assert_eq!(s["order_change"]["agents"].as_array().unwrap().len(), 4);
+    assert!(s["order_changed_at"].as_f64().unwrap() > 0.0);
+    let blf = json(&out.join("blf/summary.json"));
+    assert!(blf["order_changed_at"].is_null());
+    assert!(blf["order_change"].is_null());
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_file(&file);
+}
+
+#[test]
+fn an_agent_of_hexagon_passes_about_0_7_m_from_the_target() {
+    let out = scratch("hexagon-target");
+    run_ok(&["run", "hexagon", "--out", out.to_str().unwrap(), "-q"]);
+    let s = json(&out.join("summary.json"));
+    let t = &s["closest_to_target"];
+    let d = t["distance"].as_f64().unwrap();
+    assert!((0.6..0.8).contains(&d), "closest to the target {d} m");
+    assert!(t["time"].as_f64().unwrap() > 0.0);
+    assert!(t["agent"].as_str().unwrap().starts_with('A'));
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -160,3 +160,55 @@ fn ring_step<const EDGE_ONCE: bool>(b: Bencher, n: usize) {
         s.advance(0.01);
     });
 }
+
+/// A whole run of 400 steps at 100 Hz of a ring of 10^5 agents with the
+/// `ring-large` preset's gains (K_T R² = 0.25 /s, K = 0.01, u_max = 3 m/s,
+/// standoff 5 % inside the ring, bounds ±10 %: every agent starts at the
+/// speed limit and the ring contracts without diverging), with all metrics
+/// (`PROXIMITY = true`) or without the proximity pass (closest approach of
+/// two agents and edge crossings). Divide by 4·10^7 for ns per agent-step.
+#[divan::bench(consts = [true, false], sample_count = 3, sample_size = 1)]
+fn ring_stable_run<const PROXIMITY: bool>(b: Bencher) {
+    let n = 100_000;
+    let (p, pairs) = ring(n, 2, 1.0).unwrap();
+    let edges = pairs
+        .into_iter()
+        .map(|(a, b)| {
+            let d = (p[a] - p[b]).norm();
+            Edge {
+                a,
+                b,
+                bounds: EdgeBounds::new(d, 0.9 * d, 1.1 * d).unwrap(),
+            }
+        })
+        .collect();
+    let r = p[0].norm();
+    let f = Formation::new(vec![0.95 * r; n], edges).unwrap();
+    let target = Target::Straight {
+        position: Vec2::zeros(),
+        velocity: Vec2::new(0.5, 0.0),
+    };
+    let law = Blf::new(0.25 / (r * r), 0.01);
+    b.counter(divan::counter::ItemsCount::new(n * 400))
+        .bench_local(|| {
+            let sys = System {
+                formation: &f,
+                target: &target,
+                law: &law,
+                sensing: &Perfect,
+                dynamics: &DYN,
+            };
+            let mut s = Simulator::new(sys, &p).unwrap();
+            s.set_proximity(PROXIMITY);
+            let r = s.run_sampled(100.0, 4.0, 1_000_000, &mut NoRecorder).unwrap();
+            assert_eq!(r.metrics.closest_approach().is_some(), PROXIMITY);
+            if std::env::var_os("CORDON_BENCH_VERBOSE").is_some() {
+                eprintln!(
+                    "builds {} checks {}",
+                    r.metrics.proximity_builds(),
+                    r.metrics.proximity_checks()
+                );
+            }
+            r
+        });
+}

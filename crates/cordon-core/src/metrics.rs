@@ -520,7 +520,7 @@ impl Metrics {
             };
             (
                 triangle,
-                prox.pass(formation, positions, closest2, watching, first),
+                prox.pass(formation, positions, closest2, watching, first, par),
             )
         };
         let mut agents = |par: bool| {
@@ -559,6 +559,14 @@ impl Metrics {
     /// are rebuilt there (exact either way, only slower).
     pub fn allow_motion(&mut self, d: f64) {
         self.proximity.allow_motion(d);
+    }
+
+    /// Turns the proximity pass (closest approach of two agents and edge
+    /// crossings) on, the default, or off; off, [`Self::closest_approach`]
+    /// is `None` and the order check watches triangles only (for measuring
+    /// what the pass costs). Call it before the first instant.
+    pub fn set_proximity(&mut self, on: bool) {
+        self.proximity.set_on(on);
     }
 
     /// Largest |u| applied from the last observed instant on (m/s).
@@ -732,7 +740,7 @@ impl Metrics {
     /// evaluated instants (exact: the minimum of all pair distances at
     /// every instant); `None` with fewer than two agents.
     pub fn closest_approach(&self) -> Option<Closest> {
-        self.closest.found().then(|| Closest {
+        (self.closest.found() && self.proximity.on()).then(|| Closest {
             agents: [self.closest.a as usize, self.closest.b as usize],
             distance: self.closest.d2.sqrt(),
             time: self.closest_t,
@@ -759,6 +767,12 @@ impl Metrics {
     /// How many times the proximity lists were built.
     pub fn proximity_builds(&self) -> usize {
         self.proximity.builds()
+    }
+
+    /// How many times the agents' displacements were measured against the
+    /// proximity lists' skin without a rebuild following.
+    pub fn proximity_checks(&self) -> usize {
+        self.proximity.checks()
     }
 
     /// First instant a distance or a command was NaN or infinite (s).

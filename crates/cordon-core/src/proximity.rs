@@ -1,40 +1,58 @@
 //! Near pairs in space: the closest approach of any two agents (linked or
 //! not) and the crossing of graph edges, without visiting all pairs.
 //!
-//! Both use candidate lists in the manner of Verlet lists. A list is built
+//! Both use candidate lists in the manner of Verlet lists, built together
 //! from a uniform grid (cells sorted by key, neighbouring cells reached
-//! with monotone pointers, O(N log N) for the sort and O(N + pairs) for the
-//! rest) and stays valid while every agent has moved at most a *skin* `s`
-//! since it was built:
+//! with monotone pointers: O(N log N) for the sort and O(N + pairs) for
+//! the rest) at *anchor* positions, with a *skin* `s`. Let `δ_k` be agent
+//! k's displacement since the anchors and `Δ = δ₁ + δ₂` the sum of the
+//! two largest. The lists stay valid while `Δ < 2s`:
 //!
 //! * **agent pairs**: at build time, every unlinked pair closer than
-//!   `c + 2s`, where `c` is the closest approach found so far. A pair that
-//!   later comes closer than the running minimum (at most `c`) was closer
-//!   than `c + 2s` at build time, since each end moved at most `s`. Linked
-//!   pairs are the edges, whose distances the edge pass computes anyway.
-//!   The reported minimum is therefore the exact minimum over the evaluated
-//!   instants of all N(N-1)/2 pair distances.
+//!   `c + 2s`, where `c` is the closest approach found so far. A pair not
+//!   on the list was at least `c + 2s` apart, and its distance has since
+//!   shrunk by at most `δ_i + δ_j ≤ Δ < 2s`: it is still farther than `c`,
+//!   which the running minimum never exceeds, so it cannot be the closest
+//!   pair. Linked pairs are the edges, whose distances the edge pass
+//!   computes anyway. The reported minimum is therefore the exact minimum
+//!   over the evaluated instants of all N(N-1)/2 pair distances.
 //! * **edge pairs** (first two axes): every pair of edges sharing no agent
-//!   whose bounding boxes, each grown by `s`, overlap, and whose segments
-//!   did not intersect at the start. Two segments whose ends each moved at
-//!   most `s` stay within `s` of where they were, so a pair that crosses
-//!   later is on the list.
+//!   whose segments are at most `2s` apart and did not intersect at the
+//!   start (pairs whose bounding boxes, grown by `s`, do not overlap are
+//!   farther than that). Every point of a segment moves at most as far as
+//!   the farther of its ends, and two edges sharing no agent have four
+//!   distinct ends, so the distance of two segments shrinks by at most
+//!   `Δ`. Two segments cross (each one's line strictly separates the
+//!   other's ends) only at distance 0, so a pair off the list cannot cross
+//!   while the list is valid, and a listed pair at distance `d` at the
+//!   build needs only be tested once `Δ ≥ d`: the list is sorted by `d`
+//!   and an instant tests its prefix up to a bound on `Δ`.
 //!
-//! The lists are rebuilt when the motion allowed since the last build
-//! (reported by the simulator, see [`crate::metrics::Metrics::allow_motion`],
-//! plus a bound on rounding) exceeds `s`, and at every instant when no
-//! bound was reported. The agent-pair skin is a quarter of the larger of
-//! `c` and the formation's spacing (its mean edge length, or the mean
-//! spacing over its bounding box when that is smaller); the edge-pair skin
-//! is at least a quarter of the mean edge length, and its list is kept
-//! sorted by segment distance, so an instant checks only the pairs whose
-//! ends have moved far enough to meet. A formation spread evenly gets
-//! near-empty lists, rebuilt about every `s / (max |u| dt)` steps.
-//! Everything is serial and depends
-//! only on the positions, so results do not depend on the thread count.
+//! `Δ` is not recomputed at every instant. The simulator reports a bound on
+//! each step's motion (see [`crate::metrics::Metrics::allow_motion`]); the
+//! bound on `Δ` is the `Δ` measured at the last check plus twice the
+//! motion reported since, plus a bound on rounding. Only when that bound
+//! reaches `2s` (or no motion was reported) are the displacements measured
+//! (O(N)), and only when the measured `Δ` reaches `2s` are the lists
+//! rebuilt. Agents that move together but not far from each other's
+//! anchors (or back and forth) therefore rebuild rarely.
+//!
+//! The skin is half the larger of `c` and the formation's spacing (its
+//! mean edge length, or the mean spacing over its bounding box when that
+//! is smaller), and at least a quarter of the mean edge length. Large
+//! formations build and check in parallel, in blocks of fixed size whose
+//! results are combined in a fixed order (minima tie-broken by agent
+//! indices), so results do not depend on the thread count.
+
+use rayon::prelude::*;
 
 use crate::formation::Formation;
 use crate::geometry::{orientation_sign, Vector};
+
+/// Lists and formations from this size on are built and checked in parallel.
+const PARALLEL_MIN: usize = 8192;
+/// Entries per block of a parallel grid search or pass.
+const BLOCK: usize = 4096;
 
 /// The nearest pair or agent seen at one instant, as a squared distance
 /// (m²) and indices (`a`, `b` agents; or `a` an edge index and `b` unused;
@@ -90,28 +108,46 @@ pub(crate) struct Found {
 /// Scratch of a grid search, kept between builds.
 #[derive(Clone, Debug, Default)]
 struct Grid {
+    /// (cell key, point index), sorted.
     entries: Vec<(u64, u32)>,
-    cells: Vec<[i64; 3]>,
 }
 
 /// Largest number of grid dimensions (agents' axes beyond the third are
 /// left out of the cells; pairs are still filtered on all axes).
 const GRID_DIMS: usize = 3;
+/// Cells per axis, with a margin of one on each side.
+const SIDE: i64 = (1 << 20) + 3;
+
+fn key(c: &[i64; 3]) -> i64 {
+    c[0] + SIDE * (c[1] + SIDE * c[2])
+}
+
+fn unkey(k: u64) -> [i64; 3] {
+    let k = k as i64;
+    [k % SIDE, (k / SIDE) % SIDE, k / (SIDE * SIDE)]
+}
 
 impl Grid {
-    /// Calls `f(i, j)` (i ≠ j, each unordered pair once) for every pair of
-    /// `points` whose cells of side `h` (m) touch: a superset of the pairs
-    /// within `h` of each other along every axis. `K` ≤ 3 axes are used.
-    /// Stops after `limit` pairs; returns whether every pair was visited.
-    fn pairs<const K: usize>(
+    /// Calls `f(acc, i, j)` (i ≠ j, each unordered pair once) for every
+    /// pair of `points` whose cells of side `h` (m) touch: a superset of
+    /// the pairs within `h` of each other along every axis. `K` ≤ 3 axes
+    /// are used. The sorted points are split into blocks of [`BLOCK`], the
+    /// pairs of block `b` go to `accs[b]` (reset by `fresh` first), in an
+    /// order that does not depend on `parallel` or the thread count. Gives
+    /// up after `limit` pairs; returns whether every pair was visited.
+    #[allow(clippy::too_many_arguments)]
+    fn pairs<const K: usize, A: Send + Default>(
         &mut self,
         points: &[[f64; K]],
         h: f64,
         limit: usize,
-        mut f: impl FnMut(u32, u32),
+        parallel: bool,
+        accs: &mut Vec<A>,
+        fresh: impl Fn(&mut A) + Sync,
+        f: impl Fn(&mut A, u32, u32) + Sync,
     ) -> bool {
-        let mut visited = 0usize;
         let n = points.len();
+        accs.truncate(0);
         if n < 2 {
             return true;
         }
@@ -135,7 +171,6 @@ impl Grid {
             // All points coincide, or positions are not finite: one cell.
             h = f64::INFINITY;
         }
-        const SIDE: i64 = (1 << 20) + 3;
         let cell = |p: &[f64; K], a: usize| -> i64 {
             if h.is_infinite() {
                 return 1;
@@ -143,89 +178,192 @@ impl Grid {
             // NaN casts to 0; the clamp keeps keys in range for any input.
             (((p[a] - lo[a]) / h).floor() as i64 + 1).clamp(0, SIDE - 1)
         };
-        let key = |c: &[i64; 3]| -> u64 { (c[0] + SIDE * (c[1] + SIDE * c[2])) as u64 };
+        let entry = |i: usize, e: &mut (u64, u32)| {
+            let mut c = [0i64; 3];
+            for (a, v) in c.iter_mut().enumerate().take(k) {
+                *v = cell(&points[i], a);
+            }
+            *e = (key(&c) as u64, i as u32);
+        };
         self.entries.clear();
-        self.cells.clear();
-        for (i, p) in points.iter().enumerate() {
-            let mut c = [0i64; 3];
-            for (a, v) in c.iter_mut().enumerate().take(k) {
-                *v = cell(p, a);
+        self.entries.resize(n, (0, 0));
+        let parallel = parallel && n >= PARALLEL_MIN;
+        if parallel {
+            self.entries
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(i, e)| entry(i, e));
+            // The entries are distinct: the order is the same however sorted.
+            self.entries.par_sort_unstable();
+        } else {
+            for (i, e) in self.entries.iter_mut().enumerate() {
+                entry(i, e);
             }
-            self.entries.push((key(&c), i as u32));
+            self.entries.sort_unstable();
         }
-        self.entries.sort_unstable();
-        for &(_, i) in &self.entries {
-            let p = &points[i as usize];
-            let mut c = [0i64; 3];
-            for (a, v) in c.iter_mut().enumerate().take(k) {
-                *v = cell(p, a);
-            }
-            self.cells.push(c);
-        }
-        // One monotone pointer per row of neighbouring cells (rows run
-        // along axis 0): 3^(k-1) of them.
-        let rows: usize = 3usize.pow(k.saturating_sub(1) as u32);
-        let mut ptr = [0usize; 9];
-        for p in 0..n {
-            let c = self.cells[p];
-            for (r, q0) in ptr.iter_mut().enumerate().take(rows) {
-                let mut lo_c = c;
-                let mut rr = r;
-                for v in lo_c.iter_mut().take(k).skip(1) {
-                    *v += (rr % 3) as i64 - 1;
-                    rr /= 3;
-                }
-                let mut hi_c = lo_c;
-                lo_c[0] -= 1;
-                hi_c[0] += 1;
-                let (kl, kh) = (key(&lo_c), key(&hi_c));
-                while *q0 < n && self.entries[*q0].0 < kl {
-                    *q0 += 1;
-                }
-                let mut q = *q0;
-                while q < n && self.entries[q].0 <= kh {
-                    if q > p {
-                        visited += 1;
-                        if visited > limit {
-                            return false;
-                        }
-                        f(self.entries[p].1, self.entries[q].1);
-                    }
-                    q += 1;
-                }
-            }
-        }
-        true
+        let blocks = n.div_ceil(BLOCK);
+        accs.resize_with(blocks, A::default);
+        let entries = &self.entries[..];
+        let run = |b: usize, acc: &mut A| {
+            fresh(acc);
+            block(entries, k, b * BLOCK, ((b + 1) * BLOCK).min(n), limit, acc, &f)
+        };
+        let visited: usize = if parallel {
+            accs.par_iter_mut()
+                .enumerate()
+                .map(|(b, acc)| run(b, acc))
+                .reduce(|| 0, usize::saturating_add)
+        } else {
+            accs.iter_mut()
+                .enumerate()
+                .map(|(b, acc)| run(b, acc))
+                .fold(0, usize::saturating_add)
+        };
+        visited <= limit
     }
 }
 
+/// The pairs of the sorted `entries` from `p0` to `p1` (the first of each
+/// pair there) for [`Grid::pairs`]; returns how many were visited (more
+/// than `limit` if it gave up).
+fn block<A>(
+    entries: &[(u64, u32)],
+    k: usize,
+    p0: usize,
+    p1: usize,
+    limit: usize,
+    acc: &mut A,
+    f: &impl Fn(&mut A, u32, u32),
+) -> usize {
+    let n = entries.len();
+    let mut visited = 0usize;
+    // One monotone pointer per row of neighbouring cells (rows run along
+    // axis 0): 3^(k-1) of them; a key's neighbours' keys are the key plus
+    // fixed offsets, so they grow with it.
+    let rows: usize = 3usize.pow(k.saturating_sub(1) as u32);
+    let bounds = |c: &[i64; 3], r: usize| {
+        let mut lo_c = *c;
+        let mut rr = r;
+        for v in lo_c.iter_mut().take(k).skip(1) {
+            *v += (rr % 3) as i64 - 1;
+            rr /= 3;
+        }
+        let mut hi_c = lo_c;
+        lo_c[0] -= 1;
+        hi_c[0] += 1;
+        (key(&lo_c) as u64, key(&hi_c) as u64)
+    };
+    let mut ptr = [0usize; 9];
+    if p0 < p1 {
+        let c = unkey(entries[p0].0);
+        for (r, q0) in ptr.iter_mut().enumerate().take(rows) {
+            let (kl, _) = bounds(&c, r);
+            *q0 = entries.partition_point(|e| e.0 < kl);
+        }
+    }
+    for p in p0..p1 {
+        let c = unkey(entries[p].0);
+        for (r, q0) in ptr.iter_mut().enumerate().take(rows) {
+            let (kl, kh) = bounds(&c, r);
+            while *q0 < n && entries[*q0].0 < kl {
+                *q0 += 1;
+            }
+            let mut q = (*q0).max(p + 1);
+            while q < n && entries[q].0 <= kh {
+                visited += 1;
+                if visited > limit {
+                    return visited;
+                }
+                f(acc, entries[p].1, entries[q].1);
+                q += 1;
+            }
+        }
+    }
+    visited
+}
+
 /// The candidate lists and their validity.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub(crate) struct Proximity {
+    /// Whether the pass runs at all (see [`crate::metrics::Metrics::set_proximity`]).
+    on: bool,
     built: bool,
+    /// Whether the edge-pair list was built with the agent-pair list.
     edges_built: bool,
-    /// Motion allowed since the last build of each list (m), including rounding.
+    skin: f64,
+    /// Positions at the last build, `dims` per agent (m).
+    anchor: Vec<f64>,
+    /// `Δ` measured at the last check (m), from the reference motion then fitted.
+    measured: f64,
+    /// The reference motion's scale, `λ` (1 at a build).
+    lambda: f64,
+    /// The running closest approach at the build, `c` (m).
+    c_build: f64,
+    /// Mean of the anchors (`dims` values) and the sum of their squared
+    /// distances to it (m²).
+    anchor_mean: Vec<f64>,
+    anchor_var: f64,
+    /// Per-block sums of a fit, `dims + 1` values per block.
+    fit_blocks: Vec<f64>,
+    /// Motion reported since the last check, rounding included (m).
     moved: f64,
-    edges_moved: f64,
-    edge_skin: f64,
     /// Whether a motion bound was reported since the previous instant.
     bounded: bool,
-    skin: f64,
-    /// Largest coordinate at the last build (m): scales the rounding bound.
+    /// Largest coordinate plus the cut-off at the last build (m): scales
+    /// the rounding bounds.
     scale: f64,
     pairs: Vec<[u32; 2]>,
     /// Watched edge pairs with their segment distance at the build (m),
-    /// nearest first: a pair cannot cross before its ends moved half that.
+    /// nearest first.
     edge_pairs: Vec<(f64, [u32; 2])>,
-    /// Edge pairs (smaller index first, packed) whose segments intersected
-    /// at the start, sorted.
-    initial_crossings: Vec<u64>,
+    /// Edge pairs whose segments intersected at the start: for edge `e`,
+    /// the larger edges `initial_with[initial_at[e]..initial_at[e + 1]]`.
+    initial_at: Vec<u32>,
+    initial_with: Vec<u32>,
     grid: Grid,
     points: Vec<[f64; 3]>,
     midpoints: Vec<[f64; 2]>,
+    pair_blocks: Vec<Vec<[u32; 2]>>,
+    edge_blocks: Vec<(Vec<(f64, [u32; 2])>, Vec<u64>)>,
+    min_blocks: Vec<f64>,
     builds: usize,
+    checks: usize,
     /// The crossing check was given up (see [`CROSSING_BUDGET`]).
     crossings_off: bool,
+}
+
+impl Default for Proximity {
+    fn default() -> Self {
+        Self {
+            on: true,
+            built: false,
+            edges_built: false,
+            skin: 0.0,
+            anchor: Vec::new(),
+            measured: 0.0,
+            lambda: 1.0,
+            c_build: 0.0,
+            anchor_mean: Vec::new(),
+            anchor_var: 0.0,
+            fit_blocks: Vec::new(),
+            moved: 0.0,
+            bounded: false,
+            scale: 0.0,
+            pairs: Vec::new(),
+            edge_pairs: Vec::new(),
+            initial_at: Vec::new(),
+            initial_with: Vec::new(),
+            grid: Grid::default(),
+            points: Vec::new(),
+            midpoints: Vec::new(),
+            pair_blocks: Vec::new(),
+            edge_blocks: Vec::new(),
+            min_blocks: Vec::new(),
+            builds: 0,
+            checks: 0,
+            crossings_off: false,
+        }
+    }
 }
 
 /// The edge-crossing check visits at most this many candidate edge pairs
@@ -309,31 +447,54 @@ fn linked(f: &Formation, i: u32, j: u32) -> bool {
     f.neighbour_ids(i as usize).contains(&j)
 }
 
+/// The two largest of `a` and `b`'s pairs, largest first.
+fn top2(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    if b.0 > a.0 {
+        (b.0, a.0.max(b.1))
+    } else {
+        (a.0, a.1.max(b.0))
+    }
+}
+
 impl Proximity {
     /// Bytes held.
     pub(crate) fn memory_bytes(&self) -> usize {
         self.pairs.capacity() * 8
             + self.edge_pairs.capacity() * 16
-            + self.initial_crossings.capacity() * 8
+            + (self.initial_at.capacity() + self.initial_with.capacity()) * 4
+            + self.anchor.capacity() * 8
             + self.grid.entries.capacity() * 16
-            + self.grid.cells.capacity() * 24
             + self.points.capacity() * 24
             + self.midpoints.capacity() * 16
+            + self.pair_blocks.iter().map(|b| b.capacity() * 8).sum::<usize>()
+            + self
+                .edge_blocks
+                .iter()
+                .map(|b| b.0.capacity() * 16 + b.1.capacity() * 8)
+                .sum::<usize>()
+    }
+
+    /// Turns the pass on (the default) or off.
+    pub(crate) fn set_on(&mut self, on: bool) {
+        self.on = on;
+    }
+
+    /// Whether the pass runs.
+    pub(crate) fn on(&self) -> bool {
+        self.on
     }
 
     /// Every agent moved at most `d` (m) since the previous instant.
     pub(crate) fn allow_motion(&mut self, d: f64) {
         // Each coordinate of x + u dt is rounded once: within an ulp of the
         // largest coordinate, bounded here with room to spare.
-        let step = d + 16.0 * f64::EPSILON * (self.scale + self.skin.max(self.edge_skin) + d);
-        self.moved += step;
-        self.edges_moved += step;
+        self.moved += d + 16.0 * f64::EPSILON * (self.scale + d);
         self.bounded = d.is_finite();
     }
 
     /// Whether edge crossings were checked over the whole run.
     pub(crate) fn crossings_checked(&self) -> bool {
-        !self.crossings_off
+        self.on && !self.crossings_off
     }
 
     /// Times the lists were built.
@@ -341,10 +502,115 @@ impl Proximity {
         self.builds
     }
 
+    /// Times the displacements were measured without a rebuild following.
+    pub(crate) fn checks(&self) -> usize {
+        self.checks
+    }
+
+    /// A bound on the rounding of the distances and displacements compared
+    /// against the skin (m).
+    fn slack(&self) -> f64 {
+        64.0 * f64::EPSILON * self.scale
+    }
+
+    /// Fits the reference motion `x ↦ m + λ (a - ā)` (ā the anchors' mean,
+    /// m the agents' mean, λ the least-squares scale, 1 if that is not
+    /// positive and finite) and returns λ and the two largest displacements
+    /// from it (m), largest first; a non-finite one counts as infinite.
+    /// Sums are taken per block of [`BLOCK`] agents and the blocks added in
+    /// order, so the result does not depend on `parallel` or the thread count.
+    fn displacements<const D: usize>(&mut self, positions: &[Vector<D>], parallel: bool) -> (f64, f64, f64) {
+        let n = positions.len();
+        let parallel = parallel && n >= PARALLEL_MIN;
+        let (anchor, am) = (&self.anchor, &self.anchor_mean);
+        let sums = |k0: usize, p: &[Vector<D>], out: &mut [f64]| {
+            out.fill(0.0);
+            for (k, x) in p.iter().enumerate() {
+                let a = &anchor[(k0 + k) * D..(k0 + k + 1) * D];
+                for i in 0..D {
+                    out[i] += x[i];
+                    out[D] += (a[i] - am[i]) * x[i];
+                }
+            }
+        };
+        self.fit_blocks.clear();
+        self.fit_blocks.resize(n.div_ceil(BLOCK) * (D + 1), 0.0);
+        if parallel {
+            self.fit_blocks
+                .par_chunks_mut(D + 1)
+                .zip(positions.par_chunks(BLOCK))
+                .enumerate()
+                .for_each(|(c, (out, p))| sums(c * BLOCK, p, out));
+        } else {
+            for (c, (out, p)) in self
+                .fit_blocks
+                .chunks_mut(D + 1)
+                .zip(positions.chunks(BLOCK))
+                .enumerate()
+            {
+                sums(c * BLOCK, p, out);
+            }
+        }
+        let mut m = [0.0; D];
+        let mut cross = 0.0;
+        for b in self.fit_blocks.chunks(D + 1) {
+            for i in 0..D {
+                m[i] += b[i];
+            }
+            cross += b[D];
+        }
+        for v in &mut m {
+            *v /= n as f64;
+        }
+        let mut lambda = cross / self.anchor_var;
+        if !(lambda.is_finite() && lambda > 0.0) {
+            lambda = 1.0;
+        }
+        let scan = |k0: usize, p: &[Vector<D>]| {
+            let mut t = (0.0f64, 0.0f64);
+            for (k, x) in p.iter().enumerate() {
+                let a = &anchor[(k0 + k) * D..(k0 + k + 1) * D];
+                let mut s = 0.0;
+                for i in 0..D {
+                    let d = x[i] - m[i] - lambda * (a[i] - am[i]);
+                    s += d * d;
+                }
+                let s = if s.is_nan() { f64::INFINITY } else { s };
+                if s > t.0 {
+                    t = (s, t.0);
+                } else if s > t.1 {
+                    t.1 = s;
+                }
+            }
+            t
+        };
+        let (a, b) = if parallel {
+            positions
+                .par_chunks(BLOCK)
+                .enumerate()
+                .map(|(c, p)| scan(c * BLOCK, p))
+                .reduce(|| (0.0, 0.0), top2)
+        } else {
+            scan(0, positions)
+        };
+        (lambda, a.sqrt(), b.sqrt())
+    }
+
+    /// The bound on `Δ` below which the lists are valid (m): with the
+    /// reference motion of scale λ, a pair at `d` at the build is at least
+    /// `λ d - Δ` apart, so pairs off the list (at least `c + 2s`) stay
+    /// farther than `c` while `Δ < λ (c + 2s) - c`, and edges off the list
+    /// (farther than `2s`) cannot cross while `Δ < 2 λ s`.
+    fn limit(&self) -> f64 {
+        let (l, s, c) = (self.lambda, self.skin, self.c_build);
+        (l * (c + 2.0 * s) - c).min(2.0 * l * s)
+    }
+
     /// One instant at `positions`: rebuilds the lists if needed, then checks
     /// them. `closest2` is the running minimum squared distance before this
     /// instant (m², infinite at first); `watch` whether edge crossings are
-    /// still watched; `first` whether this is the first instant.
+    /// still watched; `first` whether this is the first instant; `parallel`
+    /// whether large lists may split (the result is the same either way).
     pub(crate) fn pass<const D: usize>(
         &mut self,
         f: &Formation,
@@ -352,46 +618,75 @@ impl Proximity {
         closest2: f64,
         watch: bool,
         first: bool,
+        parallel: bool,
     ) -> Found {
-        let stale = first
-            || !self.built
-            || !self.bounded
-            || self.moved.partial_cmp(&self.skin) != Some(std::cmp::Ordering::Less)
-                && self.moved != self.skin;
-        let watch = watch && !self.crossings_off;
-        let edges_stale = watch
-            && (first
-                || !self.edges_built
-                || !self.bounded
-                || self.edges_moved.partial_cmp(&self.edge_skin) != Some(std::cmp::Ordering::Less)
-                    && self.edges_moved != self.edge_skin);
-        self.bounded = false;
-        if stale || edges_stale {
-            self.build(f, positions, closest2, (stale, edges_stale), first);
+        let none = Found {
+            pair: Nearest::above(closest2),
+            crossing: None,
+        };
+        if !self.on {
+            return none;
         }
-        let mut pair = Nearest::above(closest2);
-        for &[i, j] in &self.pairs {
-            let d2 = (positions[i as usize] - positions[j as usize]).norm_squared();
-            if d2 < pair.d2 {
-                pair = Nearest { d2, a: i, b: j };
+        let watch = watch && !self.crossings_off && D >= 2;
+        let mut rebuild = first || !self.built || (watch && !self.edges_built);
+        if !rebuild {
+            let bound = self.measured + 2.0 * self.moved + self.slack();
+            // Measured again from half the limit on: a measurement costs
+            // O(N), a rebuild much more.
+            if !self.bounded || !(bound < 0.5 * self.limit()) {
+                let (lambda, d1, d2) = self.displacements(positions, parallel);
+                self.lambda = lambda;
+                self.measured = d1 + d2;
+                self.moved = 0.0;
+                rebuild = !(self.measured + self.slack() < self.limit());
+                self.checks += usize::from(!rebuild);
             }
         }
-        let mut crossing = None;
-        if watch && D >= 2 {
-            let ends = f.endpoints();
-            let reach = 2.0 * self.edges_moved;
-            for &(dist, [e, g]) in &self.edge_pairs {
-                if dist > reach {
-                    break;
+        self.bounded = false;
+        if rebuild {
+            self.build(f, positions, closest2, watch, first, parallel);
+            if !self.built {
+                return none;
+            }
+        }
+        // A bound on Δ now.
+        let reach = self.measured + 2.0 * self.moved + self.slack();
+        let scan = |ps: &[[u32; 2]]| {
+            let mut near = Nearest::above(closest2);
+            for &[i, j] in ps {
+                let d2 = (positions[i as usize] - positions[j as usize]).norm_squared();
+                if d2 < near.d2 || (d2 == near.d2 && near.found() && (i, j) < (near.a, near.b)) {
+                    near = Nearest { d2, a: i, b: j };
                 }
+            }
+            near
+        };
+        let pair = if parallel && self.pairs.len() >= PARALLEL_MIN {
+            self.pairs
+                .par_chunks(BLOCK)
+                .map(scan)
+                .reduce(|| Nearest::above(closest2), Nearest::nearer)
+        } else {
+            scan(&self.pairs)
+        };
+        let mut crossing = None;
+        if watch && self.edges_built {
+            let ends = f.endpoints();
+            let lambda = self.lambda;
+            let due = self.edge_pairs.partition_point(|&(d, _)| lambda * d <= reach);
+            let test = |&(_, [e, g]): &(f64, [u32; 2])| {
                 let [a, b] = ends[e as usize];
                 let [c, d] = ends[g as usize];
                 let p = |k: u32| plane(&positions[k as usize]);
-                if crosses(&p(a), &p(b), &p(c), &p(d)) {
-                    crossing = Some([e, g]);
-                    break;
-                }
-            }
+                crosses(&p(a), &p(b), &p(c), &p(d))
+            };
+            let due = &self.edge_pairs[..due];
+            let at = if parallel && due.len() >= PARALLEL_MIN {
+                due.par_iter().position_first(test)
+            } else {
+                due.iter().position(test)
+            };
+            crossing = at.map(|k| due[k].1);
         }
         Found { pair, crossing }
     }
@@ -401,21 +696,22 @@ impl Proximity {
         f: &Formation,
         positions: &[Vector<D>],
         closest2: f64,
-        (pairs, edges): (bool, bool),
+        watch: bool,
         first: bool,
+        parallel: bool,
     ) {
         self.builds += 1;
         let n = positions.len();
-        if pairs {
-            self.built = true;
-            self.moved = 0.0;
-            self.pairs.clear();
-        }
-        if edges {
-            self.edges_built = true;
-            self.edges_moved = 0.0;
-            self.edge_pairs.clear();
-        }
+        self.built = true;
+        self.edges_built = false;
+        self.measured = 0.0;
+        self.lambda = 1.0;
+        self.moved = 0.0;
+        self.pairs.clear();
+        self.edge_pairs.clear();
+        self.anchor.clear();
+        self.anchor
+            .extend(positions.iter().flat_map(|p| p.iter().copied()));
         self.points.clear();
         self.points.extend(positions.iter().map(|p| {
             let mut q = [0.0; 3];
@@ -429,14 +725,10 @@ impl Proximity {
         for p in positions {
             scale = scale.max(p.amax());
         }
-        self.scale = scale;
         if !scale.is_finite() || positions.iter().any(|p| !p.iter().all(|v| v.is_finite())) {
             // The run stops at this instant (the edge pass sees it too, or
             // a recorder does); nothing near can be said.
             self.built = false;
-            self.edges_built = false;
-            self.pairs.clear();
-            self.edge_pairs.clear();
             return;
         }
         let mean_edge = if ends.is_empty() {
@@ -450,7 +742,7 @@ impl Proximity {
         // An upper bound on the closest approach.
         let mut c = closest2.sqrt();
         if !c.is_finite() {
-            c = self.upper_bound(positions);
+            c = self.upper_bound(positions, parallel);
         }
         // The length scale of the formation: its mean edge length (a ring's
         // spacing), or the mean spacing over the bounding box when that is
@@ -466,53 +758,110 @@ impl Proximity {
             even
         };
         let mut skin = 0.5 * c.max(spacing);
+        if mean_edge.is_finite() {
+            // Graphs of long edges, whose edge lists cost O(E²) to build,
+            // rebuild rarely.
+            skin = skin.max(0.25 * mean_edge);
+        }
         if !skin.is_finite() || skin <= 0.0 {
             skin = 0.0;
         }
-        // Edge pairs: a skin of at least a quarter of the mean edge length
-        // (pairs closer than twice that are checked at every instant), so
-        // graphs of long edges, whose lists cost O(E²) to build, rebuild rarely.
-        let edge_skin = if mean_edge.is_finite() {
-            skin.max(0.25 * mean_edge)
-        } else {
-            skin
-        };
-        if pairs {
-            self.skin = skin;
-        }
-        if edges {
-            self.edge_skin = edge_skin;
-        }
-        if pairs && n >= 2 && c.is_finite() {
-            let cut = c + 2.0 * skin;
-            let cut2 = cut * cut;
-            let pairs = &mut self.pairs;
-            self.grid.pairs(&self.points, cut, usize::MAX, |i, j| {
-                let (i, j) = (i.min(j), i.max(j));
-                if (positions[i as usize] - positions[j as usize]).norm_squared() < cut2 && !linked(f, i, j) {
-                    pairs.push([i, j]);
-                }
-            });
-        }
-        if edges && D >= 2 && ends.len() >= 2 {
-            let skin = edge_skin;
-            let p = |k: u32| plane(&positions[k as usize]);
-            let mut longest: f64 = 0.0;
-            self.midpoints.clear();
-            for &[a, b] in ends {
-                let (pa, pb) = (p(a), p(b));
-                longest = longest.max((pa[0] - pb[0]).abs()).max((pa[1] - pb[1]).abs());
-                self.midpoints
-                    .push([0.5 * (pa[0] + pb[0]), 0.5 * (pa[1] + pb[1])]);
+        self.skin = skin;
+        self.c_build = if c.is_finite() { c } else { 0.0 };
+        self.anchor_mean.clear();
+        self.anchor_mean.resize(D, 0.0);
+        for p in positions {
+            for (m, v) in self.anchor_mean.iter_mut().zip(p.iter()) {
+                *m += v;
             }
-            // Two boxes grown by s overlap only if their midpoints are within
-            // (longest + 2s) of each other along each axis.
-            let h = longest + 2.0 * skin;
-            let s = skin;
-            let initial = &mut self.initial_crossings;
-            let edge_pairs = &mut self.edge_pairs;
-            let limit = CROSSING_BUDGET * (ends.len() + n);
-            let complete = self.grid.pairs(&self.midpoints, h, limit, |e, g| {
+        }
+        for m in &mut self.anchor_mean {
+            *m /= n as f64;
+        }
+        self.anchor_var = positions
+            .iter()
+            .map(|p| {
+                p.iter()
+                    .zip(&self.anchor_mean)
+                    .map(|(v, m)| (v - m) * (v - m))
+                    .sum::<f64>()
+            })
+            .sum();
+        let cut = c + 2.0 * skin;
+        self.scale = scale + cut;
+        if n >= 2 && c.is_finite() {
+            let cut2 = cut * cut;
+            self.grid.pairs(
+                &self.points,
+                cut,
+                usize::MAX,
+                parallel,
+                &mut self.pair_blocks,
+                Vec::clear,
+                |acc, i, j| {
+                    let (i, j) = (i.min(j), i.max(j));
+                    if (positions[i as usize] - positions[j as usize]).norm_squared() < cut2
+                        && !linked(f, i, j)
+                    {
+                        acc.push([i, j]);
+                    }
+                },
+            );
+            for b in &self.pair_blocks {
+                self.pairs.extend_from_slice(b);
+            }
+        }
+        if watch {
+            if D >= 2 && ends.len() >= 2 {
+                self.build_edges(f, positions, first, parallel);
+            } else {
+                // Nothing to cross.
+                self.edges_built = true;
+            }
+        }
+    }
+
+    /// The edge-pair list (and at the `first` instant, the pairs that
+    /// intersect at the start).
+    fn build_edges<const D: usize>(
+        &mut self,
+        f: &Formation,
+        positions: &[Vector<D>],
+        first: bool,
+        parallel: bool,
+    ) {
+        let n = positions.len();
+        let ends = f.endpoints();
+        let s = self.skin;
+        let p = |k: u32| plane(&positions[k as usize]);
+        let mut longest: f64 = 0.0;
+        self.midpoints.clear();
+        for &[a, b] in ends {
+            let (pa, pb) = (p(a), p(b));
+            longest = longest.max((pa[0] - pb[0]).abs()).max((pa[1] - pb[1]).abs());
+            self.midpoints
+                .push([0.5 * (pa[0] + pb[0]), 0.5 * (pa[1] + pb[1])]);
+        }
+        // Two boxes grown by s overlap only if their midpoints are within
+        // (longest + 2s) of each other along each axis.
+        let h = longest + 2.0 * s;
+        let (at, with) = (&self.initial_at, &self.initial_with);
+        let initial = |e: u32, g: u32| {
+            let e = e as usize;
+            !first && e + 1 < at.len() && with[at[e] as usize..at[e + 1] as usize].contains(&g)
+        };
+        let limit = CROSSING_BUDGET * (ends.len() + n);
+        let complete = self.grid.pairs(
+            &self.midpoints,
+            h,
+            limit,
+            parallel,
+            &mut self.edge_blocks,
+            |acc| {
+                acc.0.clear();
+                acc.1.clear();
+            },
+            |acc, e, g| {
                 let (e, g) = (e.min(g), e.max(g));
                 let [a, b] = ends[e as usize];
                 let [c, d] = ends[g as usize];
@@ -527,38 +876,60 @@ impl Proximity {
                         return;
                     }
                 }
-                if first {
-                    if intersect(&pa, &pb, &pc, &pd) {
-                        initial.push(pack(e, g));
-                        return;
-                    }
-                } else if initial.binary_search(&pack(e, g)).is_ok() {
+                let meet = intersect(&pa, &pb, &pc, &pd);
+                if first && meet {
+                    acc.1.push(pack(e, g));
                     return;
                 }
-                // Segments that do not meet stay apart while their ends
-                // move less than half their distance (with room for rounding).
-                // (Rounding of the distance is covered by the slack
-                // `allow_motion` adds.)
-                let dist = if intersect(&pa, &pb, &pc, &pd) {
+                if initial(e, g) {
+                    return;
+                }
+                let dist = if meet {
                     0.0
                 } else {
                     segment_distance(&pa, &pb, &pc, &pd)
                 };
                 if dist <= 2.0 * s {
-                    edge_pairs.push((dist * (1.0 - 1e-9), [e, g]));
+                    // Shaded down so that the rounding of the distance
+                    // cannot delay a test.
+                    acc.0.push((dist * (1.0 - 1e-9), [e, g]));
                 }
-            });
-            if first {
-                self.initial_crossings.sort_unstable();
-            }
-            if !complete {
-                // Edges much longer than their spacing: Θ(E²) near pairs.
-                self.crossings_off = true;
-                self.edge_pairs.clear();
-            }
-            self.edge_pairs
-                .sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            },
+        );
+        if !complete {
+            // Edges much longer than their spacing: Θ(E²) near pairs.
+            self.crossings_off = true;
+            return;
         }
+        for b in &self.edge_blocks {
+            self.edge_pairs.extend_from_slice(&b.0);
+        }
+        let order = |x: &(f64, [u32; 2]), y: &(f64, [u32; 2])| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1));
+        if parallel && self.edge_pairs.len() >= PARALLEL_MIN {
+            self.edge_pairs.par_sort_unstable_by(order);
+        } else {
+            self.edge_pairs.sort_unstable_by(order);
+        }
+        if first {
+            let mut packed: Vec<u64> = self
+                .edge_blocks
+                .iter()
+                .flat_map(|b| b.1.iter().copied())
+                .collect();
+            packed.sort_unstable();
+            self.initial_at.clear();
+            self.initial_at.resize(ends.len() + 1, 0);
+            for &k in &packed {
+                self.initial_at[(k >> 32) as usize + 1] += 1;
+            }
+            for e in 0..ends.len() {
+                self.initial_at[e + 1] += self.initial_at[e];
+            }
+            self.initial_with.clear();
+            self.initial_with
+                .extend(packed.iter().map(|&k| (k & u64::from(u32::MAX)) as u32));
+        }
+        self.edges_built = true;
     }
 
     /// Mean spacing of `positions` if spread evenly over their bounding box (m).
@@ -582,7 +953,7 @@ impl Proximity {
     /// The distance of some pair of agents, near the closest: a grid search
     /// at the mean spacing, doubled until it finds a pair (m); infinite
     /// with fewer than two agents.
-    fn upper_bound<const D: usize>(&mut self, positions: &[Vector<D>]) -> f64 {
+    fn upper_bound<const D: usize>(&mut self, positions: &[Vector<D>], parallel: bool) -> f64 {
         if positions.len() < 2 {
             return f64::INFINITY;
         }
@@ -592,14 +963,22 @@ impl Proximity {
             return d0;
         }
         for _ in 0..64 {
-            let mut best = f64::INFINITY;
             let h2 = h * h;
-            self.grid.pairs(&self.points, h, usize::MAX, |i, j| {
-                let d2 = (positions[i as usize] - positions[j as usize]).norm_squared();
-                if d2 <= h2 {
-                    best = best.min(d2);
-                }
-            });
+            self.grid.pairs(
+                &self.points,
+                h,
+                usize::MAX,
+                parallel,
+                &mut self.min_blocks,
+                |m| *m = f64::INFINITY,
+                |m, i, j| {
+                    let d2 = (positions[i as usize] - positions[j as usize]).norm_squared();
+                    if d2 <= h2 {
+                        *m = m.min(d2);
+                    }
+                },
+            );
+            let best = self.min_blocks.iter().copied().fold(f64::INFINITY, f64::min);
             if best.is_finite() {
                 return best.sqrt();
             }
@@ -613,20 +992,28 @@ impl Proximity {
 mod tests {
     use super::*;
 
+    /// Every pair within `h` along both axes, by a sweep along the first
+    /// (all pairs of a window sorted by x), sorted.
     fn brute(points: &[[f64; 2]], h: f64) -> Vec<(u32, u32)> {
+        let mut order: Vec<usize> = (0..points.len()).collect();
+        order.sort_by(|&a, &b| points[a][0].total_cmp(&points[b][0]));
         let mut v = Vec::new();
-        for i in 0..points.len() {
-            for j in i + 1..points.len() {
-                if (points[i][0] - points[j][0]).abs() <= h && (points[i][1] - points[j][1]).abs() <= h {
-                    v.push((i as u32, j as u32));
+        for (k, &i) in order.iter().enumerate() {
+            for &j in &order[k + 1..] {
+                if points[j][0] - points[i][0] > h {
+                    break;
+                }
+                if (points[i][1] - points[j][1]).abs() <= h {
+                    v.push((i.min(j) as u32, i.max(j) as u32));
                 }
             }
         }
+        v.sort_unstable();
         v
     }
 
     #[test]
-    fn grid_finds_every_pair_within_the_cell_size_once() {
+    fn grid_finds_every_pair_within_the_cell_size_once_serial_or_parallel() {
         let mut s = 12345u64;
         let mut rnd = || {
             s = s
@@ -634,11 +1021,26 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
-        let points: Vec<[f64; 2]> = (0..400).map(|_| [rnd() * 20.0 - 10.0, rnd() * 5.0]).collect();
+        // More points than a parallel search needs, spread unevenly.
+        let points: Vec<[f64; 2]> = (0..3 * PARALLEL_MIN / 2)
+            .map(|k| {
+                let w = if k % 3 == 0 { 400.0 } else { 100.0 };
+                [rnd() * w - 10.0, rnd() * 20.0]
+            })
+            .collect();
         let mut g = Grid::default();
-        for h in [0.05, 0.3, 1.0, 7.0, 100.0] {
-            let mut found = Vec::new();
-            assert!(g.pairs(&points, h, usize::MAX, |i, j| found.push((i.min(j), i.max(j)))));
+        let mut accs: Vec<Vec<(u32, u32)>> = Vec::new();
+        for h in [0.01, 0.3, 1.5] {
+            assert!(
+                g.pairs(&points, h, usize::MAX, false, &mut accs, Vec::clear, |a, i, j| a
+                    .push((i.min(j), i.max(j))))
+            );
+            let found = accs.concat();
+            assert!(
+                g.pairs(&points, h, usize::MAX, true, &mut accs, Vec::clear, |a, i, j| a
+                    .push((i.min(j), i.max(j))))
+            );
+            assert_eq!(found, accs.concat(), "parallel search differs at h = {h}");
             let mut sorted = found.clone();
             sorted.sort_unstable();
             sorted.dedup();

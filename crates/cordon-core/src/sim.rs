@@ -277,6 +277,8 @@ pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentD
     /// Exact measurements and a pairwise law: each edge's term once.
     edge_once: Option<EdgeOnce<D>>,
     use_edge_once: bool,
+    /// Whether the metrics run their proximity pass.
+    proximity: bool,
 }
 
 /// The edge-once passes split their work into four contiguous blocks per
@@ -399,6 +401,7 @@ where
             pairwise,
             edge_once,
             use_edge_once: sys.formation.edges().len() >= EDGE_ONCE_MIN_EDGES,
+            proximity: true,
             sys,
         })
     }
@@ -415,6 +418,13 @@ where
     /// [`Law::command`] on it); the results are the same bits either way.
     pub fn set_edge_once(&mut self, on: bool) {
         self.use_edge_once = on;
+    }
+
+    /// Turns the metrics' proximity pass (closest approach of two agents,
+    /// edge crossings) on, the default, or off: see
+    /// [`Metrics::set_proximity`]. Everything else is the same bits.
+    pub fn set_proximity(&mut self, on: bool) {
+        self.proximity = on;
     }
 
     /// Whether commands come from the edge-once path (see [`crate::edge_once`]).
@@ -559,7 +569,7 @@ where
             } else {
                 None
             };
-            (triangle, prox.pass(f, positions, closest2, watching, first))
+            (triangle, prox.pass(f, positions, closest2, watching, first, par))
         };
         let ((edges_finite, edge), (triangle, found)) = if parallel {
             rayon::join(|| edge_pass(f, positions, eo, pw, true, Some(ob)), || order(true))
@@ -670,6 +680,7 @@ where
         let every = record_every.max(1);
         let wants = recorder.wants_frames();
         let mut metrics = Metrics::new(self.sys.formation);
+        metrics.set_proximity(self.proximity);
         let start = Instant::now();
         let mut in_recorder = 0.0;
         let fused = self.edge_once();

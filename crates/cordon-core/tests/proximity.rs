@@ -56,6 +56,7 @@ fn observe(f: &Formation, frames: &[Vec<Vec2>], target: &[Vec2], dt: f64, bounde
             lyapunov: None,
             full: i + 1 == frames.len(),
             applied: i + 1 < frames.len(),
+            measured: None,
         };
         m.observe(f, &frame);
     }
@@ -240,4 +241,129 @@ fn order_check_agrees_with_brute_force_on_random_formations() {
         changed >= 3,
         "the shaking changes the order in some runs ({changed})"
     );
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+
+    /// Random small formations shaken by random steps, with and without a
+    /// motion bound: the closest approaches are the brute-force minima over
+    /// all pairs and instants (distance, pair and time), and the order
+    /// changes exactly when brute force over all edge pairs and triangles
+    /// says so.
+    #[test]
+    fn closest_approach_and_order_check_equal_brute_force_on_random_formations(
+        seed in 0u64..1_000_000,
+        n in 2usize..70,
+        step in 0.001f64..1.5,
+        bounded: bool,
+    ) {
+        let (f, frames, target) = random_run(seed, n, 25, step);
+        let m = observe(&f, &frames, &target, 0.5, bounded);
+        let mut best = (f64::INFINITY, [0, 0], 0.0);
+        let mut best_target = (f64::INFINITY, 0, 0.0);
+        for (i, p) in frames.iter().enumerate() {
+            for a in 0..p.len() {
+                for b in a + 1..p.len() {
+                    let d = (p[a] - p[b]).norm_squared();
+                    if d < best.0 {
+                        best = (d, [a, b], i as f64 * 0.5);
+                    }
+                }
+                let d = (p[a] - target[i]).norm_squared();
+                if d < best_target.0 {
+                    best_target = (d, a, i as f64 * 0.5);
+                }
+            }
+        }
+        let c = m.closest_approach().unwrap();
+        proptest::prop_assert_eq!((c.distance, c.agents, c.time), (best.0.sqrt(), best.1, best.2));
+        let t = m.closest_to_target().unwrap();
+        proptest::prop_assert_eq!(
+            (t.distance, t.agent, t.time),
+            (best_target.0.sqrt(), best_target.1, best_target.2)
+        );
+        let x0 = &frames[0];
+        let first = frames
+            .iter()
+            .position(|p| any_flip(&f, x0, p) || any_new_crossing(&f, x0, p));
+        proptest::prop_assert_eq!(m.order_changed_at(), first.map(|i| i as f64 * 0.5));
+    }
+}
+
+#[test]
+fn a_ring_contracting_and_drifting_together_keeps_its_lists_and_its_exact_minimum() {
+    // 300 agents on a circle, linked to ring neighbours, shrinking by 0.2 %
+    // and drifting 0.4 m per instant (each agent moves about as far as the
+    // spacing over the run) with a little jitter: the reference motion
+    // absorbs the common part, so the lists are built once.
+    let n = 300;
+    let r0 = n as f64 / std::f64::consts::TAU;
+    let x0: Vec<Vec2> = (0..n)
+        .map(|k| {
+            let th = std::f64::consts::TAU * k as f64 / n as f64;
+            Vec2::new(r0 * th.cos(), r0 * th.sin())
+        })
+        .collect();
+    let f = Formation::new(vec![1.0; n], (0..n).map(|k| edge(&x0, k, (k + 1) % n)).collect()).unwrap();
+    let mut rng = Lcg(5);
+    let frames: Vec<Vec<Vec2>> = (0..120)
+        .map(|i| {
+            let s = 1.0 - 0.002 * i as f64;
+            x0.iter()
+                .map(|p| p * s + Vec2::new(0.4 * i as f64, 0.0) + Vec2::new(rng.next(), rng.next()) * 1e-3)
+                .collect()
+        })
+        .collect();
+    let target = vec![Vec2::zeros(); frames.len()];
+    let m = observe(&f, &frames, &target, 0.1, true);
+    assert_eq!(m.proximity_builds(), 1, "{} checks", m.proximity_checks());
+    assert!(m.proximity_checks() > 10, "{} checks", m.proximity_checks());
+    let mut best = (f64::INFINITY, [0, 0], 0.0);
+    for (i, p) in frames.iter().enumerate() {
+        for a in 0..n {
+            for b in a + 1..n {
+                let d = (p[a] - p[b]).norm_squared();
+                if d < best.0 {
+                    best = (d, [a, b], i as f64 * 0.1);
+                }
+            }
+        }
+    }
+    let c = m.closest_approach().unwrap();
+    assert_eq!((c.distance, c.agents, c.time), (best.0.sqrt(), best.1, best.2));
+    assert!(m.cyclic_order_preserved());
+}
+
+#[test]
+fn proximity_results_are_the_same_bits_on_one_and_two_threads() {
+    // Enough agents, near pairs and edges for every parallel path.
+    let (f, frames, target) = random_run(77, 9000, 8, 0.4);
+    assert!(f.edges().len() >= 8192, "{} edges", f.edges().len());
+    let bits = |threads: usize, bounded: bool| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let m = pool.install(|| observe(&f, &frames, &target, 0.1, bounded));
+        let c = m.closest_approach().unwrap();
+        let t = m.closest_to_target().unwrap();
+        let o = m.order_change();
+        (
+            [
+                c.distance.to_bits(),
+                c.time.to_bits(),
+                t.distance.to_bits(),
+                t.time.to_bits(),
+            ],
+            (c.agents, t.agent),
+            o.map(|o| (o.time.to_bits(), o.agents)),
+            m.proximity_builds(),
+        )
+    };
+    for bounded in [true, false] {
+        let one = bits(1, bounded);
+        assert!(one.2.is_some(), "the shaking changes the order");
+        assert_eq!(one, bits(2, bounded), "bounded: {bounded}");
+    }
 }
