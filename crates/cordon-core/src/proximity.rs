@@ -28,15 +28,28 @@
 //!   build needs only be tested once `Δ ≥ d`: the list is sorted by `d`
 //!   and an instant tests its prefix up to a bound on `Δ`.
 //!
-//! `Δ` is not recomputed at every instant. The simulator reports a bound on
-//! each step's motion (see [`crate::metrics::Metrics::allow_motion`]); the
-//! bound on `Δ` is the `Δ` measured at the last check plus twice the
-//! motion reported since, plus a bound on rounding. Only when that bound
-//! reaches `2s` (or no motion was reported) are the displacements measured
-//! (O(N)), and only when the measured `Δ` reaches `2s` are the lists
-//! rebuilt. Agents that move together but not far from each other's
-//! anchors (or back and forth) therefore rebuild rarely.
+//! **Common motion.** The displacements are measured from a reference
+//! motion `T(a) = m + λ (a - ā)` fitted to the agents (ā the anchors'
+//! mean, m the agents' mean, λ > 0 a least-squares scale): `δ_k =
+//! |x_k - T(a_k)|`. Since `|T(a_i) - T(a_j)| = λ |a_i - a_j|` and `T` is
+//! affine, every distance above is at least λ times its value at the build
+//! minus `Δ`, so the lists stay valid while `Δ < λ (c + 2s) - c` and
+//! `Δ < 2 λ s`, and a listed edge pair at `d` is tested once `Δ ≥ λ d`.
+//! With λ = 1 and m = ā these are plain displacements; the fit lets a
+//! formation that drifts and contracts together (a ring closing on its
+//! target at the speed limit) keep its lists.
 //!
+//! `Δ` is not measured at every instant. The simulator reports a bound on
+//! each step's motion (see [`crate::metrics::Metrics::allow_motion`]); the
+//! bound on `Δ` is the `Δ` measured at the last check (with `T` then
+//! fitted, kept until the next) plus twice the motion reported since, plus
+//! a bound on rounding. Only when that bound reaches the limit (or no
+//! motion was reported), or when more than N/8 edge pairs would be due,
+//! are the displacements measured (O(N)); the lists are rebuilt when the
+//! measured `Δ` is past half the limit (past the limit when no motion is
+//! reported, as then every instant measures) or still leaves more than N/8
+//! edge pairs due.
+
 //! The skin is half the larger of `c` and the formation's spacing (its
 //! mean edge length, or the mean spacing over its bounding box when that
 //! is smaller), and at least a quarter of the mean edge length. Large
@@ -282,6 +295,16 @@ fn block<A>(
     visited
 }
 
+/// One block's watched edge pairs (segment distance, edges) and, at the
+/// first instant, the packed pairs that intersect.
+type EdgeBlock = (Vec<(f64, [u32; 2])>, Vec<u64>);
+
+/// Whether `a < b` holds (false when either is NaN, so a NaN bound
+/// measures or rebuilds).
+fn below(a: f64, b: f64) -> bool {
+    a.partial_cmp(&b) == Some(std::cmp::Ordering::Less)
+}
+
 /// The candidate lists and their validity.
 #[derive(Clone, Debug)]
 pub(crate) struct Proximity {
@@ -324,7 +347,7 @@ pub(crate) struct Proximity {
     points: Vec<[f64; 3]>,
     midpoints: Vec<[f64; 2]>,
     pair_blocks: Vec<Vec<[u32; 2]>>,
-    edge_blocks: Vec<(Vec<(f64, [u32; 2])>, Vec<u64>)>,
+    edge_blocks: Vec<EdgeBlock>,
     min_blocks: Vec<f64>,
     builds: usize,
     checks: usize,
@@ -596,6 +619,12 @@ impl Proximity {
         (lambda, a.sqrt(), b.sqrt())
     }
 
+    /// How many listed edge pairs are due at a bound `reach` on `Δ` (m).
+    fn due(&self, reach: f64) -> usize {
+        let lambda = self.lambda;
+        self.edge_pairs.partition_point(|&(d, _)| lambda * d <= reach)
+    }
+
     /// The bound on `Δ` below which the lists are valid (m): with the
     /// reference motion of scale λ, a pair at `d` at the build is at least
     /// `λ d - Δ` apart, so pairs off the list (at least `c + 2s`) stay
@@ -631,14 +660,20 @@ impl Proximity {
         let mut rebuild = first || !self.built || (watch && !self.edges_built);
         if !rebuild {
             let bound = self.measured + 2.0 * self.moved + self.slack();
-            // Measured again from half the limit on: a measurement costs
-            // O(N), a rebuild much more.
-            if !self.bounded || !(bound < 0.5 * self.limit()) {
+            // How many edge pairs an instant may test before measuring
+            // (or rebuilding) is cheaper.
+            let budget = (positions.len() / 8).max(256);
+            let crowded = |p: &Self, reach: f64| watch && p.due(reach) > budget;
+            if !self.bounded || !below(bound, self.limit()) || crowded(self, bound) {
                 let (lambda, d1, d2) = self.displacements(positions, parallel);
                 self.lambda = lambda;
                 self.measured = d1 + d2;
                 self.moved = 0.0;
-                rebuild = !(self.measured + self.slack() < self.limit());
+                // With a motion bound, a measurement past half the limit
+                // rebuilds at once: the next would come too soon.
+                let room = if self.bounded { 0.5 } else { 1.0 };
+                let measured = self.measured + self.slack();
+                rebuild = !below(measured, room * self.limit()) || crowded(self, measured);
                 self.checks += usize::from(!rebuild);
             }
         }
@@ -672,8 +707,7 @@ impl Proximity {
         let mut crossing = None;
         if watch && self.edges_built {
             let ends = f.endpoints();
-            let lambda = self.lambda;
-            let due = self.edge_pairs.partition_point(|&(d, _)| lambda * d <= reach);
+            let due = self.due(reach);
             let test = |&(_, [e, g]): &(f64, [u32; 2])| {
                 let [a, b] = ends[e as usize];
                 let [c, d] = ends[g as usize];
