@@ -52,7 +52,7 @@
 
 //! The skin is half the larger of `c` and the formation's spacing (its
 //! mean edge length, or the mean spacing over its bounding box when that
-//! is smaller), and at least a quarter of the mean edge length. Large
+//! is smaller). Large
 //! formations build and check in parallel, in blocks of fixed size whose
 //! results are combined in a fixed order (minima tie-broken by agent
 //! indices), so results do not depend on the thread count.
@@ -792,11 +792,6 @@ impl Proximity {
             even
         };
         let mut skin = 0.5 * c.max(spacing);
-        if mean_edge.is_finite() {
-            // Graphs of long edges, whose edge lists cost O(E²) to build,
-            // rebuild rarely.
-            skin = skin.max(0.25 * mean_edge);
-        }
         if !skin.is_finite() || skin <= 0.0 {
             skin = 0.0;
         }
