@@ -486,7 +486,7 @@ pub fn write_into(log: &Log, stage: &mut Staging) -> Result<(Replayed, String), 
         r.steps,
         num(sc.duration)
     );
-    let _ = writeln!(s, "  {}", app::verdict(r));
+    let _ = writeln!(s, "  {}", app::verdict(sc, r));
     s.push_str(&app::edge_table(sc, r));
     Ok((replayed, s))
 }

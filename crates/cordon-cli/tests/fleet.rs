@@ -12,16 +12,20 @@ use std::path::Path;
 use common::{cordon, scratch};
 
 fn table1_case4(dir: &Path, duration: f64) -> String {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/table1-case4.toml"))
-        .unwrap()
-        .replace("duration = 200.0", &format!("duration = {duration}"));
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scenarios/table1-case4.toml"
+    ))
+    .unwrap()
+    .replace("duration = 200.0", &format!("duration = {duration}"));
     let p = dir.join("t1c4.toml");
     std::fs::write(&p, text).unwrap();
     p.to_str().unwrap().to_string()
 }
 
 fn json(p: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap()
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())))
+        .unwrap()
 }
 
 fn fleet(args: &[&str]) -> std::process::Output {
@@ -33,7 +37,17 @@ fn a_fleet_of_table1_case4_with_20_percent_loss_and_200_ms_delay_keeps_its_bound
     let dir = scratch("fleet-faults");
     let sc = table1_case4(&dir, 40.0);
     let out = dir.join("out");
-    let o = fleet(&[&sc, "--out", out.to_str().unwrap(), "--speed", "4", "--loss", "0.2", "--delay", "200"]);
+    let o = fleet(&[
+        &sc,
+        "--out",
+        out.to_str().unwrap(),
+        "--speed",
+        "4",
+        "--loss",
+        "0.2",
+        "--delay",
+        "200",
+    ]);
     let logs = |name: &str| std::fs::read_to_string(out.join("logs").join(name)).unwrap_or_default();
     assert!(
         o.status.success(),
@@ -46,7 +60,10 @@ fn a_fleet_of_table1_case4_with_20_percent_loss_and_200_ms_delay_keeps_its_bound
     let s = json(&out.join("summary.json"));
     assert_eq!(s["bounds_violated"], false, "{s}");
     let e = &s["edges"][0];
-    assert!(e["min"].as_f64().unwrap() > 0.5 && e["max"].as_f64().unwrap() < 1.2, "{e}");
+    assert!(
+        e["min"].as_f64().unwrap() > 0.5 && e["max"].as_f64().unwrap() < 1.2,
+        "{e}"
+    );
     // The law ran its 40 s at 60 Hz of the world's clock.
     assert!(s["steps"].as_u64().unwrap() > 40 * 55, "{s}");
     let f = json(&out.join("fleet.json"));
@@ -64,7 +81,10 @@ fn a_fleet_of_table1_case4_with_20_percent_loss_and_200_ms_delay_keeps_its_bound
     for v in w["vehicles"].as_array().unwrap() {
         assert!(v["offboard_lost_at"].is_null(), "{v}");
         let rate = v["setpoint_rate"].as_f64().unwrap();
-        assert!(rate > 35.0 && rate < 56.0, "setpoint rate {rate} Hz with 20 % lost");
+        assert!(
+            rate > 35.0 && rate < 56.0,
+            "setpoint rate {rate} Hz with 20 % lost"
+        );
     }
     assert!(out.join("log.mcap").is_file());
 }
@@ -96,10 +116,18 @@ fn a_killed_agent_leaves_its_vehicle_in_hold_and_once_restarted_rejoins_the_form
     let w = json(&out.join("world.json"));
     let a2 = &w["vehicles"][1];
     // COM_OF_LOSS_T after its last setpoint, the world put it in hold...
-    assert!(a2["offboard_lost_at"].as_f64().is_some_and(|t| t > 25.0 && t < 28.0), "{a2}");
+    assert!(
+        a2["offboard_lost_at"]
+            .as_f64()
+            .is_some_and(|t| t > 25.0 && t < 28.0),
+        "{a2}"
+    );
     // ...and the restarted agent took it back to OFFBOARD.
     let again = logs("agent-A2.restart.log");
-    assert!(again.contains("in the air") && again.contains("OFFBOARD at"), "{again}");
+    assert!(
+        again.contains("in the air") && again.contains("OFFBOARD at"),
+        "{again}"
+    );
     let s = json(&out.join("summary.json"));
     assert_eq!(s["bounds_violated"], false, "{s}");
     let f = json(&out.join("fleet.json"));
@@ -122,7 +150,10 @@ fn a_fleet_refuses_unknown_agents_and_bad_times_and_writes_nothing() {
         let o = fleet(&[&sc, "--out", out.to_str().unwrap(), flag, value]);
         assert_eq!(o.status.code(), Some(2), "{flag} {value}");
         let err = String::from_utf8_lossy(&o.stderr);
-        assert!(err.contains(needle) && err.contains(flag), "{flag} {value}: {err}");
+        assert!(
+            err.contains(needle) && err.contains(flag),
+            "{flag} {value}: {err}"
+        );
         assert!(!out.exists(), "{flag} {value} left {}", out.display());
     }
     let o = fleet(&["paper-straight", "--out", out.to_str().unwrap()]);

@@ -900,3 +900,107 @@ fn check_warns_when_the_sampled_target_term_is_too_stiff_and_such_a_ring_diverge
     assert!(!warned);
     assert!(rise < 1e-12, "W rose by {rise}");
 }
+
+#[test]
+fn summary_reports_closest_approaches_order_change_agents_and_collisions() {
+    let out = scratch("closest");
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scenarios/paper-straight.toml"
+    ))
+    .unwrap()
+    .replacen("duration = ", "collision_radius = 1.0\nduration = ", 1);
+    let file = std::env::temp_dir().join(format!("cordon-closest-{}.toml", std::process::id()));
+    std::fs::write(&file, text).unwrap();
+    run_ok(&[
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--law",
+        "qlf",
+        "-q",
+    ]);
+    let s = json(&out.join("summary.json"));
+    let c = &s["closest_approach"];
+    let d = c["distance"].as_f64().unwrap();
+    // The closest pair is at most as far as every edge's nearest instant.
+    for e in s["edges"].as_array().unwrap() {
+        assert!(d <= e["min"].as_f64().unwrap(), "{d} above an edge minimum {e}");
+    }
+    assert_eq!(c["agents"].as_array().unwrap().len(), 2);
+    assert!(c["time"].as_f64().unwrap() >= 0.0);
+    assert_eq!(s["collision"].as_bool().unwrap(), d < 1.0);
+    let t = &s["closest_to_target"];
+    assert!(t["distance"].as_f64().unwrap() >= 0.0 && t["agent"].is_string());
+    // QLF changes the order of paper-straight: A2 crosses the line A1-A3.
+    assert!(s["order_changed_at"].as_f64().is_some());
+    assert_eq!(s["order_change"]["kind"], "triangle");
+    assert_eq!(s["order_change"]["agents"].as_array().unwrap().len(), 3);
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_file(&file);
+}
+
+/// A pentagon of side 2 m around the origin, linked only to its ring
+/// neighbours (no triangle), chasing the target of `hexagon`.
+fn pentagon_ring() -> String {
+    let r = 1.0 / (std::f64::consts::PI / 5.0).sin();
+    let mut s = String::from(
+        "name = \"pentagon-ring\"\nduration = 60.0\nlaw = \"blf\"\n\
+         [control]\ntarget_gain = 0.03\nformation_gain = 0.01\nmax_speed = 3.0\nrate = 200.0\n\
+         [target]\nmotion = \"straight\"\nposition = [8.0, 6.0]\nvelocity = [0.3, 0.15]\n\
+         [output]\nevery = 100\ntimeseries = false\nplots = false\n",
+    );
+    for k in 0..5 {
+        let th = std::f64::consts::TAU * k as f64 / 5.0;
+        s += &format!(
+            "[[agents]]\nid = \"A{}\"\nposition = [{}, {}]\nstandoff = 2.0\n",
+            k + 1,
+            r * th.cos(),
+            r * th.sin()
+        );
+    }
+    for k in 0..5 {
+        s += &format!(
+            "[[edges]]\nbetween = [\"A{}\", \"A{}\"]\ndesired = 2.0\nlower = 1.75\nupper = 2.25\n",
+            k + 1,
+            (k + 1) % 5 + 1
+        );
+    }
+    s
+}
+
+#[test]
+fn compare_reports_a_pentagon_ring_folding_under_qlf_as_order_not_preserved() {
+    let out = scratch("pentagon");
+    let file = std::env::temp_dir().join(format!("cordon-pentagon-{}.toml", std::process::id()));
+    std::fs::write(&file, pentagon_ring()).unwrap();
+    let stdout = run_ok(&["compare", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    // No triangle to watch: only the edge-crossing check can see the fold.
+    assert!(
+        stdout.contains("| cyclic order preserved | yes | no |"),
+        "{stdout}"
+    );
+    let s = json(&out.join("qlf/summary.json"));
+    assert_eq!(s["order_change"]["kind"], "crossing");
+    assert_eq!(s["order_change"]["agents"].as_array().unwrap().len(), 4);
+    assert!(s["order_changed_at"].as_f64().unwrap() > 0.0);
+    let blf = json(&out.join("blf/summary.json"));
+    assert!(blf["order_changed_at"].is_null());
+    assert!(blf["order_change"].is_null());
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_file(&file);
+}
+
+#[test]
+fn an_agent_of_hexagon_passes_about_0_7_m_from_the_target() {
+    let out = scratch("hexagon-target");
+    run_ok(&["run", "hexagon", "--out", out.to_str().unwrap(), "-q"]);
+    let s = json(&out.join("summary.json"));
+    let t = &s["closest_to_target"];
+    let d = t["distance"].as_f64().unwrap();
+    assert!((0.6..0.8).contains(&d), "closest to the target {d} m");
+    assert!(t["time"].as_f64().unwrap() > 0.0);
+    assert!(t["agent"].as_str().unwrap().starts_with('A'));
+    let _ = std::fs::remove_dir_all(&out);
+}
