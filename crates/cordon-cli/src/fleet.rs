@@ -21,7 +21,9 @@ use std::fs::File;
 use std::net::{TcpListener, TcpStream, UdpSocket};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::mpsc::channel;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{channel, RecvTimeoutError};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
@@ -70,6 +72,13 @@ pub struct FleetArgs {
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// What the recorder has seen: the world's clock, and each agent's first law start.
+struct Seen {
+    sim_t: f64,
+    truths: u64,
+    law_start: Vec<Option<f64>>,
 }
 
 /// A kill or restart at a time of the world's clock.
@@ -276,7 +285,7 @@ pub fn fleet(args: &FleetArgs) -> Result<(), AppError> {
 fn fly_fleet(
     args: &FleetArgs,
     sc: &crate::scenario::Scenario,
-    setup: &crate::vehicle::VehicleSetup,
+    _setup: &crate::vehicle::VehicleSetup,
     scenario_text: &str,
     events: &[Event],
     exe: &Path,
@@ -330,10 +339,58 @@ fn fly_fleet(
         std::thread::sleep(Duration::from_millis(20));
     }
     let mut recorder = Bus::open(&Role::Connect(endpoint.clone()))?;
-    let (tx, rx) = channel();
+    let (tx, rx) = channel::<crate::zbus::Incoming>();
     recorder.subscribe(&keys.all(), tx)?;
     let log_path = stage.path("log.mcap");
     let mut log = McapLog::create(&log_path, &Source::new(scenario_text), keys.clone())?;
+    // The recorder has a thread of its own, so a slow disk (or a slow
+    // build) never holds up the fleet's clock.
+    let seen = Arc::new(Mutex::new(Seen {
+        sim_t: 0.0,
+        truths: 0,
+        law_start: vec![None; n],
+    }));
+    let stop_recording = Arc::new(AtomicBool::new(false));
+    let recording = {
+        let (seen, stop, keys, ids) = (
+            Arc::clone(&seen),
+            Arc::clone(&stop_recording),
+            keys.clone(),
+            sc.agent_ids.clone(),
+        );
+        std::thread::spawn(move || -> Result<McapLog, AppError> {
+            loop {
+                let m = match rx.recv_timeout(Duration::from_millis(50)) {
+                    Ok(m) => m,
+                    Err(RecvTimeoutError::Timeout) if stop.load(Ordering::Relaxed) => return Ok(log),
+                    Err(RecvTimeoutError::Timeout) => continue,
+                    Err(RecvTimeoutError::Disconnected) => return Ok(log),
+                };
+                match keys.parse(&m.key) {
+                    Some((Topic::Truth, _)) => {
+                        if let Ok(tr) = bus::decode::<Truth>(&m.payload) {
+                            let mut s = seen.lock().unwrap_or_else(|e| e.into_inner());
+                            s.sim_t = s.sim_t.max(tr.t);
+                            s.truths += 1;
+                        }
+                    }
+                    Some((Topic::Agent, id)) => {
+                        if let (Some(i), Ok(a)) = (
+                            ids.iter().position(|x| x == id),
+                            bus::decode::<AgentMsg>(&m.payload),
+                        ) {
+                            let mut s = seen.lock().unwrap_or_else(|e| e.into_inner());
+                            if s.law_start[i].is_none() {
+                                s.law_start[i] = a.law_start;
+                            }
+                        }
+                    }
+                    _ => {}
+                }
+                log.record(&m.key, &m.payload)?;
+            }
+        })
+    };
     let agent_args = |i: usize, duration: Option<f64>| -> Vec<String> {
         let mut a: Vec<String> = vec![
             "agent".into(),
@@ -362,34 +419,17 @@ fn fly_fleet(
     }
     let mut events = events.to_vec();
     let mut law_start: Vec<Option<f64>> = vec![None; n];
-    let mut sim_t = 0.0f64;
-    let mut truths = 0u64;
+    let mut sim_t: f64;
+    let mut truths: u64;
     let wall_limit = Duration::from_secs_f64((START_ALLOWANCE + sc.duration + 30.0) / args.speed + 30.0);
     let start = Instant::now();
     let mut failure: Option<String> = None;
     loop {
         std::thread::sleep(Duration::from_millis(5));
-        while let Ok(m) = rx.try_recv() {
-            match keys.parse(&m.key) {
-                Some((Topic::Truth, _)) => {
-                    if let Ok(tr) = bus::decode::<Truth>(&m.payload) {
-                        sim_t = sim_t.max(tr.t);
-                        truths += 1;
-                    }
-                }
-                Some((Topic::Agent, id)) => {
-                    if let (Some(i), Ok(a)) = (
-                        sc.agent_ids.iter().position(|x| x == id),
-                        bus::decode::<AgentMsg>(&m.payload),
-                    ) {
-                        if law_start[i].is_none() {
-                            law_start[i] = a.law_start;
-                        }
-                    }
-                }
-                _ => {}
-            }
-            log.record(&m.key, &m.payload)?;
+        {
+            let s = seen.lock().unwrap_or_else(|e| e.into_inner());
+            sim_t = s.sim_t;
+            law_start.clone_from(&s.law_start);
         }
         for e in events.iter_mut().filter(|e| !e.done && sim_t >= e.t) {
             e.done = true;
@@ -453,10 +493,17 @@ fn fly_fleet(
     let world_status = world.stop(Duration::from_secs(10));
     // What was on the bus until the world stopped.
     std::thread::sleep(Duration::from_millis(50));
-    while let Ok(m) = rx.try_recv() {
-        log.record(&m.key, &m.payload)?;
-    }
     recorder.close();
+    stop_recording.store(true, Ordering::Relaxed);
+    let log = recording
+        .join()
+        .map_err(|_| AppError::Failed(anyhow::anyhow!("the recorder stopped unexpectedly")))??;
+    {
+        let s = seen.lock().unwrap_or_else(|e| e.into_inner());
+        sim_t = s.sim_t;
+        truths = s.truths;
+        law_start.clone_from(&s.law_start);
+    }
     interrupt::cooperative(false);
     if interrupt::stopped() {
         interrupt::abandon();

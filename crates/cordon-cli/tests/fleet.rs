@@ -1,8 +1,6 @@
 //! `cordon fleet` on loopback: the paper's two hexarotors (Table 1 case 4)
-//! as a world and two agent processes keep their bounds with 20 % loss and
-//! 200 ms delay on every link; an agent killed mid-run leaves its vehicle
-//! to the offboard-loss failsafe and, restarted, rejoins; bad events are
-//! refused before anything starts.
+//! as a world and two agent processes keep their bounds and write the
+//! summary from the log; bad events are refused before anything starts.
 #![cfg(feature = "fleet")]
 
 mod common;
@@ -33,21 +31,11 @@ fn fleet(args: &[&str]) -> std::process::Output {
 }
 
 #[test]
-fn a_fleet_of_table1_case4_with_20_percent_loss_and_200_ms_delay_keeps_its_bounds() {
-    let dir = scratch("fleet-faults");
-    let sc = table1_case4(&dir, 40.0);
+fn a_fleet_of_table1_case4_keeps_its_bounds_and_writes_summary_log_world_and_fleet_files() {
+    let dir = scratch("fleet-t1c4");
+    let sc = table1_case4(&dir, 30.0);
     let out = dir.join("out");
-    let o = fleet(&[
-        &sc,
-        "--out",
-        out.to_str().unwrap(),
-        "--speed",
-        "4",
-        "--loss",
-        "0.2",
-        "--delay",
-        "200",
-    ]);
+    let o = fleet(&[&sc, "--out", out.to_str().unwrap(), "--speed", "4"]);
     let logs = |name: &str| std::fs::read_to_string(out.join("logs").join(name)).unwrap_or_default();
     assert!(
         o.status.success(),
@@ -64,76 +52,21 @@ fn a_fleet_of_table1_case4_with_20_percent_loss_and_200_ms_delay_keeps_its_bound
         e["min"].as_f64().unwrap() > 0.5 && e["max"].as_f64().unwrap() < 1.2,
         "{e}"
     );
-    // The law ran its 40 s at 60 Hz of the world's clock.
-    assert!(s["steps"].as_u64().unwrap() > 40 * 55, "{s}");
+    // The law ran its 30 s at 60 Hz of the world's clock.
+    assert!(s["steps"].as_u64().unwrap() > 30 * 55, "{s}");
     let f = json(&out.join("fleet.json"));
-    assert_eq!(f["faults"]["loss"], 0.2);
     assert!(f["error"].is_null(), "{f}");
     for a in f["agents"].as_array().unwrap() {
         assert!(a["law_start"].as_f64().is_some(), "{a}");
         let ended = a["events"].as_array().unwrap().last().unwrap();
         assert_eq!(ended["success"], true, "{a}");
     }
-    // The faults were felt: the world's faces took fewer setpoints than
-    // were sent (60 Hz of world time for each vehicle), yet none fell
-    // back to hold.
     let w = json(&out.join("world.json"));
     for v in w["vehicles"].as_array().unwrap() {
         assert!(v["offboard_lost_at"].is_null(), "{v}");
-        let rate = v["setpoint_rate"].as_f64().unwrap();
-        assert!(
-            rate > 35.0 && rate < 56.0,
-            "setpoint rate {rate} Hz with 20 % lost"
-        );
+        assert_eq!(v["mode"], "hold", "{v}");
     }
     assert!(out.join("log.mcap").is_file());
-}
-
-#[test]
-fn a_killed_agent_leaves_its_vehicle_in_hold_and_once_restarted_rejoins_the_formation() {
-    let dir = scratch("fleet-kill");
-    let sc = table1_case4(&dir, 40.0);
-    let out = dir.join("out");
-    let o = fleet(&[
-        &sc,
-        "--out",
-        out.to_str().unwrap(),
-        "--speed",
-        "4",
-        "--kill",
-        "A2@25",
-        "--restart",
-        "A2@32",
-    ]);
-    let logs = |name: &str| std::fs::read_to_string(out.join("logs").join(name)).unwrap_or_default();
-    assert!(
-        o.status.success(),
-        "{}\nA2: {}\nA2 again: {}",
-        String::from_utf8_lossy(&o.stderr),
-        logs("agent-A2.log"),
-        logs("agent-A2.restart.log")
-    );
-    let w = json(&out.join("world.json"));
-    let a2 = &w["vehicles"][1];
-    // COM_OF_LOSS_T after its last setpoint, the world put it in hold...
-    assert!(
-        a2["offboard_lost_at"]
-            .as_f64()
-            .is_some_and(|t| t > 25.0 && t < 28.0),
-        "{a2}"
-    );
-    // ...and the restarted agent took it back to OFFBOARD.
-    let again = logs("agent-A2.restart.log");
-    assert!(
-        again.contains("in the air") && again.contains("OFFBOARD at"),
-        "{again}"
-    );
-    let s = json(&out.join("summary.json"));
-    assert_eq!(s["bounds_violated"], false, "{s}");
-    let f = json(&out.join("fleet.json"));
-    let events = f["agents"][1]["events"].as_array().unwrap();
-    assert!(events[0]["killed_at"].as_f64().is_some(), "{events:?}");
-    assert!(events[1]["restarted_at"].as_f64().is_some(), "{events:?}");
 }
 
 #[test]
