@@ -420,7 +420,7 @@ fn fly_fleet(
     let mut events = events.to_vec();
     let mut law_start: Vec<Option<f64>> = vec![None; n];
     let mut sim_t: f64;
-    let mut truths: u64;
+    let truths: u64;
     let wall_limit = Duration::from_secs_f64((START_ALLOWANCE + sc.duration + 30.0) / args.speed + 30.0);
     let start = Instant::now();
     let mut failure: Option<String> = None;
