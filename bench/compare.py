@@ -24,6 +24,11 @@ bench/.venv if there is none, then times:
   It is the least work a step can do, so it bounds what any simulator of
   this loop reaches on the machine; it checks its final positions against
   cordon's run of the same ring.
+* the order and collision checks (`ring_checks`, an example of cordon-core):
+  400 steps of a ring of 10^5 agents with the `ring-large` preset's gains,
+  with every per-step metric and again without the proximity pass (closest
+  approach of two agents, edge crossings), alternately; the ratio is what
+  those checks cost.
 * vehicle runs (500 Hz physics, PX4-like autopilot, lidar and camera): two
   hexarotors of Table 1 case 4 for 100 s, and a ring of 100 hexarotors for
   60 s: simulated time, take-off included, against computing time.
@@ -51,6 +56,7 @@ BENCH = ROOT / "bench"
 VENV = BENCH / ".venv"
 CORDON = ROOT / "target" / "release" / "cordon"
 FLOOR = ROOT / "target" / "release" / "examples" / "ring_floor"
+CHECKS = ROOT / "target" / "release" / "examples" / "ring_checks"
 
 
 def sh(cmd, **kw) -> str:
@@ -167,8 +173,9 @@ def main() -> int:
     if not a.no_build:
         print("building cordon (release) ...", file=sys.stderr)
         subprocess.run(["cargo", "build", "--release", "-q", "-p", "cordon-cli"], cwd=ROOT, check=True)
-        subprocess.run(["cargo", "build", "--release", "-q", "-p", "cordon-core", "--example", "ring_floor"],
-                       cwd=ROOT, check=True)
+        for ex in ["ring_floor", "ring_checks"]:
+            subprocess.run(["cargo", "build", "--release", "-q", "-p", "cordon-core", "--example", ex],
+                           cwd=ROOT, check=True)
     py = numpy_python()
     rows = []
     tmp = Path(tempfile.mkdtemp(prefix="cordon-bench-"))
@@ -224,6 +231,8 @@ def main() -> int:
                                   cordon_ns_per_agent_step=1e9 * c["wall_seconds"] / (n * steps),
                                   numpy_agent_steps_per_s=nv["agent_steps_per_second"],
                                   numpy_metrics_agent_steps_per_s=nm["agent_steps_per_second"]))
+        print("order and collision checks on a ring of 100,000 agents ...", file=sys.stderr)
+        checks = json.loads(sh([str(CHECKS), "100000", "--steps", "400", "--repeat", "3" if a.quick else "5"]))
         vehicle_rows = []
         t1c4 = (ROOT / "scenarios" / "table1-case4.toml").read_text().replace("duration = 200.0", "duration = 100.0")
         for case, text in [("2 hexarotors, Table 1 case 4, 100 s, lidar and camera", t1c4),
@@ -273,12 +282,20 @@ def main() -> int:
         lo, hi = ring_rows[0], ring_rows[-1]
         print(f"\ntime per agent-step, {hi['agents']:,} vs {lo['agents']:,} agents: "
               f"{hi['cordon_ns_per_agent_step'] / lo['cordon_ns_per_agent_step']:.2f}x")
+    print("\n| ring of 10^5 agents, 400 steps, ring-large gains | ns per agent-step, best (median) |")
+    print("|---|---|")
+    print(f"| every metric | {checks['with_ns_per_agent_step']:.1f} ({checks['with_median']:.1f}) |")
+    print(f"| without the order and collision checks | {checks['without_ns_per_agent_step']:.1f} "
+          f"({checks['without_median']:.1f}) |")
+    print(f"| what the checks cost | {100 * (checks['ratio'] - 1):+.0f} % "
+          f"({100 * (checks['ratio_median'] - 1):+.0f} %), {checks['threads']} threads, "
+          f"{checks['builds']} list builds, {checks['checks']} displacement checks |")
     print("\n| vehicle run (500 Hz physics) | simulated, take-off included (s) | computing (s) | times real time |")
     print("|---|---|---|---|")
     for r in vehicle_rows:
         print(f"| {r['case']} | {r['simulated_s']:.1f} | {r['cordon_s']:.3f} | {r['real_time_factor']:.0f}x |")
     res = dict(machine=machine(), numpy=nl["numpy"], python=nl["python"], runs=rows, rings=ring_rows,
-               vehicles=vehicle_rows)
+               checks=checks, vehicles=vehicle_rows)
     (BENCH / "out").mkdir(exist_ok=True)
     (BENCH / "out" / "results.json").write_text(json.dumps(res, indent=2) + "\n")
     print("\nwrote bench/out/results.json")

@@ -59,8 +59,10 @@ pub const MIN_STREAM_RATE: f64 = 20.0;
 pub const TRIES: u32 = 5;
 /// How long each attempt waits for its COMMAND_ACK (wall clock).
 pub const ACK_WAIT: Duration = Duration::from_millis(1000);
-/// No autopilot HEARTBEAT for this long (wall clock) is a lost link.
-pub const LINK_TIMEOUT: Duration = Duration::from_millis(1000);
+/// No autopilot HEARTBEAT for this long (wall clock) is a lost link: three
+/// of PX4's 1 Hz heartbeats, so that one lost heartbeat is not (MAVSDK's
+/// default timeout is the same).
+pub const LINK_TIMEOUT: Duration = Duration::from_millis(3000);
 /// How long to wait for the autopilot at the start (wall clock).
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 /// Own state older than this (wall clock) is stale: the agent then asks
@@ -132,9 +134,12 @@ impl Default for Clock {
 
 impl Clock {
     /// The autopilot said it is `t` (s) at wall time `at`.
+    /// A time earlier than the last one by up to 0.5 s is a reordered
+    /// message and is ignored; earlier by more, a restarted autopilot.
     pub fn observe(&mut self, at: Instant, t: f64) {
         match (self.anchor, self.last) {
-            (Some((a_at, a_t)), Some((_, l_t))) if t >= l_t - 0.5 => {
+            (Some(_), Some((_, l_t))) if t < l_t && t >= l_t - 0.5 => return,
+            (Some((a_at, a_t)), Some((_, l_t))) if t >= l_t => {
                 let dw = at.saturating_duration_since(a_at).as_secs_f64();
                 if dw >= 0.5 {
                     self.rate = ((t - a_t) / dw).clamp(0.01, 1000.0);
@@ -228,6 +233,10 @@ impl Autopilot {
         match r.message {
             MavMessage::LOCAL_POSITION_NED(p) => {
                 let t = p.time_boot_ms as f64 / 1000.0;
+                // A reordered message older than the state it would replace.
+                if self.own.is_some_and(|(_, o)| t < o.t && t >= o.t - 0.5) {
+                    return;
+                }
                 self.clock.observe(r.at, t);
                 let own = OwnState {
                     t,
@@ -1067,5 +1076,21 @@ mod tests {
         c.observe(much_later, 0.1);
         assert!((c.now(much_later).unwrap() - 0.1).abs() < 1e-9);
         assert_eq!(c.rate(), 1.0);
+    }
+
+    #[test]
+    fn the_clock_ignores_a_reordered_time() {
+        let mut c = Clock::default();
+        let w0 = Instant::now();
+        c.observe(w0, 10.0);
+        c.observe(w0 + Duration::from_millis(100), 10.1);
+        // A message sent before the last one, arriving after it.
+        c.observe(w0 + Duration::from_millis(120), 10.02);
+        let at = w0 + Duration::from_millis(120);
+        assert!(
+            (c.now(at).unwrap() - 10.12).abs() < 1e-9,
+            "{}",
+            c.now(at).unwrap()
+        );
     }
 }

@@ -159,7 +159,7 @@ impl Drop for Proc {
 }
 
 /// A free TCP port on loopback now.
-fn free_tcp_port() -> Result<u16, AppError> {
+pub fn free_tcp_port() -> Result<u16, AppError> {
     let l = TcpListener::bind("127.0.0.1:0").context("cannot find a free TCP port on loopback")?;
     Ok(l.local_addr()
         .context("cannot find a free TCP port on loopback")?
@@ -167,7 +167,7 @@ fn free_tcp_port() -> Result<u16, AppError> {
 }
 
 /// A base port `b` with `b .. b + count` free for UDP on loopback now.
-fn free_udp_run(count: usize) -> Result<u16, AppError> {
+pub fn free_udp_run(count: usize) -> Result<u16, AppError> {
     // Start from a port the system hands out, and step on from there.
     for attempt in 0..200u32 {
         let s = UdpSocket::bind("127.0.0.1:0").context("cannot bind UDP on loopback")?;
@@ -358,13 +358,23 @@ fn fly_fleet(
             keys.clone(),
             sc.agent_ids.clone(),
         );
+        // Two threads: one follows the clock and the agents' law starts as
+        // messages arrive, the other writes them, so a log that falls
+        // behind never holds back the fleet's clock (and its events).
+        let (to_log, for_log) = channel::<crate::zbus::Incoming>();
+        let writer = std::thread::spawn(move || -> Result<McapLog, AppError> {
+            while let Ok(m) = for_log.recv() {
+                log.record(&m.key, &m.payload)?;
+            }
+            Ok(log)
+        });
         std::thread::spawn(move || -> Result<McapLog, AppError> {
             loop {
                 let m = match rx.recv_timeout(Duration::from_millis(50)) {
                     Ok(m) => m,
-                    Err(RecvTimeoutError::Timeout) if stop.load(Ordering::Relaxed) => return Ok(log),
+                    Err(RecvTimeoutError::Timeout) if stop.load(Ordering::Relaxed) => break,
                     Err(RecvTimeoutError::Timeout) => continue,
-                    Err(RecvTimeoutError::Disconnected) => return Ok(log),
+                    Err(RecvTimeoutError::Disconnected) => break,
                 };
                 match keys.parse(&m.key) {
                     Some((Topic::Truth, _)) => {
@@ -387,8 +397,14 @@ fn fly_fleet(
                     }
                     _ => {}
                 }
-                log.record(&m.key, &m.payload)?;
+                if to_log.send(m).is_err() {
+                    break;
+                }
             }
+            drop(to_log);
+            writer
+                .join()
+                .unwrap_or_else(|_| Err(AppError::Failed(anyhow::anyhow!("the log writer panicked"))))
         })
     };
     let agent_args = |i: usize, duration: Option<f64>| -> Vec<String> {

@@ -206,6 +206,10 @@ struct Face {
     first_setpoint: Option<f64>,
     /// Wall time from a setpoint's arrival to the autopilot taking it (s): sum, largest.
     latency: (f64, f64),
+    /// The world's time at taking a setpoint less the time it carries
+    /// (`time_boot_ms`, the sender's clock), over setpoints that carry one
+    /// (s of the world's clock): sum, largest, count.
+    age: (f64, f64, u64),
     warned: Vec<&'static str>,
     quiet: bool,
 }
@@ -348,6 +352,10 @@ impl Face {
                         let waited = r.at.elapsed().as_secs_f64();
                         self.latency.0 += waited;
                         self.latency.1 = self.latency.1.max(waited);
+                        if sp.time_boot_ms > 0 {
+                            let age = t - sp.time_boot_ms as f64 / 1000.0;
+                            self.age = (self.age.0 + age, self.age.1.max(age), self.age.2 + 1);
+                        }
                     }
                     Err(why) => self.warn_once(why),
                 }
@@ -495,6 +503,10 @@ impl Face {
                 "mean": if self.setpoints > 0 { json!(1e3 * self.latency.0 / self.setpoints as f64) } else { json!(null) },
                 "max": 1e3 * self.latency.1,
             },
+            "setpoint_age_ms": {
+                "mean": if self.age.2 > 0 { json!(1e3 * self.age.0 / self.age.2 as f64) } else { json!(null) },
+                "max": if self.age.2 > 0 { json!(1e3 * self.age.1) } else { json!(null) },
+            },
             "last_setpoint_at": num(ap.last_setpoint_at()),
             "offboard_lost_at": ap.offboard_lost_at(),
             "t": t,
@@ -639,6 +651,7 @@ pub fn world(args: &WorldArgs) -> Result<(), AppError> {
             setpoints: 0,
             first_setpoint: None,
             latency: (0.0, 0.0),
+            age: (0.0, 0.0, 0),
             warned: Vec::new(),
             quiet: args.quiet,
         });
@@ -649,6 +662,8 @@ pub fn world(args: &WorldArgs) -> Result<(), AppError> {
     let mut wind = Wind::new(cfg.wind, cfg.seed);
     let start = Instant::now();
     let mut tick: u64 = 0;
+    // How far the world fell behind `--speed` (s of its clock): largest.
+    let mut behind: f64 = 0.0;
     let t = loop {
         let t = tick as f64 * h;
         if interrupt::stopped() || args.duration.is_some_and(|d| t >= d) {
@@ -659,6 +674,7 @@ pub fn world(args: &WorldArgs) -> Result<(), AppError> {
             std::thread::sleep(Duration::from_secs_f64((ahead / args.speed).min(0.0005)));
             continue;
         }
+        behind = behind.max(-ahead);
         let w = wind.step(h);
         #[cfg(feature = "zenoh")]
         if let Some(wb) = world_bus.as_mut() {
@@ -701,6 +717,7 @@ pub fn world(args: &WorldArgs) -> Result<(), AppError> {
         }
         tick += 1;
     };
+    let wall = start.elapsed().as_secs_f64();
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     #[cfg(feature = "zenoh")]
     let published = world_bus.map(|wb| {
@@ -714,6 +731,9 @@ pub fn world(args: &WorldArgs) -> Result<(), AppError> {
     let report = json!({
         "t": t,
         "speed": args.speed,
+        "wall_seconds": wall,
+        "achieved_speed": if wall > 0.0 { json!(t / wall) } else { json!(null) },
+        "behind_max_s": behind,
         "target": [target.x, target.y, target.z],
         "vehicles": faces.iter().map(|f| f.report(t, &sc.agent_ids[f.index])).collect::<Vec<_>>(),
         "bus_messages": published,

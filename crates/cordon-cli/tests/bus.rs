@@ -3,54 +3,24 @@
 //! and camera and keep their bounds, and an agent whose target feed goes
 //! stale holds position until it returns. Ports are chosen free by each
 //! test; every process is killed when its test ends.
-#![cfg(all(feature = "mavlink", feature = "zenoh"))]
+#![cfg(feature = "fleet")]
 
 mod common;
 
-use std::net::{TcpListener, UdpSocket};
 use std::process::Stdio;
 use std::sync::mpsc::{channel, Receiver};
 use std::time::{Duration, Instant};
 
-use common::{cordon, drain, lines, scratch, Proc};
+use common::{cordon, drain, lines, scratch, table1_case4, Proc};
 use cordon_cli::bus::{self, AgentMsg, AgentPhase, CameraMsg, Keys, LidarMsg, TargetMsg, Topic, Truth};
 use cordon_cli::zbus::{Bus, Incoming, Role};
 
 fn free_tcp_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
+    cordon_cli::fleet::free_tcp_port().unwrap()
 }
 
-/// A base port with `count` consecutive UDP ports free on loopback now.
 fn free_udp_run(count: u16) -> u16 {
-    loop {
-        let base = UdpSocket::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port();
-        if base as u32 + count as u32 > 65535 {
-            continue;
-        }
-        let held: Vec<_> = (0..count)
-            .map_while(|k| UdpSocket::bind(("127.0.0.1", base + k)).ok())
-            .collect();
-        if held.len() == count as usize {
-            return base;
-        }
-    }
-}
-
-fn table1_case4(duration: f64) -> String {
-    std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../scenarios/table1-case4.toml"
-    ))
-    .unwrap()
-    .replace("duration = 200.0", &format!("duration = {duration}"))
+    cordon_cli::fleet::free_udp_run(count as usize).unwrap()
 }
 
 struct Net {

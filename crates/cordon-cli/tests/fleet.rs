@@ -1,6 +1,8 @@
 //! `cordon fleet` on loopback: the paper's two hexarotors (Table 1 case 4)
 //! as a world and two agent processes keep their bounds and write the
-//! summary from the log; bad events are refused before anything starts.
+//! summary from the log; an agent killed mid-run leaves its vehicle to the
+//! offboard-loss failsafe and rejoins when restarted; bad events are
+//! refused before anything starts.
 #![cfg(feature = "fleet")]
 
 mod common;
@@ -9,15 +11,10 @@ use std::path::Path;
 
 use common::{cordon, scratch};
 
-fn table1_case4(dir: &Path, duration: f64) -> String {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../scenarios/table1-case4.toml"
-    ))
-    .unwrap()
-    .replace("duration = 200.0", &format!("duration = {duration}"));
+/// Table 1 case 4 with `duration` s of law, written into `dir`: its path.
+fn t1c4_file(dir: &Path, duration: f64) -> String {
     let p = dir.join("t1c4.toml");
-    std::fs::write(&p, text).unwrap();
+    std::fs::write(&p, common::table1_case4(duration)).unwrap();
     p.to_str().unwrap().to_string()
 }
 
@@ -26,14 +23,19 @@ fn json(p: &Path) -> serde_json::Value {
         .unwrap()
 }
 
+/// One fleet at a time: each is a world and an agent per vehicle that must
+/// keep up with its clock, so two at once on a small machine would not.
+static ONE_FLEET: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn fleet(args: &[&str]) -> std::process::Output {
+    let _one = ONE_FLEET.lock().unwrap_or_else(|e| e.into_inner());
     cordon().arg("fleet").args(args).output().unwrap()
 }
 
 #[test]
 fn a_fleet_of_table1_case4_keeps_its_bounds_and_writes_summary_log_world_and_fleet_files() {
     let dir = scratch("fleet-t1c4");
-    let sc = table1_case4(&dir, 30.0);
+    let sc = t1c4_file(&dir, 30.0);
     let out = dir.join("out");
     let o = fleet(&[&sc, "--out", out.to_str().unwrap(), "--speed", "4"]);
     let logs = |name: &str| std::fs::read_to_string(out.join("logs").join(name)).unwrap_or_default();
@@ -62,9 +64,19 @@ fn a_fleet_of_table1_case4_keeps_its_bounds_and_writes_summary_log_world_and_fle
         assert_eq!(ended["success"], true, "{a}");
     }
     let w = json(&out.join("world.json"));
+    // The world kept up with --speed 4.
+    let achieved = w["achieved_speed"].as_f64().unwrap();
+    assert!(achieved > 3.6, "{achieved} x real time");
     for v in w["vehicles"].as_array().unwrap() {
         assert!(v["offboard_lost_at"].is_null(), "{v}");
         assert_eq!(v["mode"], "hold", "{v}");
+        // Setpoints at the law's 60 Hz (some instants lost when the machine
+        // is busy), from the law's instant to the autopilot in less than
+        // 5 ms of wall time on average (20 ms of the world's clock at 4 x).
+        let rate = v["setpoint_rate"].as_f64().unwrap();
+        assert!((40.0..66.0).contains(&rate), "{rate} setpoints per second: {v}");
+        let age = v["setpoint_age_ms"]["mean"].as_f64().unwrap();
+        assert!(age < 20.0, "setpoints {age} ms old on arrival: {v}");
     }
     assert!(out.join("log.mcap").is_file());
 }
@@ -72,7 +84,7 @@ fn a_fleet_of_table1_case4_keeps_its_bounds_and_writes_summary_log_world_and_fle
 #[test]
 fn a_fleet_refuses_unknown_agents_and_bad_times_and_writes_nothing() {
     let dir = scratch("fleet-bad");
-    let sc = table1_case4(&dir, 10.0);
+    let sc = t1c4_file(&dir, 10.0);
     let out = dir.join("out");
     for (flag, value, needle) in [
         ("--kill", "B9@3", "no agent \"B9\""),
@@ -92,4 +104,73 @@ fn a_fleet_refuses_unknown_agents_and_bad_times_and_writes_nothing() {
     let o = fleet(&["paper-straight", "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("[vehicle]"));
+}
+
+/// Runs `cordon fleet` of Table 1 case 4 (`duration` s of law) with
+/// `extra` flags; panics with every process's log unless it succeeds.
+fn fleet_t1c4(name: &str, duration: f64, extra: &[&str]) -> std::path::PathBuf {
+    let dir = scratch(name);
+    let sc = t1c4_file(&dir, duration);
+    let out = dir.join("out");
+    let mut args = vec![sc.as_str(), "--out", out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let o = fleet(&args);
+    let logs = |name: &str| std::fs::read_to_string(out.join("logs").join(name)).unwrap_or_default();
+    assert!(
+        o.status.success(),
+        "{}\n{}\nA1: {}\nA2: {}\nA2 restarted: {}",
+        String::from_utf8_lossy(&o.stderr),
+        logs("world.log"),
+        logs("agent-A1.log"),
+        logs("agent-A2.log"),
+        logs("agent-A2.restart.log")
+    );
+    out
+}
+
+#[test]
+fn a_killed_agents_vehicle_holds_through_the_offboard_loss_failsafe_and_its_restarted_agent_rejoins() {
+    let out = fleet_t1c4("fleet-kill", 30.0, &["--kill", "A2@22", "--restart", "A2@28"]);
+    let f = json(&out.join("fleet.json"));
+    let a2 = &f["agents"][1];
+    let ev = a2["events"].as_array().unwrap();
+    let at = |key: &str| {
+        ev.iter()
+            .find_map(|e| e[key].as_f64())
+            .unwrap_or_else(|| panic!("no {key}: {a2}"))
+    };
+    let (killed, restarted) = (at("killed_at"), at("restarted_at"));
+    assert!(killed >= 22.0 && restarted >= 28.0 && restarted > killed, "{a2}");
+    assert_eq!(ev.last().unwrap()["success"], true, "{a2}");
+    let w = json(&out.join("world.json"));
+    let v = &w["vehicles"][1];
+    let lost = v["offboard_lost_at"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("no offboard loss: {v}"));
+    // COM_OF_LOSS_T = 1 s after the last setpoint, which came before the kill.
+    assert!(
+        lost > killed - 0.5 && lost < killed + 1.5,
+        "offboard lost at {lost} s, killed at {killed} s: {v}"
+    );
+    let modes: Vec<&str> = v["modes_seen"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m.as_str().unwrap())
+        .collect();
+    assert!(
+        modes.contains(&"hold") && modes.contains(&"offboard"),
+        "{modes:?}"
+    );
+    // The other vehicle never lost its setpoints.
+    assert!(
+        w["vehicles"][0]["offboard_lost_at"].is_null(),
+        "{}",
+        w["vehicles"][0]
+    );
+    // The restarted agent found its vehicle in the air and flew the law again.
+    let log = std::fs::read_to_string(out.join("logs").join("agent-A2.restart.log")).unwrap();
+    assert!(log.contains("in the air") && log.contains("OFFBOARD at"), "{log}");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["bounds_violated"], false, "{s}");
 }

@@ -17,10 +17,15 @@ use cordon_core::formation::{EdgeBounds, Formation};
 use cordon_core::law::{Law, NeighbourObservation, Observation};
 use cordon_core::Vec2;
 use nalgebra::UnitQuaternion;
+use std::collections::VecDeque;
 
 use crate::estimator::{clusters, Cluster, EstimatorConfig, NeighbourFilter};
 use crate::frames::{wrap_pi, yaw_of, Vec3};
 use crate::sensors::{detection_to_local, BodyShape, CameraConfig, LidarScan, MarkerDetection, TargetState};
+
+/// Own states an agent keeps (about 2 s at the paper's 60 Hz), so that a
+/// measurement that arrives late is placed where the vehicle was.
+pub const HISTORY: usize = 128;
 
 /// What an agent is configured with.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -94,6 +99,8 @@ pub struct Agent<'a, L> {
     cfg: AgentConfig,
     filters: Vec<NeighbourFilter>,
     own: Option<OwnState>,
+    /// Recent own states, oldest first, for measurements that arrive late.
+    history: VecDeque<OwnState>,
     target: Option<TargetState>,
     scratch: Vec<NeighbourObservation<'a, 2>>,
     clusters: Vec<Cluster>,
@@ -116,6 +123,7 @@ impl<'a, L: Law<2>> Agent<'a, L> {
             cfg,
             filters: vec![NeighbourFilter::default(); degree],
             own: None,
+            history: VecDeque::with_capacity(HISTORY),
             target: None,
             scratch: vec![
                 NeighbourObservation {
@@ -153,9 +161,54 @@ impl<'a, L: Law<2>> Agent<'a, L> {
         self.own.as_ref()
     }
 
-    /// Its own state from the autopilot.
+    /// Its own state from the autopilot. States are kept for
+    /// [`HISTORY`] samples so that a measurement taken before the latest
+    /// state is placed where the vehicle was when it was taken; a state
+    /// older than the latest by up to 0.5 s is ignored (a reordered
+    /// message), and one older by more starts the history again (a
+    /// restarted autopilot).
     pub fn on_own_state(&mut self, s: OwnState) {
+        match self.history.back() {
+            Some(last) if s.t <= last.t && s.t >= last.t - 0.5 => {
+                if s.t == last.t {
+                    self.own = Some(s);
+                }
+                return;
+            }
+            Some(last) if s.t < last.t => self.history.clear(),
+            _ => {}
+        }
+        if self.history.len() == HISTORY {
+            self.history.pop_front();
+        }
+        self.history.push_back(s);
         self.own = Some(s);
+    }
+
+    /// Its own state at `t` (s): the latest state for `t` at or after it;
+    /// for an earlier `t`, positions and velocities interpolated linearly
+    /// between the two states around it and the attitude of the nearer one
+    /// (the oldest state kept for a `t` before it). `None` before any state.
+    pub fn own_at(&self, t: f64) -> Option<OwnState> {
+        let latest = self.own?;
+        if t >= latest.t {
+            return Some(latest);
+        }
+        let after = self.history.partition_point(|s| s.t <= t);
+        if after == 0 {
+            return self.history.front().copied().or(Some(latest));
+        }
+        let a = self.history[after - 1];
+        let Some(&b) = self.history.get(after) else {
+            return Some(a);
+        };
+        let w = ((t - a.t) / (b.t - a.t)).clamp(0.0, 1.0);
+        Some(OwnState {
+            t,
+            position: a.position.lerp(&b.position, w),
+            velocity: a.velocity.lerp(&b.velocity, w),
+            attitude: if w < 0.5 { a.attitude } else { b.attitude },
+        })
     }
 
     /// A target state message.
@@ -166,7 +219,7 @@ impl<'a, L: Law<2>> Agent<'a, L> {
     /// A lidar scan: clusters matched to started neighbour estimates by
     /// bearing (nearest within the gate) update them.
     pub fn on_lidar(&mut self, scan: &LidarScan) {
-        let Some(own) = self.own else {
+        let Some(own) = self.own_at(scan.t) else {
             return;
         };
         clusters(&scan.ranges, self.cfg.cluster_jump, &mut self.clusters);
@@ -193,7 +246,7 @@ impl<'a, L: Law<2>> Agent<'a, L> {
 
     /// A marker detection by its camera (the marker names the neighbour).
     pub fn on_camera(&mut self, det: &MarkerDetection) {
-        let Some(own) = self.own else {
+        let Some(own) = self.own_at(det.t) else {
             return;
         };
         let Some(slot) = self.neighbours().iter().position(|&j| j as usize == det.marker) else {
@@ -300,5 +353,51 @@ impl<L: Law<2>> Agent<'_, L> {
         if let Some(slot) = self.neighbours().iter().position(|&j| j as usize == neighbour) {
             self.filters[slot].set_exact(t, position);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cordon_core::formation::Edge;
+    use cordon_core::law::Blf;
+
+    fn state(t: f64, x: f64) -> OwnState {
+        OwnState {
+            t,
+            position: Vec3::new(x, 0.0, 4.0),
+            velocity: Vec3::new(1.0, 0.0, 0.0),
+            attitude: UnitQuaternion::identity(),
+        }
+    }
+
+    #[test]
+    fn own_states_are_looked_up_at_a_late_measurements_time_and_reordered_ones_ignored() {
+        let f = Formation::new(
+            vec![2.0; 2],
+            vec![Edge {
+                a: 0,
+                b: 1,
+                bounds: EdgeBounds::new(2.0, 1.5, 2.5).unwrap(),
+            }],
+        )
+        .unwrap();
+        let law = Blf::new(0.1, 0.1);
+        let mut a = Agent::new(0, &f, &law, AgentConfig::new(4.0, 1.0));
+        assert!(a.own_at(0.0).is_none());
+        for k in 0..5 {
+            a.on_own_state(state(0.1 * k as f64, 0.1 * k as f64));
+        }
+        // A message sent at 0.15 s that arrives after the one of 0.4 s.
+        a.on_own_state(state(0.15, 7.0));
+        assert_eq!(a.own().unwrap().t, 0.4);
+        let mid = a.own_at(0.25).unwrap();
+        assert!((mid.position.x - 0.25).abs() < 1e-12, "{}", mid.position.x);
+        assert_eq!(a.own_at(1.0).unwrap().position.x, 0.4);
+        assert_eq!(a.own_at(-3.0).unwrap().position.x, 0.0);
+        // A restarted autopilot: its clock starts again, and so does the history.
+        a.on_own_state(state(2.0, 2.0));
+        a.on_own_state(state(0.01, 9.0));
+        assert_eq!(a.own_at(0.005).unwrap().position.x, 9.0);
     }
 }

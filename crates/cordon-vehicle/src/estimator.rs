@@ -151,9 +151,18 @@ impl NeighbourFilter {
             return true;
         }
         self.predict(cfg, t);
-        let h = SMatrix::<f64, 3, 6>::from_fn(|i, j| if i == j { 1.0 } else { 0.0 });
+        // A fix older than the estimate (it came late) measures where the
+        // estimate puts the neighbour `lag` before: `p − lag v`, with the
+        // process noise over the lag added to its variance.
+        let (lag, extra) = self.lag(cfg, t);
+        let mut h = SMatrix::<f64, 3, 6>::from_fn(|i, j| if i == j { 1.0 } else { 0.0 });
+        if lag > 0.0 {
+            for i in 0..3 {
+                h[(i, i + 3)] = -lag;
+            }
+        }
         let y = z - h * self.x;
-        let s = h * self.p * h.transpose() + r;
+        let s = h * self.p * h.transpose() + r + Matrix3::identity() * extra;
         let Some(si) = s.try_inverse() else {
             return false;
         };
@@ -195,7 +204,15 @@ impl NeighbourFilter {
             return false;
         }
         self.predict(cfg, t);
-        let (rx, ry) = (self.x[0] - own.x, self.x[1] - own.y);
+        // A scan older than the estimate (it came late, `own` is where the
+        // vehicle was then): compared with where the estimate puts the
+        // neighbour at the scan's time, `p − lag v`, with the process noise
+        // over the lag added.
+        let (lag, extra) = self.lag(cfg, t);
+        let (rx, ry) = (
+            self.x[0] - self.x[3] * lag - own.x,
+            self.x[1] - self.x[4] * lag - own.y,
+        );
         let r2 = rx * rx + ry * ry;
         if r2 < 1e-6 {
             return false;
@@ -206,6 +223,12 @@ impl NeighbourFilter {
         h[(0, 1)] = ry / r;
         h[(1, 0)] = -ry / r2;
         h[(1, 1)] = rx / r2;
+        if lag > 0.0 {
+            for i in 0..2 {
+                h[(i, 3)] = -lag * h[(i, 0)];
+                h[(i, 4)] = -lag * h[(i, 1)];
+            }
+        }
         let y = Vector2::new(rho - r, wrap_pi(beta - ry.atan2(rx)));
         let rm = Matrix2::new(
             cfg.lidar_range_sigma.powi(2),
@@ -213,7 +236,8 @@ impl NeighbourFilter {
             0.0,
             cfg.lidar_bearing_sigma.powi(2),
         );
-        let s = h * self.p * h.transpose() + rm;
+        let hp = h.fixed_view::<2, 3>(0, 0);
+        let s = h * self.p * h.transpose() + rm + hp * hp.transpose() * extra;
         let Some(si) = s.try_inverse() else {
             return false;
         };
@@ -240,8 +264,17 @@ impl NeighbourFilter {
         self.x += k * y;
         self.p = (M6::identity() - k * h) * self.p;
         self.p = (self.p + self.p.transpose()) * 0.5;
-        self.last_update = t;
+        self.last_update = self.last_update.max(t);
         true
+    }
+
+    /// How much older `t` (s) is than the estimate (s, zero if it is not),
+    /// and the variance per axis (m²) the process noise adds over that lag,
+    /// `q lag³ / 3`: a late measurement is one of `p − lag v` (the
+    /// velocity's own uncertainty enters through the measurement matrix).
+    fn lag(&self, cfg: &EstimatorConfig, t: f64) -> (f64, f64) {
+        let lag = (self.t - t).max(0.0);
+        (lag, cfg.process_noise * lag.powi(3) / 3.0)
     }
 }
 
@@ -366,5 +399,34 @@ mod tests {
         let p = f.position();
         assert!(((p.y).atan2(p.x) - 0.2).abs() < 0.02, "{p}");
         assert!((p.xy().norm() - 2.0).abs() < 0.05);
+    }
+
+    /// Fixes of a neighbour moving at 1 m/s that each arrive late, after
+    /// the filter has been predicted to the present: taken as measurements
+    /// of where the neighbour was, the estimate of the present follows the
+    /// truth; taken as present fixes, it would trail by the lag (0.1 m and
+    /// 0.3 m here).
+    #[test]
+    fn a_late_fix_is_taken_as_a_measurement_of_the_past() {
+        let cfg = EstimatorConfig::default();
+        for (lag, within) in [(0.1, 0.03), (0.3, 0.15)] {
+            let mut f = NeighbourFilter::default();
+            let v = Vec3::new(1.0, 0.0, 0.0);
+            let mut err: f64 = 0.0;
+            for n in 0..300 {
+                let now = n as f64 / 30.0;
+                f.predict(&cfg, now);
+                let taken = now - lag;
+                f.update_position(&cfg, taken, v * taken, 0.02);
+                if n > 150 {
+                    err = err.max((f.position() - v * now).norm());
+                }
+            }
+            assert!(
+                err < within,
+                "lag {lag} s: largest error of the present estimate {err} m"
+            );
+            assert!(f.last_update <= 299.0 / 30.0 - lag + 1e-9);
+        }
     }
 }

@@ -100,3 +100,13 @@ pub fn drain(rx: &mpsc::Receiver<String>) -> String {
     }
     rest.join("\n")
 }
+
+/// The Table 1 case 4 preset with `duration` s of law instead of 200 s.
+pub fn table1_case4(duration: f64) -> String {
+    std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scenarios/table1-case4.toml"
+    ))
+    .unwrap()
+    .replace("duration = 200.0", &format!("duration = {duration}"))
+}
