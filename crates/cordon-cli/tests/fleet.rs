@@ -34,19 +34,7 @@ fn fleet(args: &[&str]) -> std::process::Output {
 
 #[test]
 fn a_fleet_of_table1_case4_keeps_its_bounds_and_writes_summary_log_world_and_fleet_files() {
-    let dir = scratch("fleet-t1c4");
-    let sc = t1c4_file(&dir, 30.0);
-    let out = dir.join("out");
-    let o = fleet(&[&sc, "--out", out.to_str().unwrap(), "--speed", "4"]);
-    let logs = |name: &str| std::fs::read_to_string(out.join("logs").join(name)).unwrap_or_default();
-    assert!(
-        o.status.success(),
-        "{}\n{}\nA1: {}\nA2: {}",
-        String::from_utf8_lossy(&o.stderr),
-        logs("world.log"),
-        logs("agent-A1.log"),
-        logs("agent-A2.log")
-    );
+    let out = fleet_t1c4("fleet-t1c4", 30.0, &["--speed", "4"]);
     let s = json(&out.join("summary.json"));
     assert_eq!(s["bounds_violated"], false, "{s}");
     let e = &s["edges"][0];
