@@ -162,6 +162,13 @@ def test_pymavlink_flies_a_world_vehicle_in_offboard(scenario, procs):
     assert after.vx > 0.4 and after.vz < -0.8, (after.vx, after.vz)
     assert seen["EXTENDED_SYS_STATE"].landed_state == mavlink.MAV_LANDED_STATE_IN_AIR
     assert "SYS_STATUS" in seen and "HOME_POSITION" in seen and "ATTITUDE_QUATERNION" in seen
+    # TIMESYNC, as MAVROS and MAVSDK ask it: the reply carries our stamp and
+    # the autopilot's clock in ns, the clock of time_boot_ms.
+    m.mav.timesync_send(0, 123456789)
+    sync = pump(2.0, lambda x: x.get_type() == "TIMESYNC" and x.ts1 == 123456789)
+    assert sync is not None, "no TIMESYNC reply"
+    boot = seen["LOCAL_POSITION_NED"].time_boot_ms / 1000.0
+    assert abs(sync.tc1 * 1e-9 - boot) < 0.5, (sync.tc1, boot)
     # Hold: AUTO.LOITER.
     assert command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 3) \
         == mavlink.MAV_RESULT_ACCEPTED

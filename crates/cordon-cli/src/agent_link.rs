@@ -17,11 +17,13 @@
 //!    clock, counted from the end of the climb;
 //! 7. stop streaming, AUTO.LOITER (MAV_CMD_DO_SET_MODE 1, 4, 3), exit.
 //!
-//! **Clock.** The agent's clock is the autopilot's: the `time_boot_ms` of
-//! its latest LOCAL_POSITION_NED, moved on by wall time at the rate that
-//! clock has been seen to run. On a vehicle that is wall time; against a
-//! `cordon world --speed X` it runs X times faster, so the law keeps its
-//! rate and duration in the world's time.
+//! **Clock.** The agent's clock is the autopilot's ([`Clock`]): its
+//! `time_boot_ms`, with the link's delay taken out by TIMESYNC round trips.
+//! On a vehicle that is wall time; against a `cordon world --speed X` it
+//! runs X times faster, so the law keeps its rate and duration in the
+//! world's time. Each setpoint is decided for the moment it reaches the
+//! autopilot, half a round trip on
+//! ([`cordon_vehicle::agent::Agent::decide_ahead`]).
 
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
@@ -36,7 +38,7 @@ use cordon_vehicle::sensors::TargetState;
 use cordon_vehicle::world::PaperLaw;
 use mavlink::dialects::common::{
     MavAutopilot, MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavResult, MavState, MavType,
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
 };
 use mavlink::{Connectable, ConnectionAddress, MavConnection, MavHeader};
 use nalgebra::{Quaternion, UnitQuaternion};
@@ -113,13 +115,48 @@ pub struct AgentArgs {
     pub quiet: bool,
 }
 
-/// The agent's clock: the autopilot's `time_boot_ms` (s) moved on by wall
-/// time at the rate the autopilot's clock is seen to run against it.
+/// How often the agent asks its autopilot for the time with TIMESYNC (wall clock).
+pub const TIMESYNC_PERIOD: Duration = Duration::from_millis(250);
+/// TIMESYNC round trips kept: the last two seconds' at [`TIMESYNC_PERIOD`].
+pub const TIMESYNC_TRIPS: usize = 8;
+
+/// One TIMESYNC round trip: the autopilot's time `t` (s) taken as its time
+/// at the trip's wall-clock midpoint `mid` (the two ways assumed equally
+/// long), and the trip's length `rtt` (s of wall time).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Trip {
+    mid: Instant,
+    t: f64,
+    rtt: f64,
+}
+
+/// The agent's clock: the autopilot's time, from two sources.
+///
+/// * **Observed**: the `time_boot_ms` of the latest LOCAL_POSITION_NED,
+///   moved on by wall time at the rate the autopilot's clock is seen to run
+///   against it. A message cannot arrive before it is sent, so this is
+///   never ahead of the autopilot: it trails it by the link's delay.
+/// * **Synchronised**: MAVLink TIMESYNC, as MAVROS and MAVSDK keep PX4's
+///   clock. Every [`TIMESYNC_PERIOD`] the agent sends `tc1 = 0` and
+///   `ts1` its own time; the autopilot answers with `tc1` its time (ns)
+///   and the same `ts1`. The reply of the shortest round trip among the
+///   last [`TIMESYNC_TRIPS`] places the autopilot's time at that trip's
+///   midpoint; the rate is the slope between the oldest and newest trips.
+///
+/// [`Clock::now`] is the synchronised time kept between the observed time
+/// and the observed time plus a round trip (the most any one-way delay can
+/// be), or the observed time alone before the first reply.
+/// [`Clock::one_way_delay`] is half the mean round trip: how long a
+/// setpoint takes to reach the autopilot, in its clock.
 #[derive(Clone, Copy, Debug)]
 pub struct Clock {
     anchor: Option<(Instant, f64)>,
     last: Option<(Instant, f64)>,
     rate: f64,
+    epoch: Instant,
+    asked: Option<Instant>,
+    trips: [Option<Trip>; TIMESYNC_TRIPS],
+    next_trip: usize,
 }
 
 impl Default for Clock {
@@ -128,6 +165,10 @@ impl Default for Clock {
             anchor: None,
             last: None,
             rate: 1.0,
+            epoch: Instant::now(),
+            asked: None,
+            trips: [None; TIMESYNC_TRIPS],
+            next_trip: 0,
         }
     }
 }
@@ -150,22 +191,99 @@ impl Clock {
             _ => {
                 self.anchor = Some((at, t));
                 self.rate = 1.0;
+                self.trips = [None; TIMESYNC_TRIPS];
             }
         }
         self.last = Some((at, t));
     }
 
-    /// The time (s) at wall time `now`; `None` before the first observation.
-    /// It is moved on from the last observation by at most [`STALE_STATE`].
-    pub fn now(&self, now: Instant) -> Option<f64> {
-        let (at, t) = self.last?;
-        let dw = now.saturating_duration_since(at).min(STALE_STATE).as_secs_f64();
-        Some(t + self.rate * dw)
+    /// The `ts1` of a TIMESYNC request to send at `now`, when one is due.
+    pub fn timesync_request(&mut self, now: Instant) -> Option<i64> {
+        if self
+            .asked
+            .is_some_and(|a| now.saturating_duration_since(a) < TIMESYNC_PERIOD)
+        {
+            return None;
+        }
+        self.asked = Some(now);
+        Some(now.saturating_duration_since(self.epoch).as_nanos() as i64 + 1)
     }
 
-    /// Autopilot seconds per wall-clock second.
+    /// A TIMESYNC received at `at`. Requests (`tc1 = 0`) and replies to
+    /// stamps this clock did not send are ignored.
+    pub fn on_timesync(&mut self, at: Instant, tc1: i64, ts1: i64) {
+        if tc1 <= 0 || ts1 <= 0 {
+            return;
+        }
+        let Some(sent) = self.epoch.checked_add(Duration::from_nanos((ts1 - 1) as u64)) else {
+            return;
+        };
+        if sent > at || at - sent > Duration::from_secs(5) {
+            return;
+        }
+        let rtt = (at - sent).as_secs_f64();
+        let t = tc1 as f64 * 1e-9;
+        // A reply from before a restart of the autopilot.
+        if self.last.is_some_and(|(_, l)| t < l - 0.5) {
+            return;
+        }
+        self.trips[self.next_trip] = Some(Trip {
+            mid: sent + (at - sent) / 2,
+            t,
+            rtt,
+        });
+        self.next_trip = (self.next_trip + 1) % TIMESYNC_TRIPS;
+    }
+
+    fn trips(&self) -> impl Iterator<Item = &Trip> + Clone {
+        self.trips.iter().flatten()
+    }
+
+    /// The autopilot's seconds per wall-clock second: from the time-sync
+    /// trips when they span a second or more, else from the observations.
     pub fn rate(&self) -> f64 {
-        self.rate
+        let oldest = self.trips().min_by_key(|t| t.mid);
+        let newest = self.trips().max_by_key(|t| t.mid);
+        match (oldest, newest) {
+            (Some(a), Some(b)) => {
+                let span = b.mid.saturating_duration_since(a.mid).as_secs_f64();
+                if span >= 1.0 {
+                    ((b.t - a.t) / span).clamp(0.01, 1000.0)
+                } else {
+                    self.rate
+                }
+            }
+            _ => self.rate,
+        }
+    }
+
+    /// The time (s) at wall time `now`; `None` before the first observation.
+    /// The observed time is moved on from the last observation by at most
+    /// [`STALE_STATE`], so a stalled autopilot stops the clock.
+    pub fn now(&self, now: Instant) -> Option<f64> {
+        let (at, t) = self.last?;
+        let rate = self.rate();
+        let dw = now.saturating_duration_since(at).min(STALE_STATE).as_secs_f64();
+        let observed = t + rate * dw;
+        let best = self.trips().min_by(|a, b| a.rtt.total_cmp(&b.rtt));
+        Some(match best {
+            Some(trip) => {
+                let synced = trip.t + rate * now.saturating_duration_since(trip.mid).as_secs_f64();
+                synced.clamp(observed, observed + rate * trip.rtt)
+            }
+            None => observed,
+        })
+    }
+
+    /// Half the mean TIMESYNC round trip, in the autopilot's seconds (0
+    /// before the first reply).
+    pub fn one_way_delay(&self) -> f64 {
+        let (sum, n) = self.trips().fold((0.0, 0usize), |(s, n), t| (s + t.rtt, n + 1));
+        if n == 0 {
+            0.0
+        } else {
+            self.rate() * sum / n as f64 / 2.0
+        }
     }
 }
 
@@ -252,6 +370,7 @@ impl Autopilot {
                     self.attitude = Some(attitude_from_ned(&UnitQuaternion::from_quaternion(q)));
                 }
             }
+            MavMessage::TIMESYNC(ts) => self.clock.on_timesync(r.at, ts.tc1, ts.ts1),
             MavMessage::EXTENDED_SYS_STATE(s) => self.landed = Some(s.landed_state),
             MavMessage::COMMAND_ACK(a) => self.ack = Some((a.command, a.result)),
             _ => {}
@@ -358,8 +477,16 @@ impl Link {
             self.line.push(r.at, r);
         }
         let now = Instant::now();
-        while let Some(r) = self.line.pop(now) {
+        // A message counts as received when the (simulated) link delivers it.
+        while let Some((at, mut r)) = self.line.pop_released(now) {
+            r.at = at;
             self.ap.take(r);
+        }
+        if let Some(ts1) = self.ap.clock.timesync_request(now) {
+            self.send(&MavMessage::TIMESYNC(TIMESYNC_DATA {
+                tc1: 0,
+                ts1,
+            }));
         }
         if self
             .last_heartbeat_sent
@@ -709,7 +836,9 @@ fn fly(
                         hold
                     } else {
                         doing = AgentPhase::Law;
-                        agent.decide(t).unwrap_or(hold)
+                        agent
+                            .decide_ahead(t, link.ap.clock.one_way_delay())
+                            .unwrap_or(hold)
                     }
                 } else {
                     Vec3::zeros()
@@ -790,9 +919,11 @@ fn fly(
             say(
                 quiet,
                 format_args!(
-                    "{sent} setpoints in {secs:.2} s of wall time ({:.1} per second; autopilot clock at {:.2} x wall)",
+                    "{sent} setpoints in {secs:.2} s of wall time ({:.1} per second; autopilot clock at {:.2} x wall; \
+                     one-way delay {:.3} s of its clock by TIMESYNC)",
                     sent as f64 / secs,
-                    link.ap.clock.rate()
+                    link.ap.clock.rate(),
+                    link.ap.clock.one_way_delay()
                 ),
             );
         }
@@ -1076,6 +1207,66 @@ mod tests {
         c.observe(much_later, 0.1);
         assert!((c.now(much_later).unwrap() - 0.1).abs() < 1e-9);
         assert_eq!(c.rate(), 1.0);
+    }
+
+    /// An autopilot 4 times faster than the wall clock, behind a link that
+    /// delays each message by 60 ms of wall time plus up to 30 ms: its
+    /// telemetry alone puts the clock a quarter of a second of the
+    /// autopilot's time behind; TIMESYNC round trips put it back to within
+    /// a few hundredths, and measure the one-way delay.
+    #[test]
+    fn timesync_round_trips_take_the_links_delay_out_of_the_clock_and_measure_it() {
+        let mut c = Clock::default();
+        let w0 = c.epoch + Duration::from_secs(1);
+        let truth = |w: Instant| 50.0 + 4.0 * w.saturating_duration_since(w0).as_secs_f64();
+        let delay = |k: u64| Duration::from_millis(60 + (k * 7) % 31);
+        let mut observed_only = Clock::default();
+        let mut events: Vec<(Instant, u64)> = Vec::new();
+        // Telemetry at 50 Hz (kind 0) and time-sync requests (kind 1), by send time.
+        for k in 0..150u64 {
+            events.push((w0 + Duration::from_millis(20 * k), 0));
+        }
+        for k in 0..12u64 {
+            events.push((w0 + Duration::from_millis(250 * k + 3), 1));
+        }
+        events.sort();
+        let mut arrivals: Vec<(Instant, f64, Option<i64>)> = Vec::new();
+        for (k, &(sent, kind)) in events.iter().enumerate() {
+            let k = k as u64;
+            if kind == 0 {
+                arrivals.push((sent + delay(k), truth(sent), None));
+            } else {
+                let ts1 = c.timesync_request(sent).expect("one request per period");
+                let there = sent + delay(k);
+                arrivals.push((there + delay(k + 3), truth(there), Some(ts1)));
+            }
+        }
+        arrivals.sort_by_key(|a| a.0);
+        for &(at, t, sync) in &arrivals {
+            match sync {
+                None => {
+                    c.observe(at, t);
+                    observed_only.observe(at, t);
+                }
+                Some(ts1) => c.on_timesync(at, (t * 1e9) as i64, ts1),
+            }
+        }
+        let now = arrivals.last().unwrap().0;
+        let lag_observed = truth(now) - observed_only.now(now).unwrap();
+        assert!(lag_observed > 0.2, "telemetry alone: {lag_observed} s behind");
+        let err = (c.now(now).unwrap() - truth(now)).abs();
+        assert!(err < 0.04, "synchronised clock off by {err} s");
+        assert!((c.rate() - 4.0).abs() < 0.02, "rate {}", c.rate());
+        let d = c.one_way_delay();
+        assert!(
+            (0.26..0.36).contains(&d),
+            "one-way delay {d} s of the autopilot's clock"
+        );
+        // A reply to a stamp it did not send changes nothing.
+        let before = c.now(now);
+        c.on_timesync(now, 1, i64::MAX / 2);
+        c.on_timesync(now, (truth(now) * 1e9) as i64, 0);
+        assert_eq!(c.now(now), before);
     }
 
     #[test]

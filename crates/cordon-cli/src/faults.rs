@@ -122,10 +122,17 @@ impl<T> DelayLine<T> {
 
     /// The next message released by `now`, if any.
     pub fn pop(&mut self, now: Instant) -> Option<T> {
+        self.pop_released(now).map(|(_, m)| m)
+    }
+
+    /// The next message released by `now`, with its release time: the
+    /// moment the faulty link delivered it, which is what its receiver
+    /// may know of its arrival.
+    pub fn pop_released(&mut self, now: Instant) -> Option<(Instant, T)> {
         match self.held.peek() {
             Some(Reverse((at, _, _))) if *at <= now => {
                 self.passed += 1;
-                self.held.pop().map(|Reverse((_, _, Held(m)))| m)
+                self.held.pop().map(|Reverse((at, _, Held(m)))| (at, m))
             }
             _ => None,
         }

@@ -40,7 +40,7 @@ use mavlink::dialects::common::{
     MavAutopilot, MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavResult, MavState,
     MavSysStatusSensor, MavType, MavVtolState, ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA,
     EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA,
-    SET_POSITION_TARGET_LOCAL_NED_DATA, SYS_STATUS_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, SYS_STATUS_DATA, TIMESYNC_DATA,
 };
 use mavlink::{Connectable, MavConnection, MavHeader, UdpConfig, UdpMode};
 use serde_json::json;
@@ -359,6 +359,14 @@ impl Face {
                     }
                     Err(why) => self.warn_once(why),
                 }
+            }
+            // PX4's answer to a time-sync request: its clock (ns, here
+            // simulation time) and the request's own stamp.
+            MavMessage::TIMESYNC(ts) if ts.tc1 == 0 => {
+                self.send(&MavMessage::TIMESYNC(TIMESYNC_DATA {
+                    tc1: (t * 1e9).round() as i64,
+                    ts1: ts.ts1,
+                }));
             }
             MavMessage::COMMAND_LONG(c) if self.for_us(c.target_system) => {
                 let result = self.command(t, &c);
@@ -708,7 +716,8 @@ pub fn world(args: &WorldArgs) -> Result<(), AppError> {
             while let Ok(r) = f.rx.try_recv() {
                 f.line.push(r.at, r);
             }
-            while let Some(r) = f.line.pop(now) {
+            while let Some((at, mut r)) = f.line.pop_released(now) {
+                r.at = at;
                 f.handle(t, r);
             }
             f.telemetry(t);

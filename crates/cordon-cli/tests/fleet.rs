@@ -69,6 +69,42 @@ fn a_fleet_of_table1_case4_keeps_its_bounds_and_writes_summary_log_world_and_fle
     assert!(out.join("log.mcap").is_file());
 }
 
+/// 20 % of the messages lost and the rest delayed by 200 to 300 ms of the
+/// world's clock, on every link in both directions (MAVLink and the bus):
+/// each agent measures the delay by TIMESYNC, decides for the moment its
+/// setpoint will act and keeps to the speed its bound band allows over the
+/// latency, and the pair stays inside its bounds.
+#[test]
+fn a_fleet_with_20_percent_loss_and_200_ms_delay_on_every_link_keeps_its_bounds() {
+    let out = fleet_t1c4(
+        "fleet-faults",
+        30.0,
+        &["--speed", "2", "--loss", "0.2", "--delay", "200"],
+    );
+    let s = json(&out.join("summary.json"));
+    let e = &s["edges"][0];
+    assert_eq!(s["bounds_violated"], false, "{e}");
+    assert!(
+        e["min"].as_f64().unwrap() > 0.5 && e["max"].as_f64().unwrap() < 1.2,
+        "{e}"
+    );
+    // The speed limit of a 0.7 m band over about half a second of latency.
+    let u = s["max_control_norm"].as_f64().unwrap();
+    assert!(u < 0.7, "max |u| {u} m/s");
+    for id in ["A1", "A2"] {
+        let log = std::fs::read_to_string(out.join("logs").join(format!("agent-{id}.log"))).unwrap();
+        assert!(log.contains("lost to the simulated faults"), "{log}");
+        let delay: f64 = log
+            .split("one-way delay ")
+            .nth(1)
+            .and_then(|r| r.split(' ').next())
+            .and_then(|d| d.parse().ok())
+            .unwrap_or_else(|| panic!("no measured delay: {log}"));
+        // 200 ms plus up to 100 ms of jitter each way.
+        assert!((0.2..0.32).contains(&delay), "{id}: one-way delay {delay} s");
+    }
+}
+
 #[test]
 fn a_fleet_refuses_unknown_agents_and_bad_times_and_writes_nothing() {
     let dir = scratch("fleet-bad");

@@ -104,6 +104,8 @@ pub struct Agent<'a, L> {
     target: Option<TargetState>,
     scratch: Vec<NeighbourObservation<'a, 2>>,
     clusters: Vec<Cluster>,
+    /// The narrowest bound width of its edges (m; infinite without edges).
+    width: f64,
 }
 
 static PLACEHOLDER: EdgeBounds = EdgeBounds {
@@ -133,6 +135,14 @@ impl<'a, L: Law<2>> Agent<'a, L> {
                 degree
             ],
             clusters: Vec::with_capacity(16),
+            width: {
+                let table = formation.bound_table();
+                formation
+                    .neighbour_bound_ids(index)
+                    .iter()
+                    .map(|&b| table[b as usize].upper - table[b as usize].lower)
+                    .fold(f64::INFINITY, f64::min)
+            },
         }
     }
 
@@ -312,37 +322,86 @@ impl<'a, L: Law<2>> Agent<'a, L> {
     }
 
     /// The velocity setpoint (ENU, m/s) at `t` (s), from the law on this
-    /// agent's own observation.
+    /// agent's own observation: [`Self::decide_ahead`] with no lead.
     pub fn decide(&mut self, t: f64) -> Result<Vec3, NotReady> {
+        self.decide_ahead(t, 0.0)
+    }
+
+    /// The velocity setpoint (ENU, m/s) decided at `t` (s) for the
+    /// moment it takes effect, `t + lead` (`lead` ≥ 0 s: how long the
+    /// setpoint takes to reach the autopilot). The law is handed the
+    /// observation predicted to `t + lead`: its own horizontal position
+    /// moved on from its latest state (taken at `t_s`) by that state's
+    /// velocity, `p + v (t + lead − t_s)`; each neighbour's estimate moved
+    /// on by its filter's motion model ([`NeighbourFilter::position_at`]);
+    /// the target moved on by its velocity. Measurements and own states
+    /// that arrive late are thereby used for the present, not the past, and
+    /// the setpoint's own delay is allowed for: a Smith-predictor-like
+    /// compensation of the link's latency. With a lead of zero and a state
+    /// taken at `t`, nothing is moved on and this is the plain law.
+    pub fn decide_ahead(&mut self, t: f64, lead: f64) -> Result<Vec3, NotReady> {
         let own = self.own.ok_or(NotReady::OwnState)?;
         let target = self.target.ok_or(NotReady::Target)?;
         let ids = self.formation.neighbour_ids(self.index);
         let bound_ids = self.formation.neighbour_bound_ids(self.index);
         let table = self.formation.bound_table();
+        let lead = lead.max(0.0);
+        let at = t + lead;
+        let ahead = (at - own.t).max(0.0);
+        let here = if ahead > 0.0 {
+            let mut p = own.position;
+            p.x += own.velocity.x * ahead;
+            p.y += own.velocity.y * ahead;
+            p
+        } else {
+            own.position
+        };
         for (slot, f) in self.filters.iter_mut().enumerate() {
             if !f.started() {
                 return Err(NotReady::Neighbour(ids[slot] as usize));
             }
             f.predict(&self.cfg.estimator, t);
-            let offset = own.position - f.position();
+            let offset = here - f.position_at(&self.cfg.estimator, at);
             self.scratch[slot] = NeighbourObservation {
                 offset: Vec2::new(offset.x, offset.y),
                 bounds: &table[bound_ids[slot] as usize],
             };
         }
         // The target moves on between its message and now.
-        let xt = target.position + target.velocity * (t - target.t).max(0.0);
-        let to_target = own.position - xt;
+        let xt = target.position + target.velocity * (at - target.t).max(0.0);
+        let to_target = here - xt;
         let obs = Observation {
             to_target: Vec2::new(to_target.x, to_target.y),
             target_velocity: Vec2::new(target.velocity.x, target.velocity.y),
             standoff: self.formation.standoffs()[self.index],
             neighbours: &self.scratch,
         };
-        let u = saturate(self.law.command(&obs), self.cfg.max_speed);
+        // The latency the command is decided across: the age of its own
+        // state at the moment the command takes effect.
+        let latency = at - own.t;
+        let u = saturate(self.law.command(&obs), self.speed_limit(latency));
         let vz = (self.cfg.altitude_gain * (self.cfg.altitude - own.position.z))
             .clamp(-self.cfg.max_climb, self.cfg.max_climb);
         Ok(Vec3::new(u.x, u.y, vz))
+    }
+}
+
+impl<L> Agent<'_, L> {
+    /// The horizontal speed bound (m/s) for a command decided across a
+    /// latency of `latency` s (from the own state it is built on to the
+    /// moment it takes effect): `u_max`, and at most `w / (4 L)` with `w`
+    /// the narrowest bound width `d_max − d_min` of this agent's edges.
+    ///
+    /// Two neighbours that both keep to it change their distance by at most
+    /// `2 u L = w / 2` over the latency, half the band, however their
+    /// commands turn within it: what the law cannot see, it cannot correct,
+    /// and this keeps it within what the band absorbs. With no latency
+    /// (a state taken at the decision, as inside `cordon run`) it is `u_max`.
+    pub fn speed_limit(&self, latency: f64) -> f64 {
+        if latency <= 0.0 || self.width.is_infinite() {
+            return self.cfg.max_speed;
+        }
+        self.cfg.max_speed.min(self.width / (4.0 * latency))
     }
 }
 
@@ -399,5 +458,63 @@ mod tests {
         a.on_own_state(state(2.0, 2.0));
         a.on_own_state(state(0.01, 9.0));
         assert_eq!(a.own_at(0.005).unwrap().position.x, 9.0);
+    }
+
+    fn pair(lower: f64, upper: f64) -> Formation {
+        Formation::new(
+            vec![2.0; 2],
+            vec![Edge {
+                a: 0,
+                b: 1,
+                bounds: EdgeBounds::new((lower + upper) / 2.0, lower, upper).unwrap(),
+            }],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn a_command_across_a_latency_is_limited_to_a_quarter_band_per_latency() {
+        let f = pair(0.5, 1.2);
+        let law = Blf::new(0.1, 0.1);
+        let a = Agent::new(0, &f, &law, AgentConfig::new(4.0, 1.0));
+        assert_eq!(a.speed_limit(0.0), 1.0);
+        assert_eq!(a.speed_limit(0.1), 1.0);
+        // 0.7 m of band, 0.5 s of latency: 0.35 m/s.
+        assert!(
+            (a.speed_limit(0.5) - 0.35).abs() < 1e-12,
+            "{}",
+            a.speed_limit(0.5)
+        );
+    }
+
+    /// An own state 0.3 s old and a lead of 0.2 s: the law is handed the
+    /// observation of 0.5 s after that state, the same command as an agent
+    /// whose state was taken there and then.
+    #[test]
+    fn a_late_own_state_and_the_setpoints_lead_are_predicted_to_when_the_command_acts() {
+        let f = pair(0.5, 20.0);
+        let law = Blf::new(0.1, 0.1);
+        let cfg = AgentConfig::new(4.0, 1.0);
+        let target = TargetState {
+            t: 0.0,
+            position: Vec3::new(5.0, 5.0, 4.0),
+            velocity: Vec3::new(0.2, 0.0, 0.0),
+        };
+        let neighbour = Vec3::new(2.0, 1.0, 4.0);
+        let run = |s: OwnState, t: f64, lead: f64| {
+            let mut a = Agent::new(0, &f, &law, cfg);
+            a.on_own_state(s);
+            a.on_target(target);
+            a.on_exact_fix(0.0, 1, neighbour);
+            a.decide_ahead(t, lead).unwrap()
+        };
+        let late = run(state(0.0, 0.0), 0.3, 0.2);
+        let there = run(state(0.5, 0.5), 0.5, 0.0);
+        assert!((late - there).norm() < 1e-12, "{late} against {there}");
+        let unpredicted = run(state(0.5, 0.0), 0.5, 0.0);
+        assert!(
+            (late - unpredicted).norm() > 1e-3,
+            "the prediction changed nothing"
+        );
     }
 }

@@ -98,6 +98,18 @@ impl NeighbourFilter {
         Vec3::new(self.x[0], self.x[1], self.x[2])
     }
 
+    /// Estimated position (ENU, m) at `t` (s), at or after the filter's
+    /// time, by the motion model without changing the filter:
+    /// `p + τ_v (1 − e^(−dt/τ_v)) v`; the filter's position for an earlier `t`.
+    pub fn position_at(&self, cfg: &EstimatorConfig, t: f64) -> Vec3 {
+        let dt = t - self.t;
+        if !self.started || dt <= 0.0 {
+            return self.position();
+        }
+        let tau = cfg.velocity_decay;
+        self.position() + self.velocity() * (tau * (1.0 - (-dt / tau).exp()))
+    }
+
     /// Estimated velocity (ENU, m/s).
     pub fn velocity(&self) -> Vec3 {
         Vec3::new(self.x[3], self.x[4], self.x[5])
