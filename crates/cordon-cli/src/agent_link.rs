@@ -483,10 +483,7 @@ impl Link {
             self.ap.take(r);
         }
         if let Some(ts1) = self.ap.clock.timesync_request(now) {
-            self.send(&MavMessage::TIMESYNC(TIMESYNC_DATA {
-                tc1: 0,
-                ts1,
-            }));
+            self.send(&MavMessage::TIMESYNC(TIMESYNC_DATA { tc1: 0, ts1 }));
         }
         if self
             .last_heartbeat_sent

@@ -88,9 +88,11 @@ fn a_fleet_with_20_percent_loss_and_200_ms_delay_on_every_link_keeps_its_bounds(
         e["min"].as_f64().unwrap() > 0.5 && e["max"].as_f64().unwrap() < 1.2,
         "{e}"
     );
-    // The speed limit of a 0.7 m band over about half a second of latency.
+    // The speed limit over about half a second of latency (about 0.17 m/s
+    // in the middle of the 0.7 m band), against the u_max = 1 m/s a clean
+    // link flies at.
     let u = s["max_control_norm"].as_f64().unwrap();
-    assert!(u < 0.7, "max |u| {u} m/s");
+    assert!(u < 0.5, "max |u| {u} m/s");
     for id in ["A1", "A2"] {
         let log = std::fs::read_to_string(out.join("logs").join(format!("agent-{id}.log"))).unwrap();
         assert!(log.contains("lost to the simulated faults"), "{log}");

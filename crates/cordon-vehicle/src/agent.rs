@@ -356,15 +356,19 @@ impl<'a, L: Law<2>> Agent<'a, L> {
         } else {
             own.position
         };
+        let mut margin = f64::INFINITY;
         for (slot, f) in self.filters.iter_mut().enumerate() {
             if !f.started() {
                 return Err(NotReady::Neighbour(ids[slot] as usize));
             }
             f.predict(&self.cfg.estimator, t);
             let offset = here - f.position_at(&self.cfg.estimator, at);
+            let b = &table[bound_ids[slot] as usize];
+            let d = offset.xy().norm();
+            margin = margin.min(d - b.lower).min(b.upper - d);
             self.scratch[slot] = NeighbourObservation {
                 offset: Vec2::new(offset.x, offset.y),
-                bounds: &table[bound_ids[slot] as usize],
+                bounds: b,
             };
         }
         // The target moves on between its message and now.
@@ -379,7 +383,7 @@ impl<'a, L: Law<2>> Agent<'a, L> {
         // The latency the command is decided across: the age of its own
         // state at the moment the command takes effect.
         let latency = at - own.t;
-        let u = saturate(self.law.command(&obs), self.speed_limit(latency));
+        let u = saturate(self.law.command(&obs), self.speed_limit(latency, margin));
         let vz = (self.cfg.altitude_gain * (self.cfg.altitude - own.position.z))
             .clamp(-self.cfg.max_climb, self.cfg.max_climb);
         Ok(Vec3::new(u.x, u.y, vz))
@@ -389,19 +393,24 @@ impl<'a, L: Law<2>> Agent<'a, L> {
 impl<L> Agent<'_, L> {
     /// The horizontal speed bound (m/s) for a command decided across a
     /// latency of `latency` s (from the own state it is built on to the
-    /// moment it takes effect): `u_max`, and at most `w / (4 L)` with `w`
-    /// the narrowest bound width `d_max − d_min` of this agent's edges.
+    /// moment it takes effect), with `margin` (m) the least distance of an
+    /// edge's predicted length to its nearer bound: `u_max`, and at most
+    /// `max(m, w / 10) / (4 L)`, `w` the narrowest bound width
+    /// `d_max − d_min` of this agent's edges.
     ///
     /// Two neighbours that both keep to it change their distance by at most
-    /// `2 u L = w / 2` over the latency, half the band, however their
-    /// commands turn within it: what the law cannot see, it cannot correct,
-    /// and this keeps it within what the band absorbs. With no latency
-    /// (a state taken at the decision, as inside `cordon run`) it is `u_max`.
-    pub fn speed_limit(&self, latency: f64) -> f64 {
+    /// `2 u L = m / 2` over the latency, however their commands turn within
+    /// it: what the law cannot see yet, half the margin absorbs, and the
+    /// closer an edge is to a bound the slower the agent goes. (The floor
+    /// `w / 10` lets an agent outside its bounds move back in.) With no
+    /// latency (a state taken at the decision, as inside `cordon run`) it
+    /// is `u_max`.
+    pub fn speed_limit(&self, latency: f64, margin: f64) -> f64 {
         if latency <= 0.0 || self.width.is_infinite() {
             return self.cfg.max_speed;
         }
-        self.cfg.max_speed.min(self.width / (4.0 * latency))
+        let m = margin.max(0.1 * self.width);
+        self.cfg.max_speed.min(m / (4.0 * latency))
     }
 }
 
@@ -473,17 +482,30 @@ mod tests {
     }
 
     #[test]
-    fn a_command_across_a_latency_is_limited_to_a_quarter_band_per_latency() {
+    fn a_command_across_a_latency_covers_at_most_a_quarter_of_the_margin_per_latency() {
         let f = pair(0.5, 1.2);
         let law = Blf::new(0.1, 0.1);
         let a = Agent::new(0, &f, &law, AgentConfig::new(4.0, 1.0));
-        assert_eq!(a.speed_limit(0.0), 1.0);
-        assert_eq!(a.speed_limit(0.1), 1.0);
-        // 0.7 m of band, 0.5 s of latency: 0.35 m/s.
+        assert_eq!(a.speed_limit(0.0, 0.35), 1.0);
+        assert_eq!(a.speed_limit(0.05, 0.35), 1.0);
+        // At the middle of the 0.7 m band (0.35 m from each bound), 0.5 s
+        // of latency: 0.175 m/s; 0.1 m from a bound, 0.05 m/s.
+        let close = |x: f64, y: f64| (x - y).abs() < 1e-12;
         assert!(
-            (a.speed_limit(0.5) - 0.35).abs() < 1e-12,
+            close(a.speed_limit(0.5, 0.35), 0.175),
             "{}",
-            a.speed_limit(0.5)
+            a.speed_limit(0.5, 0.35)
+        );
+        assert!(
+            close(a.speed_limit(0.5, 0.1), 0.05),
+            "{}",
+            a.speed_limit(0.5, 0.1)
+        );
+        // Outside the bounds, a tenth of the band still moves it back.
+        assert!(
+            close(a.speed_limit(0.5, -0.2), 0.035),
+            "{}",
+            a.speed_limit(0.5, -0.2)
         );
     }
 
@@ -492,7 +514,7 @@ mod tests {
     /// whose state was taken there and then.
     #[test]
     fn a_late_own_state_and_the_setpoints_lead_are_predicted_to_when_the_command_acts() {
-        let f = pair(0.5, 20.0);
+        let f = pair(0.1, 100.0);
         let law = Blf::new(0.1, 0.1);
         let cfg = AgentConfig::new(4.0, 1.0);
         let target = TargetState {
