@@ -380,10 +380,9 @@ impl<'a, L: Law<2>> Agent<'a, L> {
             standoff: self.formation.standoffs()[self.index],
             neighbours: &self.scratch,
         };
-        // The latency the command is decided across: the age of its own
-        // state at the moment the command takes effect.
-        let latency = at - own.t;
-        let u = saturate(self.law.command(&obs), self.speed_limit(latency, margin));
+        // The latency the command is decided across is `ahead`: the age of
+        // its own state at the moment the command takes effect.
+        let u = saturate(self.law.command(&obs), self.speed_limit(ahead, margin));
         let vz = (self.cfg.altitude_gain * (self.cfg.altitude - own.position.z))
             .clamp(-self.cfg.max_climb, self.cfg.max_climb);
         Ok(Vec3::new(u.x, u.y, vz))

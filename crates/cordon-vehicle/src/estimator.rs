@@ -58,6 +58,15 @@ impl Default for EstimatorConfig {
     }
 }
 
+/// The motion model over `dt` (s): how far a unit velocity carries the
+/// position, `τ_v (1 − e^(−dt/τ_v))` (s), and what is left of the
+/// velocity, `e^(−dt/τ_v)`.
+fn motion(cfg: &EstimatorConfig, dt: f64) -> (f64, f64) {
+    let tau = cfg.velocity_decay;
+    let decay = (-dt / tau).exp();
+    (tau * (1.0 - decay), decay)
+}
+
 /// One neighbour's estimate.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NeighbourFilter {
@@ -106,8 +115,7 @@ impl NeighbourFilter {
         if !self.started || dt <= 0.0 {
             return self.position();
         }
-        let tau = cfg.velocity_decay;
-        self.position() + self.velocity() * (tau * (1.0 - (-dt / tau).exp()))
+        self.position() + self.velocity() * motion(cfg, dt).0
     }
 
     /// Estimated velocity (ENU, m/s).
@@ -128,10 +136,9 @@ impl NeighbourFilter {
             return;
         }
         let mut f = M6::identity();
-        let tau = cfg.velocity_decay;
-        let decay = (-dt / tau).exp();
+        let (reach, decay) = motion(cfg, dt);
         for i in 0..3 {
-            f[(i, i + 3)] = tau * (1.0 - decay);
+            f[(i, i + 3)] = reach;
             f[(i + 3, i + 3)] = decay;
         }
         let q = cfg.process_noise;
@@ -411,6 +418,26 @@ mod tests {
         let p = f.position();
         assert!(((p.y).atan2(p.x) - 0.2).abs() < 0.02, "{p}");
         assert!((p.xy().norm() - 2.0).abs() < 0.05);
+    }
+
+    /// Looking ahead does not change the filter, and puts the neighbour
+    /// where predicting to that time would.
+    #[test]
+    fn a_look_ahead_is_where_the_prediction_goes_and_leaves_the_filter_alone() {
+        let cfg = EstimatorConfig::default();
+        let mut f = NeighbourFilter::default();
+        for n in 0..60 {
+            let t = n as f64 / 30.0;
+            f.update_position(&cfg, t, Vec3::new(1.0 + 0.5 * t, 2.0, 4.0), 0.02);
+        }
+        let before = f;
+        let ahead = f.position_at(&cfg, f.t + 0.4);
+        assert_eq!(f, before);
+        assert!(ahead.x > f.position().x + 0.15, "{ahead} from {}", f.position());
+        f.predict(&cfg, f.t + 0.4);
+        assert!((f.position() - ahead).norm() < 1e-12);
+        // Not behind the filter's time.
+        assert_eq!(before.position_at(&cfg, before.t - 1.0), before.position());
     }
 
     /// Fixes of a neighbour moving at 1 m/s that each arrive late, after
