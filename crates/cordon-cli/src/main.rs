@@ -8,7 +8,7 @@ use cordon_cli::app::{self, AppError, CompareArgs, RunArgs};
 use cordon_cli::interrupt;
 use cordon_cli::plot::Playback;
 use cordon_cli::scenario::LawKind;
-use cordon_cli::sweep::{sweep, SweepArgs};
+use cordon_cli::sweep::{sweep, Shard, SweepArgs};
 
 #[derive(Parser)]
 #[command(
@@ -153,6 +153,24 @@ enum Command {
         /// Worker threads (default: one per core).
         #[arg(long, value_name = "N")]
         threads: Option<usize>,
+        /// Run only the I-th (from 1) of N disjoint slices of the runs and
+        /// write a shard (runs.csv, shard.json) for `cordon merge`.
+        #[arg(long, value_name = "I/N", value_parser = Shard::parse)]
+        shard: Option<Shard>,
+        /// Print nothing on standard output.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Join the shards of one sweep (`cordon sweep --shard I/N`) into
+    /// runs.csv, sweep.json and plots in OUT, as the unsharded sweep writes
+    /// them. Every shard must be given once and complete; otherwise nothing
+    /// is written.
+    Merge {
+        /// Output directory (created if missing).
+        out: PathBuf,
+        /// The shard directories, in any order.
+        #[arg(required = true, value_name = "SHARD_DIR")]
+        shards: Vec<PathBuf>,
         /// Print nothing on standard output.
         #[arg(long, short)]
         quiet: bool,
@@ -274,6 +292,7 @@ fn main() -> ExitCode {
             law,
             vary,
             threads,
+            shard,
             quiet,
         } => {
             let args = SweepArgs {
@@ -284,6 +303,8 @@ fn main() -> ExitCode {
                 vary,
                 threads,
                 quiet,
+                text: None,
+                shard,
             };
             match sweep(&args) {
                 Ok(true) => {
@@ -294,6 +315,7 @@ fn main() -> ExitCode {
                 Err(e) => Err(e),
             }
         }
+        Command::Merge { out, shards, quiet } => cordon_cli::sweep::merge(&out, &shards, quiet),
         Command::Presets { name } => match name {
             None => app::list_presets(),
             Some(n) => app::show_preset(&n),

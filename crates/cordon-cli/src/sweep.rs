@@ -11,7 +11,7 @@
 //! non-finite is a row of its own, marked with its error; the others stand.
 
 use std::fmt::Write as _;
-use std::io::Write as _;
+use std::ops::Range;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -20,7 +20,7 @@ use anyhow::Context;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::app::{load, AppError};
+use crate::app::{read_source, AppError};
 use crate::interrupt;
 use crate::plot;
 use crate::runner;
@@ -50,6 +50,11 @@ pub struct SweepArgs {
     pub threads: Option<usize>,
     /// Print nothing on standard output.
     pub quiet: bool,
+    /// The scenario's text and name, when it comes as text rather than a
+    /// file or preset name (`scenario` is then unused).
+    pub text: Option<(String, String)>,
+    /// Run only this slice of the run indices and write a shard.
+    pub shard: Option<Shard>,
 }
 
 /// One `--vary` key and its values (as TOML value text).
@@ -174,6 +179,10 @@ struct SweepJson<'a> {
     interrupted: bool,
     seconds_per_run: f64,
     vary: Vec<AxisJson<'a>>,
+    /// Merged from this many shards (`cordon merge`): `wall_seconds` is
+    /// then their sum and `threads` the most any of them used.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    shards: Option<usize>,
     points: Vec<PointSummary>,
     failed_runs: Vec<FailedJson>,
 }
@@ -420,7 +429,7 @@ fn as_number(v: &toml::Value) -> Option<f64> {
 const MAX_KEPT_BYTES: usize = 512 << 20;
 
 /// Loads grid point `p`, without a time series (a sweep writes none).
-fn load_point(args: &SweepArgs, axes: &[Axis], p: &[usize]) -> Result<Scenario, AppError> {
+fn load_point(args: &SweepArgs, src: &Source, axes: &[Axis], p: &[usize]) -> Result<Scenario, AppError> {
     let varied: Vec<(String, String)> = axes
         .iter()
         .zip(p)
@@ -433,7 +442,7 @@ fn load_point(args: &SweepArgs, axes: &[Axis], p: &[usize]) -> Result<Scenario, 
         seed: None,
         set,
     };
-    load(&args.scenario, &o).map_err(|e| match e {
+    crate::scenario::load(&src.text, &src.name, &o).map_err(|e| match AppError::from(e) {
         AppError::Input(m) if !varied.is_empty() => {
             let at: Vec<String> = varied.iter().map(|(k, v)| format!("{k}={v}")).collect();
             AppError::Input(format!("{m} (at --vary point {})", at.join(" ")))
@@ -449,6 +458,7 @@ fn load_point(args: &SweepArgs, axes: &[Axis], p: &[usize]) -> Result<Scenario, 
 #[allow(clippy::type_complexity)]
 fn validate_points(
     args: &SweepArgs,
+    src: &Source,
     axes: &[Axis],
     points: &[Vec<usize>],
     budget: usize,
@@ -468,7 +478,7 @@ fn validate_points(
         if interrupt::stopped() {
             interrupt::abandon();
         }
-        let sc = load_point(args, axes, p)?;
+        let sc = load_point(args, src, axes, p)?;
         plans.push(plan(&sc));
         bytes = bytes.saturating_add(sc.formation.memory_bytes() + 64 * sc.formation.len());
         if first.is_none() {
@@ -485,20 +495,23 @@ fn validate_points(
     Ok((kept, plans, first))
 }
 
-/// Runs every planned run (`index = point · runs + i`) on the current
-/// rayon pool, in index order; `None` for the runs `stop` ended or kept
-/// from starting, `Err` where a point could not be rebuilt.
+/// Runs every planned run in `range` (`index = point · runs + i`) on the
+/// current rayon pool, in index order; `None` for the runs `stop` ended or
+/// kept from starting, `Err` where a point could not be rebuilt.
+#[allow(clippy::too_many_arguments)]
 fn run_all(
     args: &SweepArgs,
+    src: &Source,
     axes: &[Axis],
     points: &[Vec<usize>],
     kept: Option<&[Scenario]>,
     tables: &[Option<Tabulated<2, Target<2>>>],
+    range: Range<usize>,
     stop: &AtomicBool,
     done: &(dyn Fn() + Sync),
 ) -> Vec<Option<Result<Row, String>>> {
     let runs = args.runs;
-    (0..points.len() * runs)
+    range
         .into_par_iter()
         .map_init(
             || None::<(usize, Scenario)>,
@@ -511,7 +524,7 @@ fn run_all(
                     Some(k) => &k[point],
                     None => {
                         if cache.as_ref().map(|c| c.0) != Some(point) {
-                            match load_point(args, axes, &points[point]) {
+                            match load_point(args, src, axes, &points[point]) {
                                 Ok(sc) => *cache = Some((point, sc)),
                                 Err(e) => return Some(Err(e.to_string())),
                             }
@@ -527,12 +540,235 @@ fn run_all(
         .collect()
 }
 
-/// `cordon sweep`: `Ok(true)` when a signal stopped it (the rows finished
-/// so far are written).
-pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
-    if args.runs == 0 {
-        return Err(AppError::Input("--runs must be at least 1".into()));
+/// `--shard I/N`: the I-th (from 1) of N disjoint, contiguous slices of a
+/// sweep's run indices.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize)]
+pub struct Shard {
+    /// Which slice, 1..=count.
+    pub index: usize,
+    /// How many slices.
+    pub count: usize,
+}
+
+/// Most shards one sweep may be cut into.
+pub const MAX_SHARDS: usize = 1_000_000;
+
+impl Shard {
+    /// Parses `I/N` (1 ≤ I ≤ N ≤ [`MAX_SHARDS`]).
+    pub fn parse(text: &str) -> Result<Shard, String> {
+        let bad = |why: &str| format!("--shard {text}: {why}");
+        let (i, n) = text
+            .split_once('/')
+            .ok_or_else(|| bad("expected I/N, the I-th of N shards (I from 1)"))?;
+        let num = |s: &str, what: &str| {
+            s.trim()
+                .parse::<usize>()
+                .map_err(|_| bad(&format!("{what} is not a whole number")))
+        };
+        let (index, count) = (num(i, "I")?, num(n, "N")?);
+        if count == 0 || count > MAX_SHARDS {
+            return Err(bad(&format!("N must be in 1..={MAX_SHARDS}")));
+        }
+        if index == 0 || index > count {
+            return Err(bad(&format!("I must be in 1..={count} (shards count from 1)")));
+        }
+        Ok(Shard { index, count })
     }
+
+    /// The run indices of this shard among `planned`: `[(I−1)·P/N, I·P/N)`.
+    pub fn range(&self, planned: usize) -> Range<usize> {
+        let at = |k: usize| (k as u128 * planned as u128 / self.count as u128) as usize;
+        at(self.index - 1)..at(self.index)
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+/// The scenario text a sweep loads every grid point from, read once.
+struct Source {
+    text: String,
+    name: String,
+}
+
+/// A sweep's identity: FNV-1a (64 bits) of the scenario text, the law
+/// override, the runs per point and the `--vary` axes, as hexadecimal. Two
+/// shards merge only when theirs agree.
+fn fingerprint(src: &Source, args: &SweepArgs, axes: &[Axis]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        // A separator no UTF-8 text holds.
+        h ^= 0xff;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    };
+    eat(src.text.as_bytes());
+    eat(args.law.map_or("", |l| l.as_str()).as_bytes());
+    eat(args.runs.to_string().as_bytes());
+    for a in axes {
+        eat(a.key.as_bytes());
+        for v in &a.values {
+            eat(v.as_bytes());
+        }
+    }
+    format!("{h:016x}")
+}
+
+/// What identifies a sweep and its grid, written into every shard.
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
+pub struct SweepMeta {
+    /// The scenario's name.
+    pub scenario: String,
+    /// The law of the first grid point.
+    pub law: String,
+    /// Runs of the whole sweep.
+    pub planned_runs: usize,
+    /// Seeds per grid point.
+    pub runs_per_point: usize,
+    /// The `--vary` axes: keys and values as given.
+    pub vary: Vec<AxisMeta>,
+    /// See [`fingerprint`].
+    pub fingerprint: String,
+}
+
+/// A `--vary` axis in `shard.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
+pub struct AxisMeta {
+    /// Dotted scenario key.
+    pub key: String,
+    /// Values as given (TOML value text).
+    pub values: Vec<String>,
+}
+
+/// One row of `runs.csv` as written, and what `sweep.json` counts of it.
+#[derive(Clone, Debug)]
+pub struct Record {
+    /// Run index.
+    pub index: usize,
+    /// Noise seed.
+    pub seed: u64,
+    /// Grid point (`index / runs_per_point`).
+    pub point: usize,
+    /// Any edge reached a bound.
+    pub bounds_violated: bool,
+    /// The cyclic order held.
+    pub cyclic_order_preserved: bool,
+    /// Smallest margin (m).
+    pub min_margin: f64,
+    /// Largest |final standoff error| (m).
+    pub max_final_standoff_error: f64,
+    /// The run's error, if it failed.
+    pub error: Option<String>,
+    /// The fields of its `runs.csv` row, in header order.
+    pub fields: Vec<String>,
+}
+
+/// The rows of a sweep or of a slice of one, as `runs.csv` has them.
+#[derive(Clone, Debug)]
+pub struct SweepTable {
+    /// Identity and grid.
+    pub meta: SweepMeta,
+    /// The header of `runs.csv`.
+    pub header: Vec<String>,
+    /// Rows in index order.
+    pub records: Vec<Record>,
+    /// The run indices this table was to cover.
+    pub range: Range<usize>,
+    /// The shard it is, if it is one.
+    pub shard: Option<Shard>,
+    /// Seconds spent simulating (summed over shards when merged).
+    pub wall_seconds: f64,
+    /// Worker threads (the most any shard used when merged).
+    pub threads: usize,
+    /// Whether a signal stopped it before every run finished.
+    pub interrupted: bool,
+    /// How many shards it was merged from, if it was.
+    pub merged_shards: Option<usize>,
+}
+
+/// Columns of `runs.csv` after the varied keys.
+const RESULT_COLUMNS: [&str; 18] = [
+    "bounds_violated",
+    "cyclic_order_preserved",
+    "max_control_norm",
+    "min_margin",
+    "closest_edge",
+    "max_final_standoff_error",
+    "time_outside",
+    "order_changed_at",
+    "closest_approach",
+    "closest_agent_a",
+    "closest_agent_b",
+    "closest_approach_time",
+    "closest_to_target",
+    "closest_to_target_agent",
+    "closest_to_target_time",
+    "collision",
+    "error",
+    "wall_seconds",
+];
+
+fn header_of(axes: &[Axis]) -> Vec<String> {
+    let mut header: Vec<String> = vec!["index".into(), "seed".into()];
+    header.extend(axes.iter().map(|a| a.key.clone()));
+    header.extend(RESULT_COLUMNS.map(String::from));
+    header
+}
+
+/// `row` as a `runs.csv` record (agent ids from `sc`, the first grid point:
+/// a `--vary` key that changes the agents would change them; an index then
+/// stands in).
+fn record_of(r: &Row, sc: &Scenario, axes: &[Axis], points: &[Vec<usize>]) -> Record {
+    let mut rec = vec![r.index.to_string(), r.seed.to_string()];
+    rec.extend(axes.iter().zip(&points[r.point]).map(|(a, &i)| a.values[i].clone()));
+    let flag = |b: bool| {
+        if r.error.is_some() {
+            String::new()
+        } else {
+            b.to_string()
+        }
+    };
+    rec.push(flag(r.bounds_violated));
+    rec.push(flag(r.cyclic_order_preserved));
+    rec.push(num(r.max_control_norm));
+    rec.push(num(r.min_margin));
+    rec.push(r.closest_edge.clone());
+    rec.push(num(r.max_final_standoff_error));
+    rec.push(num(r.time_outside));
+    let opt = |v: Option<f64>| v.map_or(String::new(), num);
+    rec.push(opt(r.order_changed_at));
+    let id = |k: usize| sc.agent_ids.get(k).cloned().unwrap_or_else(|| format!("#{k}"));
+    match r.closest {
+        Some((ab, d, t)) => rec.extend([num(d), id(ab[0]), id(ab[1]), num(t)]),
+        None => rec.extend([String::new(), String::new(), String::new(), String::new()]),
+    }
+    match r.closest_to_target {
+        Some((k, d, t)) => rec.extend([num(d), id(k), num(t)]),
+        None => rec.extend([String::new(), String::new(), String::new()]),
+    }
+    rec.push(r.collision.map_or(String::new(), |c| c.to_string()));
+    rec.push(r.error.clone().unwrap_or_default());
+    rec.push(num(r.wall_seconds));
+    Record {
+        index: r.index,
+        seed: r.seed,
+        point: r.point,
+        bounds_violated: r.bounds_violated,
+        cyclic_order_preserved: r.cyclic_order_preserved,
+        min_margin: r.min_margin,
+        max_final_standoff_error: r.max_final_standoff_error,
+        error: r.error.clone(),
+        fields: rec,
+    }
+}
+
+fn parse_axes(args: &SweepArgs) -> Result<Vec<Axis>, AppError> {
     let mut axes = Vec::new();
     for spec in &args.vary {
         let a = parse_vary(spec).map_err(AppError::Input)?;
@@ -562,6 +798,21 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
         }
         axes.push(a);
     }
+    Ok(axes)
+}
+
+/// Validates the sweep, runs its runs (the shard's, if it is one) and
+/// returns their rows without writing anything. `before_runs` is called
+/// once everything is validated, before the first run (it may refuse, as
+/// an output directory that cannot be written does).
+pub fn compute(
+    args: &SweepArgs,
+    before_runs: &mut dyn FnMut(&Scenario, usize) -> Result<(), AppError>,
+) -> Result<SweepTable, AppError> {
+    if args.runs == 0 {
+        return Err(AppError::Input("--runs must be at least 1".into()));
+    }
+    let axes = parse_axes(args)?;
     let points = grid(&axes);
     let planned = points
         .len()
@@ -579,19 +830,29 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
             return Err(AppError::Input(format!("--threads must be in 1..=1024, got {t}")));
         }
     }
+    let range = args.shard.map_or(0..planned, |s| s.range(planned));
+    let src = match &args.text {
+        Some((text, name)) => Source {
+            text: text.clone(),
+            name: name.clone(),
+        },
+        None => {
+            let (text, name) = read_source(&args.scenario)?;
+            Source { text, name }
+        }
+    };
     // From here a signal stops the sweep: while it validates, nothing is
     // written; once it runs, the runs stop (the running ones at their next
     // poll) and the rows finished so far are written.
     interrupt::cooperative(true);
     // Validate every grid point before anything runs or is written.
-    let (kept, plans, first) = validate_points(args, &axes, &points, MAX_KEPT_BYTES)?;
+    let (kept, plans, first) = validate_points(args, &src, &axes, &points, MAX_KEPT_BYTES)?;
     if interrupt::stopped() {
         interrupt::abandon();
     }
     if first.noise.is_none() && args.runs > 1 && !args.quiet {
         eprintln!("warning: the scenario has no [noise]: every seed gives the same run");
     }
-    check_out_dir(&args.out, SWEEP_FILES).map_err(AppError::Input)?;
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads).max(1);
     // Each worker holds a grid point's scenario and the copy its run steps.
     let f = &first.formation;
@@ -602,14 +863,14 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
             "--threads {threads}: {m} ({threads} runs at once); use fewer threads"
         ))
     })?;
+    before_runs(&first, threads)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .map_err(|e| AppError::Failed(anyhow::anyhow!("cannot start {threads} threads: {e}")))?;
-    let mut stage = Staging::new(&args.out, SWEEP_FILES)?;
 
     let bar = indicatif::ProgressBar::with_draw_target(
-        Some(planned as u64),
+        Some(range.len() as u64),
         indicatif::ProgressDrawTarget::stderr(),
     );
     bar.set_style(
@@ -620,117 +881,420 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
     let start = Instant::now();
-    let runs = args.runs;
-    let tables = target_tables(&plans, runs, MAX_TABLE_BYTES);
+    let tables = target_tables(&plans, args.runs, MAX_TABLE_BYTES);
     let stop = interrupt::stop_flag();
     let results = pool.install(|| {
-        run_all(args, &axes, &points, kept.as_deref(), &tables, stop, &|| {
-            bar.inc(1)
-        })
+        run_all(
+            args,
+            &src,
+            &axes,
+            &points,
+            kept.as_deref(),
+            &tables,
+            range.clone(),
+            stop,
+            &|| bar.inc(1),
+        )
     });
     let wall_seconds = start.elapsed().as_secs_f64();
     // From here a signal abandons the sweep: its files are complete or absent.
     interrupt::cooperative(false);
     bar.finish_and_clear();
     drop(kept);
-    let mut rows = Vec::with_capacity(planned);
+    let mut records = Vec::with_capacity(range.len());
     for r in results.into_iter().flatten() {
-        rows.push(r.map_err(|e| AppError::Failed(anyhow::anyhow!("a grid point failed to load: {e}")))?);
+        let row = r.map_err(|e| AppError::Failed(anyhow::anyhow!("a grid point failed to load: {e}")))?;
+        records.push(record_of(&row, &first, &axes, &points));
     }
     // A signal that came as the last runs finished still marks the sweep.
-    let interrupted = rows.len() < planned || interrupt::stopped();
-    let values_of = |point: usize| -> Vec<String> {
-        axes.iter()
-            .zip(&points[point])
-            .map(|(a, &i)| a.values[i].clone())
-            .collect()
+    let interrupted = records.len() < range.len() || interrupt::stopped();
+    Ok(SweepTable {
+        meta: SweepMeta {
+            scenario: first.name.clone(),
+            law: first.law.as_str().to_string(),
+            planned_runs: planned,
+            runs_per_point: args.runs,
+            vary: axes
+                .iter()
+                .map(|a| AxisMeta {
+                    key: a.key.clone(),
+                    values: a.values.clone(),
+                })
+                .collect(),
+            fingerprint: fingerprint(&src, args, &axes),
+        },
+        header: header_of(&axes),
+        records,
+        range,
+        shard: args.shard,
+        wall_seconds,
+        threads,
+        interrupted,
+        merged_shards: None,
+    })
+}
+
+/// `cordon sweep`: `Ok(true)` when a signal stopped it (the rows finished
+/// so far are written). With `--shard`, writes the shard (`runs.csv` and
+/// `shard.json`) for `cordon merge`.
+pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
+    let owned = if args.shard.is_some() { SHARD_FILES } else { SWEEP_FILES };
+    let mut stage = None;
+    let table = compute(args, &mut |_, _| {
+        check_out_dir(&args.out, owned).map_err(AppError::Input)?;
+        stage = Some(Staging::new(&args.out, owned)?);
+        Ok(())
+    })?;
+    let mut stage = stage.ok_or_else(|| AppError::Failed(anyhow::anyhow!("the sweep did not start")))?;
+    let interrupted = table.interrupted;
+    if table.shard.is_some() {
+        write_shard(&mut stage, &table)?;
+        let written = stage.commit()?;
+        if !args.quiet {
+            let s = table.shard.map(|s| s.to_string()).unwrap_or_default();
+            outln!(
+                "{}: shard {s}, runs {}..{} ({} of {}) in {:.3} s on {} threads{}\n  wrote {}: {}",
+                table.meta.scenario,
+                table.range.start,
+                table.range.end,
+                table.records.len(),
+                table.meta.planned_runs,
+                table.wall_seconds,
+                table.threads,
+                if interrupted { ", INTERRUPTED" } else { "" },
+                args.out.display(),
+                names(&written)
+            )?;
+        }
+        return Ok(interrupted);
+    }
+    let json = write_sweep(&mut stage, &table, args.quiet)?;
+    let written = stage.commit()?;
+    report(&table, &json, &args.out, &written, args.quiet)?;
+    Ok(interrupted)
+}
+
+fn names(written: &[PathBuf]) -> String {
+    let names: Vec<String> = written
+        .iter()
+        .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .collect();
+    names.join(", ")
+}
+
+/// The names a shard directory holds.
+pub const SHARD_FILES: &[&str] = &["runs.csv", "shard.json"];
+
+/// `shard.json`: which slice of which sweep a shard directory holds.
+#[derive(Serialize, serde::Deserialize)]
+struct ShardJson {
+    format: String,
+    shard: Shard,
+    first_index: usize,
+    end_index: usize,
+    rows: usize,
+    interrupted: bool,
+    wall_seconds: f64,
+    threads: usize,
+    sweep: SweepMeta,
+}
+
+const SHARD_FORMAT: &str = "cordon-sweep-shard/1";
+
+/// The `runs.csv` text of `table`.
+pub fn runs_csv(table: &SweepTable) -> Result<Vec<u8>, AppError> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(&table.header).context("cannot write runs.csv")?;
+    for r in &table.records {
+        w.write_record(&r.fields).context("cannot write runs.csv")?;
+    }
+    w.into_inner()
+        .map_err(|e| AppError::Failed(anyhow::anyhow!("cannot write runs.csv: {}", e.error())))
+}
+
+/// The `shard.json` text of a shard's `table`.
+pub fn shard_json(table: &SweepTable) -> Result<String, AppError> {
+    let shard = table
+        .shard
+        .ok_or_else(|| AppError::Failed(anyhow::anyhow!("not a shard")))?;
+    let j = ShardJson {
+        format: SHARD_FORMAT.into(),
+        shard,
+        first_index: table.range.start,
+        end_index: table.range.end,
+        rows: table.records.len(),
+        interrupted: table.interrupted,
+        wall_seconds: table.wall_seconds,
+        threads: table.threads,
+        sweep: table.meta.clone(),
     };
+    let mut text = serde_json::to_string_pretty(&j).map_err(|e| AppError::Failed(e.into()))?;
+    text.push('\n');
+    Ok(text)
+}
+
+fn write_shard(stage: &mut Staging, table: &SweepTable) -> Result<(), AppError> {
+    stage.write("runs.csv", &runs_csv(table)?)?;
+    stage.write("shard.json", shard_json(table)?.as_bytes())?;
+    Ok(())
+}
+
+/// One shard as read back: where it came from (for messages), its
+/// `shard.json` and `runs.csv` texts.
+pub struct ShardText {
+    /// Where it was read from (a directory, a task).
+    pub origin: String,
+    /// `shard.json`.
+    pub json: String,
+    /// `runs.csv`.
+    pub csv: String,
+}
+
+fn parse_bool(s: &str) -> bool {
+    s == "true"
+}
+
+fn parse_num(s: &str) -> f64 {
+    if s.is_empty() {
+        f64::NAN
+    } else {
+        s.parse().unwrap_or(f64::NAN)
+    }
+}
+
+/// Checks that `shards` are every slice of one sweep, once each, complete,
+/// and joins their rows into the sweep's table (rows equal to the
+/// unsharded sweep's, timings aside). Errors name the shard at fault.
+pub fn merge_tables(shards: &[ShardText]) -> Result<SweepTable, AppError> {
+    let bad = |m: String| AppError::Input(m);
+    if shards.is_empty() {
+        return Err(bad("merge: no shard given".into()));
+    }
+    let mut parsed: Vec<(usize, ShardJson)> = Vec::with_capacity(shards.len());
+    for (k, s) in shards.iter().enumerate() {
+        let j: ShardJson = serde_json::from_str(&s.json)
+            .map_err(|e| bad(format!("{}: shard.json is not a cordon sweep shard: {e}", s.origin)))?;
+        if j.format != SHARD_FORMAT {
+            return Err(bad(format!(
+                "{}: shard.json has format {:?}, this cordon reads {SHARD_FORMAT:?}",
+                s.origin, j.format
+            )));
+        }
+        parsed.push((k, j));
+    }
+    let (k0, j0) = &parsed[0];
+    let o0 = &shards[*k0].origin;
+    for (k, j) in &parsed[1..] {
+        let o = &shards[*k].origin;
+        if j.sweep.fingerprint != j0.sweep.fingerprint || j.sweep != j0.sweep {
+            return Err(bad(format!(
+                "{o} and {o0} are shards of different sweeps (scenario {:?} and {:?}, fingerprints {} and {})",
+                j.sweep.scenario, j0.sweep.scenario, j.sweep.fingerprint, j0.sweep.fingerprint
+            )));
+        }
+        if j.shard.count != j0.shard.count {
+            return Err(bad(format!(
+                "{o} is shard {} but {o0} is shard {}: one sweep is cut into one number of shards",
+                j.shard, j0.shard
+            )));
+        }
+    }
+    let count = j0.shard.count;
+    let planned = j0.sweep.planned_runs;
+    let mut by_index: Vec<Option<usize>> = vec![None; count];
+    for (k, j) in &parsed {
+        let slot = &mut by_index[j.shard.index - 1];
+        if let Some(other) = *slot {
+            return Err(bad(format!(
+                "shard {} is given twice: {} and {}",
+                j.shard, shards[other].origin, shards[*k].origin
+            )));
+        }
+        *slot = Some(*k);
+        let want = j.shard.range(planned);
+        if j.first_index != want.start || j.end_index != want.end {
+            return Err(bad(format!(
+                "{}: shard {} should hold runs {}..{}, it says {}..{}",
+                shards[*k].origin, j.shard, want.start, want.end, j.first_index, j.end_index
+            )));
+        }
+        if j.interrupted || j.rows != want.len() {
+            return Err(bad(format!(
+                "{}: shard {} is incomplete ({} of {} runs{}); run it again",
+                shards[*k].origin,
+                j.shard,
+                j.rows,
+                want.len(),
+                if j.interrupted { ", interrupted" } else { "" }
+            )));
+        }
+    }
+    let missing: Vec<String> = by_index
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.is_none())
+        .map(|(i, _)| format!("{}/{count}", i + 1))
+        .collect();
+    if !missing.is_empty() {
+        let shown: Vec<&str> = missing.iter().take(10).map(String::as_str).collect();
+        return Err(bad(format!(
+            "{} of {count} shards missing: {}{}",
+            missing.len(),
+            shown.join(", "),
+            if missing.len() > 10 { ", ..." } else { "" }
+        )));
+    }
+    let axes: Vec<Axis> = j0
+        .sweep
+        .vary
+        .iter()
+        .map(|a| Axis {
+            key: a.key.clone(),
+            values: a.values.clone(),
+        })
+        .collect();
+    let header = header_of(&axes);
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap_or(0);
+    let (c_viol, c_cyc, c_margin, c_err, c_final) = (
+        col("bounds_violated"),
+        col("cyclic_order_preserved"),
+        col("min_margin"),
+        col("error"),
+        col("max_final_standoff_error"),
+    );
+    let runs = j0.sweep.runs_per_point.max(1);
+    let mut records = Vec::with_capacity(planned);
+    let (mut wall, mut threads) = (0.0, 0);
+    for k in by_index.into_iter().flatten() {
+        let (s, j) = (&shards[k], &parsed.iter().find(|p| p.0 == k).expect("parsed").1);
+        wall += j.wall_seconds;
+        threads = threads.max(j.threads);
+        let mut rd = csv::Reader::from_reader(s.csv.as_bytes());
+        let got: Vec<String> = rd
+            .headers()
+            .map_err(|e| bad(format!("{}: runs.csv: {e}", s.origin)))?
+            .iter()
+            .map(String::from)
+            .collect();
+        if got != header {
+            return Err(bad(format!(
+                "{}: runs.csv has the columns {}, expected {}",
+                s.origin,
+                got.join(","),
+                header.join(",")
+            )));
+        }
+        let want = j.shard.range(planned);
+        let mut next = want.start;
+        for rec in rd.records() {
+            let rec = rec.map_err(|e| bad(format!("{}: runs.csv: {e}", s.origin)))?;
+            let fields: Vec<String> = rec.iter().map(String::from).collect();
+            let index: usize = fields[0]
+                .parse()
+                .map_err(|_| bad(format!("{}: runs.csv: bad run index {:?}", s.origin, fields[0])))?;
+            let seed: u64 = fields[1]
+                .parse()
+                .map_err(|_| bad(format!("{}: runs.csv: bad seed {:?}", s.origin, fields[1])))?;
+            if index != next {
+                return Err(bad(format!(
+                    "{}: runs.csv: run {index} where run {next} should be (shard {})",
+                    s.origin, j.shard
+                )));
+            }
+            next += 1;
+            let error = (!fields[c_err].is_empty()).then(|| fields[c_err].clone());
+            records.push(Record {
+                index,
+                seed,
+                point: index / runs,
+                bounds_violated: parse_bool(&fields[c_viol]),
+                cyclic_order_preserved: parse_bool(&fields[c_cyc]),
+                min_margin: parse_num(&fields[c_margin]),
+                max_final_standoff_error: parse_num(&fields[c_final]),
+                error,
+                fields,
+            });
+        }
+        if next != want.end {
+            return Err(bad(format!(
+                "{}: runs.csv holds runs {}..{next}, shard {} is runs {}..{}",
+                s.origin, want.start, j.shard, want.start, want.end
+            )));
+        }
+    }
+    Ok(SweepTable {
+        meta: j0.sweep.clone(),
+        header,
+        records,
+        range: 0..planned,
+        shard: None,
+        wall_seconds: wall,
+        threads,
+        interrupted: false,
+        merged_shards: Some(count),
+    })
+}
+
+/// `cordon merge OUT SHARD_DIR...`: checks the shards and writes the
+/// sweep's `runs.csv`, `sweep.json` and plots into `out`; on any error
+/// nothing is written.
+pub fn merge(out: &std::path::Path, dirs: &[PathBuf], quiet: bool) -> Result<(), AppError> {
+    let mut shards = Vec::with_capacity(dirs.len());
+    for d in dirs {
+        let read = |name: &str| {
+            std::fs::read_to_string(d.join(name)).map_err(|e| {
+                AppError::Input(format!(
+                    "{}: cannot read {name}: {e} (is it a shard directory of `cordon sweep --shard`?)",
+                    d.display()
+                ))
+            })
+        };
+        shards.push(ShardText {
+            origin: d.display().to_string(),
+            json: read("shard.json")?,
+            csv: read("runs.csv")?,
+        });
+    }
+    let table = merge_tables(&shards)?;
+    check_out_dir(out, SWEEP_FILES).map_err(AppError::Input)?;
+    let mut stage = Staging::new(out, SWEEP_FILES)?;
+    let json = write_sweep(&mut stage, &table, quiet)?;
+    let written = stage.commit()?;
+    report(&table, &json, out, &written, quiet)
+}
+
+/// Writes `runs.csv`, `sweep.json` and the plot of a whole sweep's table.
+fn write_sweep(stage: &mut Staging, table: &SweepTable, quiet: bool) -> Result<SweepJsonOwned, AppError> {
+    let axes: Vec<Axis> = table
+        .meta
+        .vary
+        .iter()
+        .map(|a| Axis {
+            key: a.key.clone(),
+            values: a.values.clone(),
+        })
+        .collect();
+    let points = grid(&axes);
+    let runs = table.meta.runs_per_point;
     let typed_of = |point: usize| -> Vec<serde_json::Value> {
         axes.iter()
             .zip(&points[point])
             .map(|(a, &i)| typed_value(&a.values[i]))
             .collect()
     };
-
-    // runs.csv
-    let mut w = csv::Writer::from_writer(stage.create("runs.csv")?);
-    let mut header: Vec<String> = vec!["index".into(), "seed".into()];
-    header.extend(axes.iter().map(|a| a.key.clone()));
-    header.extend(
-        [
-            "bounds_violated",
-            "cyclic_order_preserved",
-            "max_control_norm",
-            "min_margin",
-            "closest_edge",
-            "max_final_standoff_error",
-            "time_outside",
-            "order_changed_at",
-            "closest_approach",
-            "closest_agent_a",
-            "closest_agent_b",
-            "closest_approach_time",
-            "closest_to_target",
-            "closest_to_target_agent",
-            "closest_to_target_time",
-            "collision",
-            "error",
-            "wall_seconds",
-        ]
-        .map(String::from),
-    );
-    w.write_record(&header).context("cannot write runs.csv")?;
-    for r in &rows {
-        // Agent ids of the first grid point (a --vary key that changes the
-        // agents would change them; an index then stands in).
-        let sc = &first;
-        let mut rec = vec![r.index.to_string(), r.seed.to_string()];
-        rec.extend(values_of(r.point));
-        let flag = |b: bool| {
-            if r.error.is_some() {
-                String::new()
-            } else {
-                b.to_string()
-            }
-        };
-        rec.push(flag(r.bounds_violated));
-        rec.push(flag(r.cyclic_order_preserved));
-        rec.push(num(r.max_control_norm));
-        rec.push(num(r.min_margin));
-        rec.push(r.closest_edge.clone());
-        rec.push(num(r.max_final_standoff_error));
-        rec.push(num(r.time_outside));
-        let opt = |v: Option<f64>| v.map_or(String::new(), num);
-        rec.push(opt(r.order_changed_at));
-        let id = |k: usize| sc.agent_ids.get(k).cloned().unwrap_or_else(|| format!("#{k}"));
-        match r.closest {
-            Some((ab, d, t)) => rec.extend([num(d), id(ab[0]), id(ab[1]), num(t)]),
-            None => rec.extend([String::new(), String::new(), String::new(), String::new()]),
-        }
-        match r.closest_to_target {
-            Some((k, d, t)) => rec.extend([num(d), id(k), num(t)]),
-            None => rec.extend([String::new(), String::new(), String::new()]),
-        }
-        rec.push(r.collision.map_or(String::new(), |c| c.to_string()));
-        rec.push(r.error.clone().unwrap_or_default());
-        rec.push(num(r.wall_seconds));
-        w.write_record(&rec).context("cannot write runs.csv")?;
-    }
-    let mut inner = w
-        .into_inner()
-        .map_err(|e| AppError::Failed(anyhow::anyhow!("cannot write runs.csv: {}", e.error())))?;
-    inner.flush().context("cannot write runs.csv")?;
+    stage.write("runs.csv", &runs_csv(table)?)?;
+    let rows = &table.records;
 
     // Per-point summaries over the runs that finished without error, in
     // one pass over the rows.
-    let mut by_point: Vec<Vec<&Row>> = vec![Vec::new(); points.len()];
+    let mut by_point: Vec<Vec<&Record>> = vec![Vec::new(); points.len()];
     for r in rows.iter().filter(|r| r.error.is_none()) {
         by_point[r.point].push(r);
     }
     let mut summaries = Vec::with_capacity(points.len());
     for (pi, mine) in by_point.iter().enumerate() {
         let n = mine.len();
-        let rate = |f: &dyn Fn(&Row) -> bool| {
+        let rate = |f: &dyn Fn(&Record) -> bool| {
             if n == 0 {
                 f64::NAN
             } else {
@@ -768,19 +1332,19 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
         .collect();
     let json = SweepJson {
         runs: rows.len(),
-        wall_seconds,
+        wall_seconds: table.wall_seconds,
         bounds_violated_runs: violated,
         order_changed_runs: changed,
-        scenario: &first.name,
-        law: first.law.as_str(),
-        planned_runs: planned,
+        scenario: &table.meta.scenario,
+        law: &table.meta.law,
+        planned_runs: table.meta.planned_runs,
         runs_per_point: runs,
-        threads,
-        interrupted,
+        threads: table.threads,
+        interrupted: table.interrupted,
         seconds_per_run: if rows.is_empty() {
             0.0
         } else {
-            wall_seconds / rows.len() as f64
+            table.wall_seconds / rows.len() as f64
         },
         vary: axes
             .iter()
@@ -789,6 +1353,7 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
                 values: a.values.iter().map(|v| typed_value(v)).collect(),
             })
             .collect(),
+        shards: table.merged_shards,
         points: summaries,
         failed_runs: failed,
     };
@@ -804,11 +1369,12 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
         .collect();
     let medians: Vec<f64> = json.points.iter().map(|p| p.median_margin).collect();
     let counts: Vec<usize> = json.points.iter().map(|p| p.runs).collect();
+    let name = &table.meta.scenario;
     match axes.len() {
         1 if !rows.is_empty() => {
             let (png, svg) = (stage.path("sweep.png"), stage.path("sweep.svg"));
             let line = plot::SweepLine {
-                name: &first.name,
+                name,
                 key: &axes[0].key,
                 values: &axes[0].values,
                 rates: &rates,
@@ -821,7 +1387,7 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
         2 if !rows.is_empty() => {
             let (png, svg) = (stage.path("sweep-heatmap.png"), stage.path("sweep-heatmap.svg"));
             let grid = plot::SweepGrid {
-                name: &first.name,
+                name,
                 axes: (&axes[0], &axes[1]),
                 rates: &rates,
                 runs,
@@ -829,7 +1395,7 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
             plot::write_sweep_heatmap(&png, Some(&svg), &grid)?;
         }
         n => {
-            if !args.quiet && !rows.is_empty() {
+            if !quiet && !rows.is_empty() {
                 outln!(
                     "note: no sweep plot: it needs one --vary key (sweep.png) or two (sweep-heatmap.png), and {n} {} given",
                     if n == 1 { "was" } else { "were" }
@@ -837,73 +1403,95 @@ pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
             }
         }
     }
-    let written = stage.commit()?;
-    for f in json.failed_runs.iter().take(5) {
-        let at: Vec<String> = axes
+    Ok(SweepJsonOwned {
+        violated,
+        changed,
+        seconds_per_run: json.seconds_per_run,
+        points: json
+            .points
             .iter()
-            .zip(&f.values)
-            .map(|(a, v)| format!(" {}={v}", a.key))
+            .map(|p| (p.values.clone(), p.violation_rate, p.order_changed_rate, p.worst_margin))
+            .collect(),
+        failed: json
+            .failed_runs
+            .iter()
+            .map(|f| (f.index, f.seed, f.values.clone(), f.error.clone()))
+            .collect(),
+    })
+}
+
+/// What the report after a sweep prints of its `sweep.json`.
+struct SweepJsonOwned {
+    violated: usize,
+    changed: usize,
+    seconds_per_run: f64,
+    #[allow(clippy::type_complexity)]
+    points: Vec<(Vec<serde_json::Value>, f64, f64, f64)>,
+    failed: Vec<(usize, u64, Vec<serde_json::Value>, String)>,
+}
+
+fn report(
+    table: &SweepTable,
+    json: &SweepJsonOwned,
+    out: &std::path::Path,
+    written: &[PathBuf],
+    quiet: bool,
+) -> Result<(), AppError> {
+    let keys: Vec<&str> = table.meta.vary.iter().map(|a| a.key.as_str()).collect();
+    for (index, seed, values, error) in json.failed.iter().take(5) {
+        let at: Vec<String> = keys
+            .iter()
+            .zip(values)
+            .map(|(k, v)| format!(" {k}={v}"))
             .collect();
-        eprintln!(
-            "warning: run {} (seed {}{}) failed: {}",
-            f.index,
-            f.seed,
-            at.join(""),
-            f.error
-        );
+        eprintln!("warning: run {index} (seed {seed}{}) failed: {error}", at.join(""));
     }
-    if json.failed_runs.len() > 5 {
+    if json.failed.len() > 5 {
         eprintln!(
             "warning: {} runs failed in all; runs.csv marks each in its error column",
-            json.failed_runs.len()
+            json.failed.len()
         );
     }
-    if !args.quiet {
-        let mut s = String::new();
-        let _ = writeln!(
-            s,
-            "{}: {} of {} runs in {:.3} s on {threads} threads ({:.3} ms per run){}",
-            first.name,
-            rows.len(),
-            planned,
-            wall_seconds,
-            1e3 * json.seconds_per_run,
-            if interrupted { ", INTERRUPTED" } else { "" }
-        );
-        let _ = writeln!(
-            s,
-            "  bounds violated in {violated} runs, cyclic order changed in {changed} runs{}",
-            if json.failed_runs.is_empty() {
-                String::new()
-            } else {
-                format!(", {} runs failed", json.failed_runs.len())
-            }
-        );
-        if !axes.is_empty() {
-            for p in &json.points {
-                let at: Vec<String> = axes
-                    .iter()
-                    .zip(&p.values)
-                    .map(|(a, v)| format!("{}={v}", a.key))
-                    .collect();
-                let _ = writeln!(
-                    s,
-                    "  {}: violation rate {:.3}, order changed {:.3}, worst margin {:.4} m",
-                    at.join(" "),
-                    p.violation_rate,
-                    p.order_changed_rate,
-                    p.worst_margin
-                );
-            }
+    if quiet {
+        return Ok(());
+    }
+    let rows = table.records.len();
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{}: {} of {} runs in {:.3} s on {} threads ({:.3} ms per run){}",
+        table.meta.scenario,
+        rows,
+        table.meta.planned_runs,
+        table.wall_seconds,
+        table.threads,
+        1e3 * json.seconds_per_run,
+        if table.interrupted { ", INTERRUPTED" } else { "" }
+    );
+    let _ = writeln!(
+        s,
+        "  bounds violated in {} runs, cyclic order changed in {} runs{}",
+        json.violated,
+        json.changed,
+        if json.failed.is_empty() {
+            String::new()
+        } else {
+            format!(", {} runs failed", json.failed.len())
         }
-        let names: Vec<String> = written
-            .iter()
-            .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
-            .collect();
-        let _ = writeln!(s, "  wrote {}: {}", args.out.display(), names.join(", "));
-        out!("{s}")?;
+    );
+    if !keys.is_empty() {
+        for (values, rate, order, worst) in &json.points {
+            let at: Vec<String> = keys.iter().zip(values).map(|(k, v)| format!("{k}={v}")).collect();
+            let _ = writeln!(
+                s,
+                "  {}: violation rate {rate:.3}, order changed {order:.3}, worst margin {worst:.4} m",
+                at.join(" "),
+            );
+        }
     }
-    Ok(interrupted)
+    let _ = writeln!(s, "  wrote {}: {}", out.display(), names(written));
+    out!("{s}")?;
+    Ok(())
 }
 
 #[cfg(test)]
@@ -948,7 +1536,7 @@ mod tests {
             seed: None,
             set: set.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
         };
-        load(name, &o).unwrap()
+        crate::app::load(name, &o).unwrap()
     }
 
     /// A row without its wall time, as bits.
@@ -1091,7 +1679,11 @@ mod tests {
             vary: Vec::new(),
             threads: None,
             quiet: true,
+            text: None,
+            shard: None,
         };
+        let (text, name) = read_source(&args.scenario).unwrap();
+        let src = Source { text, name };
         let axes = [Axis {
             key: "control.formation_gain".into(),
             values: vec!["0.005".into(), "0.01".into(), "0.02".into()],
@@ -1100,12 +1692,22 @@ mod tests {
         let go = AtomicBool::new(false);
         let mut all = Vec::new();
         for budget in [usize::MAX, 0] {
-            let (kept, plans, first) = validate_points(&args, &axes, &points, budget).unwrap();
+            let (kept, plans, first) = validate_points(&args, &src, &axes, &points, budget).unwrap();
             assert_eq!(kept.is_some(), budget > 0);
             assert_eq!(plans.len(), 3);
             assert!(!first.output.timeseries, "a sweep writes no time series");
             let tables = target_tables(&plans, args.runs, MAX_TABLE_BYTES);
-            let rows: Vec<_> = run_all(&args, &axes, &points, kept.as_deref(), &tables, &go, &|| {})
+            let rows: Vec<_> = run_all(
+                &args,
+                &src,
+                &axes,
+                &points,
+                kept.as_deref(),
+                &tables,
+                0..9,
+                &go,
+                &|| {},
+            )
                 .into_iter()
                 .map(|r| row_bits(&r.unwrap().unwrap()))
                 .collect();

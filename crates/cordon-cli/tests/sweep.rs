@@ -246,3 +246,115 @@ fn a_sweep_with_no_vary_key_says_it_writes_no_plot() {
     assert!(stdout.contains("no sweep plot"), "{stdout}");
     assert!(!out.join("sweep.png").exists() && !out.join("sweep-heatmap.png").exists());
 }
+
+/// `sweep.json` without the keys that depend on timing or on how the
+/// runs were spread (threads, shards).
+fn sweep_json_without_timings(path: &Path) -> serde_json::Value {
+    let mut j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let o = j.as_object_mut().unwrap();
+    for k in ["wall_seconds", "seconds_per_run", "threads", "shards"] {
+        o.remove(k);
+    }
+    j
+}
+
+#[test]
+fn a_sweep_cut_into_shards_and_merged_gives_the_rows_and_counts_of_the_unsharded_sweep() {
+    let dir = scratch("shards");
+    let f = short_circle(&dir, 3.0);
+    let grid = ["--runs", "5", "--vary", "control.formation_gain=0.01,0.02,0.04"];
+    let full = dir.join("full");
+    let o = sweep(&f, &full).args(grid).arg("-q").output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // 15 runs in 4 shards: slices of 3, 4, 4 and 4 runs.
+    let mut shard_dirs = Vec::new();
+    for i in 1..=4 {
+        let d = dir.join(format!("shard{i}"));
+        let o = sweep(&f, &d)
+            .args(grid)
+            .args(["--shard", &format!("{i}/4"), "--threads", "1"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let csv = std::fs::read_to_string(d.join("runs.csv")).unwrap();
+        assert_eq!(csv.lines().count() - 1, [3, 4, 4, 4][i - 1], "rows of shard {i}");
+        assert!(!d.join("sweep.json").exists(), "a shard writes no sweep.json");
+        shard_dirs.push(d);
+    }
+    // Given in any order.
+    shard_dirs.reverse();
+    let merged = dir.join("merged");
+    let o = cordon().arg("merge").arg(&merged).args(&shard_dirs).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |d: &Path| std::fs::read_to_string(d.join("runs.csv")).unwrap();
+    assert_eq!(rows_without_wall(&read(&merged)), rows_without_wall(&read(&full)));
+    assert_eq!(
+        sweep_json_without_timings(&merged.join("sweep.json")),
+        sweep_json_without_timings(&full.join("sweep.json"))
+    );
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(merged.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(j["shards"], 4);
+    assert!(merged.join("sweep.png").exists(), "the merged sweep has its plot");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn merge_refuses_missing_repeated_foreign_and_incomplete_shards_and_writes_nothing() {
+    let dir = scratch("merge-bad");
+    let f = short_circle(&dir, 1.0);
+    let shard = |name: &str, runs: &str, i: usize| -> PathBuf {
+        let d = dir.join(name);
+        let o = sweep(&f, &d)
+            .args(["--runs", runs, "-q", "--shard", &format!("{i}/3")])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        d
+    };
+    let (a, b, c) = (shard("a", "6", 1), shard("b", "6", 2), shard("c", "6", 3));
+    let foreign = shard("other", "7", 3);
+    let out = dir.join("out");
+    let merge = |dirs: &[&PathBuf]| {
+        let o = cordon().arg("merge").arg(&out).args(dirs).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "a bad merge is an input error");
+        assert!(!out.exists(), "nothing is written");
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let e = merge(&[&a, &c]);
+    assert!(e.contains("1 of 3 shards missing: 2/3"), "{e}");
+    let e = merge(&[&a, &b, &b, &c]);
+    assert!(e.contains("shard 2/3 is given twice"), "{e}");
+    let e = merge(&[&a, &b, &foreign]);
+    assert!(e.contains("different sweeps"), "{e}");
+    // A shard with a row taken out.
+    let csv = std::fs::read_to_string(b.join("runs.csv")).unwrap();
+    let mut lines: Vec<&str> = csv.lines().collect();
+    lines.pop();
+    std::fs::write(b.join("runs.csv"), lines.join("\n") + "\n").unwrap();
+    let e = merge(&[&a, &b, &c]);
+    assert!(e.contains("holds runs 2..3, shard 2/3 is runs 2..4"), "{e}");
+    let e = merge(&[&a, &b, &dir]);
+    assert!(e.contains("cannot read shard.json"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_shard_outside_its_count_is_refused_before_anything_runs() {
+    let dir = scratch("shard-arg");
+    let f = short_circle(&dir, 1.0);
+    for (arg, says) in [
+        ("0/3", "I must be in 1..=3"),
+        ("4/3", "I must be in 1..=3"),
+        ("1/0", "N must be in"),
+        ("2", "expected I/N"),
+    ] {
+        let out = dir.join("out");
+        let o = sweep(&f, &out).args(["--shard", arg]).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "--shard {arg}");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains(says), "--shard {arg}: {e}");
+        assert!(!out.exists());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
