@@ -316,6 +316,41 @@ fn run_into(
     Ok((report, trace, vehicle))
 }
 
+/// One run of `sc` held in memory, as `cordon run` would write it.
+pub struct InMemoryRun {
+    /// The text of `summary.json`.
+    pub summary: String,
+    /// The names of the time series' columns ([`crate::output::timeseries_header`]).
+    pub header: Vec<String>,
+    /// The time series, a column per name (empty when the scenario sets
+    /// `output.timeseries = false`); NaN where `timeseries.csv` has no value.
+    pub columns: Vec<Vec<f64>>,
+}
+
+/// Runs `sc` and keeps its outputs in memory: the same numbers as the
+/// files of `cordon run` for the same scenario and seed.
+pub fn run_in_memory(sc: &Scenario) -> Result<InMemoryRun, AppError> {
+    let (report, vehicle, header, columns) = if sc.output.timeseries {
+        let mut rec = crate::output::SeriesRecorder::columns(sc);
+        let (r, v) = runner::simulate_full(sc, &mut rec).context("the simulation stopped")?;
+        (r, v, crate::output::timeseries_header(sc), rec.into_columns())
+    } else {
+        let (r, v) =
+            runner::simulate_full(sc, &mut cordon_core::sim::NoRecorder).context("the simulation stopped")?;
+        (r, v, Vec::new(), Vec::new())
+    };
+    let summary = summary_json(sc, &report);
+    let summary = match (&sc.vehicle, &vehicle) {
+        (Some(setup), Some(v)) => crate::vehicle::summary_json(&summary, setup, v),
+        _ => summary,
+    };
+    Ok(InMemoryRun {
+        summary,
+        header,
+        columns,
+    })
+}
+
 /// Runs the vehicle scenario `sc` into `stage` under `prefix` as `cordon
 /// run` writes its directory (figures on, no animation): its planar and
 /// vehicle reports.

@@ -91,9 +91,79 @@ pub fn timeseries_header(scenario: &Scenario) -> Vec<String> {
 /// In continuous time, rows come at accepted solver steps (every
 /// `output.every`-th): the first step in each interval of
 /// `duration /` [`CONTINUOUS_ROWS`] s, and always the last.
-pub struct CsvRecorder<W: Write> {
+pub type CsvRecorder<W> = SeriesRecorder<CsvSink<W>>;
+
+/// Where the time series' fields go, row by row, in header order
+/// ([`timeseries_header`]).
+pub trait SeriesSink {
+    /// A number (non-finite: no value).
+    fn num(&mut self, v: f64) -> csv::Result<()>;
+    /// A 0/1 flag.
+    fn flag(&mut self, on: bool) -> csv::Result<()>;
+    /// The end of a row.
+    fn end_row(&mut self) -> csv::Result<()>;
+}
+
+/// The CSV text of `timeseries.csv`: shortest round-trip decimals, an
+/// empty field for no value.
+pub struct CsvSink<W: Write> {
     w: csv::Writer<W>,
     buf: ryu::Buffer,
+}
+
+impl<W: Write> SeriesSink for CsvSink<W> {
+    #[inline]
+    fn num(&mut self, v: f64) -> csv::Result<()> {
+        if v.is_finite() {
+            let s = self.buf.format_finite(v);
+            self.w.write_field(s)
+        } else {
+            self.w.write_field("")
+        }
+    }
+    #[inline]
+    fn flag(&mut self, on: bool) -> csv::Result<()> {
+        self.w.write_field(if on { "1" } else { "0" })
+    }
+    #[inline]
+    fn end_row(&mut self) -> csv::Result<()> {
+        self.w.write_record(None::<&[u8]>)
+    }
+}
+
+/// The time series as columns of numbers, one per header name (no value:
+/// NaN; a flag: 0.0 or 1.0): what the CSV file holds, parsed.
+#[derive(Clone, Debug, Default)]
+pub struct Columns {
+    /// One column per header name.
+    pub columns: Vec<Vec<f64>>,
+    at: usize,
+}
+
+impl SeriesSink for Columns {
+    #[inline]
+    fn num(&mut self, v: f64) -> csv::Result<()> {
+        self.columns[self.at].push(if v.is_finite() { v } else { f64::NAN });
+        self.at += 1;
+        Ok(())
+    }
+    #[inline]
+    fn flag(&mut self, on: bool) -> csv::Result<()> {
+        self.columns[self.at].push(if on { 1.0 } else { 0.0 });
+        self.at += 1;
+        Ok(())
+    }
+    #[inline]
+    fn end_row(&mut self) -> csv::Result<()> {
+        self.at = 0;
+        Ok(())
+    }
+}
+
+/// Streams every recorded instant to a [`SeriesSink`] as it comes (see
+/// [`CsvRecorder`] for the columns).
+pub struct SeriesRecorder<S> {
+    sink: S,
     max_speed2: f64,
     bounds: Vec<cordon_core::formation::EdgeBounds>,
     /// Half-edge slots of (A measuring B, B measuring A) per edge, with noise.
@@ -103,13 +173,52 @@ pub struct CsvRecorder<W: Write> {
     next: f64,
 }
 
-impl<W: Write> CsvRecorder<W> {
+impl<W: Write> SeriesRecorder<CsvSink<W>> {
     /// Writes the header for `scenario`.
     pub fn new(inner: W, scenario: &Scenario) -> Result<Self> {
         let mut w = csv::WriterBuilder::new()
             .buffer_capacity(1 << 16)
             .from_writer(inner);
         w.write_record(timeseries_header(scenario))?;
+        Ok(Self::with_sink(
+            CsvSink {
+                w,
+                buf: ryu::Buffer::new(),
+            },
+            scenario,
+        ))
+    }
+
+    /// Flushes and returns the inner writer.
+    pub fn finish(self) -> Result<W> {
+        self.sink
+            .w
+            .into_inner()
+            .map_err(|e| anyhow::anyhow!("cannot finish the time series: {}", e.error()))
+    }
+}
+
+impl SeriesRecorder<Columns> {
+    /// Empty columns for `scenario`, one per [`timeseries_header`] name.
+    pub fn columns(scenario: &Scenario) -> Self {
+        let n = timeseries_header(scenario).len();
+        Self::with_sink(
+            Columns {
+                columns: vec![Vec::new(); n],
+                at: 0,
+            },
+            scenario,
+        )
+    }
+
+    /// The columns recorded.
+    pub fn into_columns(self) -> Vec<Vec<f64>> {
+        self.sink.columns
+    }
+}
+
+impl<S: SeriesSink> SeriesRecorder<S> {
+    fn with_sink(sink: S, scenario: &Scenario) -> Self {
         let f = &scenario.formation;
         let slot = |k: usize, j: usize| -> usize {
             let ids = f.neighbour_ids(k);
@@ -126,35 +235,18 @@ impl<W: Write> CsvRecorder<W> {
             Timing::Sampled { .. } => None,
         };
         let m = scenario.control.max_speed * (1.0 - 1e-12);
-        Ok(Self {
-            w,
-            buf: ryu::Buffer::new(),
+        Self {
+            sink,
             max_speed2: m * m,
             bounds: f.edges().iter().map(|e| e.bounds).collect(),
             slots,
             spacing,
             next: 0.0,
-        })
-    }
-
-    fn num(&mut self, v: f64) -> csv::Result<()> {
-        if v.is_finite() {
-            let s = self.buf.format_finite(v);
-            self.w.write_field(s)
-        } else {
-            self.w.write_field("")
         }
-    }
-
-    /// Flushes and returns the inner writer.
-    pub fn finish(self) -> Result<W> {
-        self.w
-            .into_inner()
-            .map_err(|e| anyhow::anyhow!("cannot finish the time series: {}", e.error()))
     }
 }
 
-impl<W: Write> Recorder<2> for CsvRecorder<W> {
+impl<S: SeriesSink> Recorder<2> for SeriesRecorder<S> {
     fn record(&mut self, f: &Frame<'_, 2>) -> Result<(), RecordError> {
         if let Some(dt) = self.spacing {
             if f.applied && f.t < self.next {
@@ -163,39 +255,37 @@ impl<W: Write> Recorder<2> for CsvRecorder<W> {
             self.next = (f.t / dt).floor() * dt + dt;
         }
         let noisy = self.slots.is_some();
+        let max_speed2 = self.max_speed2;
+        let (sink, bounds, slots) = (&mut self.sink, &self.bounds, &self.slots);
         let mut go = || -> csv::Result<()> {
-            self.num(f.t)?;
+            sink.num(f.t)?;
             for v in [f.target_position, f.target_velocity] {
-                self.num(v[0])?;
-                self.num(v[1])?;
+                sink.num(v[0])?;
+                sink.num(v[1])?;
             }
             for k in 0..f.positions.len() {
                 let u = f.commands[k];
-                self.num(f.positions[k][0])?;
-                self.num(f.positions[k][1])?;
-                self.num(u[0])?;
-                self.num(u[1])?;
-                self.w.write_field(if u.norm_squared() >= self.max_speed2 {
-                    "1"
-                } else {
-                    "0"
-                })?;
-                self.num(f.target_distances[k])?;
+                sink.num(f.positions[k][0])?;
+                sink.num(f.positions[k][1])?;
+                sink.num(u[0])?;
+                sink.num(u[1])?;
+                sink.flag(u.norm_squared() >= max_speed2)?;
+                sink.num(f.target_distances[k])?;
                 if noisy {
-                    self.num(f.measured.map_or(f64::NAN, |m| m.target_distances[k]))?;
+                    sink.num(f.measured.map_or(f64::NAN, |m| m.target_distances[k]))?;
                 }
             }
             for (i, &d) in f.edge_distances.iter().enumerate() {
-                self.num(d)?;
-                self.num(self.bounds[i].margin_at(d))?;
-                if let Some([ab, ba]) = self.slots.as_ref().map(|s| s[i]) {
+                sink.num(d)?;
+                sink.num(bounds[i].margin_at(d))?;
+                if let Some([ab, ba]) = slots.as_ref().map(|s| s[i]) {
                     let m = f.measured.map(|m| m.neighbour_distances);
-                    self.num(m.map_or(f64::NAN, |m| m[ab]))?;
-                    self.num(m.map_or(f64::NAN, |m| m[ba]))?;
+                    sink.num(m.map_or(f64::NAN, |m| m[ab]))?;
+                    sink.num(m.map_or(f64::NAN, |m| m[ba]))?;
                 }
             }
-            self.num(f.lyapunov.unwrap_or(f64::NAN))?;
-            self.w.write_record(None::<&[u8]>)
+            sink.num(f.lyapunov.unwrap_or(f64::NAN))?;
+            sink.end_row()
         };
         go().map_err(|e| RecordError(Box::new(e)))
     }

@@ -726,7 +726,11 @@ fn header_of(axes: &[Axis]) -> Vec<String> {
 /// stands in).
 fn record_of(r: &Row, sc: &Scenario, axes: &[Axis], points: &[Vec<usize>]) -> Record {
     let mut rec = vec![r.index.to_string(), r.seed.to_string()];
-    rec.extend(axes.iter().zip(&points[r.point]).map(|(a, &i)| a.values[i].clone()));
+    rec.extend(
+        axes.iter()
+            .zip(&points[r.point])
+            .map(|(a, &i)| a.values[i].clone()),
+    );
     let flag = |b: bool| {
         if r.error.is_some() {
             String::new()
@@ -934,11 +938,31 @@ pub fn compute(
     })
 }
 
+/// Validates the sweep as [`compute`] does (arguments and every grid
+/// point) and runs nothing.
+pub fn validate(args: &SweepArgs) -> Result<(), AppError> {
+    let mut valid = false;
+    let r = compute(args, &mut |_, _| {
+        valid = true;
+        // Stops `compute` here, before its first run.
+        Err(AppError::Input(String::new()))
+    });
+    match r {
+        _ if valid => Ok(()),
+        Err(e) => Err(e),
+        Ok(_) => Ok(()),
+    }
+}
+
 /// `cordon sweep`: `Ok(true)` when a signal stopped it (the rows finished
 /// so far are written). With `--shard`, writes the shard (`runs.csv` and
 /// `shard.json`) for `cordon merge`.
 pub fn sweep(args: &SweepArgs) -> Result<bool, AppError> {
-    let owned = if args.shard.is_some() { SHARD_FILES } else { SWEEP_FILES };
+    let owned = if args.shard.is_some() {
+        SHARD_FILES
+    } else {
+        SWEEP_FILES
+    };
     let mut stage = None;
     let table = compute(args, &mut |_, _| {
         check_out_dir(&args.out, owned).map_err(AppError::Input)?;
@@ -1072,8 +1096,12 @@ pub fn merge_tables(shards: &[ShardText]) -> Result<SweepTable, AppError> {
     }
     let mut parsed: Vec<(usize, ShardJson)> = Vec::with_capacity(shards.len());
     for (k, s) in shards.iter().enumerate() {
-        let j: ShardJson = serde_json::from_str(&s.json)
-            .map_err(|e| bad(format!("{}: shard.json is not a cordon sweep shard: {e}", s.origin)))?;
+        let j: ShardJson = serde_json::from_str(&s.json).map_err(|e| {
+            bad(format!(
+                "{}: shard.json is not a cordon sweep shard: {e}",
+                s.origin
+            ))
+        })?;
         if j.format != SHARD_FORMAT {
             return Err(bad(format!(
                 "{}: shard.json has format {:?}, this cordon reads {SHARD_FORMAT:?}",
@@ -1256,11 +1284,23 @@ pub fn merge(out: &std::path::Path, dirs: &[PathBuf], quiet: bool) -> Result<(),
         });
     }
     let table = merge_tables(&shards)?;
+    write_table(out, &table, quiet)
+}
+
+/// Writes a whole sweep's `table` (computed or merged) into `out` as
+/// `cordon sweep` does: `runs.csv`, `sweep.json` and the plot, all or
+/// nothing.
+pub fn write_table(out: &std::path::Path, table: &SweepTable, quiet: bool) -> Result<(), AppError> {
+    if table.shard.is_some() {
+        return Err(AppError::Input(
+            "a shard is written with its shard.json (cordon sweep --shard), not as a sweep".into(),
+        ));
+    }
     check_out_dir(out, SWEEP_FILES).map_err(AppError::Input)?;
     let mut stage = Staging::new(out, SWEEP_FILES)?;
-    let json = write_sweep(&mut stage, &table, quiet)?;
+    let json = write_sweep(&mut stage, table, quiet)?;
     let written = stage.commit()?;
-    report(&table, &json, out, &written, quiet)
+    report(table, &json, out, &written, quiet)
 }
 
 /// Writes `runs.csv`, `sweep.json` and the plot of a whole sweep's table.
@@ -1410,7 +1450,14 @@ fn write_sweep(stage: &mut Staging, table: &SweepTable, quiet: bool) -> Result<S
         points: json
             .points
             .iter()
-            .map(|p| (p.values.clone(), p.violation_rate, p.order_changed_rate, p.worst_margin))
+            .map(|p| {
+                (
+                    p.values.clone(),
+                    p.violation_rate,
+                    p.order_changed_rate,
+                    p.worst_margin,
+                )
+            })
             .collect(),
         failed: json
             .failed_runs
@@ -1444,7 +1491,10 @@ fn report(
             .zip(values)
             .map(|(k, v)| format!(" {k}={v}"))
             .collect();
-        eprintln!("warning: run {index} (seed {seed}{}) failed: {error}", at.join(""));
+        eprintln!(
+            "warning: run {index} (seed {seed}{}) failed: {error}",
+            at.join("")
+        );
     }
     if json.failed.len() > 5 {
         eprintln!(
@@ -1708,9 +1758,9 @@ mod tests {
                 &go,
                 &|| {},
             )
-                .into_iter()
-                .map(|r| row_bits(&r.unwrap().unwrap()))
-                .collect();
+            .into_iter()
+            .map(|r| row_bits(&r.unwrap().unwrap()))
+            .collect();
             assert_eq!(rows.len(), 9);
             all.push(rows);
         }

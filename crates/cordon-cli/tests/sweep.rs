@@ -284,7 +284,12 @@ fn a_sweep_cut_into_shards_and_merged_gives_the_rows_and_counts_of_the_unsharded
     // Given in any order.
     shard_dirs.reverse();
     let merged = dir.join("merged");
-    let o = cordon().arg("merge").arg(&merged).args(&shard_dirs).output().unwrap();
+    let o = cordon()
+        .arg("merge")
+        .arg(&merged)
+        .args(&shard_dirs)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let read = |d: &Path| std::fs::read_to_string(d.join("runs.csv")).unwrap();
     assert_eq!(rows_without_wall(&read(&merged)), rows_without_wall(&read(&full)));

@@ -459,6 +459,14 @@ where
         &self.commands
     }
 
+    /// Replaces agent `k`'s command of the last [`Self::decide`] with `u`
+    /// (m/s), saturated as the dynamics saturate every command: an agent
+    /// driven by a controller of the caller's own beside the law's agents.
+    /// The next [`Self::advance`] holds it.
+    pub fn set_command(&mut self, k: usize, u: Vector<D>) {
+        self.commands[k] = self.sys.dynamics.saturate(u);
+    }
+
     /// Steps 1 and 2 at time `t` (s): every agent measures and decides.
     #[inline]
     pub fn decide(&mut self, t: f64) {
