@@ -637,6 +637,19 @@ pub struct SweepMeta {
     pub fingerprint: String,
 }
 
+impl SweepMeta {
+    /// The `--vary` axes.
+    pub fn axes(&self) -> Vec<Axis> {
+        self.vary
+            .iter()
+            .map(|a| Axis {
+                key: a.key.clone(),
+                values: a.values.clone(),
+            })
+            .collect()
+    }
+}
+
 /// A `--vary` axis in `shard.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct AxisMeta {
@@ -1172,15 +1185,7 @@ pub fn merge_tables(shards: &[ShardText]) -> Result<SweepTable, AppError> {
             if missing.len() > 10 { ", ..." } else { "" }
         )));
     }
-    let axes: Vec<Axis> = j0
-        .sweep
-        .vary
-        .iter()
-        .map(|a| Axis {
-            key: a.key.clone(),
-            values: a.values.clone(),
-        })
-        .collect();
+    let axes = j0.sweep.axes();
     let header = header_of(&axes);
     let col = |name: &str| header.iter().position(|h| h == name).unwrap_or(0);
     let (c_viol, c_cyc, c_margin, c_err, c_final) = (
@@ -1305,15 +1310,7 @@ pub fn write_table(out: &std::path::Path, table: &SweepTable, quiet: bool) -> Re
 
 /// Writes `runs.csv`, `sweep.json` and the plot of a whole sweep's table.
 fn write_sweep(stage: &mut Staging, table: &SweepTable, quiet: bool) -> Result<SweepJsonOwned, AppError> {
-    let axes: Vec<Axis> = table
-        .meta
-        .vary
-        .iter()
-        .map(|a| Axis {
-            key: a.key.clone(),
-            values: a.values.clone(),
-        })
-        .collect();
+    let axes = table.meta.axes();
     let points = grid(&axes);
     let runs = table.meta.runs_per_point;
     let typed_of = |point: usize| -> Vec<serde_json::Value> {

@@ -311,6 +311,35 @@ impl Table {
     }
 }
 
+/// The arguments of a sweep of the scenario `text`, quiet, writing nothing.
+fn sweep_args(
+    text: String,
+    name: String,
+    runs: usize,
+    law: Option<&str>,
+    vary: Vec<String>,
+    threads: Option<usize>,
+    shard: Option<(usize, usize)>,
+) -> PyResult<SweepArgs> {
+    let shard = match shard {
+        Some((i, n)) => Some(Shard::parse(&format!("{i}/{n}")).map_err(|m| {
+            ScenarioInputError::new_err((m.replace("--shard", "shard"), "shard".to_string()))
+        })?),
+        None => None,
+    };
+    Ok(SweepArgs {
+        scenario: name.clone(),
+        out: std::path::PathBuf::new(),
+        runs,
+        law: law_of(law)?,
+        vary,
+        threads,
+        quiet: true,
+        text: Some((text, name)),
+        shard,
+    })
+}
+
 /// Runs a sweep, or one shard `(i, n)` of it, without writing anything.
 #[pyfunction]
 #[pyo3(signature = (text, name, runs, law=None, vary=Vec::new(), threads=None, shard=None))]
@@ -325,23 +354,7 @@ fn sweep_table(
     threads: Option<usize>,
     shard: Option<(usize, usize)>,
 ) -> PyResult<Table> {
-    let shard = match shard {
-        Some((i, n)) => Some(Shard::parse(&format!("{i}/{n}")).map_err(|m| {
-            ScenarioInputError::new_err((m.replace("--shard", "shard"), "shard".to_string()))
-        })?),
-        None => None,
-    };
-    let args = SweepArgs {
-        scenario: name.clone(),
-        out: std::path::PathBuf::new(),
-        runs,
-        law: law_of(law)?,
-        vary,
-        threads,
-        quiet: true,
-        text: Some((text, name)),
-        shard,
-    };
+    let args = sweep_args(text, name, runs, law, vary, threads, shard)?;
     let table = py
         .detach(|| sweep::compute(&args, &mut |_, _| Ok(())))
         .map_err(app_err)?;
@@ -359,17 +372,7 @@ fn sweep_validate(
     law: Option<&str>,
     vary: Vec<String>,
 ) -> PyResult<()> {
-    let args = SweepArgs {
-        scenario: name.clone(),
-        out: std::path::PathBuf::new(),
-        runs,
-        law: law_of(law)?,
-        vary,
-        threads: Some(1),
-        quiet: true,
-        text: Some((text, name)),
-        shard: None,
-    };
+    let args = sweep_args(text, name, runs, law, vary, Some(1), None)?;
     py.detach(|| sweep::validate(&args)).map_err(app_err)
 }
 
