@@ -250,6 +250,8 @@ pub struct RunArgs {
     /// Also write `log.mcap`, the run's bus messages (a vehicle scenario
     /// and the `mcap` feature).
     pub log: bool,
+    /// `--safe`: the sampled-data safe mode (`control.safe = true`).
+    pub safe: bool,
 }
 
 /// The log `cordon run --log` writes.
@@ -430,6 +432,7 @@ pub fn run(args: &RunArgs) -> Result<(), AppError> {
         law: args.law,
         seed: args.seed,
         set: Vec::new(),
+        safe: args.safe,
     };
     let (text, name) = read_source(&args.scenario)?;
     let sc = scenario::load(&text, &name, &overrides)?;
@@ -565,6 +568,8 @@ pub struct CompareArgs {
     /// Also write `compare-animation.gif`, both laws side by side, played
     /// as this says.
     pub animate: Option<Playback>,
+    /// `--safe`: both laws with the sampled-data safe mode.
+    pub safe: bool,
 }
 
 fn yes_no(b: bool) -> &'static str {
@@ -700,6 +705,7 @@ pub fn compare(args: &CompareArgs) -> Result<(), AppError> {
             law: Some(law),
             seed: args.seed,
             set: Vec::new(),
+            safe: args.safe,
         };
         scenarios.push(load(&args.scenario, &o)?);
     }
@@ -770,6 +776,7 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             law,
             seed: None,
             set: Vec::new(),
+            ..Overrides::default()
         },
     )?;
     let mut s = String::new();
@@ -793,6 +800,17 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
         num(c.formation_gain),
         num(c.max_speed)
     );
+    if let Some(m) = c.safe {
+        let _ = writeln!(
+            s,
+            "  safe mode on: margins m_d = {} m, m_b = {} rad, m_v = {} m/s (z = {}), velocity error e_v = {} m/s",
+            num(m.distance_margin),
+            num(m.bearing_margin),
+            num(m.target_velocity_margin),
+            num(m.sigmas),
+            num(m.velocity_error)
+        );
+    }
     let target = match sc.target {
         Target::Stationary { position } => format!("stationary at {}", pair(position[0], position[1])),
         Target::Straight { position, velocity } => format!(

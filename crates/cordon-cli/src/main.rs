@@ -94,6 +94,10 @@ enum Command {
         /// (needs the `mcap` feature).
         #[arg(long)]
         log: bool,
+        /// The sampled-data safe mode: every command filtered so that each
+        /// edge stays inside its bounds between samples (control.safe = true).
+        #[arg(long)]
+        safe: bool,
     },
     /// Rebuild a run's summary.json, timeseries.csv and plots from an MCAP
     /// log (`cordon run --log`, or a fleet's).
@@ -123,6 +127,10 @@ enum Command {
         animate: bool,
         #[command(flatten)]
         playback: PlaybackArgs,
+        /// The sampled-data safe mode: every command filtered so that each
+        /// edge stays inside its bounds between samples (control.safe = true).
+        #[arg(long)]
+        safe: bool,
     },
     /// Validate a scenario and print what it describes.
     Check {
@@ -157,6 +165,10 @@ enum Command {
         /// write a shard (runs.csv, shard.json) for `cordon merge`.
         #[arg(long, value_name = "I/N", value_parser = Shard::parse)]
         shard: Option<Shard>,
+        /// The sampled-data safe mode: every command filtered so that each
+        /// edge stays inside its bounds between samples (control.safe = true).
+        #[arg(long)]
+        safe: bool,
         /// Print nothing on standard output.
         #[arg(long, short)]
         quiet: bool,
@@ -259,6 +271,7 @@ fn main() -> ExitCode {
             playback,
             quiet,
             log,
+            safe,
         } => app::run(&RunArgs {
             scenario,
             out,
@@ -267,6 +280,7 @@ fn main() -> ExitCode {
             animate: playback.when(animate),
             quiet,
             log,
+            safe,
         }),
         #[cfg(feature = "mcap")]
         Command::Replay { log, out, quiet } => {
@@ -278,11 +292,13 @@ fn main() -> ExitCode {
             seed,
             animate,
             playback,
+            safe,
         } => app::compare(&CompareArgs {
             scenario,
             out,
             seed,
             animate: playback.when(animate),
+            safe,
         }),
         Command::Check { scenario, law } => app::check(&scenario, law.map(Into::into)),
         Command::Sweep {
@@ -294,6 +310,7 @@ fn main() -> ExitCode {
             threads,
             shard,
             quiet,
+            safe,
         } => {
             let args = SweepArgs {
                 scenario,
@@ -305,6 +322,7 @@ fn main() -> ExitCode {
                 quiet,
                 text: None,
                 shard,
+                safe,
             };
             match sweep(&args) {
                 Ok(true) => {

@@ -80,6 +80,7 @@ impl<'a> Source<'a> {
             law: self.law,
             seed: self.seed,
             set: Vec::new(),
+            ..Overrides::default()
         };
         Ok(scenario::load(self.text, self.name, &o)?)
     }

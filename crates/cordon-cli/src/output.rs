@@ -532,6 +532,7 @@ struct LyapunovSummary {
 struct Summary<'a> {
     scenario: &'a str,
     law: &'a str,
+    safe: bool,
     duration: f64,
     steps: usize,
     wall_seconds: f64,
@@ -630,6 +631,7 @@ pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
     let s = Summary {
         scenario: &scenario.name,
         law: scenario.law.as_str(),
+        safe: scenario.control.safe.is_some(),
         duration: scenario.duration,
         steps: report.steps,
         wall_seconds: report.wall_seconds,

@@ -2,7 +2,7 @@
 //! timing, so the step loop is monomorphised for each combination.
 
 use cordon_core::dynamics::SingleIntegrator;
-use cordon_core::law::{Law, Qlf};
+use cordon_core::law::Law;
 use cordon_core::sensing::{MeasurementModel, Perfect};
 use cordon_core::sim::{run_continuous, Recorder, Report, SimError, Simulator, System, Timing};
 use cordon_core::target::TargetMotion;
@@ -83,17 +83,12 @@ pub fn simulate_once<T: TargetMotion<2>>(
     target: &T,
     recorder: &mut (impl Recorder<2> + Send),
 ) -> Result<Report<2>, SimError> {
-    match scenario.law {
-        LawKind::Blf => with_law(scenario, target, &scenario.blf(), recorder),
-        LawKind::Qlf => with_law(
-            scenario,
-            target,
-            &Qlf {
-                target_gain: scenario.control.target_gain,
-                formation_gain: scenario.control.formation_gain,
-            },
-            recorder,
-        ),
+    let (blf, qlf) = (scenario.blf(), scenario.qlf());
+    match (scenario.law, scenario.safe(())) {
+        (LawKind::Blf, None) => with_law(scenario, target, &blf, recorder),
+        (LawKind::Qlf, None) => with_law(scenario, target, &qlf, recorder),
+        (LawKind::Blf, Some(s)) => with_law(scenario, target, &s.with(blf), recorder),
+        (LawKind::Qlf, Some(s)) => with_law(scenario, target, &s.with(qlf), recorder),
     }
 }
 

@@ -8,7 +8,8 @@
 use std::fmt;
 
 use cordon_core::formation::{BoundsError, Edge, EdgeBounds, Formation, FormationError};
-use cordon_core::law::Blf;
+use cordon_core::law::{Blf, Qlf};
+use cordon_core::safe::{Margins, Safe};
 use cordon_core::sensing::GaussianNoise;
 use cordon_core::sim::Timing;
 use cordon_core::target::{Direction, Target, TargetMotion};
@@ -146,6 +147,11 @@ struct RawControl {
     atol: Option<f64>,
     max_step: Option<f64>,
     barrier_clamp: Option<f64>,
+    safe: Option<bool>,
+    safe_sigmas: Option<f64>,
+    safe_margin: Option<f64>,
+    safe_bearing_margin: Option<f64>,
+    safe_velocity_error: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -208,6 +214,31 @@ pub struct Control {
     pub max_speed: f64,
     /// BLF domain-policy clamp fraction (see [`Blf`]).
     pub barrier_clamp: f64,
+    /// The sampled-data safe mode (`control.safe = true`), if on.
+    pub safe: Option<SafeMode>,
+}
+
+/// The margins of the sampled-data safe mode ([`cordon_core::safe`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SafeMode {
+    /// z, the margins in standard deviations of the stated noise
+    /// (`control.safe_sigmas`, default [`SafeMode::DEFAULT_SIGMAS`]).
+    pub sigmas: f64,
+    /// m_d, the distance margin (m): `control.safe_margin`, or z σ_d.
+    pub distance_margin: f64,
+    /// m_b, the bearing margin (rad): `control.safe_bearing_margin`, or z σ_b.
+    pub bearing_margin: f64,
+    /// m_v, the target-velocity margin (m/s): z σ_v.
+    pub target_velocity_margin: f64,
+    /// e_v, the velocity tracking error (m/s), `control.safe_velocity_error`
+    /// (default 0: the single integrator's velocity is its command).
+    pub velocity_error: f64,
+}
+
+impl SafeMode {
+    /// The default z: a Gaussian error exceeds 4σ once in 15,787 draws, and
+    /// crossing a bound takes more (see [`cordon_core::safe`]).
+    pub const DEFAULT_SIGMAS: f64 = 4.0;
 }
 
 /// Output options.
@@ -285,6 +316,34 @@ impl Scenario {
         }
     }
 
+    /// The QLF law of this scenario.
+    pub fn qlf(&self) -> Qlf {
+        Qlf {
+            target_gain: self.control.target_gain,
+            formation_gain: self.control.formation_gain,
+        }
+    }
+
+    /// `inner` with the safe filter of `control.safe`, its period the
+    /// control period; `None` when the safe mode is off.
+    pub fn safe<L>(&self, inner: L) -> Option<Safe<L>> {
+        let m = self.control.safe?;
+        let Timing::Sampled { rate } = self.timing else {
+            return None;
+        };
+        Some(Safe::new(
+            inner,
+            1.0 / rate,
+            self.control.max_speed,
+            Margins {
+                distance: m.distance_margin,
+                bearing: m.bearing_margin,
+                target_velocity: m.target_velocity_margin,
+                velocity_error: m.velocity_error,
+            },
+        ))
+    }
+
     /// Whether the run's closest approach of two agents came within
     /// `collision_radius`; `None` without a radius or without a pair.
     pub fn collided(&self, m: &cordon_core::metrics::Metrics) -> Option<bool> {
@@ -309,13 +368,15 @@ pub struct Overrides {
     pub seed: Option<u64>,
     /// `--vary KEY=VALUE` assignments, as (dotted key, TOML value text).
     pub set: Vec<(String, String)>,
+    /// `--safe`: sets `control.safe = true`.
+    pub safe: bool,
 }
 
 impl Overrides {
     /// Whether no override goes through the TOML table (`--seed` is set on
     /// the parsed scenario, so all of u64 is allowed, as in a file).
     fn is_empty(&self) -> bool {
-        self.law.is_none() && self.set.is_empty()
+        self.law.is_none() && self.set.is_empty() && !self.safe
     }
 }
 
@@ -626,6 +687,9 @@ fn override_steps(overrides: &Overrides) -> Result<Vec<(String, toml::Value)>, (
     if let Some(law) = overrides.law {
         steps.push(("law".to_string(), toml::Value::String(law.as_str().into())));
     }
+    if overrides.safe {
+        steps.push(("control.safe".to_string(), toml::Value::Boolean(true)));
+    }
     for (key, value) in &overrides.set {
         steps.push((key.clone(), parse_value(value).map_err(|m| (key.clone(), m))?));
     }
@@ -715,6 +779,65 @@ fn required<T>(ctx: &Ctx, field: &str, v: Option<T>, motion: &str) -> Result<T, 
     v.ok_or_else(|| ctx.err(field, format!("is required for motion = \"{motion}\"")))
 }
 
+/// The safe mode of `[control]`: `None` unless `safe = true`; its other
+/// keys are refused without it, and in continuous time, where the law is
+/// safe as it stands (Theorem 1).
+fn safe_mode(
+    ctx: &Ctx,
+    c: &RawControl,
+    noise: Option<&GaussianNoise>,
+) -> Result<Option<SafeMode>, ScenarioError> {
+    let extras = [
+        ("control.safe_sigmas", c.safe_sigmas),
+        ("control.safe_margin", c.safe_margin),
+        ("control.safe_bearing_margin", c.safe_bearing_margin),
+        ("control.safe_velocity_error", c.safe_velocity_error),
+    ];
+    if c.safe != Some(true) {
+        if let Some((name, _)) = extras.iter().find(|(_, v)| v.is_some()) {
+            return Err(ctx.err(*name, "applies only with control.safe = true"));
+        }
+        return Ok(None);
+    }
+    if c.rate.is_none() {
+        return Err(ctx.err(
+            "control.safe",
+            "applies to sampled runs only (control.rate): in continuous time the BLF law keeps its bounds as it is (Theorem 1)",
+        ));
+    }
+    for (name, v) in extras {
+        if let Some(v) = v {
+            non_negative(ctx, name, v)?;
+        }
+    }
+    let sigmas = c.safe_sigmas.unwrap_or(SafeMode::DEFAULT_SIGMAS);
+    let bearing_margin = c
+        .safe_bearing_margin
+        .unwrap_or(sigmas * noise.map_or(0.0, |n| n.bearing));
+    if bearing_margin > std::f64::consts::PI {
+        return Err(ctx.err(
+            if c.safe_bearing_margin.is_some() {
+                "control.safe_bearing_margin"
+            } else {
+                "control.safe_sigmas"
+            },
+            format!(
+                "gives a bearing margin of {} rad, more than pi",
+                num(bearing_margin)
+            ),
+        ));
+    }
+    Ok(Some(SafeMode {
+        sigmas,
+        distance_margin: c
+            .safe_margin
+            .unwrap_or(sigmas * noise.map_or(0.0, |n| n.distance)),
+        bearing_margin,
+        target_velocity_margin: sigmas * noise.map_or(0.0, |n| n.target_velocity),
+        velocity_error: c.safe_velocity_error.unwrap_or(0.0),
+    }))
+}
+
 fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     let duration = positive(ctx, "duration", raw.duration)?;
     if duration < 1e-9 {
@@ -722,7 +845,8 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     }
     let law = raw.law.unwrap_or(LawKind::Blf);
     let c = &raw.control;
-    let control = Control {
+    let mut control = Control {
+        safe: None,
         target_gain: positive(ctx, "control.target_gain", c.target_gain)?,
         formation_gain: positive(ctx, "control.formation_gain", c.formation_gain)?,
         max_speed: positive(ctx, "control.max_speed", c.max_speed)?,
@@ -961,6 +1085,8 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
             })
         }
     };
+
+    control.safe = safe_mode(ctx, c, noise.as_ref())?;
 
     if law == LawKind::Blf {
         for (i, e) in formation.edges().iter().enumerate() {

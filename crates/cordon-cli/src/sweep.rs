@@ -55,6 +55,8 @@ pub struct SweepArgs {
     pub text: Option<(String, String)>,
     /// Run only this slice of the run indices and write a shard.
     pub shard: Option<Shard>,
+    /// `--safe`: every grid point with `control.safe = true`.
+    pub safe: bool,
 }
 
 /// One `--vary` key and its values (as TOML value text).
@@ -140,11 +142,16 @@ pub struct Row {
     pub error: Option<String>,
 }
 
-#[derive(Serialize)]
+#[derive(Clone, Serialize)]
 struct PointSummary {
     values: Vec<serde_json::Value>,
     runs: usize,
+    bounds_violated_runs: usize,
     violation_rate: f64,
+    /// Wilson score interval of the violation rate at 95 % confidence.
+    violation_rate_ci95: [f64; 2],
+    /// Mean over the runs of the time some edge spent outside its bounds (s).
+    mean_time_outside: f64,
     order_changed_rate: f64,
     worst_margin: f64,
     median_margin: f64,
@@ -173,6 +180,7 @@ struct SweepJson<'a> {
     order_changed_runs: usize,
     scenario: &'a str,
     law: &'a str,
+    safe: bool,
     planned_runs: usize,
     runs_per_point: usize,
     threads: usize,
@@ -441,6 +449,7 @@ fn load_point(args: &SweepArgs, src: &Source, axes: &[Axis], p: &[usize]) -> Res
         law: args.law,
         seed: None,
         set,
+        safe: args.safe,
     };
     crate::scenario::load(&src.text, &src.name, &o).map_err(|e| match AppError::from(e) {
         AppError::Input(m) if !varied.is_empty() => {
@@ -611,6 +620,9 @@ fn fingerprint(src: &Source, args: &SweepArgs, axes: &[Axis]) -> String {
     eat(src.text.as_bytes());
     eat(args.law.map_or("", |l| l.as_str()).as_bytes());
     eat(args.runs.to_string().as_bytes());
+    if args.safe {
+        eat(b"--safe");
+    }
     for a in axes {
         eat(a.key.as_bytes());
         for v in &a.values {
@@ -635,6 +647,9 @@ pub struct SweepMeta {
     pub vary: Vec<AxisMeta>,
     /// See [`fingerprint`].
     pub fingerprint: String,
+    /// Whether the first grid point runs the safe mode (`control.safe`).
+    #[serde(default)]
+    pub safe: bool,
 }
 
 impl SweepMeta {
@@ -676,6 +691,8 @@ pub struct Record {
     pub min_margin: f64,
     /// Largest |final standoff error| (m).
     pub max_final_standoff_error: f64,
+    /// Time some edge spent outside its bounds, summed over the edges (s).
+    pub time_outside: f64,
     /// The run's error, if it failed.
     pub error: Option<String>,
     /// The fields of its `runs.csv` row, in header order.
@@ -780,6 +797,7 @@ fn record_of(r: &Row, sc: &Scenario, axes: &[Axis], points: &[Vec<usize>]) -> Re
         cyclic_order_preserved: r.cyclic_order_preserved,
         min_margin: r.min_margin,
         max_final_standoff_error: r.max_final_standoff_error,
+        time_outside: r.time_outside,
         error: r.error.clone(),
         fields: rec,
     }
@@ -939,6 +957,7 @@ pub fn compute(
                 })
                 .collect(),
             fingerprint: fingerprint(&src, args, &axes),
+            safe: first.control.safe.is_some(),
         },
         header: header_of(&axes),
         records,
@@ -1195,6 +1214,7 @@ pub fn merge_tables(shards: &[ShardText]) -> Result<SweepTable, AppError> {
         col("error"),
         col("max_final_standoff_error"),
     );
+    let c_outside = col("time_outside");
     let runs = j0.sweep.runs_per_point.max(1);
     let mut records = Vec::with_capacity(planned);
     let (mut wall, mut threads) = (0.0, 0);
@@ -1244,6 +1264,7 @@ pub fn merge_tables(shards: &[ShardText]) -> Result<SweepTable, AppError> {
                 cyclic_order_preserved: parse_bool(&fields[c_cyc]),
                 min_margin: parse_num(&fields[c_margin]),
                 max_final_standoff_error: parse_num(&fields[c_final]),
+                time_outside: parse_num(&fields[c_outside]),
                 error,
                 fields,
             });
@@ -1309,6 +1330,25 @@ pub fn write_table(out: &std::path::Path, table: &SweepTable, quiet: bool) -> Re
 }
 
 /// Writes `runs.csv`, `sweep.json` and the plot of a whole sweep's table.
+/// The Wilson score interval at 95 % confidence (z = 1.96) of a rate of
+/// `k` in `n` trials; `[NaN, NaN]` without trials. Unlike `k/n ± 1.96 σ`
+/// it stays inside [0, 1] and is not empty at `k = 0`: zero in 10,000 gives
+/// an upper end of 3.8e-4.
+pub fn wilson95(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [f64::NAN, f64::NAN];
+    }
+    let (k, n, z) = (k as f64, n as f64, 1.959_963_984_540_054);
+    let p = k / n;
+    let centre = p + z * z / (2.0 * n);
+    let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt();
+    let scale = 1.0 + z * z / n;
+    [
+        ((centre - half) / scale).max(0.0),
+        ((centre + half) / scale).min(1.0),
+    ]
+}
+
 fn write_sweep(stage: &mut Staging, table: &SweepTable, quiet: bool) -> Result<SweepJsonOwned, AppError> {
     let axes = table.meta.axes();
     let points = grid(&axes);
@@ -1339,10 +1379,18 @@ fn write_sweep(stage: &mut Staging, table: &SweepTable, quiet: bool) -> Result<S
             }
         };
         let mut margins: Vec<f64> = mine.iter().map(|r| r.min_margin).collect();
+        let violated = mine.iter().filter(|r| r.bounds_violated).count();
         summaries.push(PointSummary {
             values: typed_of(pi),
             runs: n,
+            bounds_violated_runs: violated,
             violation_rate: rate(&|r| r.bounds_violated),
+            violation_rate_ci95: wilson95(violated, n),
+            mean_time_outside: if n == 0 {
+                f64::NAN
+            } else {
+                mine.iter().map(|r| r.time_outside).sum::<f64>() / n as f64
+            },
             order_changed_rate: rate(&|r| !r.cyclic_order_preserved),
             worst_margin: margins.iter().copied().fold(f64::INFINITY, f64::min),
             median_margin: median(&mut margins),
@@ -1374,6 +1422,7 @@ fn write_sweep(stage: &mut Staging, table: &SweepTable, quiet: bool) -> Result<S
         order_changed_runs: changed,
         scenario: &table.meta.scenario,
         law: &table.meta.law,
+        safe: table.meta.safe,
         planned_runs: table.meta.planned_runs,
         runs_per_point: runs,
         threads: table.threads,
@@ -1444,18 +1493,7 @@ fn write_sweep(stage: &mut Staging, table: &SweepTable, quiet: bool) -> Result<S
         violated,
         changed,
         seconds_per_run: json.seconds_per_run,
-        points: json
-            .points
-            .iter()
-            .map(|p| {
-                (
-                    p.values.clone(),
-                    p.violation_rate,
-                    p.order_changed_rate,
-                    p.worst_margin,
-                )
-            })
-            .collect(),
+        points: json.points.clone(),
         failed: json
             .failed_runs
             .iter()
@@ -1469,8 +1507,7 @@ struct SweepJsonOwned {
     violated: usize,
     changed: usize,
     seconds_per_run: f64,
-    #[allow(clippy::type_complexity)]
-    points: Vec<(Vec<serde_json::Value>, f64, f64, f64)>,
+    points: Vec<PointSummary>,
     failed: Vec<(usize, u64, Vec<serde_json::Value>, String)>,
 }
 
@@ -1527,12 +1564,24 @@ fn report(
         }
     );
     if !keys.is_empty() {
-        for (values, rate, order, worst) in &json.points {
-            let at: Vec<String> = keys.iter().zip(values).map(|(k, v)| format!("{k}={v}")).collect();
+        for p in &json.points {
+            let at: Vec<String> = keys
+                .iter()
+                .zip(&p.values)
+                .map(|(k, v)| format!("{k}={v}"))
+                .collect();
+            let [lo, hi] = p.violation_rate_ci95;
             let _ = writeln!(
                 s,
-                "  {}: violation rate {rate:.3}, order changed {order:.3}, worst margin {worst:.4} m",
+                "  {}: bounds violated in {} of {} runs (rate {:.4}, 95% CI {lo:.4} to {hi:.4}), \
+                 order changed {:.3}, worst margin {:.4} m, mean final standoff error {:.4} m",
                 at.join(" "),
+                p.bounds_violated_runs,
+                p.runs,
+                p.violation_rate,
+                p.order_changed_rate,
+                p.worst_margin,
+                p.mean_max_final_standoff_error,
             );
         }
     }
@@ -1582,6 +1631,7 @@ mod tests {
             law: None,
             seed: None,
             set: set.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
+            safe: false,
         };
         crate::app::load(name, &o).unwrap()
     }
@@ -1728,6 +1778,7 @@ mod tests {
             quiet: true,
             text: None,
             shard: None,
+            safe: false,
         };
         let (text, name) = read_source(&args.scenario).unwrap();
         let src = Source { text, name };

@@ -8,7 +8,6 @@
 //! output file and figure is shared; `summary.json` adds `outcome` and
 //! `vehicle`.
 
-use cordon_core::law::Qlf;
 use cordon_core::metrics::Frame;
 use cordon_core::sim::{RecordError, Recorder, Report, SimError};
 use cordon_core::target::{Target, TargetMotion};
@@ -596,11 +595,14 @@ impl<R: Recorder<2>> VehicleRecorder for Planar<'_, R> {
 /// The scenario's law as the vehicle model's agents run it.
 pub fn paper_law(sc: &Scenario) -> PaperLaw {
     match sc.law {
-        LawKind::Blf => PaperLaw::Blf(sc.blf()),
-        LawKind::Qlf => PaperLaw::Qlf(Qlf {
-            target_gain: sc.control.target_gain,
-            formation_gain: sc.control.formation_gain,
-        }),
+        LawKind::Blf => match sc.safe(sc.blf()) {
+            Some(s) => PaperLaw::SafeBlf(s),
+            None => PaperLaw::Blf(sc.blf()),
+        },
+        LawKind::Qlf => match sc.safe(sc.qlf()) {
+            Some(s) => PaperLaw::SafeQlf(s),
+            None => PaperLaw::Qlf(sc.qlf()),
+        },
     }
 }
 

@@ -70,6 +70,8 @@ const TOKENS: &[&str] = &[
     "every",
     "max_step",
     "barrier_clamp",
+    "safe = true",
+    "safe_sigmas",
     "law = \"qlf\"",
 ];
 
@@ -159,7 +161,7 @@ proptest! {
 
     #[test]
     fn overrides_never_panic(key in "[a-z_.0-9]{1,24}", value in "\\PC{0,12}") {
-        let o = Overrides { law: None, seed: Some(3), set: vec![(key, value)] };
+        let o = Overrides { law: None, seed: Some(3), set: vec![(key, value)], safe: false };
         let _ = load(PRESETS[0], "fuzz.toml", &o);
     }
 }

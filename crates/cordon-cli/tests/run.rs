@@ -1004,3 +1004,72 @@ fn an_agent_of_hexagon_passes_about_0_7_m_from_the_target() {
     assert!(t["agent"].as_str().unwrap().starts_with('A'));
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn safe_flag_keeps_the_bounds_the_plain_law_crosses_and_says_so() {
+    let dir = scratch("safe");
+    let (plain, safe) = (dir.join("plain"), dir.join("safe"));
+    let p = |d: &PathBuf| d.to_str().unwrap().to_string();
+    run_ok(&[
+        "run",
+        "paper-circle-noisy",
+        "--seed",
+        "38",
+        "--out",
+        &p(&plain),
+        "-q",
+    ]);
+    run_ok(&[
+        "run",
+        "paper-circle-noisy",
+        "--seed",
+        "38",
+        "--safe",
+        "--out",
+        &p(&safe),
+        "-q",
+    ]);
+    let (a, b) = (
+        json(&plain.join("summary.json")),
+        json(&safe.join("summary.json")),
+    );
+    assert_eq!(a["safe"], false);
+    assert_eq!(
+        a["bounds_violated"], true,
+        "seed 38 crosses a bound with the plain law"
+    );
+    assert_eq!(b["safe"], true);
+    assert_eq!(b["bounds_violated"], false);
+    assert!(b["min_margin"].as_f64().unwrap() > 0.0);
+    // `cordon check` states the margins the file's noise gives (z = 4).
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("safe.toml");
+    let text = include_str!("../../../scenarios/paper-circle-noisy.toml").replacen(
+        "rate = 100.0",
+        "rate = 100.0\nsafe = true",
+        1,
+    );
+    std::fs::write(&f, text).unwrap();
+    let stdout = run_ok(&["check", f.to_str().unwrap()]);
+    assert!(
+        stdout.contains("safe mode on: margins m_d = 0.08 m, m_b = 0 rad, m_v = 0.08 m/s (z = 4)"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn compare_with_safe_keeps_even_the_quadratic_law_inside_its_bounds() {
+    let out = scratch("compare-safe");
+    run_ok(&[
+        "compare",
+        "paper-straight",
+        "--safe",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    for law in ["blf", "qlf"] {
+        let s = json(&out.join(format!("{law}/summary.json")));
+        assert_eq!(s["safe"], true, "{law}");
+        assert_eq!(s["bounds_violated"], false, "{law}: {}", s["min_margin"]);
+    }
+}

@@ -363,3 +363,56 @@ fn a_shard_outside_its_count_is_refused_before_anything_runs() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Seeds of `paper-circle-noisy` on which the plain BLF law crosses a bound
+/// (found by a 1000-seed sweep: 24 of 1000 do).
+const CROSSING_SEEDS: &str = "38,52,93,103,132";
+
+#[test]
+fn safe_mode_keeps_the_bounds_on_seeds_where_the_plain_law_leaves_them() {
+    let dir = scratch("safe");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("out");
+    let o = sweep(Path::new("paper-circle-noisy"), &out)
+        .args(["--runs", "1", "--vary"])
+        .arg(format!("noise.seed={CROSSING_SEEDS}"))
+        .args(["--vary", "control.safe=false,true"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(json["safe"], false, "the first grid point runs the plain law");
+    let points = json["points"].as_array().unwrap();
+    assert_eq!(points.len(), 10);
+    for p in points {
+        let safe = p["values"][1].as_bool().unwrap();
+        let violated = p["bounds_violated_runs"].as_u64().unwrap();
+        assert_eq!(violated, if safe { 0 } else { 1 }, "{p}");
+        if safe {
+            assert!(p["worst_margin"].as_f64().unwrap() > 0.0, "{p}");
+            assert_eq!(p["mean_time_outside"].as_f64().unwrap(), 0.0, "{p}");
+        } else {
+            assert!(p["mean_time_outside"].as_f64().unwrap() > 0.0, "{p}");
+        }
+        let ci = p["violation_rate_ci95"].as_array().unwrap();
+        assert!(ci[0].as_f64().unwrap() <= ci[1].as_f64().unwrap());
+    }
+    assert!(
+        stdout.contains("control.safe=true: bounds violated in 0 of 1 runs"),
+        "{stdout}"
+    );
+    // `--safe` is the same as `--vary control.safe=true`, and says so.
+    let out2 = dir.join("flag");
+    let o = sweep(Path::new("paper-circle-noisy"), &out2)
+        .args(["--runs", "1", "--safe", "--vary"])
+        .arg(format!("noise.seed={CROSSING_SEEDS}"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out2.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(json["safe"], true);
+    assert_eq!(json["bounds_violated_runs"], 0);
+}

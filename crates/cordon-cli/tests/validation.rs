@@ -486,3 +486,33 @@ fn runs_too_long_or_too_large_to_write_are_rejected_up_front() {
         ),
     ]);
 }
+
+#[test]
+fn safe_mode_keys_are_checked() {
+    rejects_each(&[
+        (
+            "safe-continuous",
+            "rate = 100.0\n",
+            "safe = true\n",
+            &["control.safe", "sampled runs only"],
+        ),
+        (
+            "safe-sigmas-without-safe",
+            "rate = 100.0\n",
+            "rate = 100.0\nsafe_sigmas = 3.0\n",
+            &["control.safe_sigmas", "control.safe = true"],
+        ),
+        (
+            "safe-negative-margin",
+            "rate = 100.0\n",
+            "rate = 100.0\nsafe = true\nsafe_margin = -0.1\n",
+            &["control.safe_margin", ">= 0"],
+        ),
+        (
+            "safe-bearing-beyond-pi",
+            "rate = 100.0\n",
+            "rate = 100.0\nsafe = true\nsafe_bearing_margin = 4.0\n",
+            &["control.safe_bearing_margin", "pi"],
+        ),
+    ]);
+}

@@ -181,3 +181,47 @@ fn vehicle_sections_are_validated_and_name_the_field() {
         assert!(err.contains(needle), "{name}: {err}");
     }
 }
+
+#[test]
+fn on_hexarotors_the_safe_mode_with_the_velocity_loops_error_keeps_the_quadratic_law_inside_its_bounds() {
+    let dir = scratch("safe-qlf");
+    std::fs::create_dir_all(&dir).unwrap();
+    let (plain, safe) = (dir.join("plain"), dir.join("safe"));
+    run_ok(&[
+        "run",
+        "table1-case4",
+        "--law",
+        "qlf",
+        "--out",
+        plain.to_str().unwrap(),
+        "-q",
+    ]);
+    let f = dir.join("safe.toml");
+    let text = preset("table1-case4").replacen(
+        "rate = 60.0",
+        "rate = 60.0\nsafe = true\nsafe_velocity_error = 0.1",
+        1,
+    );
+    assert!(text.contains("safe_velocity_error"));
+    std::fs::write(&f, text).unwrap();
+    run_ok(&[
+        "run",
+        f.to_str().unwrap(),
+        "--law",
+        "qlf",
+        "--out",
+        safe.to_str().unwrap(),
+        "-q",
+    ]);
+    let (a, b) = (
+        json(&plain.join("summary.json")),
+        json(&safe.join("summary.json")),
+    );
+    assert_eq!(
+        a["bounds_violated"], true,
+        "QLF crosses the lower bound on hexarotors"
+    );
+    assert_eq!(b["safe"], true);
+    assert_eq!(b["bounds_violated"], false, "{}", b["min_margin"]);
+    assert_eq!(b["outcome"]["within_bounds"], true);
+}

@@ -74,6 +74,7 @@ pub mod law;
 pub mod lyapunov;
 pub mod metrics;
 pub mod proximity;
+pub mod safe;
 pub mod sensing;
 pub mod sim;
 pub mod target;

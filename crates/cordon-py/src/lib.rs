@@ -11,7 +11,7 @@ use cordon_cli::scenario::{self, LawKind, Overrides, Scenario, ScenarioError};
 use cordon_cli::sweep::{self, Shard, ShardText, SweepArgs, SweepTable};
 use cordon_core::dynamics::SingleIntegrator;
 use cordon_core::formation::Formation;
-use cordon_core::law::{Blf, Law, Qlf};
+use cordon_core::law::{Blf, Law};
 use cordon_core::sensing::{GaussianNoise, MeasurementModel, Perfect};
 use cordon_core::sim::{Simulator, System, Timing};
 use cordon_core::target::{Target, TargetMotion};
@@ -59,6 +59,7 @@ fn load(text: &str, name: &str, law: Option<&str>, seed: Option<u64>) -> PyResul
         law: law_of(law)?,
         seed,
         set: Vec::new(),
+        ..Overrides::default()
     };
     scenario::load(text, name, &o).map_err(scenario_err)
 }
@@ -337,6 +338,8 @@ fn sweep_args(
         quiet: true,
         text: Some((text, name)),
         shard,
+        // The safe mode is the scenario's own (`control.safe`).
+        safe: false,
     })
 }
 
@@ -516,15 +519,11 @@ impl Stepper {
                 "control.rate".to_string(),
             )));
         };
-        let inner = match sc.law {
-            LawKind::Blf => with_sensing::<Blf>(&sc, sc.blf())?,
-            LawKind::Qlf => with_sensing(
-                &sc,
-                Qlf {
-                    target_gain: sc.control.target_gain,
-                    formation_gain: sc.control.formation_gain,
-                },
-            )?,
+        let inner = match (sc.law, sc.safe(())) {
+            (LawKind::Blf, None) => with_sensing::<Blf>(&sc, sc.blf())?,
+            (LawKind::Qlf, None) => with_sensing(&sc, sc.qlf())?,
+            (LawKind::Blf, Some(s)) => with_sensing(&sc, s.with(sc.blf()))?,
+            (LawKind::Qlf, Some(s)) => with_sensing(&sc, s.with(sc.qlf()))?,
         };
         Ok(Stepper {
             inner,

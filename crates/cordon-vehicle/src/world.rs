@@ -617,6 +617,10 @@ pub enum PaperLaw {
     Blf(cordon_core::law::Blf),
     /// Eq. (qlf_control).
     Qlf(cordon_core::law::Qlf),
+    /// Eq. (blf_control) with the sampled-data safe filter ([`cordon_core::safe`]).
+    SafeBlf(cordon_core::safe::Safe<cordon_core::law::Blf>),
+    /// Eq. (qlf_control) with the sampled-data safe filter.
+    SafeQlf(cordon_core::safe::Safe<cordon_core::law::Qlf>),
 }
 
 impl Law<2> for PaperLaw {
@@ -625,6 +629,8 @@ impl Law<2> for PaperLaw {
         match self {
             PaperLaw::Blf(l) => l.command(obs),
             PaperLaw::Qlf(l) => l.command(obs),
+            PaperLaw::SafeBlf(l) => l.command(obs),
+            PaperLaw::SafeQlf(l) => l.command(obs),
         }
     }
 
@@ -632,6 +638,8 @@ impl Law<2> for PaperLaw {
         match self {
             PaperLaw::Blf(l) => Law::<2>::lyapunov(l),
             PaperLaw::Qlf(l) => Law::<2>::lyapunov(l),
+            PaperLaw::SafeBlf(l) => Law::<2>::lyapunov(l),
+            PaperLaw::SafeQlf(l) => Law::<2>::lyapunov(l),
         }
     }
 
@@ -639,6 +647,8 @@ impl Law<2> for PaperLaw {
         match self {
             PaperLaw::Blf(l) => Law::<2>::name(l),
             PaperLaw::Qlf(l) => Law::<2>::name(l),
+            PaperLaw::SafeBlf(l) => Law::<2>::name(l),
+            PaperLaw::SafeQlf(l) => Law::<2>::name(l),
         }
     }
 }
