@@ -9,7 +9,8 @@
 //! 3. stream velocity setpoints (SET_POSITION_TARGET_LOCAL_NED, MAV_FRAME_LOCAL_NED)
 //!    for [`PRESTREAM`] before anything else, and from then on without a break;
 //! 4. arm (MAV_CMD_COMPONENT_ARM_DISARM), then OFFBOARD (MAV_CMD_DO_SET_MODE
-//!    1, 6, 0), each checked by its COMMAND_ACK and tried [`TRIES`] times;
+//!    1, 6, 0), each checked by its COMMAND_ACK, refused at most [`TRIES`]
+//!    times and sent at most [`UNANSWERED_TRIES`] times;
 //! 5. climb: a vehicle found on the ground is flown straight up, by offboard
 //!    velocity setpoints, to the scenario's altitude (one found in the air
 //!    holds the altitude it is at);
@@ -57,8 +58,12 @@ pub const PRESTREAM: Duration = Duration::from_millis(500);
 /// Least setpoint rate on the link (Hz, wall clock): a setpoint is repeated
 /// when the law has not produced one for `1 / MIN_STREAM_RATE`.
 pub const MIN_STREAM_RATE: f64 = 20.0;
-/// Attempts of each command before giving up.
+/// Refusals of each command before giving up.
 pub const TRIES: u32 = 5;
+/// Attempts of each command, answered or not, before giving up: on a link
+/// that loses a fifth of the messages each way an attempt goes unanswered
+/// with probability 0.36, eight in a row with 3 · 10⁻⁴.
+pub const UNANSWERED_TRIES: u32 = 8;
 /// How long each attempt waits for its COMMAND_ACK (wall clock).
 pub const ACK_WAIT: Duration = Duration::from_millis(1000);
 /// No autopilot HEARTBEAT for this long (wall clock) is a lost link: three
@@ -390,6 +395,7 @@ impl Autopilot {
 struct Pending {
     what: Request,
     tries: u32,
+    refusals: u32,
     sent: Option<Instant>,
     last: Option<MavResult>,
 }
@@ -542,6 +548,7 @@ impl Link {
                     MavResult::MAV_RESULT_IN_PROGRESS => {}
                     other => {
                         p.last = Some(other);
+                        p.refusals += 1;
                         p.sent = None;
                     }
                 }
@@ -555,7 +562,7 @@ impl Link {
         // agent does not wait for a link that may never come back to ask
         // for hold (the autopilot's failsafe holds without it).
         if due && (self.up() || p.what == Request::Hold) {
-            if p.tries >= TRIES {
+            if p.refusals >= TRIES || p.tries >= UNANSWERED_TRIES {
                 let why = match p.last {
                     Some(r) => format!("refused with {r:?}"),
                     None => "no COMMAND_ACK".to_string(),
@@ -565,7 +572,7 @@ impl Link {
                     self.address,
                     p.what.name(),
                     why,
-                    TRIES
+                    p.tries
                 )));
             }
             let cmd = p.what.command(target, p.tries.min(255) as u8);
@@ -589,6 +596,7 @@ fn pending(what: Request) -> Pending {
     Pending {
         what,
         tries: 0,
+        refusals: 0,
         sent: None,
         last: None,
     }
