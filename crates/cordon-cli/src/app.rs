@@ -804,11 +804,11 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
         let _ = writeln!(
             s,
             "  safe mode on: margins m_d = {} m, m_b = {} rad, m_v = {} m/s (z = {}), velocity error e_v = {} m/s",
-            num(m.distance_margin),
-            num(m.bearing_margin),
-            num(m.target_velocity_margin),
+            num(m.margins.distance),
+            num(m.margins.bearing),
+            num(m.margins.target_velocity),
             num(m.sigmas),
-            num(m.velocity_error)
+            num(m.margins.velocity_error)
         );
     }
     let target = match sc.target {

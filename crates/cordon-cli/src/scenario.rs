@@ -224,15 +224,11 @@ pub struct SafeMode {
     /// z, the margins in standard deviations of the stated noise
     /// (`control.safe_sigmas`, default [`SafeMode::DEFAULT_SIGMAS`]).
     pub sigmas: f64,
-    /// m_d, the distance margin (m): `control.safe_margin`, or z σ_d.
-    pub distance_margin: f64,
-    /// m_b, the bearing margin (rad): `control.safe_bearing_margin`, or z σ_b.
-    pub bearing_margin: f64,
-    /// m_v, the target-velocity margin (m/s): z σ_v.
-    pub target_velocity_margin: f64,
-    /// e_v, the velocity tracking error (m/s), `control.safe_velocity_error`
-    /// (default 0: the single integrator's velocity is its command).
-    pub velocity_error: f64,
+    /// The filter's margins: distance `control.safe_margin` or z σ_d,
+    /// bearing `control.safe_bearing_margin` or z σ_b, target velocity
+    /// z σ_v, velocity error `control.safe_velocity_error` (default 0: the
+    /// single integrator's velocity is its command).
+    pub margins: Margins,
 }
 
 impl SafeMode {
@@ -331,17 +327,7 @@ impl Scenario {
         let Timing::Sampled { rate } = self.timing else {
             return None;
         };
-        Some(Safe::new(
-            inner,
-            1.0 / rate,
-            self.control.max_speed,
-            Margins {
-                distance: m.distance_margin,
-                bearing: m.bearing_margin,
-                target_velocity: m.target_velocity_margin,
-                velocity_error: m.velocity_error,
-            },
-        ))
+        Some(Safe::new(inner, 1.0 / rate, self.control.max_speed, m.margins))
     }
 
     /// Whether the run's closest approach of two agents came within
@@ -829,12 +815,14 @@ fn safe_mode(
     }
     Ok(Some(SafeMode {
         sigmas,
-        distance_margin: c
-            .safe_margin
-            .unwrap_or(sigmas * noise.map_or(0.0, |n| n.distance)),
-        bearing_margin,
-        target_velocity_margin: sigmas * noise.map_or(0.0, |n| n.target_velocity),
-        velocity_error: c.safe_velocity_error.unwrap_or(0.0),
+        margins: Margins {
+            distance: c
+                .safe_margin
+                .unwrap_or(sigmas * noise.map_or(0.0, |n| n.distance)),
+            bearing: bearing_margin,
+            target_velocity: sigmas * noise.map_or(0.0, |n| n.target_velocity),
+            velocity_error: c.safe_velocity_error.unwrap_or(0.0),
+        },
     }))
 }
 
