@@ -18,4 +18,6 @@ sweep rate --vary control.rate=25,50,100,200,400 --vary control.safe=false,true
 sweep bounds --vary edges.0.lower=1.7,1.75,1.8,1.85,1.9 --vary control.safe=false,true
 sweep both-noises --vary noise.distance=0.02,0.04,0.08 --vary noise.target_velocity=0.02,0.04,0.08 \
     --vary control.safe=false,true
-python3 "$here/table.py" "$out"/noise "$out"/rate "$out"/bounds "$out"/both-noises
+sweep filter --vary noise.distance=0.01,0.02,0.04 --vary filter.alpha=1,0.3 \
+    --vary filter.velocity_alpha=1,0.1 --vary control.safe=false,true
+python3 "$here/table.py" "$out"/noise "$out"/rate "$out"/bounds "$out"/both-noises "$out"/filter

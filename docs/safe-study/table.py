@@ -17,6 +17,11 @@ def cell(p):
         f"{p['bounds_violated_runs']}/{p['runs']} ({100 * lo:.2f} to {100 * hi:.2f} %), "
         f"{1000 * p['worst_margin']:+.1f} mm, {1000 * p['mean_time_outside']:.1f} ms, "
         f"{p['mean_max_final_standoff_error']:.3f} m"
+        + (
+            f", {p['mean_command_chatter']:.3f} m/s"
+            if p.get("mean_command_chatter") is not None
+            else ""
+        )
     )
 
 
@@ -39,7 +44,7 @@ def table(path):
 
 if __name__ == "__main__":
     print("Each cell: runs crossing a bound (95 % Wilson interval of the rate), worst margin,")
-    print("mean time outside the bounds, mean largest final standoff error.\n")
+    print("mean time outside the bounds, mean largest final standoff error, mean command chatter.\n")
     for d in sys.argv[1:]:
         print(f"### {Path(d).name}\n")
         table(d)

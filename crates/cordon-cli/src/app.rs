@@ -811,6 +811,16 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             num(m.margins.velocity_error)
         );
     }
+    if let Some(f) = sc.filter {
+        let _ = writeln!(
+            s,
+            "  measurement filter on: alpha = {}, beta = {}, velocity_alpha = {} (filtered distance error {:.2} of the measured)",
+            num(f.alpha()),
+            num(f.beta()),
+            num(f.velocity_alpha()),
+            f.noise_ratio()
+        );
+    }
     let target = match sc.target {
         Target::Stationary { position } => format!("stationary at {}", pair(position[0], position[1])),
         Target::Straight { position, velocity } => format!(

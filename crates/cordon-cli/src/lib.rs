@@ -77,6 +77,7 @@ pub mod scenario;
 pub mod show;
 pub mod staging;
 pub mod sweep;
+pub mod tune;
 pub mod vehicle;
 #[cfg(all(feature = "zenoh", feature = "mavlink"))]
 pub mod world_bus;

@@ -173,6 +173,35 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Recommend bounds and a formation gain that keep every edge inside
+    /// its bounds with a stated confidence, from the scenario's noise, rate
+    /// and u_max; verify them with a sweep and print the reasoning.
+    Tune {
+        /// Scenario file or preset name (sampled, BLF, safe mode off).
+        scenario: String,
+        /// Write tuned.toml (the scenario with the recommendation) and
+        /// tune.json (every candidate verified) here.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// The fraction of runs that must keep every bound: the upper end
+        /// of the 95 % Wilson interval of the crossing rate at most 1 - C.
+        #[arg(long, value_name = "C", default_value_t = cordon_cli::tune::DEFAULT_CONFIDENCE)]
+        confidence: f64,
+        /// Seeds per candidate (default: at least 1000, more for a
+        /// confidence above 99.2 %).
+        #[arg(long, value_name = "N")]
+        runs: Option<usize>,
+        /// z: measurement errors allowed for in the margins, in standard
+        /// deviations.
+        #[arg(long, value_name = "Z", default_value_t = 4.0)]
+        sigmas: f64,
+        /// Worker threads (default: one per core).
+        #[arg(long, value_name = "N")]
+        threads: Option<usize>,
+        /// Print nothing on standard output.
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Join the shards of one sweep (`cordon sweep --shard I/N`) into
     /// runs.csv, sweep.json and plots in OUT, as the unsharded sweep writes
     /// them. Every shard must be given once and complete; otherwise nothing
@@ -333,6 +362,23 @@ fn main() -> ExitCode {
                 Err(e) => Err(e),
             }
         }
+        Command::Tune {
+            scenario,
+            out,
+            confidence,
+            runs,
+            sigmas,
+            threads,
+            quiet,
+        } => cordon_cli::tune::tune(&cordon_cli::tune::TuneArgs {
+            scenario,
+            out,
+            confidence,
+            runs,
+            sigmas,
+            threads,
+            quiet,
+        }),
         Command::Merge { out, shards, quiet } => cordon_cli::sweep::merge(&out, &shards, quiet),
         Command::Presets { name } => match name {
             None => app::list_presets(),

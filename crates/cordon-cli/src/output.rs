@@ -517,6 +517,8 @@ struct AgentSummary<'a> {
     final_position: [f64; 2],
     final_standoff_error: f64,
     max_control_norm: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    command_chatter: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -533,6 +535,9 @@ struct Summary<'a> {
     scenario: &'a str,
     law: &'a str,
     safe: bool,
+    filter: Option<FilterSummary>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    command_chatter: Option<f64>,
     duration: f64,
     steps: usize,
     wall_seconds: f64,
@@ -564,6 +569,12 @@ struct Summary<'a> {
     max_final_standoff_error: f64,
     graph_components: usize,
     triangles: usize,
+}
+
+#[derive(Serialize)]
+struct FilterSummary {
+    alpha: f64,
+    velocity_alpha: f64,
 }
 
 #[derive(Serialize)]
@@ -616,12 +627,14 @@ pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
         .take(if lists { usize::MAX } else { 0 })
         .zip(m.agents())
         .zip(scenario.formation.standoffs())
-        .map(|((id, a), &r)| AgentSummary {
+        .enumerate()
+        .map(|(k, ((id, a), &r))| AgentSummary {
             id,
             standoff: r,
             final_position: [a.final_position[0], a.final_position[1]],
             final_standoff_error: a.final_standoff_error,
             max_control_norm: a.max_command_norm,
+            command_chatter: report.command_chatter.get(k).copied(),
         })
         .collect();
     let (mode, rate) = match scenario.timing {
@@ -632,6 +645,11 @@ pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
         scenario: &scenario.name,
         law: scenario.law.as_str(),
         safe: scenario.control.safe.is_some(),
+        filter: scenario.filter.map(|f| FilterSummary {
+            alpha: f.alpha(),
+            velocity_alpha: f.velocity_alpha(),
+        }),
+        command_chatter: report.formation_chatter(),
         duration: scenario.duration,
         steps: report.steps,
         wall_seconds: report.wall_seconds,

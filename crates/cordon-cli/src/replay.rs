@@ -357,6 +357,7 @@ pub fn summarise<R: Recorder<2>>(log: &Log, recorder: &mut R) -> Result<Replayed
         metrics,
         final_positions: positions.iter().map(|p| p.xy()).collect(),
         solver: None,
+        command_chatter: Vec::new(),
     };
     Ok(Replayed {
         report,

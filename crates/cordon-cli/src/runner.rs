@@ -136,12 +136,9 @@ fn sampled<T: TargetMotion<2>, L: Law<2>, M: MeasurementModel<2>>(
         sensing,
         dynamics,
     };
-    Simulator::new(sys, &scenario.initial)?.run_sampled(
-        rate,
-        scenario.duration,
-        scenario.output.every,
-        recorder,
-    )
+    let mut sim = Simulator::new(sys, &scenario.initial)?;
+    sim.set_filter(scenario.filter);
+    sim.run_sampled(rate, scenario.duration, scenario.output.every, recorder)
 }
 
 /// How the run of `scenario` steps.
@@ -174,7 +171,10 @@ pub fn stepping(scenario: &Scenario) -> Stepping {
             dynamics: &dynamics,
         };
         Simulator::new(sys, &sc.initial)
-            .map(|s| (s.memory_bytes(), s.edge_once()))
+            .map(|mut s| {
+                s.set_filter(sc.filter);
+                (s.memory_bytes(), s.edge_once())
+            })
             .unwrap_or((0, false))
     }
     let law = scenario.blf();

@@ -7,6 +7,7 @@
 
 use std::fmt;
 
+use cordon_core::filter::MeasurementFilter;
 use cordon_core::formation::{BoundsError, Edge, EdgeBounds, Formation, FormationError};
 use cordon_core::law::{Blf, Qlf};
 use cordon_core::safe::{Margins, Safe};
@@ -128,6 +129,7 @@ struct RawScenario {
     edges: Vec<RawEdge>,
     formation: Option<RawGenerator>,
     noise: Option<RawNoise>,
+    filter: Option<RawFilter>,
     output: Option<RawOutput>,
     vehicle: Option<crate::vehicle::RawVehicle>,
     sensors: Option<crate::vehicle::RawSensors>,
@@ -192,6 +194,13 @@ struct RawNoise {
     target_velocity: Option<f64>,
     distance: Option<f64>,
     bearing: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFilter {
+    alpha: Option<f64>,
+    velocity_alpha: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -274,6 +283,8 @@ pub struct Scenario {
     pub formation: Formation,
     /// Measurement noise, if any.
     pub noise: Option<GaussianNoise>,
+    /// Measurement filtering (`[filter]`), if on.
+    pub filter: Option<MeasurementFilter>,
     /// Output options.
     pub output: OutputOptions,
     /// Whether the target speed may reach u_max.
@@ -518,7 +529,7 @@ fn toml_error(e: &toml::de::Error, text: &str, source_name: &str) -> ScenarioErr
 /// indexes arrays, and an array of tables can also be indexed by name:
 /// `agents.A1.standoff` (the agent whose `id` is A1), `edges.A1-A2.lower`
 /// (the edge between A1 and A2, either way round).
-fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
+pub(crate) fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
         return Err(format!("`{key}` is not a dotted key"));
@@ -826,6 +837,49 @@ fn safe_mode(
     }))
 }
 
+/// The measurement filter of `[filter]`: α (default
+/// [`FILTER_DEFAULT_ALPHA`]) and the target-velocity weight (default
+/// [`FILTER_DEFAULT_VELOCITY_ALPHA`]), each in (0, 1]; sampled kinematic
+/// runs only.
+fn measurement_filter(
+    ctx: &Ctx,
+    raw: &RawScenario,
+    vehicle_on: bool,
+) -> Result<Option<MeasurementFilter>, ScenarioError> {
+    let Some(f) = &raw.filter else {
+        return Ok(None);
+    };
+    if vehicle_on {
+        return Err(ctx.err(
+            "filter",
+            "does not apply to a vehicle run: its estimator ([estimator]) filters the sensors",
+        ));
+    }
+    if raw.control.rate.is_none() {
+        return Err(ctx.err(
+            "filter",
+            "filters control samples: it needs sampled-data control (control.rate)",
+        ));
+    }
+    let alpha = f.alpha.unwrap_or(FILTER_DEFAULT_ALPHA);
+    let velocity_alpha = f.velocity_alpha.unwrap_or(FILTER_DEFAULT_VELOCITY_ALPHA);
+    MeasurementFilter::new(alpha, velocity_alpha)
+        .map_err(|e| {
+            ctx.err(
+                format!("filter.{}", e.name),
+                format!("must be in (0, 1], got {}", num(e.value)),
+            )
+        })
+        .map(Some)
+}
+
+/// `filter.alpha` when not given: the filtered distance error's spread is
+/// about half the measurement's ([`MeasurementFilter::noise_ratio`]).
+pub const FILTER_DEFAULT_ALPHA: f64 = 0.3;
+/// `filter.velocity_alpha` when not given: at 100 Hz a time constant of
+/// about 0.1 s.
+pub const FILTER_DEFAULT_VELOCITY_ALPHA: f64 = 0.1;
+
 fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     let duration = positive(ctx, "duration", raw.duration)?;
     if duration < 1e-9 {
@@ -1036,6 +1090,7 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     };
     let formation = Formation::new(standoffs, edges).map_err(|e| formation_error(ctx, &raw, e))?;
 
+    let filter = measurement_filter(ctx, &raw, vehicle_on)?;
     let noise = match &raw.noise {
         None => None,
         Some(_) if vehicle_on => {
@@ -1241,6 +1296,7 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
         None => None,
     };
     Ok(Scenario {
+        filter,
         vehicle,
         collision_radius,
         name,

@@ -136,6 +136,9 @@ pub struct Row {
     pub max_final_standoff_error: f64,
     /// Total time outside bounds summed over edges (s).
     pub time_outside: f64,
+    /// The formation's command chatter (m/s, see
+    /// [`cordon_core::sim::Report::command_chatter`]); NaN in continuous time.
+    pub command_chatter: f64,
     /// Simulation time of this run (s).
     pub wall_seconds: f64,
     /// Why the run failed (its metrics are then NaN), if it did.
@@ -152,6 +155,9 @@ struct PointSummary {
     violation_rate_ci95: [f64; 2],
     /// Mean over the runs of the time some edge spent outside its bounds (s).
     mean_time_outside: f64,
+    /// Mean over the runs of the formation's command chatter (m/s); null
+    /// in continuous time.
+    mean_command_chatter: f64,
     order_changed_rate: f64,
     worst_margin: f64,
     median_margin: f64,
@@ -355,6 +361,7 @@ fn run_one(
         closest_edge: String::new(),
         max_final_standoff_error: f64::NAN,
         time_outside: f64::NAN,
+        command_chatter: f64::NAN,
         wall_seconds: f64::NAN,
         error: None,
     };
@@ -378,6 +385,7 @@ fn run_one(
     row.max_final_standoff_error = m.max_final_standoff_error();
     let edges = m.edges();
     row.time_outside = edges.iter().map(|e| e.time_outside).fold(0.0, |a, b| a + b);
+    row.command_chatter = report.formation_chatter().unwrap_or(f64::NAN);
     if let Some((k, _)) = edges
         .iter()
         .enumerate()
@@ -693,6 +701,8 @@ pub struct Record {
     pub max_final_standoff_error: f64,
     /// Time some edge spent outside its bounds, summed over the edges (s).
     pub time_outside: f64,
+    /// The formation's command chatter (m/s; NaN in continuous time).
+    pub command_chatter: f64,
     /// The run's error, if it failed.
     pub error: Option<String>,
     /// The fields of its `runs.csv` row, in header order.
@@ -723,7 +733,7 @@ pub struct SweepTable {
 }
 
 /// Columns of `runs.csv` after the varied keys.
-const RESULT_COLUMNS: [&str; 18] = [
+const RESULT_COLUMNS: [&str; 19] = [
     "bounds_violated",
     "cyclic_order_preserved",
     "max_control_norm",
@@ -740,6 +750,7 @@ const RESULT_COLUMNS: [&str; 18] = [
     "closest_to_target_agent",
     "closest_to_target_time",
     "collision",
+    "command_chatter",
     "error",
     "wall_seconds",
 ];
@@ -787,6 +798,11 @@ fn record_of(r: &Row, sc: &Scenario, axes: &[Axis], points: &[Vec<usize>]) -> Re
         None => rec.extend([String::new(), String::new(), String::new()]),
     }
     rec.push(r.collision.map_or(String::new(), |c| c.to_string()));
+    rec.push(if r.command_chatter.is_nan() {
+        String::new()
+    } else {
+        num(r.command_chatter)
+    });
     rec.push(r.error.clone().unwrap_or_default());
     rec.push(num(r.wall_seconds));
     Record {
@@ -798,6 +814,7 @@ fn record_of(r: &Row, sc: &Scenario, axes: &[Axis], points: &[Vec<usize>]) -> Re
         min_margin: r.min_margin,
         max_final_standoff_error: r.max_final_standoff_error,
         time_outside: r.time_outside,
+        command_chatter: r.command_chatter,
         error: r.error.clone(),
         fields: rec,
     }
@@ -1215,6 +1232,7 @@ pub fn merge_tables(shards: &[ShardText]) -> Result<SweepTable, AppError> {
         col("max_final_standoff_error"),
     );
     let c_outside = col("time_outside");
+    let c_chatter = col("command_chatter");
     let runs = j0.sweep.runs_per_point.max(1);
     let mut records = Vec::with_capacity(planned);
     let (mut wall, mut threads) = (0.0, 0);
@@ -1265,6 +1283,7 @@ pub fn merge_tables(shards: &[ShardText]) -> Result<SweepTable, AppError> {
                 min_margin: parse_num(&fields[c_margin]),
                 max_final_standoff_error: parse_num(&fields[c_final]),
                 time_outside: parse_num(&fields[c_outside]),
+                command_chatter: parse_num(&fields[c_chatter]),
                 error,
                 fields,
             });
@@ -1390,6 +1409,11 @@ fn write_sweep(stage: &mut Staging, table: &SweepTable, quiet: bool) -> Result<S
                 f64::NAN
             } else {
                 mine.iter().map(|r| r.time_outside).sum::<f64>() / n as f64
+            },
+            mean_command_chatter: if n == 0 {
+                f64::NAN
+            } else {
+                mine.iter().map(|r| r.command_chatter).sum::<f64>() / n as f64
             },
             order_changed_rate: rate(&|r| !r.cyclic_order_preserved),
             worst_margin: margins.iter().copied().fold(f64::INFINITY, f64::min),
@@ -1574,7 +1598,7 @@ fn report(
             let _ = writeln!(
                 s,
                 "  {}: bounds violated in {} of {} runs (rate {:.4}, 95% CI {lo:.4} to {hi:.4}), \
-                 order changed {:.3}, worst margin {:.4} m, mean final standoff error {:.4} m",
+                 order changed {:.3}, worst margin {:.4} m, mean final standoff error {:.4} m{}",
                 at.join(" "),
                 p.bounds_violated_runs,
                 p.runs,
@@ -1582,6 +1606,11 @@ fn report(
                 p.order_changed_rate,
                 p.worst_margin,
                 p.mean_max_final_standoff_error,
+                if p.mean_command_chatter.is_nan() {
+                    String::new()
+                } else {
+                    format!(", command chatter {:.4} m/s", p.mean_command_chatter)
+                },
             );
         }
     }

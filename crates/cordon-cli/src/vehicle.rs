@@ -643,6 +643,7 @@ pub fn simulate_with<R: Recorder<2>>(
         metrics: report.metrics.clone(),
         final_positions: report.final_positions.iter().map(|p| p.xy()).collect(),
         solver: None,
+        command_chatter: Vec::new(),
     };
     Ok((planar_report, report))
 }

@@ -1006,6 +1006,41 @@ fn an_agent_of_hexagon_passes_about_0_7_m_from_the_target() {
 }
 
 #[test]
+fn filter_section_cuts_the_command_chatter_and_summary_and_check_say_so() {
+    let dir = scratch("filter");
+    let (plain, filtered) = (dir.join("plain"), dir.join("filtered"));
+    let p = |d: &PathBuf| d.to_str().unwrap().to_string();
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("filtered.toml");
+    let text = format!(
+        "{}\n[filter]\nalpha = 0.3\n",
+        include_str!("../../../scenarios/paper-circle-noisy.toml")
+    );
+    std::fs::write(&f, text).unwrap();
+    run_ok(&["run", "paper-circle-noisy", "--out", &p(&plain), "-q"]);
+    run_ok(&["run", f.to_str().unwrap(), "--out", &p(&filtered), "-q"]);
+    let (a, b) = (
+        json(&plain.join("summary.json")),
+        json(&filtered.join("summary.json")),
+    );
+    assert!(a["filter"].is_null());
+    assert_eq!(b["filter"]["alpha"], 0.3);
+    assert_eq!(b["filter"]["velocity_alpha"], 0.1, "the default");
+    let (ca, cb) = (
+        a["command_chatter"].as_f64().unwrap(),
+        b["command_chatter"].as_f64().unwrap(),
+    );
+    assert!(cb < 0.5 * ca, "chatter {cb} m/s filtered against {ca} m/s");
+    let agent = b["agents"][0]["command_chatter"].as_f64().unwrap();
+    assert!(agent > 0.0 && agent < ca);
+    let stdout = run_ok(&["check", f.to_str().unwrap()]);
+    assert!(
+        stdout.contains("measurement filter on: alpha = 0.3, beta = 0.0529411765, velocity_alpha = 0.1"),
+        "{stdout}"
+    );
+}
+
+#[test]
 fn safe_flag_keeps_the_bounds_the_plain_law_crosses_and_says_so() {
     let dir = scratch("safe");
     let (plain, safe) = (dir.join("plain"), dir.join("safe"));

@@ -416,3 +416,135 @@ fn safe_mode_keeps_the_bounds_on_seeds_where_the_plain_law_leaves_them() {
     assert_eq!(json["safe"], true);
     assert_eq!(json["bounds_violated_runs"], 0);
 }
+
+#[test]
+fn filter_sweep_reports_less_chatter_per_point_and_per_run() {
+    let dir = scratch("filter");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("out");
+    let o = sweep(Path::new("paper-circle-noisy"), &out)
+        .args([
+            "--runs",
+            "2",
+            "--vary",
+            "duration=10.0",
+            "--vary",
+            "filter.alpha=1,0.3",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    let points = json["points"].as_array().unwrap();
+    let chatter: Vec<f64> = points
+        .iter()
+        .map(|p| p["mean_command_chatter"].as_f64().unwrap())
+        .collect();
+    assert!(chatter[1] < 0.5 * chatter[0], "{chatter:?}");
+    let mut rd = csv::Reader::from_path(out.join("runs.csv")).unwrap();
+    let header = rd.headers().unwrap().clone();
+    let col = header.iter().position(|h| h == "command_chatter").unwrap();
+    assert_eq!(
+        header.iter().nth(col + 1),
+        Some("error"),
+        "wall_seconds stays last"
+    );
+    let per_run: Vec<f64> = rd.records().map(|r| r.unwrap()[col].parse().unwrap()).collect();
+    assert_eq!(per_run.len(), 4);
+    let mean1 = (per_run[2] + per_run[3]) / 2.0;
+    assert!(
+        (mean1 - chatter[1]).abs() < 1e-9,
+        "{per_run:?} against {chatter:?}"
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("command chatter"), "{stdout}");
+}
+
+/// `cordon tune` on a short noisy circle whose A1-A2 desired distance sits
+/// 5 cm from its lower bound: it moves that distance, picks a gain, and the
+/// sweep of its tuned.toml gives its verification's counts again.
+#[test]
+fn tune_moves_a_tight_desired_distance_picks_a_verified_gain_and_its_sweep_reproduces_it() {
+    let dir = scratch("tune");
+    let f = short_circle(&dir, 8.0);
+    let text = std::fs::read_to_string(&f).unwrap().replacen(
+        "desired = 2.0\nlower = 1.8",
+        "desired = 1.85\nlower = 1.8",
+        1,
+    );
+    assert!(text.contains("desired = 1.85"));
+    std::fs::write(&f, text).unwrap();
+    let out = dir.join("tuned");
+    let o = cordon()
+        .arg("tune")
+        .arg(&f)
+        .args(["--runs", "30", "--confidence", "0.8", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    for step in ["1. margins", "2. gain", "3. verification", "4. recommendation"] {
+        assert!(stdout.contains(step), "{step}: {stdout}");
+    }
+    // 2 u_max T + 4 sd = 0.06 + 0.08 m: desired 1.85 moves to 1.8 + 0.14.
+    assert!(stdout.contains("A1-A2: desired 1.85 m -> 1.94 m"), "{stdout}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("tune.json")).unwrap()).unwrap();
+    let cands = json["candidates"].as_array().unwrap();
+    assert_eq!(cands[0]["formation_gain"], 0.01, "K_0 first");
+    let rec = &json["recommended"];
+    assert_eq!(rec["meets"], true);
+    assert!(rec["violation_rate_ci95"][1].as_f64().unwrap() <= 0.2 + 1e-12);
+    let k = rec["formation_gain"].as_f64().unwrap();
+    let tuned = out.join("tuned.toml");
+    let t = std::fs::read_to_string(&tuned).unwrap();
+    assert!(t.starts_with("# "), "{t}");
+    assert!(t.contains("desired = 1.94"), "{t}");
+    // The same seeds again, from the tuned file: the same counts.
+    let again = dir.join("again");
+    let o = sweep(&tuned, &again)
+        .args(["--runs", "30", "-q"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(again.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(s["bounds_violated_runs"], rec["bounds_violated_runs"], "K = {k}");
+    let p = &s["points"][0];
+    assert_eq!(p["worst_margin"], rec["worst_margin"]);
+}
+
+#[test]
+fn tune_refuses_what_it_cannot_tune_and_names_why() {
+    let dir = scratch("tune-refuse");
+    let f = short_circle(&dir, 2.0);
+    let base = std::fs::read_to_string(&f).unwrap();
+    let cases = [
+        ("qlf", base.replacen("law = \"blf\"", "law = \"qlf\"", 1), "QLF"),
+        (
+            "safe",
+            base.replacen("rate = 100.0", "rate = 100.0\nsafe = true", 1),
+            "safe mode is on",
+        ),
+    ];
+    for (name, text, needle) in cases {
+        let file = dir.join(format!("{name}.toml"));
+        std::fs::write(&file, text).unwrap();
+        let o = cordon().arg("tune").arg(&file).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(needle), "{name}: {err}");
+    }
+    let o = cordon()
+        .args(["tune", "paper-straight", "--confidence", "1.0"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--confidence"));
+}

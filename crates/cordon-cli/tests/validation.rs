@@ -516,3 +516,28 @@ fn safe_mode_keys_are_checked() {
         ),
     ]);
 }
+
+#[test]
+fn filter_keys_are_checked() {
+    let with = |text: String, filter: &str| format!("{text}\n[filter]\n{filter}");
+    rejects(
+        "filter-alpha-zero",
+        &with(STRAIGHT.to_string(), "alpha = 0.0\n"),
+        &["filter.alpha", "(0, 1]"],
+    );
+    rejects(
+        "filter-velocity-alpha-above-one",
+        &with(STRAIGHT.to_string(), "velocity_alpha = 1.5\n"),
+        &["filter.velocity_alpha", "(0, 1]"],
+    );
+    rejects(
+        "filter-unknown-key",
+        &with(STRAIGHT.to_string(), "beta = 0.1\n"),
+        &["beta"],
+    );
+    rejects(
+        "filter-continuous",
+        &with(replace("rate = 100.0\n", ""), "alpha = 0.3\n"),
+        &["filter", "control.rate"],
+    );
+}

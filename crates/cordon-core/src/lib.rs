@@ -66,6 +66,7 @@
 
 pub mod dynamics;
 pub mod edge_once;
+pub mod filter;
 pub mod formation;
 pub mod generate;
 pub mod geometry;

@@ -48,6 +48,7 @@ use thiserror::Error;
 
 use crate::dynamics::{AgentDynamics, SingleIntegrator};
 use crate::edge_once::{edge_terms, EdgeObserver, EdgeOnce, PairwiseTable, TILE};
+use crate::filter::{MeasurementFilter, TargetTrack, Track};
 use crate::formation::Formation;
 use crate::geometry::Vector;
 use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
@@ -233,6 +234,21 @@ pub struct Report<const D: usize> {
     pub final_positions: Vec<Vector<D>>,
     /// Solver statistics (continuous mode only).
     pub solver: Option<Stats>,
+    /// Each agent's command chatter (m/s): the root mean square of the
+    /// change of its command from one control sample to the next,
+    /// `√(Σ_n |u_k(t_n) − u_k(t_{n−1})|² / steps)` over n = 1..=steps.
+    /// Empty in continuous time.
+    pub command_chatter: Vec<f64>,
+}
+
+impl<const D: usize> Report<D> {
+    /// The formation's command chatter (m/s): the root mean square of
+    /// every agent's (see [`Report::command_chatter`]); `None` in
+    /// continuous time or without agents.
+    pub fn formation_chatter(&self) -> Option<f64> {
+        let c = &self.command_chatter;
+        (!c.is_empty()).then(|| (c.iter().map(|x| x * x).sum::<f64>() / c.len() as f64).sqrt())
+    }
 }
 
 /// Placeholder bounds of unused scratch slots (never read by a law).
@@ -279,6 +295,33 @@ pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentD
     use_edge_once: bool,
     /// Whether the metrics run their proximity pass.
     proximity: bool,
+    /// The measurement filter and its tracks, if on.
+    filter: Option<FilterState<D>>,
+    /// Per agent, Σ |u(t_n) − u(t_{n−1})|² (m²/s²) over the decides so far.
+    chatter: Vec<f64>,
+    /// Decides after the first.
+    chatter_samples: usize,
+    /// The time of the last decide (s).
+    last_decide: Option<f64>,
+}
+
+/// The measurement filter's state: a target track per agent and a track
+/// per half-edge, the half-edges of each chunk of [`CHUNK`] agents in a
+/// list of their own (CSR order), so chunks step in parallel.
+struct FilterState<const D: usize> {
+    filter: MeasurementFilter,
+    targets: Vec<TargetTrack<D>>,
+    tracks: Vec<Vec<Track<D>>>,
+}
+
+/// One agent's filter for one decide: its tracks, the time since the last
+/// decide (s) and whether this is the first.
+struct AgentFilter<'s, const D: usize> {
+    filter: &'s MeasurementFilter,
+    target: &'s mut TargetTrack<D>,
+    tracks: &'s mut [Track<D>],
+    dt: f64,
+    first: bool,
 }
 
 /// The edge-once passes split their work into four contiguous blocks per
@@ -312,10 +355,11 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
     vt: Vector<D>,
     stream: &mut M::Stream,
     scratch: &mut [NeighbourObservation<'a, D>],
+    filter: Option<(AgentFilter<'_, D>, Vector<D>)>,
 ) -> Vector<D> {
     let p = positions[k];
-    let to_target = sensing.relative(stream, p - xt);
-    let target_velocity = sensing.target_velocity(stream, vt);
+    let mut to_target = sensing.relative(stream, p - xt);
+    let mut target_velocity = sensing.target_velocity(stream, vt);
     let nbrs = formation.neighbour_ids(k);
     let bound_ids = formation.neighbour_bound_ids(k);
     let table = formation.bound_table();
@@ -326,6 +370,14 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
             offset: sensing.relative(stream, p - positions[j as usize]),
             bounds: &table[b as usize],
         };
+    }
+    if let Some((af, own)) = filter {
+        (to_target, target_velocity) =
+            af.filter
+                .target(af.target, to_target, target_velocity, own, af.dt, af.first);
+        for (slot, track) in scratch.iter_mut().zip(af.tracks.iter_mut()) {
+            slot.offset = af.filter.neighbour(track, slot.offset, own, af.dt, af.first);
+        }
     }
     if let Some(pw) = pairwise {
         let term = pw.form.term;
@@ -402,8 +454,43 @@ where
             edge_once,
             use_edge_once: sys.formation.edges().len() >= EDGE_ONCE_MIN_EDGES,
             proximity: true,
+            filter: None,
+            chatter: vec![0.0; n],
+            chatter_samples: 0,
+            last_decide: None,
             sys,
         })
+    }
+
+    /// Turns measurement filtering ([`crate::filter`]) on with `filter`,
+    /// or off with `None` (the default): every agent's law then sees its
+    /// filtered measurements. The tracks start at the next decide. A
+    /// filtered run takes the per-agent path (never the edge-once one).
+    pub fn set_filter(&mut self, filter: Option<MeasurementFilter>) {
+        self.last_decide = None;
+        self.filter = filter.map(|filter| {
+            let f = self.sys.formation;
+            let n = f.len();
+            let offsets = f.offsets();
+            let tracks = (0..n.div_ceil(CHUNK).max(1))
+                .map(|c| {
+                    let (a, b) = ((c * CHUNK).min(n), ((c + 1) * CHUNK).min(n));
+                    vec![Track::default(); offsets[b] - offsets[a]]
+                })
+                .collect();
+            FilterState {
+                filter,
+                targets: vec![TargetTrack::default(); n],
+                tracks,
+            }
+        });
+    }
+
+    /// Each agent's command chatter so far (m/s), as in
+    /// [`Report::command_chatter`].
+    pub fn command_chatter(&self) -> Vec<f64> {
+        let n = self.chatter_samples.max(1) as f64;
+        self.chatter.iter().map(|s| (s / n).sqrt()).collect()
     }
 
     /// Forces serial (`false`) or parallel (`true`) stepping; the results
@@ -429,7 +516,7 @@ where
 
     /// Whether commands come from the edge-once path (see [`crate::edge_once`]).
     pub fn edge_once(&self) -> bool {
-        self.use_edge_once && self.edge_once.is_some()
+        self.use_edge_once && self.edge_once.is_some() && self.filter.is_none()
     }
 
     /// True agent positions (m).
@@ -452,6 +539,10 @@ where
                 .sum::<usize>()
             + self.edge_once.as_ref().map_or(0, |e| e.memory_bytes())
             + self.pairwise.as_ref().map_or(0, |p| p.memory_bytes())
+            + self.filter.as_ref().map_or(0, |f| {
+                f.targets.len() * size_of::<TargetTrack<D>>()
+                    + f.tracks.iter().map(|t| t.len()).sum::<usize>() * size_of::<Track<D>>()
+            })
     }
 
     /// The commands of the last [`Self::decide`] (m/s).
@@ -468,66 +559,136 @@ where
     }
 
     /// Steps 1 and 2 at time `t` (s): every agent measures and decides.
+    /// With a filter on, a decide at a time not after the last one starts
+    /// the tracks afresh.
     #[inline]
     pub fn decide(&mut self, t: f64) {
         let (xt, vt) = self.sys.target.state(t);
-        self.decide_with(xt, vt);
+        self.decide_with(t, xt, vt);
+    }
+
+    /// The time since the last decide (s) and whether the tracks start now.
+    fn filter_clock(&self, t: f64) -> (f64, bool) {
+        match self.last_decide {
+            Some(t0) if t > t0 => (t - t0, false),
+            _ => (0.0, true),
+        }
     }
 
     #[inline]
-    fn decide_with(&mut self, xt: Vector<D>, vt: Vector<D>) {
-        if self.use_edge_once && self.edge_once.is_some() {
-            return self.decide_edge_once(xt, vt);
+    fn decide_with(&mut self, t: f64, xt: Vector<D>, vt: Vector<D>) {
+        let accumulate = self.last_decide.is_some();
+        let (dt, first) = self.filter_clock(t);
+        self.last_decide = Some(t);
+        self.chatter_samples += accumulate as usize;
+        if self.edge_once() {
+            return self.decide_edge_once(xt, vt, accumulate);
         }
         let sys = self.sys;
         let positions = &self.positions;
         let pairwise = self.pairwise.as_ref();
-        if self.parallel {
-            self.commands
+        let offsets = sys.formation.offsets();
+        let chunk =
+            |c: usize,
+             cmds: &mut [Vector<D>],
+             streams: &mut [M::Stream],
+             scratch: &mut [NeighbourObservation<'a, D>],
+             chatter: &mut [f64],
+             filter: Option<(&MeasurementFilter, &mut [TargetTrack<D>], &mut [Track<D>])>| {
+                let k0 = c * CHUNK;
+                let base = offsets[k0];
+                let mut filter = filter;
+                for (i, (u, stream)) in cmds.iter_mut().zip(streams.iter_mut()).enumerate() {
+                    let k = k0 + i;
+                    let old = *u;
+                    let af = filter.as_mut().map(|(f, targets, tracks)| {
+                        (
+                            AgentFilter {
+                                filter: f,
+                                target: &mut targets[i],
+                                tracks: &mut tracks[offsets[k] - base..offsets[k + 1] - base],
+                                dt,
+                                first,
+                            },
+                            old,
+                        )
+                    });
+                    *u = decide_agent(
+                        sys.formation,
+                        sys.law,
+                        pairwise,
+                        sys.sensing,
+                        sys.dynamics,
+                        positions,
+                        k,
+                        xt,
+                        vt,
+                        stream,
+                        scratch,
+                        af,
+                    );
+                    if accumulate {
+                        chatter[i] += (*u - old).norm_squared();
+                    }
+                }
+            };
+        match (self.parallel, self.filter.as_mut()) {
+            (true, None) => self
+                .commands
                 .par_chunks_mut(CHUNK)
                 .zip(self.streams.par_chunks_mut(CHUNK))
                 .zip(self.scratch.par_iter_mut())
+                .zip(self.chatter.par_chunks_mut(CHUNK))
                 .enumerate()
-                .for_each(|(c, ((cmds, streams), scratch))| {
-                    for (i, (u, stream)) in cmds.iter_mut().zip(streams.iter_mut()).enumerate() {
-                        *u = decide_agent(
-                            sys.formation,
-                            sys.law,
-                            pairwise,
-                            sys.sensing,
-                            sys.dynamics,
-                            positions,
-                            c * CHUNK + i,
-                            xt,
-                            vt,
-                            stream,
-                            scratch,
-                        );
+                .for_each(|(c, (((cmds, streams), scratch), chatter))| {
+                    chunk(c, cmds, streams, scratch, chatter, None)
+                }),
+            (true, Some(fs)) => {
+                let f = &fs.filter;
+                self.commands
+                    .par_chunks_mut(CHUNK)
+                    .zip(self.streams.par_chunks_mut(CHUNK))
+                    .zip(self.scratch.par_iter_mut())
+                    .zip(self.chatter.par_chunks_mut(CHUNK))
+                    .zip(fs.targets.par_chunks_mut(CHUNK))
+                    .zip(fs.tracks.par_iter_mut())
+                    .enumerate()
+                    .for_each(
+                        |(c, (((((cmds, streams), scratch), chatter), targets), tracks))| {
+                            chunk(c, cmds, streams, scratch, chatter, Some((f, targets, tracks)))
+                        },
+                    )
+            }
+            (false, filter) => {
+                // One chunk list each when serial: chunk c's agents are
+                // c * CHUNK.., its tracks its own list.
+                let (cmds, streams, chatter) = (&mut self.commands, &mut self.streams, &mut self.chatter);
+                let scratch = &mut self.scratch[0];
+                match filter {
+                    None => chunk(0, cmds, streams, scratch, chatter, None),
+                    Some(fs) => {
+                        let f = &fs.filter;
+                        let n = cmds.len();
+                        for (c, tracks) in fs.tracks.iter_mut().enumerate() {
+                            let r = (c * CHUNK).min(n)..((c + 1) * CHUNK).min(n);
+                            chunk(
+                                c,
+                                &mut cmds[r.clone()],
+                                &mut streams[r.clone()],
+                                scratch,
+                                &mut chatter[r.clone()],
+                                Some((f, &mut fs.targets[r], tracks)),
+                            );
+                        }
                     }
-                });
-        } else {
-            let scratch = &mut self.scratch[0];
-            for (k, (u, stream)) in self.commands.iter_mut().zip(self.streams.iter_mut()).enumerate() {
-                *u = decide_agent(
-                    sys.formation,
-                    sys.law,
-                    pairwise,
-                    sys.sensing,
-                    sys.dynamics,
-                    positions,
-                    k,
-                    xt,
-                    vt,
-                    stream,
-                    scratch,
-                );
+                }
             }
         }
     }
 
     /// The edge-once decide: edge terms, then every agent's sum.
     #[inline]
-    fn decide_edge_once(&mut self, xt: Vector<D>, vt: Vector<D>) {
+    fn decide_edge_once(&mut self, xt: Vector<D>, vt: Vector<D>, accumulate: bool) {
         let eo = self.edge_once.as_mut().expect("edge-once state");
         let pw = self.pairwise.as_ref().expect("a pairwise law");
         edge_pass(self.sys.formation, &self.positions, eo, pw, self.parallel, None);
@@ -535,6 +696,8 @@ where
             positions: &mut self.positions,
             extra: &mut self.extra,
             commands: &mut self.commands,
+            chatter: &mut self.chatter,
+            accumulate,
         };
         agents.pass(&self.sys, eo, pw, self.parallel, xt, vt, None, -1.0, None);
     }
@@ -584,10 +747,15 @@ where
         } else {
             (edge_pass(f, positions, eo, pw, false, Some(ob)), order(false))
         };
+        let accumulate = self.last_decide.is_some();
+        self.last_decide = Some(t);
+        self.chatter_samples += accumulate as usize;
         let mut agents = Agents {
             positions: &mut self.positions,
             extra: &mut self.extra,
             commands: &mut self.commands,
+            chatter: &mut self.chatter,
+            accumulate,
         };
         let max2 = applied.then_some(p.max_command2);
         // A non-finite distance stops the run before the agents move.
@@ -634,21 +802,41 @@ where
     /// next [`Self::decide`] will draw them: each stream is copied and the
     /// copy draws in the order `decide` does (target offset, target
     /// velocity, then each neighbour's offset), so the agents' own streams
-    /// are untouched. O(N + E), no allocation.
-    fn measure_into(&mut self, xt: Vector<D>, vt: Vector<D>) {
+    /// are untouched. With a filter on, they are the filtered distances
+    /// the law will see, from copies of the tracks. O(N + E), no
+    /// allocation.
+    fn measure_into(&mut self, t: f64, xt: Vector<D>, vt: Vector<D>) {
         let f = self.sys.formation;
         let sensing = self.sys.sensing;
         let offsets = f.offsets();
+        let (dt, first) = self.filter_clock(t);
         for k in 0..self.positions.len() {
             let mut stream = self.streams[k].clone();
             let p = self.positions[k];
-            self.measured_target[k] = sensing.relative(&mut stream, p - xt).norm();
-            let _ = sensing.target_velocity(&mut stream, vt);
+            let own = self.commands[k];
+            let to_target = sensing.relative(&mut stream, p - xt);
+            let zv = sensing.target_velocity(&mut stream, vt);
+            self.measured_target[k] = match &self.filter {
+                Some(fs) => {
+                    let mut track = fs.targets[k];
+                    fs.filter
+                        .target(&mut track, to_target, zv, own, dt, first)
+                        .0
+                        .norm()
+                }
+                None => to_target.norm(),
+            };
             let out = &mut self.measured_neighbours[offsets[k]..offsets[k + 1]];
-            for (m, &j) in out.iter_mut().zip(f.neighbour_ids(k)) {
-                *m = sensing
-                    .relative(&mut stream, p - self.positions[j as usize])
-                    .norm();
+            let base = offsets[(k / CHUNK) * CHUNK];
+            for (i, (m, &j)) in out.iter_mut().zip(f.neighbour_ids(k)).enumerate() {
+                let z = sensing.relative(&mut stream, p - self.positions[j as usize]);
+                *m = match &self.filter {
+                    Some(fs) => {
+                        let mut track = fs.tracks[k / CHUNK][offsets[k] - base + i];
+                        fs.filter.neighbour(&mut track, z, own, dt, first).norm()
+                    }
+                    None => z.norm(),
+                };
             }
         }
     }
@@ -692,7 +880,8 @@ where
         let start = Instant::now();
         let mut in_recorder = 0.0;
         let fused = self.edge_once();
-        let measure = recorder.wants_measurements() && !self.sys.sensing.is_exact();
+        let measure =
+            recorder.wants_measurements() && (!self.sys.sensing.is_exact() || self.filter.is_some());
         if measure {
             self.measured_target = vec![0.0; self.positions.len()];
             self.measured_neighbours = vec![0.0; self.sys.formation.half_edges().len()];
@@ -703,7 +892,7 @@ where
             let record = (wants && n % every == 0) || n == 0 || n == steps;
             let applied = n < steps;
             if measure && record {
-                self.measure_into(xt, vt);
+                self.measure_into(t, xt, vt);
             }
             // The edge-once path observes while it decides, and advances in
             // the same pass at instants no recorder sees.
@@ -712,7 +901,7 @@ where
                 advanced = applied && !record;
                 Some(self.step_observed(&mut metrics, t, xt, vt, applied, advanced.then_some(dt)))
             } else {
-                self.decide_with(xt, vt);
+                self.decide_with(t, xt, vt);
                 None
             };
             // Metrics compute edge distances themselves; recorders get them
@@ -776,6 +965,7 @@ where
             metrics,
             final_positions: self.positions.clone(),
             solver: None,
+            command_chatter: self.command_chatter(),
         })
     }
 }
@@ -832,6 +1022,10 @@ struct Agents<'s, const D: usize, X> {
     positions: &'s mut [Vector<D>],
     extra: &'s mut [X],
     commands: &'s mut [Vector<D>],
+    /// Where each agent's squared command change adds up.
+    chatter: &'s mut [f64],
+    /// Whether it adds up (a decide after the first).
+    accumulate: bool,
 }
 
 /// What the agent pass found: whether every command was finite (true
@@ -889,20 +1083,26 @@ impl<const D: usize, X: Send> Agents<'_, D, X> {
                 positions: &mut *self.positions,
                 extra: &mut *self.extra,
                 commands: &mut *self.commands,
+                chatter: &mut *self.chatter,
+                accumulate: self.accumulate,
             };
             return block(0, a, max_command2);
         }
         let chunk = block_len(self.commands.len());
+        let accumulate = self.accumulate;
         let chunks = self
             .positions
             .par_chunks_mut(chunk)
             .zip(self.extra.par_chunks_mut(chunk))
             .zip(self.commands.par_chunks_mut(chunk))
+            .zip(self.chatter.par_chunks_mut(chunk))
             .enumerate();
-        let agents = |((positions, extra), commands)| Agents {
+        let agents = |(((positions, extra), commands), chatter)| Agents {
             positions,
             extra,
             commands,
+            chatter,
+            accumulate,
         };
         match max_command2 {
             Some(m) => chunks
@@ -960,12 +1160,19 @@ fn agent_block<const D: usize, Y: AgentDynamics<D>>(
     let mut a = a;
     let n = a.commands.len();
     let mut start = 0;
+    let mut old = [Vector::<D>::zeros(); TILE];
     while start < n {
         let m = TILE.min(n - start);
         for i in start..start + m {
+            old[i - start] = a.commands[i];
             a.commands[i] = eo.command(pw, f, k0 + i, a.positions[i], xt, vt);
         }
         dynamics.saturate_all(&mut a.commands[start..start + m]);
+        if a.accumulate {
+            for i in start..start + m {
+                a.chatter[i] += (a.commands[i] - old[i - start]).norm_squared();
+            }
+        }
         for i in start..start + m {
             let u = a.commands[i];
             finish(i, u, &mut a);
@@ -1092,6 +1299,7 @@ impl<const D: usize, T: TargetMotion<D>, L: Law<D>> OdeSystem for ClosedLoop<'_,
                 vt,
                 &mut (),
                 &mut self.scratch,
+                None,
             );
             dy[k * D..(k + 1) * D].copy_from_slice(u.as_slice());
         }
@@ -1195,5 +1403,6 @@ pub fn run_continuous<const D: usize, T: TargetMotion<D>, L: Law<D>>(
         metrics,
         final_positions: positions,
         solver: Some(stats),
+        command_chatter: Vec::new(),
     })
 }

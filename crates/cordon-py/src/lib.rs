@@ -459,6 +459,7 @@ where
         },
     });
     let initial = sc.initial.clone();
+    let filter = sc.filter;
     let owned = OwnedTryBuilder {
         parts,
         sim_builder: |p: &Box<Parts<L, M>>| {
@@ -469,7 +470,10 @@ where
                 sensing: &p.sensing,
                 dynamics: &p.dynamics,
             };
-            Simulator::new(sys, &initial)
+            Simulator::new(sys, &initial).map(|mut s| {
+                s.set_filter(filter);
+                s
+            })
         },
     }
     .try_build()

@@ -5,7 +5,7 @@ use cordon_core::sim::Report;
 /// Every number a 2D run reports, as bits: final positions, each edge's
 /// statistics, each agent's, the order and non-finite instants (and which
 /// agents changed the order), the closest approaches of two agents and to
-/// the target (agents, distance, time) and W at the first and last instants. Two runs are the same run when these are equal.
+/// the target (agents, distance, time) W at the first and last instants and each agent's command chatter. Two runs are the same run when these are equal.
 /// W's largest increase is left out: it is taken between the instants W is
 /// evaluated at, which are the recorded ones.
 pub fn report_bits(r: &Report<2>) -> Vec<u64> {
@@ -39,6 +39,7 @@ pub fn report_bits(r: &Report<2>) -> Vec<u64> {
         Some(c) => v.extend([c.agent as u64, c.distance.to_bits(), c.time.to_bits()]),
         None => v.push(u64::MAX),
     }
+    v.extend(r.command_chatter.iter().map(|c| c.to_bits()));
     v.push(r.metrics.lyapunov_initial().unwrap_or(f64::NAN).to_bits());
     v.push(r.metrics.lyapunov_final().unwrap_or(f64::NAN).to_bits());
     v
