@@ -214,3 +214,21 @@ def test_the_fig3_example_script_writes_its_figure(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert out.stat().st_size > 20_000
+
+
+def test_filter_and_extensions_reach_python_as_on_the_command_line():
+    # [filter] cuts the command chatter; the summary says so, as cordon run's.
+    plain = cordon.run(short("paper-circle-noisy", 10.0)).summary
+    filtered = cordon.run(short("paper-circle-noisy", 10.0) + "\n[filter]\nalpha = 0.3\n").summary
+    assert filtered["filter"] == {"alpha": 0.3, "velocity_alpha": 0.1}
+    assert filtered["command_chatter"] < 0.5 * plain["command_chatter"]
+    # The ring about a virtual agent runs through cordon.run ...
+    ring = cordon.run(short("hexagon-virtual", 20.0)).summary
+    assert ring["virtual_agent"]["gain"] == 0.1
+    assert ring["closest_to_target"]["distance"] > 1.5
+    assert not ring["bounds_violated"]
+    # ... and the stepped Simulation refuses what it would ignore.
+    for preset, field in (("hexagon-virtual", "virtual_agent"), ("obstacle", "obstacles")):
+        with pytest.raises(cordon.ScenarioError) as e:
+            cordon.Simulation(preset)
+        assert e.value.field == field

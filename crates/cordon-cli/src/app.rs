@@ -811,6 +811,55 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             num(m.margins.velocity_error)
         );
     }
+    let g = c.schedule;
+    if !g.is_identity() {
+        let mut parts = Vec::new();
+        if let Some(b) = g.target_share {
+            parts.push(format!("target term capped at {} u_max", num(b)));
+        }
+        if g.formation_factor != 1.0 {
+            parts.push(format!(
+                "K from {} m^2/s at the standoff circle to {} m^2/s {} m beyond it",
+                num(c.formation_gain),
+                num(g.formation_factor * c.formation_gain),
+                num(g.far)
+            ));
+        }
+        let _ = writeln!(s, "  gain schedule on: {}", parts.join("; "));
+    }
+    if let Some(b) = c.standoff {
+        let _ = writeln!(
+            s,
+            "  standoff barrier on: every agent kept between R - {} m and R + {} m of {} (gain {} m^2/s)",
+            num(b.margin),
+            num(b.margin),
+            if sc.virtual_agent.is_some() {
+                "the virtual agent"
+            } else {
+                "the target"
+            },
+            num(b.gain)
+        );
+    }
+    for (o, r) in sc.obstacles.iter().zip(&sc.obstacle_radii) {
+        let _ = writeln!(
+            s,
+            "  obstacle at {}: radius {} m, kept out of {} m, felt within {} m (gain {} 1/s)",
+            pair(o.center[0], o.center[1]),
+            num(*r),
+            num(o.obstacle.keep_out),
+            num(o.obstacle.influence),
+            num(o.obstacle.gain)
+        );
+    }
+    if let Some((p, g)) = sc.virtual_agent {
+        let _ = writeln!(
+            s,
+            "  virtual agent: from {} tracking the target at K_v = {} 1/s (the agents track it)",
+            pair(p[0], p[1]),
+            num(g)
+        );
+    }
     if let Some(f) = sc.filter {
         let _ = writeln!(
             s,
@@ -972,7 +1021,7 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
         .edges()
         .iter()
         .all(|e| e.bounds.contains((sc.initial[e.a] - sc.initial[e.b]).norm()));
-    let slow = sc.target.max_speed() < c.max_speed;
+    let slow = sc.tracked(&sc.target).max_speed() < c.max_speed;
     let _ = writeln!(s, "  Theorem 1 preconditions:");
     let _ = writeln!(
         s,

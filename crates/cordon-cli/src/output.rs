@@ -536,6 +536,15 @@ struct Summary<'a> {
     law: &'a str,
     safe: bool,
     filter: Option<FilterSummary>,
+    schedule: Option<ScheduleSummary>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    standoff_barrier: Option<StandoffSummary>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    virtual_agent: Option<VirtualSummary>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    obstacles: Vec<ObstacleSummary>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    obstacle_margin: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     command_chatter: Option<f64>,
     duration: f64,
@@ -569,6 +578,35 @@ struct Summary<'a> {
     max_final_standoff_error: f64,
     graph_components: usize,
     triangles: usize,
+}
+
+#[derive(Serialize)]
+struct ObstacleSummary {
+    center: [f64; 2],
+    radius: f64,
+    keep_out: f64,
+    influence: f64,
+    gain: f64,
+}
+
+#[derive(Serialize)]
+struct StandoffSummary {
+    margin: f64,
+    gain: f64,
+}
+
+#[derive(Serialize)]
+struct VirtualSummary {
+    gain: f64,
+    start: [f64; 2],
+    final_distance_to_target: f64,
+}
+
+#[derive(Serialize)]
+struct ScheduleSummary {
+    target_share: Option<f64>,
+    formation_gain_far: f64,
+    far_distance: f64,
 }
 
 #[derive(Serialize)]
@@ -650,6 +688,38 @@ pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
             velocity_alpha: f.velocity_alpha(),
         }),
         command_chatter: report.formation_chatter(),
+        obstacles: scenario
+            .obstacles
+            .iter()
+            .zip(&scenario.obstacle_radii)
+            .map(|(o, &radius)| ObstacleSummary {
+                center: [o.center[0], o.center[1]],
+                radius,
+                keep_out: o.obstacle.keep_out,
+                influence: o.obstacle.influence,
+                gain: o.obstacle.gain,
+            })
+            .collect(),
+        obstacle_margin: report.obstacle_margin,
+        standoff_barrier: scenario.control.standoff.map(|b| StandoffSummary {
+            margin: b.margin,
+            gain: b.gain,
+        }),
+        virtual_agent: scenario.virtual_agent.map(|(start, gain)| VirtualSummary {
+            gain,
+            start: [start[0], start[1]],
+            final_distance_to_target: scenario
+                .tracked(&scenario.target)
+                .distance_to_target(crate::app::simulated_time(scenario)),
+        }),
+        schedule: {
+            let g = scenario.control.schedule;
+            (!g.is_identity()).then_some(ScheduleSummary {
+                target_share: g.target_share,
+                formation_gain_far: g.formation_factor * scenario.control.formation_gain,
+                far_distance: g.far,
+            })
+        },
         duration: scenario.duration,
         steps: report.steps,
         wall_seconds: report.wall_seconds,

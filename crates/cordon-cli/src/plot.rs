@@ -657,8 +657,46 @@ pub fn draw_trajectories<DB: DrawingBackend>(area: &Area<DB>, i: usize, runs: &[
             TARGET.stroke_width(1),
         ))
         .map_err(perr)?
-        .label("target T path")
+        .label(if sc.virtual_agent.is_some() {
+            "virtual agent path (what the agents track)"
+        } else {
+            "target T path"
+        })
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], TARGET.stroke_width(1)));
+    for (i, (o, &r)) in sc.obstacles.iter().zip(&sc.obstacle_radii).enumerate() {
+        let disc = chart
+            .draw_series(std::iter::once(Polygon::new(
+                circle_points(o.center, r),
+                BLACK.mix(0.35).filled(),
+            )))
+            .map_err(perr)?;
+        if i == 0 {
+            disc.label("obstacle (keep-out dashed)")
+                .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 22, y + 5)], BLACK.mix(0.35).filled()));
+        }
+        chart
+            .draw_series(DashedLineSeries::new(
+                circle_points(o.center, o.obstacle.keep_out),
+                5,
+                4,
+                BLACK.mix(0.6).stroke_width(1),
+            ))
+            .map_err(perr)?;
+    }
+    if sc.virtual_agent.is_some() {
+        // The target itself, which the virtual agent tracks.
+        chart
+            .draw_series(LineSeries::new(
+                tr.points.iter().map(|p| {
+                    let x = cordon_core::target::TargetMotion::position(&sc.target, p.t);
+                    (x[0], x[1])
+                }),
+                BLACK.mix(0.7).stroke_width(1),
+            ))
+            .map_err(perr)?
+            .label("target T path")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], BLACK.mix(0.7).stroke_width(1)));
+    }
     chart
         .draw_series(DashedLineSeries::new(
             circle_points(start_target, r_max),

@@ -23,6 +23,26 @@ pub const PRESETS: &[(&str, &str, &str)] = &[
         include_str!("../../../scenarios/hexagon.toml"),
     ),
     (
+        "hexagon-virtual",
+        "The ring about a virtual agent (fig. ma_trk_prb): a BLF on each agent's distance to it",
+        include_str!("../../../scenarios/hexagon-virtual.toml"),
+    ),
+    (
+        "far-target",
+        "paper-straight with noise, the target 50 m away: saturation lets the bounds go",
+        include_str!("../../../scenarios/far-target.toml"),
+    ),
+    (
+        "far-target-scheduled",
+        "far-target with gain scheduling: the target term capped, K raised far from the target",
+        include_str!("../../../scenarios/far-target-scheduled.toml"),
+    ),
+    (
+        "obstacle",
+        "paper-straight with a static obstacle on A3's path, kept clear by a barrier",
+        include_str!("../../../scenarios/obstacle.toml"),
+    ),
+    (
         "ring-large",
         "Scale: a generated ring of 10,000 agents, two neighbours each side",
         include_str!("../../../scenarios/ring-large.toml"),

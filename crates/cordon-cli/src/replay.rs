@@ -358,6 +358,7 @@ pub fn summarise<R: Recorder<2>>(log: &Log, recorder: &mut R) -> Result<Replayed
         final_positions: positions.iter().map(|p| p.xy()).collect(),
         solver: None,
         command_chatter: Vec::new(),
+        obstacle_margin: None,
     };
     Ok(Replayed {
         report,

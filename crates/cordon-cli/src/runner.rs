@@ -83,7 +83,12 @@ pub fn simulate_once<T: TargetMotion<2>>(
     target: &T,
     recorder: &mut (impl Recorder<2> + Send),
 ) -> Result<Report<2>, SimError> {
-    let (blf, qlf) = (scenario.blf(), scenario.qlf());
+    let (blf, qlf) = (
+        scenario.extended(scenario.blf()),
+        scenario.extended(scenario.qlf()),
+    );
+    // The agents track the target, or the virtual agent tracking it.
+    let target = &scenario.tracked(target);
     match (scenario.law, scenario.safe(())) {
         (LawKind::Blf, None) => with_law(scenario, target, &blf, recorder),
         (LawKind::Qlf, None) => with_law(scenario, target, &qlf, recorder),
@@ -108,7 +113,7 @@ fn with_law<T: TargetMotion<2>, L: Law<2>>(
         },
         Timing::Continuous { rtol, atol, max_step } => run_continuous(
             &scenario.formation,
-            &scenario.target,
+            &scenario.tracked(&scenario.target),
             law,
             dynamics,
             &scenario.initial,
@@ -138,6 +143,7 @@ fn sampled<T: TargetMotion<2>, L: Law<2>, M: MeasurementModel<2>>(
     };
     let mut sim = Simulator::new(sys, &scenario.initial)?;
     sim.set_filter(scenario.filter);
+    sim.set_obstacles(&scenario.obstacles);
     sim.run_sampled(rate, scenario.duration, scenario.output.every, recorder)
 }
 
@@ -173,11 +179,12 @@ pub fn stepping(scenario: &Scenario) -> Stepping {
         Simulator::new(sys, &sc.initial)
             .map(|mut s| {
                 s.set_filter(sc.filter);
+                s.set_obstacles(&sc.obstacles);
                 (s.memory_bytes(), s.edge_once())
             })
             .unwrap_or((0, false))
     }
-    let law = scenario.blf();
+    let law = scenario.extended(scenario.blf());
     let (state, edge_once) = match &scenario.noise {
         Some(n) => sim(scenario, &law, n),
         None => sim(scenario, &law, &Perfect),

@@ -7,9 +7,12 @@
 
 use std::fmt;
 
+use cordon_core::extension::{Extended, GainSchedule, StandoffBarrier, VirtualAgent};
 use cordon_core::filter::MeasurementFilter;
 use cordon_core::formation::{BoundsError, Edge, EdgeBounds, Formation, FormationError};
+use cordon_core::law::Law;
 use cordon_core::law::{Blf, Qlf};
+use cordon_core::obstacle::{Obstacle, ObstacleSite};
 use cordon_core::safe::{Margins, Safe};
 use cordon_core::sensing::GaussianNoise;
 use cordon_core::sim::Timing;
@@ -130,6 +133,9 @@ struct RawScenario {
     formation: Option<RawGenerator>,
     noise: Option<RawNoise>,
     filter: Option<RawFilter>,
+    virtual_agent: Option<RawVirtualAgent>,
+    #[serde(default)]
+    obstacles: Vec<RawObstacle>,
     output: Option<RawOutput>,
     vehicle: Option<crate::vehicle::RawVehicle>,
     sensors: Option<crate::vehicle::RawSensors>,
@@ -154,6 +160,28 @@ struct RawControl {
     safe_margin: Option<f64>,
     safe_bearing_margin: Option<f64>,
     safe_velocity_error: Option<f64>,
+    target_share: Option<f64>,
+    formation_gain_far: Option<f64>,
+    far_distance: Option<f64>,
+    standoff_margin: Option<f64>,
+    standoff_gain: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawObstacle {
+    center: Vec<f64>,
+    radius: f64,
+    clearance: Option<f64>,
+    influence: Option<f64>,
+    gain: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawVirtualAgent {
+    gain: f64,
+    position: Option<Vec<f64>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -225,6 +253,13 @@ pub struct Control {
     pub barrier_clamp: f64,
     /// The sampled-data safe mode (`control.safe = true`), if on.
     pub safe: Option<SafeMode>,
+    /// Gain scheduling with the target distance (`control.target_share`,
+    /// `control.formation_gain_far`, `control.far_distance`); the identity
+    /// when none is given.
+    pub schedule: GainSchedule,
+    /// The barrier on each agent's distance to the target
+    /// (`control.standoff_margin`, `control.standoff_gain`), if on.
+    pub standoff: Option<StandoffBarrier>,
 }
 
 /// The margins of the sampled-data safe mode ([`cordon_core::safe`]).
@@ -285,6 +320,13 @@ pub struct Scenario {
     pub noise: Option<GaussianNoise>,
     /// Measurement filtering (`[filter]`), if on.
     pub filter: Option<MeasurementFilter>,
+    /// Static circular obstacles (`[[obstacles]]`).
+    pub obstacles: Vec<ObstacleSite<2>>,
+    /// Each obstacle's own radius (m), beside its keep-out radius.
+    pub obstacle_radii: Vec<f64>,
+    /// The virtual agent the agents track instead of the target
+    /// (`[virtual_agent]`): its start (m) and rate K_v (1/s).
+    pub virtual_agent: Option<(Vec2, f64)>,
     /// Output options.
     pub output: OutputOptions,
     /// Whether the target speed may reach u_max.
@@ -329,6 +371,21 @@ impl Scenario {
             target_gain: self.control.target_gain,
             formation_gain: self.control.formation_gain,
         }
+    }
+
+    /// `inner` (BLF or QLF) with the gain schedule and the standoff
+    /// barrier of `[control]` (the law itself, bit for bit, when the
+    /// scenario has neither).
+    pub fn extended<L: Law<2>>(&self, inner: L) -> Extended<L> {
+        Extended::new(inner, self.control.schedule)
+            .expect("BLF and QLF are pairwise laws")
+            .with_standoff(self.control.standoff)
+    }
+
+    /// What the agents track: the target, or the virtual agent of
+    /// `[virtual_agent]` tracking it.
+    pub fn tracked<'t, T: TargetMotion<2>>(&self, target: &'t T) -> VirtualAgent<'t, 2, T> {
+        VirtualAgent::new(target, self.virtual_agent)
     }
 
     /// `inner` with the safe filter of `control.safe`, its period the
@@ -880,6 +937,119 @@ pub const FILTER_DEFAULT_ALPHA: f64 = 0.3;
 /// about 0.1 s.
 pub const FILTER_DEFAULT_VELOCITY_ALPHA: f64 = 0.1;
 
+/// The gain schedule of `[control]` (see [`cordon_core::schedule`]):
+/// `target_share` β in (0, 1); `formation_gain_far` (m²/s) reached
+/// `far_distance` (m, default [`DEFAULT_FAR_DISTANCE`]) beyond the standoff
+/// circle.
+fn gain_schedule(ctx: &Ctx, c: &RawControl) -> Result<GainSchedule, ScenarioError> {
+    let mut g = GainSchedule::identity(c.max_speed);
+    if let Some(b) = c.target_share {
+        finite(ctx, "control.target_share", b)?;
+        if !(b > 0.0 && b < 1.0) {
+            return Err(ctx.err(
+                "control.target_share",
+                format!("must be in (0, 1) (a share of max_speed), got {}", num(b)),
+            ));
+        }
+        g.target_share = Some(b);
+    }
+    if c.far_distance.is_some() && c.formation_gain_far.is_none() {
+        return Err(ctx.err(
+            "control.far_distance",
+            "applies only with control.formation_gain_far",
+        ));
+    }
+    if let Some(k) = c.formation_gain_far {
+        let k = positive(ctx, "control.formation_gain_far", k)?;
+        g.formation_factor = k / c.formation_gain;
+        g.far = positive(
+            ctx,
+            "control.far_distance",
+            c.far_distance.unwrap_or(DEFAULT_FAR_DISTANCE),
+        )?;
+    }
+    Ok(g)
+}
+
+/// `[[obstacles]]`: each `center` (m), `radius` (m, > 0), `clearance` (m,
+/// ≥ 0, default 0), `influence` (m, beyond radius + clearance, default
+/// [`DEFAULT_OBSTACLE_REACH`] beyond it) and `gain` (1/s, default
+/// [`DEFAULT_OBSTACLE_GAIN`]); sampled kinematic runs only, every agent
+/// starting outside every keep-out disc.
+fn obstacles_of(
+    ctx: &Ctx,
+    raw: &RawScenario,
+    initial: &[Vec2],
+    ids: &[String],
+) -> Result<(Vec<ObstacleSite<2>>, Vec<f64>), ScenarioError> {
+    if raw.obstacles.is_empty() {
+        return Ok((Vec::new(), Vec::new()));
+    }
+    if raw.vehicle.is_some() {
+        return Err(ctx.err("obstacles", "applies to kinematic runs only (no [vehicle])"));
+    }
+    if raw.control.rate.is_none() {
+        return Err(ctx.err("obstacles", "obstacles need sampled-data control (control.rate)"));
+    }
+    let (mut sites, mut radii) = (Vec::new(), Vec::new());
+    for (i, o) in raw.obstacles.iter().enumerate() {
+        let f = |k: &str| format!("obstacles[{i}].{k}");
+        let center = vec2(ctx, &f("center"), o.center.clone())?;
+        let radius = positive(ctx, &f("radius"), o.radius)?;
+        let clearance = non_negative(ctx, &f("clearance"), o.clearance.unwrap_or(0.0))?;
+        let keep_out = radius + clearance;
+        let influence = match o.influence {
+            Some(v) => {
+                let v = positive(ctx, &f("influence"), v)?;
+                if v <= keep_out {
+                    return Err(ctx.err(
+                        f("influence"),
+                        format!(
+                            "must be beyond radius + clearance = {} m, got {}",
+                            num(keep_out),
+                            num(v)
+                        ),
+                    ));
+                }
+                v
+            }
+            None => keep_out + DEFAULT_OBSTACLE_REACH,
+        };
+        let gain = positive(ctx, &f("gain"), o.gain.unwrap_or(DEFAULT_OBSTACLE_GAIN))?;
+        for (id, p) in ids.iter().zip(initial) {
+            let d = (p - center).norm();
+            if d <= keep_out {
+                return Err(ctx.err(
+                    f("center"),
+                    format!(
+                        "agent {id} starts {} m from its centre, inside radius + clearance = {} m",
+                        num(d),
+                        num(keep_out)
+                    ),
+                ));
+            }
+        }
+        sites.push(ObstacleSite {
+            center,
+            obstacle: Obstacle {
+                keep_out,
+                influence,
+                gain,
+            },
+        });
+        radii.push(radius);
+    }
+    Ok((sites, radii))
+}
+
+/// How far beyond its keep-out disc an obstacle acts by default (m).
+pub const DEFAULT_OBSTACLE_REACH: f64 = 2.0;
+/// An obstacle's gain K_o by default (1/s).
+pub const DEFAULT_OBSTACLE_GAIN: f64 = 0.01;
+
+/// `control.far_distance` when not given (m).
+pub const DEFAULT_FAR_DISTANCE: f64 = 10.0;
+
 fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     let duration = positive(ctx, "duration", raw.duration)?;
     if duration < 1e-9 {
@@ -905,7 +1075,37 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
                 v
             }
         },
+        schedule: GainSchedule::identity(1.0),
+        standoff: None,
     };
+    control.schedule = gain_schedule(ctx, c)?;
+    if c.standoff_gain.is_some() && c.standoff_margin.is_none() {
+        return Err(ctx.err(
+            "control.standoff_gain",
+            "applies only with control.standoff_margin",
+        ));
+    }
+    if let Some(m) = c.standoff_margin {
+        control.standoff = Some(StandoffBarrier {
+            margin: positive(ctx, "control.standoff_margin", m)?,
+            gain: positive(
+                ctx,
+                "control.standoff_gain",
+                c.standoff_gain.unwrap_or(control.formation_gain),
+            )?,
+        });
+    }
+    if raw.vehicle.is_some() {
+        let extension = [
+            ("control.target_share", c.target_share.is_some()),
+            ("control.formation_gain_far", c.formation_gain_far.is_some()),
+            ("control.standoff_margin", c.standoff_margin.is_some()),
+            ("virtual_agent", raw.virtual_agent.is_some()),
+        ];
+        if let Some((name, _)) = extension.iter().find(|(_, on)| *on) {
+            return Err(ctx.err(*name, "applies to kinematic runs only (no [vehicle])"));
+        }
+    }
     if c.rate.is_none() && c.barrier_clamp.is_some() {
         return Err(ctx.err(
             "control.barrier_clamp",
@@ -1091,6 +1291,44 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     let formation = Formation::new(standoffs, edges).map_err(|e| formation_error(ctx, &raw, e))?;
 
     let filter = measurement_filter(ctx, &raw, vehicle_on)?;
+    let (obstacles, obstacle_radii) = obstacles_of(ctx, &raw, &initial, &agent_ids)?;
+    let virtual_agent = match &raw.virtual_agent {
+        None => None,
+        Some(v) => {
+            let gain = positive(ctx, "virtual_agent.gain", v.gain)?;
+            let start = match &v.position {
+                Some(p) => vec2(ctx, "virtual_agent.position", p.clone())?,
+                // The agents' centroid (validated below with the agents).
+                None => {
+                    let ps: Vec<Vec2> = raw
+                        .agents
+                        .iter()
+                        .filter(|a| a.position.len() >= 2)
+                        .map(|a| Vec2::new(a.position[0], a.position[1]))
+                        .collect();
+                    if ps.is_empty() {
+                        return Err(ctx.err(
+                            "virtual_agent.position",
+                            "is required when the agents come from a [formation] generator",
+                        ));
+                    }
+                    ps.iter().fold(Vec2::zeros(), |a, p| a + p) / ps.len() as f64
+                }
+            };
+            let speed = VirtualAgent::new(&target, Some((start, gain))).max_speed();
+            if speed >= control.max_speed && !allow_fast_target {
+                return Err(ctx.err(
+                    "virtual_agent.gain",
+                    format!(
+                        "gives the virtual agent a peak speed of {} m/s (target speed + gain x its start's distance from the target), at or above control.max_speed = {} m/s; lower the gain",
+                        num(speed),
+                        num(control.max_speed)
+                    ),
+                ));
+            }
+            Some((start, gain))
+        }
+    };
     let noise = match &raw.noise {
         None => None,
         Some(_) if vehicle_on => {
@@ -1295,7 +1533,27 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
         Some(r) => Some(positive(ctx, "collision_radius", r)?),
         None => None,
     };
+    if let Some(sb) = control.standoff {
+        let least = formation
+            .standoffs()
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        if sb.margin >= least {
+            return Err(ctx.err(
+                "control.standoff_margin",
+                format!(
+                    "must be below every standoff radius (the least is {} m), got {}",
+                    num(least),
+                    num(sb.margin)
+                ),
+            ));
+        }
+    }
     Ok(Scenario {
+        obstacles,
+        obstacle_radii,
+        virtual_agent,
         filter,
         vehicle,
         collision_radius,

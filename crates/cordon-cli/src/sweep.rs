@@ -139,6 +139,9 @@ pub struct Row {
     /// The formation's command chatter (m/s, see
     /// [`cordon_core::sim::Report::command_chatter`]); NaN in continuous time.
     pub command_chatter: f64,
+    /// Least distance of any agent from any obstacle's keep-out disc (m);
+    /// NaN without obstacles.
+    pub obstacle_margin: f64,
     /// Simulation time of this run (s).
     pub wall_seconds: f64,
     /// Why the run failed (its metrics are then NaN), if it did.
@@ -158,6 +161,9 @@ struct PointSummary {
     /// Mean over the runs of the formation's command chatter (m/s); null
     /// in continuous time.
     mean_command_chatter: f64,
+    /// The least obstacle margin of any run (m); left out without obstacles.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    worst_obstacle_margin: Option<f64>,
     order_changed_rate: f64,
     worst_margin: f64,
     median_margin: f64,
@@ -362,6 +368,7 @@ fn run_one(
         max_final_standoff_error: f64::NAN,
         time_outside: f64::NAN,
         command_chatter: f64::NAN,
+        obstacle_margin: f64::NAN,
         wall_seconds: f64::NAN,
         error: None,
     };
@@ -386,6 +393,7 @@ fn run_one(
     let edges = m.edges();
     row.time_outside = edges.iter().map(|e| e.time_outside).fold(0.0, |a, b| a + b);
     row.command_chatter = report.formation_chatter().unwrap_or(f64::NAN);
+    row.obstacle_margin = report.obstacle_margin.unwrap_or(f64::NAN);
     if let Some((k, _)) = edges
         .iter()
         .enumerate()
@@ -703,6 +711,8 @@ pub struct Record {
     pub time_outside: f64,
     /// The formation's command chatter (m/s; NaN in continuous time).
     pub command_chatter: f64,
+    /// Least obstacle margin (m; NaN without obstacles).
+    pub obstacle_margin: f64,
     /// The run's error, if it failed.
     pub error: Option<String>,
     /// The fields of its `runs.csv` row, in header order.
@@ -733,7 +743,7 @@ pub struct SweepTable {
 }
 
 /// Columns of `runs.csv` after the varied keys.
-const RESULT_COLUMNS: [&str; 19] = [
+const RESULT_COLUMNS: [&str; 20] = [
     "bounds_violated",
     "cyclic_order_preserved",
     "max_control_norm",
@@ -751,6 +761,7 @@ const RESULT_COLUMNS: [&str; 19] = [
     "closest_to_target_time",
     "collision",
     "command_chatter",
+    "obstacle_margin",
     "error",
     "wall_seconds",
 ];
@@ -803,6 +814,11 @@ fn record_of(r: &Row, sc: &Scenario, axes: &[Axis], points: &[Vec<usize>]) -> Re
     } else {
         num(r.command_chatter)
     });
+    rec.push(if r.obstacle_margin.is_nan() {
+        String::new()
+    } else {
+        num(r.obstacle_margin)
+    });
     rec.push(r.error.clone().unwrap_or_default());
     rec.push(num(r.wall_seconds));
     Record {
@@ -815,6 +831,7 @@ fn record_of(r: &Row, sc: &Scenario, axes: &[Axis], points: &[Vec<usize>]) -> Re
         max_final_standoff_error: r.max_final_standoff_error,
         time_outside: r.time_outside,
         command_chatter: r.command_chatter,
+        obstacle_margin: r.obstacle_margin,
         error: r.error.clone(),
         fields: rec,
     }
@@ -1233,6 +1250,7 @@ pub fn merge_tables(shards: &[ShardText]) -> Result<SweepTable, AppError> {
     );
     let c_outside = col("time_outside");
     let c_chatter = col("command_chatter");
+    let c_obstacle = col("obstacle_margin");
     let runs = j0.sweep.runs_per_point.max(1);
     let mut records = Vec::with_capacity(planned);
     let (mut wall, mut threads) = (0.0, 0);
@@ -1284,6 +1302,7 @@ pub fn merge_tables(shards: &[ShardText]) -> Result<SweepTable, AppError> {
                 max_final_standoff_error: parse_num(&fields[c_final]),
                 time_outside: parse_num(&fields[c_outside]),
                 command_chatter: parse_num(&fields[c_chatter]),
+                obstacle_margin: parse_num(&fields[c_obstacle]),
                 error,
                 fields,
             });
@@ -1410,6 +1429,11 @@ fn write_sweep(stage: &mut Staging, table: &SweepTable, quiet: bool) -> Result<S
             } else {
                 mine.iter().map(|r| r.time_outside).sum::<f64>() / n as f64
             },
+            worst_obstacle_margin: mine
+                .iter()
+                .map(|r| r.obstacle_margin)
+                .filter(|m| !m.is_nan())
+                .reduce(f64::min),
             mean_command_chatter: if n == 0 {
                 f64::NAN
             } else {
@@ -1610,7 +1634,9 @@ fn report(
                     String::new()
                 } else {
                     format!(", command chatter {:.4} m/s", p.mean_command_chatter)
-                },
+                } + &p
+                    .worst_obstacle_margin
+                    .map_or(String::new(), |m| format!(", worst obstacle margin {m:.4} m")),
             );
         }
     }

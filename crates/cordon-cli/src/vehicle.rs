@@ -644,6 +644,7 @@ pub fn simulate_with<R: Recorder<2>>(
         final_positions: report.final_positions.iter().map(|p| p.xy()).collect(),
         solver: None,
         command_chatter: Vec::new(),
+        obstacle_margin: None,
     };
     Ok((planar_report, report))
 }

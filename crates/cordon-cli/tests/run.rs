@@ -1108,3 +1108,139 @@ fn compare_with_safe_keeps_even_the_quadratic_law_inside_its_bounds() {
         assert_eq!(s["bounds_violated"], false, "{law}: {}", s["min_margin"]);
     }
 }
+
+/// The ring about a virtual agent (fig. ma_trk_prb): with a BLF on each
+/// agent's distance to the virtual agent, every agent stays inside its
+/// standoff bounds (2 -/+ 0.5 m) of it all the way, while the virtual agent
+/// closes on the target; `hexagon`, the same ring under U, passes 0.77 m
+/// from its target.
+#[test]
+fn hexagon_virtual_keeps_every_agent_within_its_standoff_bounds_of_the_virtual_agent() {
+    let out = scratch("hexagon-virtual");
+    run_ok(&["run", "hexagon-virtual", "--out", out.to_str().unwrap(), "-q"]);
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["bounds_violated"], false);
+    assert_eq!(s["cyclic_order_preserved"], true);
+    assert_eq!(s["standoff_barrier"]["margin"], 0.5);
+    let va = &s["virtual_agent"];
+    assert_eq!(va["gain"], 0.1);
+    assert!(va["final_distance_to_target"].as_f64().unwrap() < 1e-3, "{va}");
+    // Every recorded distance to the virtual agent, inside (1.5, 2.5) m.
+    let mut rd = csv::Reader::from_path(out.join("timeseries.csv")).unwrap();
+    let header = rd.headers().unwrap().clone();
+    let cols: Vec<usize> = (0..header.len())
+        .filter(|&i| header[i].ends_with("_dT"))
+        .collect();
+    assert_eq!(cols.len(), 6);
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    for r in rd.records() {
+        let r = r.unwrap();
+        for &c in &cols {
+            let d: f64 = r[c].parse().unwrap();
+            lo = lo.min(d);
+            hi = hi.max(d);
+        }
+    }
+    assert!(
+        lo > 1.5 && hi < 2.5,
+        "distances to the virtual agent in [{lo}, {hi}] m"
+    );
+    let t = s["closest_to_target"]["distance"].as_f64().unwrap();
+    assert!(t > 1.5, "closest to the virtual agent {t} m");
+    // The figure shows the target's own path beside the virtual agent's.
+    assert!(out.join("trajectories.png").exists());
+    let stdout = run_ok(&["check", "hexagon-virtual"]);
+    assert!(stdout.contains("virtual agent: from"), "{stdout}");
+    assert!(stdout.contains("standoff barrier on"), "{stdout}");
+}
+
+/// Gain scheduling: started 50 m from its target, the plain law crosses a
+/// bound on nearly every seed; with the target term capped and K raised
+/// far from the target, on none of the same seeds.
+#[test]
+fn gain_scheduling_keeps_the_bounds_the_far_target_approach_crosses() {
+    let dir = scratch("far");
+    let mut counts = Vec::new();
+    for preset in ["far-target", "far-target-scheduled"] {
+        let out = dir.join(preset);
+        let o = Command::new(env!("CARGO_BIN_EXE_cordon"))
+            .args(["sweep", preset, "--runs", "4", "-q", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let s = json(&out.join("sweep.json"));
+        counts.push(s["bounds_violated_runs"].as_u64().unwrap());
+    }
+    assert!(counts[0] >= 3, "plain: {counts:?}");
+    assert_eq!(counts[1], 0, "scheduled: {counts:?}");
+    let stdout = run_ok(&["check", "far-target-scheduled"]);
+    assert!(
+        stdout.contains("gain schedule on: target term capped at 0.75 u_max; K from 0.01 m^2/s at the standoff circle to 0.16 m^2/s 10 m beyond it"),
+        "{stdout}"
+    );
+}
+
+/// A static obstacle on A3's path (where paper-straight's A3 passes within
+/// 5 cm of its centre): the barrier keeps every agent out of its keep-out
+/// disc while every edge stays inside its bounds and the order holds.
+#[test]
+fn obstacle_is_kept_clear_while_the_formation_keeps_its_bounds() {
+    let dir = scratch("obstacle");
+    let (with, without) = (dir.join("with"), dir.join("without"));
+    run_ok(&["run", "obstacle", "--out", with.to_str().unwrap(), "-q"]);
+    run_ok(&["run", "paper-straight", "--out", without.to_str().unwrap(), "-q"]);
+    let s = json(&with.join("summary.json"));
+    assert_eq!(s["bounds_violated"], false);
+    assert_eq!(s["cyclic_order_preserved"], true);
+    let m = s["obstacle_margin"].as_f64().unwrap();
+    assert!(m > 0.3, "obstacle margin {m} m");
+    assert_eq!(s["obstacles"][0]["keep_out"].as_f64().unwrap(), 0.4 + 0.2);
+    // Without the obstacle's term, A3 runs through its centre.
+    let mut rd = csv::Reader::from_path(without.join("timeseries.csv")).unwrap();
+    let h = rd.headers().unwrap().clone();
+    let (x, y) = (
+        h.iter().position(|c| c == "A3_x").unwrap(),
+        h.iter().position(|c| c == "A3_y").unwrap(),
+    );
+    let closest = rd
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            let (px, py): (f64, f64) = (r[x].parse().unwrap(), r[y].parse().unwrap());
+            (px - 17.8).hypot(py - 13.4)
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        closest < 0.1,
+        "paper-straight's A3 passes {closest} m from the centre"
+    );
+    assert!(json(&without.join("summary.json"))
+        .get("obstacle_margin")
+        .is_none());
+    // A sweep reports it per run and per point.
+    let sw = dir.join("sweep");
+    let o = Command::new(env!("CARGO_BIN_EXE_cordon"))
+        .args([
+            "sweep",
+            "obstacle",
+            "--runs",
+            "1",
+            "-q",
+            "--vary",
+            "control.formation_gain=0.01,0.02",
+            "--out",
+        ])
+        .arg(&sw)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j = json(&sw.join("sweep.json"));
+    assert_eq!(j["points"][0]["worst_obstacle_margin"].as_f64().unwrap(), m);
+    let csv = std::fs::read_to_string(sw.join("runs.csv")).unwrap();
+    assert!(csv
+        .lines()
+        .next()
+        .unwrap()
+        .contains(",obstacle_margin,error,wall_seconds"));
+}

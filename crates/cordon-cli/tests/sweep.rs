@@ -445,10 +445,11 @@ fn filter_sweep_reports_less_chatter_per_point_and_per_run() {
     let mut rd = csv::Reader::from_path(out.join("runs.csv")).unwrap();
     let header = rd.headers().unwrap().clone();
     let col = header.iter().position(|h| h == "command_chatter").unwrap();
+    let n = header.len();
     assert_eq!(
-        header.iter().nth(col + 1),
-        Some("error"),
-        "wall_seconds stays last"
+        (&header[n - 2], &header[n - 1]),
+        ("error", "wall_seconds"),
+        "error and wall_seconds stay last"
     );
     let per_run: Vec<f64> = rd.records().map(|r| r.unwrap()[col].parse().unwrap()).collect();
     assert_eq!(per_run.len(), 4);

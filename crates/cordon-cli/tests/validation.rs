@@ -541,3 +541,67 @@ fn filter_keys_are_checked() {
         &["filter", "control.rate"],
     );
 }
+
+#[test]
+fn extension_keys_are_checked() {
+    rejects_each(&[
+        (
+            "target-share-one",
+            "rate = 100.0\n",
+            "rate = 100.0\ntarget_share = 1.0\n",
+            &["control.target_share", "(0, 1)"],
+        ),
+        (
+            "far-distance-alone",
+            "rate = 100.0\n",
+            "rate = 100.0\nfar_distance = 5.0\n",
+            &["control.far_distance", "control.formation_gain_far"],
+        ),
+        (
+            "standoff-margin-too-wide",
+            "rate = 100.0\n",
+            "rate = 100.0\nstandoff_margin = 2.0\n",
+            &["control.standoff_margin", "standoff radius"],
+        ),
+        (
+            "standoff-gain-alone",
+            "rate = 100.0\n",
+            "rate = 100.0\nstandoff_gain = 0.01\n",
+            &["control.standoff_gain", "control.standoff_margin"],
+        ),
+    ]);
+    // A virtual agent 10 m from the target at K_v = 1 1/s would outrun u_max.
+    rejects(
+        "virtual-agent-too-fast",
+        &format!("{STRAIGHT}\n[virtual_agent]\ngain = 1.0\n"),
+        &["virtual_agent.gain", "max_speed"],
+    );
+}
+
+#[test]
+fn obstacle_keys_are_checked() {
+    let with = |o: &str| format!("{STRAIGHT}\n[[obstacles]]\n{o}");
+    rejects(
+        "obstacle-on-an-agent",
+        &with("center = [0.1, 0.0]\nradius = 0.3\n"),
+        &["obstacles[0].center", "agent A1 starts"],
+    );
+    rejects(
+        "obstacle-influence-inside",
+        &with("center = [10.0, 0.0]\nradius = 0.3\nclearance = 0.2\ninfluence = 0.4\n"),
+        &["obstacles[0].influence", "radius + clearance"],
+    );
+    rejects(
+        "obstacle-negative-radius",
+        &with("center = [10.0, 0.0]\nradius = -1.0\n"),
+        &["obstacles[0].radius"],
+    );
+    rejects(
+        "obstacle-continuous",
+        &format!(
+            "{}\n[[obstacles]]\ncenter = [10.0, 0.0]\nradius = 0.3\n",
+            replace("rate = 100.0\n", "")
+        ),
+        &["obstacles", "control.rate"],
+    );
+}

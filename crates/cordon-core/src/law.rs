@@ -14,6 +14,7 @@ use crate::geometry::Vector;
 use crate::lyapunov::{
     barrier_scale_unchecked, quadratic_gradient, squares, target_gradient, FormationPotential, Lyapunov,
 };
+use crate::obstacle::ObstacleObservation;
 
 /// What agent k measured about one neighbour j.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -36,6 +37,8 @@ pub struct Observation<'a, const D: usize> {
     pub standoff: f64,
     /// One entry per graph neighbour.
     pub neighbours: &'a [NeighbourObservation<'a, D>],
+    /// One entry per static obstacle ([`crate::obstacle`]); empty without.
+    pub obstacles: &'a [ObstacleObservation<'a, D>],
 }
 
 /// A decentralised control law.
@@ -73,14 +76,25 @@ fn descend<const D: usize>(
     for n in obs.neighbours {
         f += edge(n);
     }
-    combine(
+    let u = combine(
         &obs.to_target,
         obs.standoff,
         &obs.target_velocity,
         &f,
         target_gain,
         formation_gain,
-    )
+    );
+    with_obstacles(u, obs)
+}
+
+/// `u` plus every obstacle's push `−K_o ∇V_o` ([`crate::obstacle`]); `u`
+/// itself, bit for bit, without obstacles.
+#[inline(always)]
+pub(crate) fn with_obstacles<const D: usize>(mut u: Vector<D>, obs: &Observation<'_, D>) -> Vector<D> {
+    for o in obs.obstacles {
+        u += o.obstacle.push(&o.offset);
+    }
+    u
 }
 
 /// `v_T - (K_T (|x_kT|² - R_k²) x_kT + K f)` for the summed formation term
@@ -298,6 +312,7 @@ impl Blf {
     ///     target_velocity: Vec2::zeros(),
     ///     standoff: 2.0,
     ///     neighbours: &neighbours,
+    ///     obstacles: &[],
     /// };
     /// let u = Blf::new(0.03, 0.01).command(&obs);
     /// assert!(u.x < 0.0, "toward the standoff circle");
@@ -425,6 +440,7 @@ mod tests {
             target_velocity: Vec2::new(0.2, 0.2),
             standoff: 2.0,
             neighbours: &nb,
+            obstacles: &[],
         };
         let u = Law::<2>::command(&law, &obs);
         assert!((u - Vec2::new(0.2, 0.2)).norm() < 1e-12);

@@ -66,6 +66,7 @@
 
 pub mod dynamics;
 pub mod edge_once;
+pub mod extension;
 pub mod filter;
 pub mod formation;
 pub mod generate;
@@ -74,6 +75,7 @@ pub mod integrate;
 pub mod law;
 pub mod lyapunov;
 pub mod metrics;
+pub mod obstacle;
 pub mod proximity;
 pub mod safe;
 pub mod sensing;

@@ -427,6 +427,7 @@ mod tests {
             target_velocity: Vec2::zeros(),
             standoff: 2.0,
             neighbours,
+            obstacles: &[],
         }
     }
 

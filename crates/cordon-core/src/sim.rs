@@ -55,6 +55,7 @@ use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
 use crate::law::{combine, Law, NeighbourObservation, Observation};
 use crate::lyapunov::Lyapunov;
 use crate::metrics::{triangle_pass, Frame, Measured, Metrics, Passes};
+use crate::obstacle::{ObstacleObservation, ObstacleSite};
 use crate::proximity::Nearest;
 use crate::sensing::{MeasurementModel, Perfect};
 use crate::target::TargetMotion;
@@ -239,6 +240,10 @@ pub struct Report<const D: usize> {
     /// `√(Σ_n |u_k(t_n) − u_k(t_{n−1})|² / steps)` over n = 1..=steps.
     /// Empty in continuous time.
     pub command_chatter: Vec<f64>,
+    /// The smallest distance of any agent from any obstacle's keep-out
+    /// disc over the run (m; negative: inside one), sampled runs with
+    /// obstacles only ([`Simulator::set_obstacles`]).
+    pub obstacle_margin: Option<f64>,
 }
 
 impl<const D: usize> Report<D> {
@@ -303,6 +308,10 @@ pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentD
     chatter_samples: usize,
     /// The time of the last decide (s).
     last_decide: Option<f64>,
+    /// Static obstacles every agent measures and avoids.
+    obstacles: &'a [ObstacleSite<D>],
+    /// One obstacle-observation list per chunk of agents.
+    obstacle_scratch: Vec<Vec<ObstacleObservation<'a, D>>>,
 }
 
 /// The measurement filter's state: a target track per agent and a track
@@ -356,6 +365,8 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
     stream: &mut M::Stream,
     scratch: &mut [NeighbourObservation<'a, D>],
     filter: Option<(AgentFilter<'_, D>, Vector<D>)>,
+    obstacles: &'a [ObstacleSite<D>],
+    obstacle_scratch: &mut [ObstacleObservation<'a, D>],
 ) -> Vector<D> {
     let p = positions[k];
     let mut to_target = sensing.relative(stream, p - xt);
@@ -371,6 +382,12 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
             bounds: &table[b as usize],
         };
     }
+    for (slot, site) in obstacle_scratch.iter_mut().zip(obstacles) {
+        *slot = ObstacleObservation {
+            offset: sensing.relative(stream, p - site.center),
+            obstacle: &site.obstacle,
+        };
+    }
     if let Some((af, own)) = filter {
         (to_target, target_velocity) =
             af.filter
@@ -379,7 +396,7 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
             slot.offset = af.filter.neighbour(track, slot.offset, own, af.dt, af.first);
         }
     }
-    if let Some(pw) = pairwise {
+    if let Some(pw) = pairwise.filter(|_| obstacles.is_empty()) {
         let term = pw.form.term;
         let mut f = Vector::<D>::zeros();
         for (n, &b) in scratch.iter().zip(bound_ids) {
@@ -399,6 +416,7 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
         target_velocity,
         standoff: formation.standoffs()[k],
         neighbours: &scratch[..nbrs.len()],
+        obstacles: &obstacle_scratch[..obstacles.len()],
     };
     dynamics.saturate(law.command(&obs))
 }
@@ -458,6 +476,8 @@ where
             chatter: vec![0.0; n],
             chatter_samples: 0,
             last_decide: None,
+            obstacles: &[],
+            obstacle_scratch: vec![Vec::new(); n.div_ceil(CHUNK).max(1)],
             sys,
         })
     }
@@ -484,6 +504,33 @@ where
                 tracks,
             }
         });
+    }
+
+    /// Static obstacles ([`crate::obstacle`]): every agent measures its
+    /// offset to each with its own noise (after its neighbours, so a run
+    /// without obstacles draws as before) and its law adds their pushes.
+    /// A run with obstacles takes the per-agent path.
+    pub fn set_obstacles(&mut self, sites: &'a [ObstacleSite<D>]) {
+        self.obstacles = sites;
+        let blank = |site: &'a ObstacleSite<D>| ObstacleObservation {
+            offset: Vector::zeros(),
+            obstacle: &site.obstacle,
+        };
+        for s in &mut self.obstacle_scratch {
+            *s = sites.iter().map(blank).collect();
+        }
+    }
+
+    /// The smallest distance of any agent from any obstacle's keep-out
+    /// disc at the current positions (m); infinite without obstacles.
+    fn obstacle_margin_now(&self) -> f64 {
+        let mut m = f64::INFINITY;
+        for p in &self.positions {
+            for site in self.obstacles {
+                m = m.min((p - site.center).norm() - site.obstacle.keep_out);
+            }
+        }
+        m
     }
 
     /// Each agent's command chatter so far (m/s), as in
@@ -516,7 +563,7 @@ where
 
     /// Whether commands come from the edge-once path (see [`crate::edge_once`]).
     pub fn edge_once(&self) -> bool {
-        self.use_edge_once && self.edge_once.is_some() && self.filter.is_none()
+        self.use_edge_once && self.edge_once.is_some() && self.filter.is_none() && self.obstacles.is_empty()
     }
 
     /// True agent positions (m).
@@ -588,11 +635,15 @@ where
         let positions = &self.positions;
         let pairwise = self.pairwise.as_ref();
         let offsets = sys.formation.offsets();
+        let obstacles = self.obstacles;
         let chunk =
             |c: usize,
              cmds: &mut [Vector<D>],
              streams: &mut [M::Stream],
-             scratch: &mut [NeighbourObservation<'a, D>],
+             (scratch, oscratch): (
+                &mut [NeighbourObservation<'a, D>],
+                &mut [ObstacleObservation<'a, D>],
+            ),
              chatter: &mut [f64],
              filter: Option<(&MeasurementFilter, &mut [TargetTrack<D>], &mut [Track<D>])>| {
                 let k0 = c * CHUNK;
@@ -626,6 +677,8 @@ where
                         stream,
                         scratch,
                         af,
+                        obstacles,
+                        oscratch,
                     );
                     if accumulate {
                         chatter[i] += (*u - old).norm_squared();
@@ -637,25 +690,40 @@ where
                 .commands
                 .par_chunks_mut(CHUNK)
                 .zip(self.streams.par_chunks_mut(CHUNK))
-                .zip(self.scratch.par_iter_mut())
+                .zip(
+                    self.scratch
+                        .par_iter_mut()
+                        .zip(self.obstacle_scratch.par_iter_mut()),
+                )
                 .zip(self.chatter.par_chunks_mut(CHUNK))
                 .enumerate()
-                .for_each(|(c, (((cmds, streams), scratch), chatter))| {
-                    chunk(c, cmds, streams, scratch, chatter, None)
+                .for_each(|(c, (((cmds, streams), (scratch, oscratch)), chatter))| {
+                    chunk(c, cmds, streams, (scratch, oscratch), chatter, None)
                 }),
             (true, Some(fs)) => {
                 let f = &fs.filter;
                 self.commands
                     .par_chunks_mut(CHUNK)
                     .zip(self.streams.par_chunks_mut(CHUNK))
-                    .zip(self.scratch.par_iter_mut())
+                    .zip(
+                        self.scratch
+                            .par_iter_mut()
+                            .zip(self.obstacle_scratch.par_iter_mut()),
+                    )
                     .zip(self.chatter.par_chunks_mut(CHUNK))
                     .zip(fs.targets.par_chunks_mut(CHUNK))
                     .zip(fs.tracks.par_iter_mut())
                     .enumerate()
                     .for_each(
-                        |(c, (((((cmds, streams), scratch), chatter), targets), tracks))| {
-                            chunk(c, cmds, streams, scratch, chatter, Some((f, targets, tracks)))
+                        |(c, (((((cmds, streams), (scratch, oscratch)), chatter), targets), tracks))| {
+                            chunk(
+                                c,
+                                cmds,
+                                streams,
+                                (scratch, oscratch),
+                                chatter,
+                                Some((f, targets, tracks)),
+                            )
                         },
                     )
             }
@@ -664,8 +732,9 @@ where
                 // c * CHUNK.., its tracks its own list.
                 let (cmds, streams, chatter) = (&mut self.commands, &mut self.streams, &mut self.chatter);
                 let scratch = &mut self.scratch[0];
+                let oscratch = &mut self.obstacle_scratch[0];
                 match filter {
-                    None => chunk(0, cmds, streams, scratch, chatter, None),
+                    None => chunk(0, cmds, streams, (scratch, oscratch), chatter, None),
                     Some(fs) => {
                         let f = &fs.filter;
                         let n = cmds.len();
@@ -675,7 +744,7 @@ where
                                 c,
                                 &mut cmds[r.clone()],
                                 &mut streams[r.clone()],
-                                scratch,
+                                (&mut *scratch, &mut *oscratch),
                                 &mut chatter[r.clone()],
                                 Some((f, &mut fs.targets[r], tracks)),
                             );
@@ -882,6 +951,7 @@ where
         let fused = self.edge_once();
         let measure =
             recorder.wants_measurements() && (!self.sys.sensing.is_exact() || self.filter.is_some());
+        let mut obstacle_margin = f64::INFINITY;
         if measure {
             self.measured_target = vec![0.0; self.positions.len()];
             self.measured_neighbours = vec![0.0; self.sys.formation.half_edges().len()];
@@ -954,6 +1024,9 @@ where
                 recorder.record(&frame)?;
                 in_recorder += r0.elapsed().as_secs_f64();
             }
+            if !self.obstacles.is_empty() {
+                obstacle_margin = obstacle_margin.min(self.obstacle_margin_now());
+            }
             if applied && !advanced {
                 self.advance(dt);
             }
@@ -966,6 +1039,7 @@ where
             final_positions: self.positions.clone(),
             solver: None,
             command_chatter: self.command_chatter(),
+            obstacle_margin: (!self.obstacles.is_empty()).then_some(obstacle_margin),
         })
     }
 }
@@ -1300,6 +1374,8 @@ impl<const D: usize, T: TargetMotion<D>, L: Law<D>> OdeSystem for ClosedLoop<'_,
                 &mut (),
                 &mut self.scratch,
                 None,
+                &[],
+                &mut [],
             );
             dy[k * D..(k + 1) * D].copy_from_slice(u.as_slice());
         }
@@ -1404,5 +1480,6 @@ pub fn run_continuous<const D: usize, T: TargetMotion<D>, L: Law<D>>(
         final_positions: positions,
         solver: Some(stats),
         command_chatter: Vec::new(),
+        obstacle_margin: None,
     })
 }

@@ -130,6 +130,7 @@ fn law_command<L: Law<2>, M: MeasurementModel<2>>(
         target_velocity,
         standoff: f.standoffs()[k],
         neighbours: &neighbours,
+        obstacles: &[],
     };
     saturate(law.command(&obs), 2.0)
 }

@@ -517,6 +517,7 @@ fn measured_distances_are_the_ones_the_agents_decide_on() {
             target_velocity,
             standoff: 2.0,
             neighbours: &neighbours,
+            obstacles: &[],
         };
         assert_eq!(saturate(law.command(&obs), U_MAX), m.commands[0][k]);
         assert_eq!(m.target[0][k], to_target.norm());

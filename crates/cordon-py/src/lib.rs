@@ -11,7 +11,7 @@ use cordon_cli::scenario::{self, LawKind, Overrides, Scenario, ScenarioError};
 use cordon_cli::sweep::{self, Shard, ShardText, SweepArgs, SweepTable};
 use cordon_core::dynamics::SingleIntegrator;
 use cordon_core::formation::Formation;
-use cordon_core::law::{Blf, Law};
+use cordon_core::law::Law;
 use cordon_core::sensing::{GaussianNoise, MeasurementModel, Perfect};
 use cordon_core::sim::{Simulator, System, Timing};
 use cordon_core::target::{Target, TargetMotion};
@@ -523,11 +523,29 @@ impl Stepper {
                 "control.rate".to_string(),
             )));
         };
+        if !sc.obstacles.is_empty() {
+            return Err(ScenarioInputError::new_err((
+                format!(
+                    "{}: Simulation does not step [[obstacles]] yet; run the scenario with cordon.run",
+                    sc.name
+                ),
+                "obstacles".to_string(),
+            )));
+        }
+        if sc.virtual_agent.is_some() {
+            return Err(ScenarioInputError::new_err((
+                format!(
+                    "{}: Simulation steps agents that track the target itself; run a [virtual_agent] scenario with cordon.run",
+                    sc.name
+                ),
+                "virtual_agent".to_string(),
+            )));
+        }
         let inner = match (sc.law, sc.safe(())) {
-            (LawKind::Blf, None) => with_sensing::<Blf>(&sc, sc.blf())?,
-            (LawKind::Qlf, None) => with_sensing(&sc, sc.qlf())?,
-            (LawKind::Blf, Some(s)) => with_sensing(&sc, s.with(sc.blf()))?,
-            (LawKind::Qlf, Some(s)) => with_sensing(&sc, s.with(sc.qlf()))?,
+            (LawKind::Blf, None) => with_sensing(&sc, sc.extended(sc.blf()))?,
+            (LawKind::Qlf, None) => with_sensing(&sc, sc.extended(sc.qlf()))?,
+            (LawKind::Blf, Some(s)) => with_sensing(&sc, s.with(sc.extended(sc.blf())))?,
+            (LawKind::Qlf, Some(s)) => with_sensing(&sc, s.with(sc.extended(sc.qlf())))?,
         };
         Ok(Stepper {
             inner,

@@ -379,6 +379,7 @@ impl<'a, L: Law<2>> Agent<'a, L> {
             target_velocity: Vec2::new(target.velocity.x, target.velocity.y),
             standoff: self.formation.standoffs()[self.index],
             neighbours: &self.scratch,
+            obstacles: &[],
         };
         // The latency the command is decided across is `ahead`: the age of
         // its own state at the moment the command takes effect.
