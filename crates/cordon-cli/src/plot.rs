@@ -499,12 +499,17 @@ fn draw_target_distances<DB: DrawingBackend>(
         }),
         0.05,
     );
+    // With a virtual agent, the distances are to it: what the agents track.
+    let (what, tag) = match sc.virtual_agent {
+        Some(_) => ("virtual agent", "Av"),
+        None => ("target", "T"),
+    };
     let mut chart = time_chart(
         bottom,
-        format!("{}: agent-target distances", run.title),
+        format!("{}: agent-{what} distances", run.title),
         (t0, t1),
         y,
-        "distance to target (m)",
+        &format!("distance to {what} (m)"),
     )?;
     for k in 0..na {
         let c = colour(k);
@@ -512,7 +517,7 @@ fn draw_target_distances<DB: DrawingBackend>(
             &mut chart,
             tr.points.iter().map(|p| (p.t, p.target_distances[k])),
             c.to_rgba(),
-            Some(format!("d {}-T", sc.agent_ids[k])),
+            Some(format!("d {}-{tag}", sc.agent_ids[k])),
         )?;
         let r = sc.formation.standoffs()[k];
         chart

@@ -1,7 +1,9 @@
 //! Continuous-time runs do not depend on where the scene is placed.
 
+mod common;
+
+use common::{paper_formation, paper_initial};
 use cordon_core::dynamics::SingleIntegrator;
-use cordon_core::formation::{Edge, EdgeBounds, Formation};
 use cordon_core::law::Blf;
 use cordon_core::sim::{run_continuous, NoRecorder, Report};
 use cordon_core::target::Target;
@@ -9,26 +11,8 @@ use cordon_core::Vec2;
 
 /// The paper's straight-line case, everything shifted by `shift` (m).
 fn paper_straight(shift: Vec2) -> Report<2> {
-    let x0 = [
-        Vec2::new(0.0, 0.0),
-        Vec2::new(1.0, 3f64.sqrt()),
-        Vec2::new(4.0, 0.0),
-    ]
-    .map(|p| p + shift);
-    let e = |a, b, r, lo, hi| Edge {
-        a,
-        b,
-        bounds: EdgeBounds::new(r, lo, hi).unwrap(),
-    };
-    let f = Formation::new(
-        vec![2.0; 3],
-        vec![
-            e(0, 1, 2.0, 1.8, 2.2),
-            e(1, 2, 2.0 * 3f64.sqrt(), 3.2, 3.6),
-            e(2, 0, 4.0, 3.8, 4.2),
-        ],
-    )
-    .unwrap();
+    let x0 = paper_initial().map(|p| p + shift);
+    let f = paper_formation();
     let target = Target::Straight {
         position: Vec2::new(6.0, 4.0) + shift,
         velocity: Vec2::new(0.2, 0.2),

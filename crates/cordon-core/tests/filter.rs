@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::report_bits;
+use common::{paper_formation, paper_initial, report_bits};
 use cordon_core::dynamics::SingleIntegrator;
 use cordon_core::filter::MeasurementFilter;
 use cordon_core::formation::{Edge, EdgeBounds, Formation};
@@ -16,20 +16,7 @@ use cordon_core::Vec2;
 
 /// The paper's three agents (section 3), its circular target and its noise.
 fn paper_circle(seed: u64, filter: Option<MeasurementFilter>, duration: f64) -> Report<2> {
-    let e = |a, b, d, lo, hi| Edge {
-        a,
-        b,
-        bounds: EdgeBounds::new(d, lo, hi).unwrap(),
-    };
-    let f = Formation::new(
-        vec![2.0; 3],
-        vec![
-            e(0, 1, 2.0, 1.8, 2.2),
-            e(1, 2, 2.0 * 3f64.sqrt(), 3.2, 3.6),
-            e(2, 0, 4.0, 3.8, 4.2),
-        ],
-    )
-    .unwrap();
+    let f = paper_formation();
     let target = Target::Circle {
         center: Vec2::new(6.0, 9.0),
         radius: 5.0,
@@ -52,12 +39,7 @@ fn paper_circle(seed: u64, filter: Option<MeasurementFilter>, duration: f64) -> 
         sensing: &noise,
         dynamics: &dynamics,
     };
-    let x0 = [
-        Vec2::new(0.0, 0.0),
-        Vec2::new(1.0, 3f64.sqrt()),
-        Vec2::new(4.0, 0.0),
-    ];
-    let mut s = Simulator::new(sys, &x0).unwrap();
+    let mut s = Simulator::new(sys, &paper_initial()).unwrap();
     s.set_filter(filter);
     s.run_sampled(100.0, duration, 1, &mut NoRecorder).unwrap()
 }

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::report_bits;
+use common::{paper_formation, paper_initial, report_bits};
 use cordon_core::dynamics::SingleIntegrator;
 use cordon_core::formation::{Edge, EdgeBounds, Formation};
 use cordon_core::geometry::signed_area2;
@@ -14,32 +14,6 @@ use cordon_core::sensing::{GaussianNoise, MeasurementModel, Perfect};
 use cordon_core::sim::{run_continuous, NoRecorder, RecordError, Recorder, Report, Simulator, System};
 use cordon_core::target::{Direction, Target};
 use cordon_core::Vec2;
-
-fn paper_formation() -> Formation {
-    let s3 = 3.0_f64.sqrt();
-    let e = |a, b, d, lo, hi| Edge {
-        a,
-        b,
-        bounds: EdgeBounds::new(d, lo, hi).unwrap(),
-    };
-    Formation::new(
-        vec![2.0; 3],
-        vec![
-            e(0, 1, 2.0, 1.8, 2.2),
-            e(1, 2, 2.0 * s3, 3.2, 3.6),
-            e(2, 0, 4.0, 3.8, 4.2),
-        ],
-    )
-    .unwrap()
-}
-
-fn paper_initial() -> [Vec2; 3] {
-    [
-        Vec2::new(0.0, 0.0),
-        Vec2::new(1.0, 3.0_f64.sqrt()),
-        Vec2::new(4.0, 0.0),
-    ]
-}
 
 fn straight() -> Target<2> {
     Target::Straight {

@@ -1,6 +1,38 @@
 //! Helpers shared by the integration tests.
 
+use cordon_core::formation::{Edge, EdgeBounds, Formation};
 use cordon_core::sim::Report;
+use cordon_core::Vec2;
+
+/// The paper's three agents (section 3): standoff 2 m, edges A1-A2 2 m in
+/// (1.8, 2.2), A2-A3 2√3 m in (3.2, 3.6), A3-A1 4 m in (3.8, 4.2).
+#[allow(dead_code)]
+pub fn paper_formation() -> Formation {
+    let e = |a, b, d, lo, hi| Edge {
+        a,
+        b,
+        bounds: EdgeBounds::new(d, lo, hi).unwrap(),
+    };
+    Formation::new(
+        vec![2.0; 3],
+        vec![
+            e(0, 1, 2.0, 1.8, 2.2),
+            e(1, 2, 2.0 * 3f64.sqrt(), 3.2, 3.6),
+            e(2, 0, 4.0, 3.8, 4.2),
+        ],
+    )
+    .unwrap()
+}
+
+/// The paper's initial positions (m).
+#[allow(dead_code)]
+pub fn paper_initial() -> [Vec2; 3] {
+    [
+        Vec2::new(0.0, 0.0),
+        Vec2::new(1.0, 3f64.sqrt()),
+        Vec2::new(4.0, 0.0),
+    ]
+}
 
 /// Every number a 2D run reports, as bits: final positions, each edge's
 /// statistics, each agent's, the order and non-finite instants (and which
@@ -8,6 +40,7 @@ use cordon_core::sim::Report;
 /// the target (agents, distance, time) W at the first and last instants and each agent's command chatter. Two runs are the same run when these are equal.
 /// W's largest increase is left out: it is taken between the instants W is
 /// evaluated at, which are the recorded ones.
+#[allow(dead_code)]
 pub fn report_bits(r: &Report<2>) -> Vec<u64> {
     let mut v: Vec<u64> = r
         .final_positions
