@@ -24,6 +24,9 @@ bench/.venv if there is none, then times:
   It is the least work a step can do, so it bounds what any simulator of
   this loop reaches on the machine; it checks its final positions against
   cordon's run of the same ring.
+* loading: `cordon check` of a ring of 10^5 (and 10^6) agents, k = 2, with
+  every edge its own row in CSV files (`agents_file`, `edges_file`), its
+  wall time and peak memory, beside the same 10^5 ring written in TOML;
 * the order and collision checks (`ring_checks`, an example of cordon-core):
   400 steps of a ring of 10^5 agents with the `ring-large` preset's gains,
   with every per-step metric and again without the proximity pass (closest
@@ -48,6 +51,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 import venv
 from pathlib import Path
 
@@ -152,6 +156,53 @@ plots = false
 """
 
 
+def write_ring_files(n: int, d: Path) -> tuple:
+    """A ring of n agents at 1 m spacing, k = 2, every edge its own row:
+    agents.csv, edges.csv, the scenario naming them, and the same ring in
+    TOML ([[agents]], [[edges]]) when n is at most 10^5."""
+    import math
+    radius = n / (2 * math.pi)
+    agents = ["id,x,y,standoff"]
+    edges = ["a,b,desired,lower,upper"]
+    for k in range(n):
+        a = 2 * math.pi * k / n
+        agents.append(f"A{k},{radius * math.cos(a)!r},{radius * math.sin(a)!r},{radius!r}")
+    for k in range(n):
+        for j in (1, 2):
+            c = 2 * radius * math.sin(math.pi * j / n)
+            edges.append(f"A{k},A{(k + j) % n},{c!r},{0.9 * c!r},{1.1 * c!r}")
+    (d / "agents.csv").write_text("\n".join(agents) + "\n")
+    (d / "edges.csv").write_text("\n".join(edges) + "\n")
+    head = ('name = "csv-ring"\nduration = 1.0\n[control]\ntarget_gain = 1e-9\nformation_gain = 0.01\n'
+            'max_speed = 1.0\nrate = 100.0\n[target]\nmotion = "stationary"\nposition = [0.0, 0.0]\n')
+    csv_s = d / "csv.toml"
+    csv_s.write_text('agents_file = "agents.csv"\nedges_file = "edges.csv"\n' + head)
+    toml_s = None
+    if n <= 100_000:
+        rows = [head]
+        for line in agents[1:]:
+            i, x, y, r = line.split(",")
+            rows.append(f'[[agents]]\nid = "{i}"\nposition = [{x}, {y}]\nstandoff = {r}\n')
+        for line in edges[1:]:
+            a, b, de, lo, hi = line.split(",")
+            rows.append(f'[[edges]]\nbetween = ["{a}", "{b}"]\ndesired = {de}\nlower = {lo}\nupper = {hi}\n')
+        toml_s = d / "toml.toml"
+        toml_s.write_text("".join(rows))
+    return csv_s, toml_s
+
+
+def timed_check(scenario: Path) -> tuple:
+    """`cordon check` of a scenario: wall seconds and peak resident MB."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen([str(CORDON), "check", str(scenario)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    if status != 0:
+        raise RuntimeError(f"cordon check {scenario}: {proc.stderr.read().decode()}")
+    return wall, usage.ru_maxrss / 1024.0
+
+
 def machine() -> str:
     cpu = "unknown CPU"
     try:
@@ -243,6 +294,19 @@ def main() -> int:
             vehicle_rows.append(dict(case=case, simulated_s=simulated, cordon_s=c["wall_seconds"],
                                      real_time_factor=simulated / c["wall_seconds"],
                                      physics_steps=c["vehicle"]["physics_steps"]))
+        load_rows = []
+        for n in ([100_000] if a.quick else [100_000, 1_000_000]):
+            print(f"loading a ring of {n} agents from CSV files ...", file=sys.stderr)
+            d = tmp / f"load-{n}"
+            d.mkdir()
+            csv_s, toml_s = write_ring_files(n, d)
+            wall, mb = min(timed_check(csv_s) for _ in range(3))
+            row = dict(agents=n, edges=2 * n, csv_bytes=(d / "agents.csv").stat().st_size
+                       + (d / "edges.csv").stat().st_size, csv_check_s=wall, csv_peak_mb=mb)
+            if toml_s is not None:
+                tw, tmb = timed_check(toml_s)
+                row.update(toml_bytes=toml_s.stat().st_size, toml_check_s=tw, toml_peak_mb=tmb)
+            load_rows.append(row)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -294,8 +358,16 @@ def main() -> int:
     print("|---|---|---|---|")
     for r in vehicle_rows:
         print(f"| {r['case']} | {r['simulated_s']:.1f} | {r['cordon_s']:.3f} | {r['real_time_factor']:.0f}x |")
+    print("\n| `cordon check` of a ring, k = 2, every edge its own row | files (MB) | seconds | peak memory (MB) |")
+    print("|---|---|---|---|")
+    for r in load_rows:
+        print(f"| {r['agents']:,} agents, {r['edges']:,} edges, CSV files | {r['csv_bytes'] / 1e6:.0f} "
+              f"| {r['csv_check_s']:.2f} | {r['csv_peak_mb']:.0f} |")
+        if "toml_check_s" in r:
+            print(f"| the same in TOML | {r['toml_bytes'] / 1e6:.0f} | {r['toml_check_s']:.2f} "
+                  f"| {r['toml_peak_mb']:.0f} |")
     res = dict(machine=machine(), numpy=nl["numpy"], python=nl["python"], runs=rows, rings=ring_rows,
-               checks=checks, vehicles=vehicle_rows)
+               checks=checks, vehicles=vehicle_rows, loading=load_rows)
     (BENCH / "out").mkdir(exist_ok=True)
     (BENCH / "out" / "results.json").write_text(json.dumps(res, indent=2) + "\n")
     print("\nwrote bench/out/results.json")

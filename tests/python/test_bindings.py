@@ -228,7 +228,11 @@ def test_filter_and_extensions_reach_python_as_on_the_command_line():
     assert ring["closest_to_target"]["distance"] > 1.5
     assert not ring["bounds_violated"]
     # ... and the stepped Simulation refuses what it would ignore.
-    for preset, field in (("hexagon-virtual", "virtual_agent"), ("obstacle", "obstacles")):
+    for preset, field in (
+        ("hexagon-virtual", "virtual_agent"),
+        ("obstacle", "obstacles"),
+        ("table2-tighten", "formation_changes"),
+    ):
         with pytest.raises(cordon.ScenarioError) as e:
             cordon.Simulation(preset)
         assert e.value.field == field

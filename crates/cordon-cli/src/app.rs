@@ -528,15 +528,28 @@ pub(crate) fn edge_table(sc: &Scenario, report: &Report<2>) -> String {
     let mut s = String::new();
     let edges = sc.formation.edges();
     let show = edges.len().min(12);
-    for (e, st) in edges.iter().zip(report.metrics.edges()).take(show) {
+    for (i, (e, st)) in edges.iter().zip(report.metrics.edges()).enumerate().take(show) {
         let [a, b] = sc.edge_ids(e);
+        // With formation changes: the bounds at the start, then at the end.
+        let bounds = match &sc.reshape {
+            Some(r) => {
+                let end = r.entry_at(sc.formation.edge_bound_ids()[i] as usize, sc.duration);
+                let (from, to) = (pair(e.bounds.lower, e.bounds.upper), pair(end.lower, end.upper));
+                if from == to {
+                    from
+                } else {
+                    format!("{from} then {to}, least margin {:.4}", st.min_margin)
+                }
+            }
+            None => pair(e.bounds.lower, e.bounds.upper),
+        };
         let _ = writeln!(
             s,
             "  {a}-{b}: min {:.4} max {:.4} final {:.4} in {}{}",
             st.min,
             st.max,
             st.final_distance,
-            pair(e.bounds.lower, e.bounds.upper),
+            bounds,
             if st.violated {
                 format!("  violated for {:.2} s", st.time_outside)
             } else {
@@ -840,6 +853,42 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             },
             num(b.gain)
         );
+    }
+    if let Some(r) = &sc.reshape {
+        for c in r.changes() {
+            let which = if c.edges.is_empty() {
+                "every edge".to_string()
+            } else {
+                let names: Vec<String> = c
+                    .edges
+                    .iter()
+                    .take(6)
+                    .map(|&e| sc.edge_ids(&sc.formation.edges()[e]).join("-"))
+                    .collect();
+                let more = c.edges.len().saturating_sub(6);
+                format!(
+                    "{}{}",
+                    names.join(", "),
+                    if more > 0 {
+                        format!(" and {more} more")
+                    } else {
+                        String::new()
+                    }
+                )
+            };
+            let given = [("desired", c.desired), ("lower", c.lower), ("upper", c.upper)]
+                .iter()
+                .filter_map(|(k, v)| v.map(|v| format!("{k} {}", num(v))))
+                .collect::<Vec<_>>()
+                .join(", ");
+            let _ = writeln!(
+                s,
+                "  formation change at {} s over {} s: {which} to {given} (a bound moves inward at most u_max / 2 = {} m/s)",
+                num(c.start),
+                num(c.duration),
+                num(0.5 * sc.control.max_speed)
+            );
+        }
     }
     for (o, r) in sc.obstacles.iter().zip(&sc.obstacle_radii) {
         let _ = writeln!(

@@ -166,6 +166,7 @@ pub struct SeriesRecorder<S> {
     sink: S,
     max_speed2: f64,
     bounds: Vec<cordon_core::formation::EdgeBounds>,
+    moving: Option<MovingBounds>,
     /// Half-edge slots of (A measuring B, B measuring A) per edge, with noise.
     slots: Option<Vec<[usize; 2]>>,
     /// Continuous time: the least spacing of rows (s) and the next row time.
@@ -239,6 +240,7 @@ impl<S: SeriesSink> SeriesRecorder<S> {
             sink,
             max_speed2: m * m,
             bounds: f.edges().iter().map(|e| e.bounds).collect(),
+            moving: MovingBounds::of(scenario),
             slots,
             spacing,
             next: 0.0,
@@ -253,6 +255,9 @@ impl<S: SeriesSink> Recorder<2> for SeriesRecorder<S> {
                 return Ok(());
             }
             self.next = (f.t / dt).floor() * dt + dt;
+        }
+        if let Some(m) = &mut self.moving {
+            m.refresh(f.t, &mut self.bounds);
         }
         let noisy = self.slots.is_some();
         let max_speed2 = self.max_speed2;
@@ -292,6 +297,32 @@ impl<S: SeriesSink> Recorder<2> for SeriesRecorder<S> {
 
     fn wants_measurements(&self) -> bool {
         self.slots.is_some()
+    }
+}
+
+/// The bounds in force at each recorded instant of a run with
+/// `[[formation_changes]]`, for the margins recorders write.
+struct MovingBounds {
+    reshape: cordon_core::reshape::Reshape,
+    ids: Vec<u32>,
+    table: Vec<cordon_core::formation::EdgeBounds>,
+}
+
+impl MovingBounds {
+    fn of(scenario: &Scenario) -> Option<Self> {
+        scenario.reshape.as_ref().map(|r| Self {
+            reshape: r.clone(),
+            ids: scenario.formation.edge_bound_ids().to_vec(),
+            table: scenario.formation.bound_table().to_vec(),
+        })
+    }
+
+    /// Every edge's bounds at `t` (s) into `bounds`. O(entries + E).
+    fn refresh(&mut self, t: f64, bounds: &mut [cordon_core::formation::EdgeBounds]) {
+        self.reshape.bounds_at(t, &mut self.table);
+        for (b, &i) in bounds.iter_mut().zip(&self.ids) {
+            *b = self.table[i as usize];
+        }
     }
 }
 
@@ -366,6 +397,7 @@ pub struct PlotTrace {
     stride: usize,
     seen: usize,
     bounds: Vec<cordon_core::formation::EdgeBounds>,
+    moving: Option<MovingBounds>,
     /// The half-edge (CSR index) from each plotted edge's first agent to its second.
     edge_half: Vec<usize>,
     standoffs: Vec<f64>,
@@ -385,6 +417,7 @@ impl PlotTrace {
             stride: 1,
             seen: 0,
             bounds: scenario.formation.edges().iter().map(|e| e.bounds).collect(),
+            moving: MovingBounds::of(scenario),
             edge_half: {
                 let f = &scenario.formation;
                 f.edges()
@@ -415,6 +448,9 @@ impl PlotTrace {
 
 impl Recorder<2> for PlotTrace {
     fn record(&mut self, f: &Frame<'_, 2>) -> Result<(), RecordError> {
+        if let Some(m) = &mut self.moving {
+            m.refresh(f.t, &mut self.bounds);
+        }
         let na = f.positions.len().min(PLOT_AGENTS);
         let ne = f.edge_distances.len().min(PLOT_EDGES);
         let min_margin = f
@@ -508,6 +544,30 @@ struct EdgeSummary<'a> {
     min_margin: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     first_violation: Option<f64>,
+    /// With formation changes: the bounds in force at the end.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    bounds_at_end: Option<BoundsSummary>,
+}
+
+#[derive(Serialize)]
+struct BoundsSummary {
+    desired: f64,
+    lower: f64,
+    upper: f64,
+}
+
+#[derive(Serialize)]
+struct ChangeSummary<'a> {
+    at: f64,
+    duration: f64,
+    /// The edges that change; `null` for every edge.
+    edges: Option<Vec<[&'a str; 2]>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    desired: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    lower: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    upper: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -545,6 +605,8 @@ struct Summary<'a> {
     obstacles: Vec<ObstacleSummary>,
     #[serde(skip_serializing_if = "Option::is_none")]
     obstacle_margin: Option<f64>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    formation_changes: Vec<ChangeSummary<'a>>,
     #[serde(skip_serializing_if = "Option::is_none")]
     command_chatter: Option<f64>,
     duration: f64,
@@ -645,7 +707,8 @@ pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
         .iter()
         .take(if lists { usize::MAX } else { 0 })
         .zip(m.edges())
-        .map(|(e, s)| EdgeSummary {
+        .enumerate()
+        .map(|(i, (e, s))| EdgeSummary {
             between: scenario.edge_ids(e),
             desired: e.bounds.desired,
             lower: e.bounds.lower,
@@ -657,6 +720,14 @@ pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
             time_outside: s.time_outside,
             min_margin: s.min_margin,
             first_violation: s.first_violation,
+            bounds_at_end: scenario.reshape.as_ref().map(|r| {
+                let b = r.entry_at(scenario.formation.edge_bound_ids()[i] as usize, scenario.duration);
+                BoundsSummary {
+                    desired: b.desired,
+                    lower: b.lower,
+                    upper: b.upper,
+                }
+            }),
         })
         .collect();
     let agents = scenario
@@ -701,6 +772,24 @@ pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
             })
             .collect(),
         obstacle_margin: report.obstacle_margin,
+        formation_changes: scenario
+            .reshape
+            .iter()
+            .flat_map(|r| r.changes())
+            .map(|c| ChangeSummary {
+                at: c.start,
+                duration: c.duration,
+                edges: (!c.edges.is_empty()).then(|| {
+                    c.edges
+                        .iter()
+                        .map(|&e| scenario.edge_ids(&scenario.formation.edges()[e]))
+                        .collect()
+                }),
+                desired: c.desired,
+                lower: c.lower,
+                upper: c.upper,
+            })
+            .collect(),
         standoff_barrier: scenario.control.standoff.map(|b| StandoffSummary {
             margin: b.margin,
             gain: b.gain,

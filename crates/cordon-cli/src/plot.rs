@@ -377,16 +377,20 @@ pub fn draw_distances<DB: DrawingBackend>(area: &Area<DB>, i: usize, runs: &[Run
         return draw_target_distances(&bottom, run, runs, (t0, t1));
     }
 
-    // Inter-agent distances with bounds.
+    // Inter-agent distances with bounds (moving with formation changes).
     let edges = sc.formation.edges();
     let y = range(
         runs.iter().flat_map(|r| {
-            let es = &r.scenario.formation.edges()[..r.scenario.formation.edges().len().min(PLOT_EDGES)];
+            let n = r.scenario.formation.edges().len().min(PLOT_EDGES);
             r.trace
                 .points
                 .iter()
                 .flat_map(|p| p.edge_distances.iter().copied())
-                .chain(es.iter().flat_map(|e| [e.bounds.lower, e.bounds.upper]))
+                .chain((0..n).flat_map(|i| {
+                    bound_path(r.scenario, i, (t0, t1))
+                        .into_iter()
+                        .flat_map(|[(_, lo), (_, hi)]| [lo, hi])
+                }))
         }),
         0.05,
     );
@@ -424,10 +428,11 @@ pub fn draw_distances<DB: DrawingBackend>(area: &Area<DB>, i: usize, runs: &[Run
             c.to_rgba(),
             Some(format!("d {a}-{b}")),
         )?;
-        for bound in [e.bounds.lower, e.bounds.upper] {
+        let path = bound_path(sc, i, (t0, t1));
+        for side in 0..2 {
             chart
                 .draw_series(DashedLineSeries::new(
-                    vec![(t0, bound), (t1, bound)],
+                    path.iter().map(|p| p[side]),
                     10,
                     6,
                     c.stroke_width(1),
@@ -443,6 +448,27 @@ pub fn draw_distances<DB: DrawingBackend>(area: &Area<DB>, i: usize, runs: &[Run
     order_mark(&mut chart, run, y)?;
     draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
     draw_target_distances(&bottom, run, runs, (t0, t1))
+}
+
+/// Edge `i`'s bounds in force at `t` (s).
+fn bounds_at(sc: &Scenario, i: usize, t: f64) -> cordon_core::formation::EdgeBounds {
+    match &sc.reshape {
+        Some(r) => r.entry_at(sc.formation.edge_bound_ids()[i] as usize, t),
+        None => sc.formation.edges()[i].bounds,
+    }
+}
+
+/// Edge `i`'s lower and upper bounds over `(t0, t1)` (s, m): the two ends
+/// of a fixed bound, or 400 points along a formation change.
+fn bound_path(sc: &Scenario, i: usize, (t0, t1): (f64, f64)) -> Vec<[(f64, f64); 2]> {
+    let at = |t: f64| {
+        let b = bounds_at(sc, i, t);
+        [(t, b.lower), (t, b.upper)]
+    };
+    match &sc.reshape {
+        Some(_) => (0..=400).map(|k| at(t0 + (t1 - t0) * k as f64 / 400.0)).collect(),
+        None => vec![at(t0), at(t1)],
+    }
 }
 
 fn draw_target_distances<DB: DrawingBackend>(
@@ -1362,8 +1388,9 @@ fn draw_moving<DB: DrawingBackend>(
             continue;
         }
         let d = p.edge_distances[i];
-        let window = (e.bounds.desired - e.bounds.lower).min(e.bounds.upper - e.bounds.desired);
-        let rel = e.bounds.margin_at(d) / window;
+        let b = bounds_at(sc, i, p.t);
+        let window = (b.desired - b.lower).min(b.upper - b.desired);
+        let rel = b.margin_at(d) / window;
         let c = margin_colour(rel);
         line(
             vec![xy(p.positions[e.a]), xy(p.positions[e.b])],
@@ -1403,12 +1430,13 @@ fn draw_moving<DB: DrawingBackend>(
     for (row, &(i, d, c)) in listed.iter().take(rows).enumerate() {
         let e = &sc.formation.edges()[i];
         let [a, b] = sc.edge_ids(e);
+        let bounds = bounds_at(sc, i, p.t);
         let text = format!(
             "{} {:.3} m in ({}, {})",
             short_pair(a, b),
             d,
-            tick(e.bounds.lower),
-            tick(e.bounds.upper)
+            tick(bounds.lower),
+            tick(bounds.upper)
         );
         let y = top + 18 * (row + 1) as i32;
         root.draw(&Text::new(text, (pxr.start + 8, y), font.clone().color(&c)))

@@ -43,6 +43,16 @@ pub const PRESETS: &[(&str, &str, &str)] = &[
         include_str!("../../../scenarios/obstacle.toml"),
     ),
     (
+        "table2-tighten",
+        "Formation change on the fly: Table 2's bounds tighten from (0.5, 2.0) to (0.5, 1.3) mid-run",
+        include_str!("../../../scenarios/table2-tighten.toml"),
+    ),
+    (
+        "paper-circle-reshape",
+        "paper-circle-noisy with A1-A2 moved at 30 s to bounds that exclude where the pair sits",
+        include_str!("../../../scenarios/paper-circle-reshape.toml"),
+    ),
+    (
         "ring-large",
         "Scale: a generated ring of 10,000 agents, two neighbours each side",
         include_str!("../../../scenarios/ring-large.toml"),

@@ -144,6 +144,10 @@ fn sampled<T: TargetMotion<2>, L: Law<2>, M: MeasurementModel<2>>(
     let mut sim = Simulator::new(sys, &scenario.initial)?;
     sim.set_filter(scenario.filter);
     sim.set_obstacles(&scenario.obstacles);
+    if let Some(r) = &scenario.reshape {
+        // The agents steer by the bounds of the end of each period.
+        sim.set_reshape(r, 1.0 / rate);
+    }
     sim.run_sampled(rate, scenario.duration, scenario.output.every, recorder)
 }
 
@@ -180,6 +184,9 @@ pub fn stepping(scenario: &Scenario) -> Stepping {
             .map(|mut s| {
                 s.set_filter(sc.filter);
                 s.set_obstacles(&sc.obstacles);
+                if let Some(r) = &sc.reshape {
+                    s.set_reshape(r, 0.0);
+                }
                 (s.memory_bytes(), s.edge_once())
             })
             .unwrap_or((0, false))

@@ -13,6 +13,9 @@ use cordon_core::formation::{BoundsError, Edge, EdgeBounds, Formation, Formation
 use cordon_core::law::Law;
 use cordon_core::law::{Blf, Qlf};
 use cordon_core::obstacle::{Obstacle, ObstacleSite};
+use cordon_core::reshape::{Change, Reshape, ReshapeError};
+
+mod csv_files;
 use cordon_core::safe::{Margins, Safe};
 use cordon_core::sensing::GaussianNoise;
 use cordon_core::sim::Timing;
@@ -130,12 +133,16 @@ struct RawScenario {
     agents: Vec<RawAgent>,
     #[serde(default)]
     edges: Vec<RawEdge>,
+    agents_file: Option<String>,
+    edges_file: Option<String>,
     formation: Option<RawGenerator>,
     noise: Option<RawNoise>,
     filter: Option<RawFilter>,
     virtual_agent: Option<RawVirtualAgent>,
     #[serde(default)]
     obstacles: Vec<RawObstacle>,
+    #[serde(default)]
+    formation_changes: Vec<RawFormationChange>,
     output: Option<RawOutput>,
     vehicle: Option<crate::vehicle::RawVehicle>,
     sensors: Option<crate::vehicle::RawSensors>,
@@ -165,6 +172,17 @@ struct RawControl {
     far_distance: Option<f64>,
     standoff_margin: Option<f64>,
     standoff_gain: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFormationChange {
+    at: f64,
+    duration: f64,
+    edges: Option<Vec<Vec<String>>>,
+    desired: Option<f64>,
+    lower: Option<f64>,
+    upper: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -324,6 +342,9 @@ pub struct Scenario {
     pub obstacles: Vec<ObstacleSite<2>>,
     /// Each obstacle's own radius (m), beside its keep-out radius.
     pub obstacle_radii: Vec<f64>,
+    /// Formation changes on the fly (`[[formation_changes]]`), validated
+    /// against `formation`, whose bound table they split.
+    pub reshape: Option<Reshape>,
     /// The virtual agent the agents track instead of the target
     /// (`[virtual_agent]`): its start (m) and rate K_v (1/s).
     pub virtual_agent: Option<(Vec2, f64)>,
@@ -437,15 +458,47 @@ impl Overrides {
 struct Ctx<'a> {
     text: &'a str,
     source_name: &'a str,
+    /// Where `[[agents]]` and `[[edges]]` came from when read from files.
+    agents_from: Option<csv_files::Origin>,
+    /// Set when the edges are read, which is while they are validated.
+    edges_from: std::cell::OnceCell<csv_files::Origin>,
+    /// The edges file, resolved.
+    edges_path: Option<std::path::PathBuf>,
 }
 
 impl<'a> Ctx<'a> {
     fn new(text: &'a str, source_name: &'a str) -> Self {
-        Self { text, source_name }
+        Self {
+            text,
+            source_name,
+            agents_from: None,
+            edges_from: std::cell::OnceCell::new(),
+            edges_path: None,
+        }
     }
 
     fn err(&self, field: impl Into<String>, message: impl Into<String>) -> ScenarioError {
         let field = field.into();
+        // An entry read from a file: its file and line.
+        for (list, from) in [
+            ("agents[", self.agents_from.as_ref()),
+            ("edges[", self.edges_from.get()),
+        ] {
+            let Some(from) = from else { continue };
+            let Some(rest) = field.strip_prefix(list) else {
+                continue;
+            };
+            let Some(i) = rest.split(']').next().and_then(|i| i.parse::<usize>().ok()) else {
+                continue;
+            };
+            return ScenarioError {
+                line: from.lines.get(i).map(|&l| l as usize),
+                column: None,
+                source_name: from.name.clone(),
+                field,
+                message: message.into(),
+            };
+        }
         let (line, column) = self
             .locate(&field)
             .map(|o| line_col(self.text, o))
@@ -730,8 +783,38 @@ pub fn load(text: &str, source_name: &str, overrides: &Overrides) -> Result<Scen
             }
         }
     }
-    let ctx = Ctx::new(text, source_name);
+    let mut ctx = Ctx::new(text, source_name);
+    read_files(&mut raw, &mut ctx)?;
     validate(raw, &ctx)
+}
+
+/// `agents_file` and `edges_file`: their rows become the `[[agents]]` and
+/// `[[edges]]` entries, remembered in `ctx` with their lines (see
+/// [`csv_files`]).
+fn read_files(raw: &mut RawScenario, ctx: &mut Ctx<'_>) -> Result<(), ScenarioError> {
+    if raw.agents_file.is_some() && !raw.agents.is_empty() {
+        return Err(ctx.err(
+            "agents_file",
+            "give either agents_file or [[agents]] entries, not both",
+        ));
+    }
+    if raw.edges_file.is_some() && !raw.edges.is_empty() {
+        return Err(ctx.err(
+            "edges_file",
+            "give either edges_file or [[edges]] entries, not both",
+        ));
+    }
+    if let Some(f) = raw.agents_file.take() {
+        let (agents, from) = csv_files::agents(&csv_files::resolve(ctx.source_name, &f))?;
+        raw.agents = agents;
+        ctx.agents_from = Some(from);
+    }
+    // The edges file is read while the edges are validated (see `explicit`).
+    ctx.edges_path = raw
+        .edges_file
+        .as_ref()
+        .map(|f| csv_files::resolve(ctx.source_name, f));
+    Ok(())
 }
 
 /// The overrides as (dotted key, TOML value) assignments, in the order
@@ -764,6 +847,12 @@ fn blame_override(mut table: toml::Table, steps: &[(String, toml::Value)]) -> St
 
 /// Every number of a scenario enters here: finite, and at most
 /// [`MAX_MAGNITUDE`] in magnitude.
+/// Whether `finite` accepts `v`.
+#[inline]
+fn in_range(v: f64) -> bool {
+    v.is_finite() && v.abs() <= MAX_MAGNITUDE
+}
+
 fn finite(ctx: &Ctx, field: &str, v: f64) -> Result<f64, ScenarioError> {
     if !v.is_finite() {
         return Err(ctx.err(field, format!("must be a finite number, got {v}")));
@@ -1042,6 +1131,154 @@ fn obstacles_of(
     Ok((sites, radii))
 }
 
+/// `[[formation_changes]]`: each `at` (s, before the run ends), `duration`
+/// (s, ≥ 0), `edges` (pairs of agent ids; every edge when absent), and new
+/// `desired`, `lower`, `upper` (m; a bound not given keeps its value, the
+/// desired distance defaults to the middle of the new bounds). A bound may
+/// move inward at up to u_max / 2 (see [`cordon_core::reshape`]). Sampled
+/// kinematic runs only.
+fn formation_changes(
+    ctx: &Ctx,
+    raw: &RawScenario,
+    formation: Formation,
+    ids: &[String],
+    duration: f64,
+    max_speed: f64,
+) -> Result<(Formation, Option<Reshape>), ScenarioError> {
+    if raw.formation_changes.is_empty() {
+        return Ok((formation, None));
+    }
+    if raw.vehicle.is_some() {
+        return Err(ctx.err(
+            "formation_changes",
+            "applies to kinematic runs only (no [vehicle])",
+        ));
+    }
+    if raw.control.rate.is_none() {
+        return Err(ctx.err(
+            "formation_changes",
+            "formation changes need sampled-data control (control.rate)",
+        ));
+    }
+    let index: std::collections::HashMap<&str, usize> =
+        ids.iter().enumerate().map(|(i, id)| (id.as_str(), i)).collect();
+    let mut edge_of = std::collections::HashMap::new();
+    for (e, edge) in formation.edges().iter().enumerate() {
+        edge_of.insert((edge.a.min(edge.b), edge.a.max(edge.b)), e);
+    }
+    let mut changes = Vec::with_capacity(raw.formation_changes.len());
+    for (i, c) in raw.formation_changes.iter().enumerate() {
+        let f = |k: &str| format!("formation_changes[{i}].{k}");
+        let at = non_negative(ctx, &f("at"), c.at)?;
+        if at >= duration {
+            return Err(ctx.err(
+                f("at"),
+                format!(
+                    "starts at {} s, not before the run ends ({} s)",
+                    num(at),
+                    num(duration)
+                ),
+            ));
+        }
+        let span = non_negative(ctx, &f("duration"), c.duration)?;
+        let mut edges = Vec::new();
+        for (j, pair) in c.edges.iter().flatten().enumerate() {
+            let field = format!("formation_changes[{i}].edges[{j}]");
+            let [a, b] = pair.as_slice() else {
+                return Err(ctx.err(field, format!("must name two agents, got {}", pair.len())));
+            };
+            let find = |id: &String| {
+                index
+                    .get(id.as_str())
+                    .copied()
+                    .ok_or_else(|| ctx.err(field.clone(), format!("no agent with id {id:?}")))
+            };
+            let (ia, ib) = (find(a)?, find(b)?);
+            let Some(&e) = edge_of.get(&(ia.min(ib), ia.max(ib))) else {
+                return Err(ctx.err(field, format!("no edge between {a} and {b}")));
+            };
+            edges.push(e);
+        }
+        if c.edges.as_ref().is_some_and(|e| e.is_empty()) {
+            return Err(ctx.err(f("edges"), "is empty: leave it out to change every edge"));
+        }
+        changes.push(Change {
+            start: at,
+            duration: span,
+            edges,
+            desired: c.desired,
+            lower: c.lower,
+            upper: c.upper,
+        });
+    }
+    let limit = 0.5 * max_speed;
+    let ends: Vec<[usize; 2]> = formation.edges().iter().map(|e| [e.a, e.b]).collect();
+    let name = |e: usize| format!("{}-{}", ids[ends[e][0]], ids[ends[e][1]]);
+    Reshape::new(formation, &changes, limit)
+        .map(|(f, r)| (f, Some(r)))
+        .map_err(|e| match e {
+            ReshapeError::BadTime { change, field, value } => ctx.err(
+                format!(
+                    "formation_changes[{change}].{}",
+                    if field == "start" { "at" } else { field }
+                ),
+                format!("must be a finite number >= 0 (s), got {}", num(value)),
+            ),
+            ReshapeError::Empty { change } => ctx.err(
+                format!("formation_changes[{change}]"),
+                "gives no desired, lower or upper: nothing changes",
+            ),
+            ReshapeError::UnknownEdge { change, edge, .. } => ctx.err(
+                format!("formation_changes[{change}].edges"),
+                format!("edge {edge} does not exist"),
+            ),
+            ReshapeError::Overlap {
+                change,
+                other,
+                edge,
+                until,
+            } => ctx.err(
+                format!("formation_changes[{change}].at"),
+                format!(
+                    "edge {} is still moving under formation_changes[{other}] until {} s",
+                    name(edge),
+                    num(until)
+                ),
+            ),
+            ReshapeError::Bounds { change, edge, source } => ctx.err(
+                format!("formation_changes[{change}]"),
+                format!("the new values of edge {}: {source}", name(edge)),
+            ),
+            ReshapeError::TooFast {
+                change,
+                edge,
+                bound,
+                delta,
+                duration,
+                speed,
+                limit,
+                needed,
+            } => ctx.err(
+                format!("formation_changes[{change}].duration"),
+                format!(
+                    "the {bound} bound of edge {} moves inward at up to {} m/s (1.5 x {} m over {} s), \
+                     more than u_max / 2 = {} m/s; give a duration of at least {} s",
+                    name(edge),
+                    num(round4(speed)),
+                    num(round4(delta)),
+                    num(duration),
+                    num(limit),
+                    num((needed * 1e3 - 1e-6).ceil() / 1e3)
+                ),
+            ),
+        })
+}
+
+/// `x` to four decimals, for messages.
+fn round4(x: f64) -> f64 {
+    (x * 1e4).round() / 1e4
+}
+
 /// How far beyond its keep-out disc an obstacle acts by default (m).
 pub const DEFAULT_OBSTACLE_REACH: f64 = 2.0;
 /// An obstacle's gain K_o by default (1/s).
@@ -1272,7 +1509,7 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
                     "give either [[agents]] and [[edges]] or a [formation] generator, not both",
                 ));
             }
-            if !raw.edges.is_empty() {
+            if !raw.edges.is_empty() || raw.edges_file.is_some() {
                 return Err(ctx.err(
                     "edges",
                     "give either [[agents]] and [[edges]] or a [formation] generator, not both",
@@ -1291,6 +1528,7 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     let formation = Formation::new(standoffs, edges).map_err(|e| formation_error(ctx, &raw, e))?;
 
     let filter = measurement_filter(ctx, &raw, vehicle_on)?;
+    let (formation, reshape) = formation_changes(ctx, &raw, formation, &agent_ids, duration, c.max_speed)?;
     let (obstacles, obstacle_radii) = obstacles_of(ctx, &raw, &initial, &agent_ids)?;
     let virtual_agent = match &raw.virtual_agent {
         None => None,
@@ -1553,6 +1791,7 @@ fn validate(raw: RawScenario, ctx: &Ctx) -> Result<Scenario, ScenarioError> {
     Ok(Scenario {
         obstacles,
         obstacle_radii,
+        reshape,
         virtual_agent,
         filter,
         vehicle,
@@ -1581,7 +1820,8 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
             "at least one [[agents]] entry (or a [formation] generator) is required",
         ));
     }
-    let mut index = std::collections::HashMap::with_capacity(raw.agents.len());
+    let mut index: rustc_hash::FxHashMap<&str, usize> =
+        rustc_hash::FxHashMap::with_capacity_and_hasher(raw.agents.len(), Default::default());
     let mut ids = Vec::with_capacity(raw.agents.len());
     let mut initial = Vec::with_capacity(raw.agents.len());
     let mut standoffs = Vec::with_capacity(raw.agents.len());
@@ -1618,67 +1858,49 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
         }
         ids.push(a.id.clone());
         let vehicle_on = raw.vehicle.is_some();
+        // Valid entries take the fast path: field names are formatted for
+        // errors only (a million agents from a file).
+        let p = &a.position;
         initial.push(
-            plane(
-                ctx,
-                &format!("agents[{i}].position"),
-                a.position.clone(),
-                vehicle_on,
-            )?
-            .0,
+            if (p.len() == 2 || (vehicle_on && p.len() == 3)) && p.iter().all(|&c| in_range(c)) {
+                Vec2::new(p[0], p[1])
+            } else {
+                plane(ctx, &format!("agents[{i}].position"), p.clone(), vehicle_on)?.0
+            },
         );
-        standoffs.push(positive(ctx, &format!("agents[{i}].standoff"), a.standoff)?);
-    }
-    let mut edges = Vec::with_capacity(raw.edges.len());
-    for (i, e) in raw.edges.iter().enumerate() {
-        if e.between.len() != 2 {
-            return Err(ctx.err(
-                format!("edges[{i}].between"),
-                format!("expected 2 agent ids, got {}", e.between.len()),
-            ));
-        }
-        let mut ends = [0usize; 2];
-        for (j, id) in e.between.iter().enumerate() {
-            ends[j] = *index.get(id.as_str()).ok_or_else(|| {
-                ctx.err(
-                    format!("edges[{i}].between"),
-                    format!("names unknown agent \"{id}\""),
-                )
-            })?;
-        }
-        if ends[0] == ends[1] {
-            return Err(ctx.err(
-                format!("edges[{i}].between"),
-                format!("names agent \"{}\" twice", e.between[0]),
-            ));
-        }
-        let f = |name: &str| format!("edges[{i}].{name}");
-        finite(ctx, &f("desired"), e.desired)?;
-        finite(ctx, &f("lower"), e.lower)?;
-        finite(ctx, &f("upper"), e.upper)?;
-        let bounds = EdgeBounds::new(e.desired, e.lower, e.upper).map_err(|b| match b {
-            BoundsError::NonFinite => ctx.err(f("desired"), "must be finite"),
-            BoundsError::LowerNotPositive { lower } => {
-                ctx.err(f("lower"), format!("lower = {} must be > 0", num(lower)))
-            }
-            BoundsError::LowerNotBelowDesired { lower, desired } => ctx.err(
-                f("lower"),
-                format!("lower = {} must be < desired = {}", num(lower), num(desired)),
-            ),
-            BoundsError::DesiredNotBelowUpper { desired, upper } => ctx.err(
-                f("desired"),
-                format!("desired = {} must be < upper = {}", num(desired), num(upper)),
-            ),
-        })?;
-        edges.push(Edge {
-            a: ends[0],
-            b: ends[1],
-            bounds,
+        standoffs.push(if in_range(a.standoff) && a.standoff > 0.0 {
+            a.standoff
+        } else {
+            positive(ctx, &format!("agents[{i}].standoff"), a.standoff)?
         });
     }
-    // Each edge's time-series column `d_A-B` must be unique (ids may hold '-').
-    let mut columns = std::collections::HashMap::with_capacity(edges.len());
-    for (i, e) in edges.iter().enumerate() {
+    let mut edges = Vec::with_capacity(raw.edges.len());
+    match &ctx.edges_path {
+        // Rows from a file go straight into edges, validated as they come.
+        Some(path) => {
+            let from = csv_files::edges_into(path, |i, between, values| {
+                edges.push(edge_entry(ctx, &index, i, between, values)?);
+                Ok(())
+            })?;
+            let _ = ctx.edges_from.set(from);
+        }
+        None => {
+            for (i, e) in raw.edges.iter().enumerate() {
+                let [a, b] = e.between.as_slice() else {
+                    return Err(ctx.err(
+                        format!("edges[{i}].between"),
+                        format!("expected 2 agent ids, got {}", e.between.len()),
+                    ));
+                };
+                edges.push(edge_entry(ctx, &index, i, [a, b], [e.desired, e.lower, e.upper])?);
+            }
+        }
+    }
+    // Each edge's time-series column `d_A-B` must be unique (ids may hold
+    // '-'; without one, distinct pairs give distinct columns).
+    let dashes = ids.iter().any(|id| id.contains('-'));
+    let mut columns = std::collections::HashMap::with_capacity(if dashes { edges.len() } else { 0 });
+    for (i, e) in edges.iter().enumerate().filter(|_| dashes) {
         if let Some(first) = columns.insert(format!("{}-{}", ids[e.a], ids[e.b]), i) {
             return Err(ctx.err(
                 format!("edges[{i}].between"),
@@ -1690,6 +1912,57 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
         }
     }
     Ok((ids, initial, standoffs, edges))
+}
+
+/// Edge `i` between the agents named `between`, with `[desired, lower,
+/// upper]` (m), validated against the agents' `index`.
+fn edge_entry(
+    ctx: &Ctx,
+    index: &rustc_hash::FxHashMap<&str, usize>,
+    i: usize,
+    between: [&str; 2],
+    [desired, lower, upper]: [f64; 3],
+) -> Result<Edge, ScenarioError> {
+    let mut ends = [0usize; 2];
+    for (j, id) in between.iter().enumerate() {
+        ends[j] = *index.get(id).ok_or_else(|| {
+            ctx.err(
+                format!("edges[{i}].between"),
+                format!("names unknown agent \"{id}\""),
+            )
+        })?;
+    }
+    if ends[0] == ends[1] {
+        return Err(ctx.err(
+            format!("edges[{i}].between"),
+            format!("names agent \"{}\" twice", between[0]),
+        ));
+    }
+    let f = |name: &str| format!("edges[{i}].{name}");
+    if !(in_range(desired) && in_range(lower) && in_range(upper)) {
+        finite(ctx, &f("desired"), desired)?;
+        finite(ctx, &f("lower"), lower)?;
+        finite(ctx, &f("upper"), upper)?;
+    }
+    let bounds = EdgeBounds::new(desired, lower, upper).map_err(|b| match b {
+        BoundsError::NonFinite => ctx.err(f("desired"), "must be finite"),
+        BoundsError::LowerNotPositive { lower } => {
+            ctx.err(f("lower"), format!("lower = {} must be > 0", num(lower)))
+        }
+        BoundsError::LowerNotBelowDesired { lower, desired } => ctx.err(
+            f("lower"),
+            format!("lower = {} must be < desired = {}", num(lower), num(desired)),
+        ),
+        BoundsError::DesiredNotBelowUpper { desired, upper } => ctx.err(
+            f("desired"),
+            format!("desired = {} must be < upper = {}", num(desired), num(upper)),
+        ),
+    })?;
+    Ok(Edge {
+        a: ends[0],
+        b: ends[1],
+        bounds,
+    })
 }
 
 /// Peak bytes of a run of `n` listed agents and `edges`, with the

@@ -156,6 +156,11 @@ pub fn tune(args: &TuneArgs) -> Result<(), AppError> {
             "{name}: tune works on kinematic runs; a vehicle run's gains are tuned with cordon vehicle step and the tables"
         )));
     }
+    if sc.reshape.is_some() {
+        return Err(bad(format!(
+            "{name}: tune recommends one set of bounds and its margins; a scenario with [[formation_changes]] has several: tune each phase as a scenario of its own"
+        )));
+    }
     if sc.law != LawKind::Blf {
         return Err(bad(format!(
             "{name}: tune recommends the BLF law's gain; the QLF law has no bounds to keep (use law = \"blf\")"

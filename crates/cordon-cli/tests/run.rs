@@ -1244,3 +1244,212 @@ fn obstacle_is_kept_clear_while_the_formation_keeps_its_bounds() {
         .unwrap()
         .contains(",obstacle_margin,error,wall_seconds"));
 }
+
+/// Table 2's tightening from (0.5, 2.0) to (0.5, 1.3) in one run: the pair
+/// ends about the new desired distance, every instant inside the bounds
+/// then in force, and the outputs carry the bounds as they moved.
+#[test]
+fn a_formation_change_moves_the_bounds_the_run_reports_and_plots() {
+    let dir = scratch("reshape");
+    let out = dir.join("out");
+    let text = run_ok(&["run", "table2-tighten", "--out", out.to_str().unwrap()]);
+    assert!(text.contains("in (0.5, 2) then (0.5, 1.3)"), "{text}");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["bounds_violated"], false);
+    let c = &s["formation_changes"][0];
+    assert_eq!(c["at"].as_f64(), Some(100.0));
+    assert_eq!(c["duration"].as_f64(), Some(10.0));
+    assert!(c["edges"].is_null(), "every edge: {c}");
+    let e = &s["edges"][0];
+    assert_eq!(e["upper"].as_f64(), Some(2.0), "the bounds at the start");
+    assert_eq!(e["bounds_at_end"]["upper"].as_f64(), Some(1.3));
+    assert_eq!(e["bounds_at_end"]["desired"].as_f64(), Some(0.9));
+    let fin = e["final"].as_f64().unwrap();
+    assert!((fin - 0.9).abs() < 0.05, "final distance {fin}");
+    assert!(e["min_margin"].as_f64().unwrap() > 0.0);
+    // The timeseries margin is against the bounds in force at each row:
+    // min(d − 0.5, 1.3 − d) at the end, min(d − 0.5, 2 − d) before 100 s.
+    let mut rd = csv::Reader::from_path(out.join("timeseries.csv")).unwrap();
+    let h = rd.headers().unwrap().clone();
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let (t, d, m) = (col("t"), col("d_A1-A2"), col("margin_A1-A2"));
+    let rows: Vec<[f64; 3]> = rd
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            [
+                r[t].parse().unwrap(),
+                r[d].parse().unwrap(),
+                r[m].parse().unwrap(),
+            ]
+        })
+        .collect();
+    let upper_at = |t: f64| {
+        let x: f64 = ((t - 100.0) / 10.0).clamp(0.0, 1.0);
+        2.0 + (1.3 - 2.0) * x * x * (3.0 - 2.0 * x)
+    };
+    for &[t, d, m] in rows.iter().step_by(97) {
+        let expect = (d - 0.5).min(upper_at(t) - d);
+        assert!(
+            (m - expect).abs() < 1e-9,
+            "at {t} s: margin {m}, expected {expect}"
+        );
+    }
+    assert!(is_png(&out.join("distances.png")));
+    let o = cordon().args(["check", "table2-tighten"]).output().unwrap();
+    let check = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        check.contains("formation change at 100 s over 10 s: every edge to lower 0.5, upper 1.3"),
+        "{check}"
+    );
+    // A scenario with changes is not tuned as one.
+    let o = cordon()
+        .args(["tune", "table2-tighten", "--runs", "1"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("[[formation_changes]]"));
+}
+
+/// A ring of `n` agents written as CSV files and as `[[agents]]` and
+/// `[[edges]]`: the scenario head, the agents CSV, the edges CSV and the
+/// same entries in TOML.
+fn ring_files(n: usize) -> (String, String, String, String) {
+    let head = "name = \"csv-ring\"\nduration = 2.0\n\n[control]\ntarget_gain = 0.03\nformation_gain = 0.01\nmax_speed = 1.0\nrate = 50.0\n\n[target]\nmotion = \"stationary\"\nposition = [0.0, 0.0]\n";
+    let radius = 20.0;
+    let chord = 2.0 * radius * (std::f64::consts::PI / n as f64).sin();
+    let (mut agents, mut edges, mut toml) = (
+        String::from("id,x,y,standoff\n"),
+        String::from("a,b,desired,lower,upper\n"),
+        String::new(),
+    );
+    for k in 0..n {
+        let a = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
+        let (x, y) = (1.01 * radius * a.cos(), 1.01 * radius * a.sin());
+        agents.push_str(&format!("A{k},{x},{y},{radius}\n"));
+        toml.push_str(&format!(
+            "[[agents]]\nid = \"A{k}\"\nposition = [{x:?}, {y:?}]\nstandoff = {radius:?}\n"
+        ));
+    }
+    for k in 0..n {
+        let (lo, hi) = (0.8 * chord, 1.2 * chord);
+        edges.push_str(&format!("A{k},A{},{chord},{lo},{hi}\n", (k + 1) % n));
+        toml.push_str(&format!(
+            "[[edges]]\nbetween = [\"A{k}\", \"A{}\"]\ndesired = {chord:?}\nlower = {lo:?}\nupper = {hi:?}\n",
+            (k + 1) % n
+        ));
+    }
+    (head.to_string(), agents, edges, toml)
+}
+
+/// Agents and edges from CSV files run as the same entries in TOML do, bit
+/// for bit, and a bad row is refused naming the file, its line and what is
+/// wrong, with the messages `[[agents]]` and `[[edges]]` get.
+#[test]
+fn agents_and_edges_from_csv_files_run_as_the_same_entries_in_toml() {
+    let dir = scratch("csv-files");
+    std::fs::create_dir_all(&dir).unwrap();
+    let (head, agents, edges, toml) = ring_files(40);
+    std::fs::write(dir.join("agents.csv"), &agents).unwrap();
+    std::fs::write(dir.join("edges.csv"), &edges).unwrap();
+    let csv_scenario = dir.join("csv.toml");
+    std::fs::write(
+        &csv_scenario,
+        format!("agents_file = \"agents.csv\"\nedges_file = \"edges.csv\"\n{head}"),
+    )
+    .unwrap();
+    let toml_scenario = dir.join("toml.toml");
+    std::fs::write(&toml_scenario, format!("{head}{toml}")).unwrap();
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    // From another directory: the files are found beside the scenario.
+    let o = cordon()
+        .current_dir(std::env::temp_dir())
+        .args([
+            "run",
+            csv_scenario.to_str().unwrap(),
+            "--out",
+            a.to_str().unwrap(),
+            "-q",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    run_ok(&[
+        "run",
+        toml_scenario.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+        "-q",
+    ]);
+    let (sa, sb) = (json(&a.join("summary.json")), json(&b.join("summary.json")));
+    assert_eq!(sa["edges"], sb["edges"]);
+    assert_eq!(sa["agents"], sb["agents"]);
+    assert_eq!(sa["edges"].as_array().unwrap().len(), 40);
+
+    let refuse = |agents: &str, edges: &str, needles: &[&str]| {
+        std::fs::write(dir.join("agents.csv"), agents).unwrap();
+        std::fs::write(dir.join("edges.csv"), edges).unwrap();
+        let o = cordon()
+            .args(["check", csv_scenario.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        for n in needles {
+            assert!(err.contains(n), "stderr lacks {n:?}: {err}");
+        }
+    };
+    // Line 4 holds agent A2 (the header is line 1).
+    refuse(
+        &agents.replacen("A2,", "A1,", 1),
+        &edges,
+        &["agents.csv:4", "agents[2].id", "\"A1\""],
+    );
+    refuse(
+        &agents.replacen(&format!(",{}\n", 20.0), ",-1\n", 1),
+        &edges,
+        &["agents.csv:2", "agents[0].standoff"],
+    );
+    refuse(
+        &agents,
+        &edges.replacen("A3,A4,", "A3,A99,", 1),
+        &["edges.csv:5", "edges[3]", "A99"],
+    );
+    refuse(
+        &agents,
+        &edges.replacen("A0,A1,", "A0,A1,abc,", 1),
+        &["edges.csv:2", "fields"],
+    );
+    let mut bad = edges.lines().map(String::from).collect::<Vec<_>>();
+    bad[3] = "A2,A3,x,0.1,0.2".into();
+    refuse(
+        &agents,
+        &(bad.join("\n") + "\n"),
+        &["edges.csv:4", "column desired", "\"x\" is not a number"],
+    );
+    refuse(
+        &agents.replacen("standoff", "radius", 1),
+        &edges,
+        &["agents.csv:1", "unknown column \"radius\""],
+    );
+    refuse(&agents, &edges.replacen(",upper", "", 1), &["edges.csv:1"]);
+    std::fs::remove_file(dir.join("edges.csv")).unwrap();
+    let o = cordon()
+        .args(["check", csv_scenario.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("edges_file"));
+    // Not both a file and entries.
+    std::fs::write(dir.join("edges.csv"), &edges).unwrap();
+    std::fs::write(dir.join("agents.csv"), &agents).unwrap();
+    let both = dir.join("both.toml");
+    std::fs::write(
+        &both,
+        format!("agents_file = \"agents.csv\"\nedges_file = \"edges.csv\"\n{head}{toml}"),
+    )
+    .unwrap();
+    let o = cordon().args(["check", both.to_str().unwrap()]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("agents_file"));
+}

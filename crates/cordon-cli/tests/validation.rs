@@ -605,3 +605,67 @@ fn obstacle_keys_are_checked() {
         &["obstacles", "control.rate"],
     );
 }
+
+#[test]
+fn formation_change_keys_are_checked() {
+    let with = |c: &str| format!("{STRAIGHT}\n[[formation_changes]]\n{c}");
+    // The upper bound 2.2 -> 1.4 over 0.5 s: 2.4 m/s against u_max / 2 = 1.5.
+    let e = rejects(
+        "change-too-fast",
+        &with("at = 10.0\nduration = 0.5\nedges = [[\"A1\", \"A2\"]]\nlower = 1.0\nupper = 1.4\n"),
+        &[
+            "formation_changes[0].duration",
+            "upper bound of edge A1-A2",
+            "at least 0.8 s",
+        ],
+    );
+    assert!(e.contains("u_max / 2 = 1.5 m/s"), "{e}");
+    rejects(
+        "change-unknown-agent",
+        &with("at = 10.0\nduration = 5.0\nedges = [[\"A1\", \"A9\"]]\nupper = 2.4\n"),
+        &["formation_changes[0].edges[0]", "no agent with id \"A9\""],
+    );
+    rejects(
+        "change-after-the-end",
+        &with("at = 100.0\nduration = 5.0\nupper = 2.4\n"),
+        &["formation_changes[0].at", "not before the run ends (100 s)"],
+    );
+    rejects(
+        "change-bad-bounds",
+        &with("at = 10.0\nduration = 5.0\nedges = [[\"A2\", \"A1\"]]\ndesired = 2.5\n"),
+        &[
+            "formation_changes[0]",
+            "edge A1-A2",
+            "desired = 2.5 must be < upper = 2.2",
+        ],
+    );
+    rejects(
+        "change-nothing",
+        &with("at = 10.0\nduration = 5.0\n"),
+        &["formation_changes[0]", "nothing changes"],
+    );
+    rejects(
+        "change-empty-edges",
+        &with("at = 10.0\nduration = 5.0\nedges = []\nupper = 2.4\n"),
+        &["formation_changes[0].edges", "leave it out"],
+    );
+    rejects(
+        "change-overlap",
+        &format!(
+            "{}[[formation_changes]]\nat = 12.0\nduration = 5.0\nedges = [[\"A1\", \"A2\"]]\nupper = 2.3\n",
+            with("at = 10.0\nduration = 5.0\nupper = 2.4\n")
+        ),
+        &[
+            "formation_changes[1].at",
+            "edge A1-A2 is still moving under formation_changes[0] until 15 s",
+        ],
+    );
+    rejects(
+        "change-continuous",
+        &format!(
+            "{}\n[[formation_changes]]\nat = 10.0\nduration = 5.0\nupper = 2.4\n",
+            replace("rate = 100.0\n", "")
+        ),
+        &["formation_changes", "control.rate"],
+    );
+}

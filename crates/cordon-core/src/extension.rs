@@ -248,7 +248,7 @@ impl<const D: usize, L: Law<D>> Law<D> for Extended<L> {
         let term = self.form.term;
         let mut f = Vector::<D>::zeros();
         for n in obs.neighbours {
-            let c = term.constants(n.bounds);
+            let c = term.constants(&n.bounds);
             f += n.offset * term.scale(n.offset.norm_squared(), &c);
         }
         let x = obs.to_target;
@@ -356,7 +356,7 @@ mod tests {
         }
     }
 
-    fn obs<'a>(to_target: Vec2, nb: &'a [NeighbourObservation<'a, 2>]) -> Observation<'a, 2> {
+    fn obs<'a>(to_target: Vec2, nb: &'a [NeighbourObservation<2>]) -> Observation<'a, 2> {
         Observation {
             to_target,
             target_velocity: Vec2::new(0.1, 0.0),
@@ -371,7 +371,7 @@ mod tests {
         let b = EdgeBounds::new(2.0, 1.8, 2.2).unwrap();
         let nb = [NeighbourObservation {
             offset: Vec2::new(0.3, 1.85),
-            bounds: &b,
+            bounds: b,
         }];
         let law = Blf::new(0.03, 0.01);
         let s = Extended::new::<2>(law, GainSchedule::identity(3.0)).unwrap();

@@ -351,6 +351,29 @@ impl Formation {
         &self.bound_table
     }
 
+    /// The same formation with its bound table regrouped: edge `e` reads
+    /// entry `group[e]`, and edges of one group must have had the same
+    /// bounds (see [`crate::reshape`]). O(E).
+    pub(crate) fn with_bound_groups(mut self, group: &[u32]) -> Self {
+        let n = group.iter().map(|&g| g as usize + 1).max().unwrap_or(0);
+        let mut table = vec![
+            EdgeBounds {
+                desired: f64::NAN,
+                lower: f64::NAN,
+                upper: f64::NAN
+            };
+            n
+        ];
+        for (e, &g) in group.iter().enumerate() {
+            debug_assert!(table[g as usize].desired.is_nan() || table[g as usize] == self.edges[e].bounds);
+            table[g as usize] = self.edges[e].bounds;
+        }
+        self.half_bound = self.half_edges.iter().map(|h| group[h.edge as usize]).collect();
+        self.edge_bound = group.to_vec();
+        self.bound_table = table;
+        self
+    }
+
     /// Index into [`Self::bound_table`] of every edge.
     #[inline]
     pub fn edge_bound_ids(&self) -> &[u32] {

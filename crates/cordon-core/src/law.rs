@@ -18,12 +18,12 @@ use crate::obstacle::ObstacleObservation;
 
 /// What agent k measured about one neighbour j.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct NeighbourObservation<'a, const D: usize> {
+pub struct NeighbourObservation<const D: usize> {
     /// Measured `x_k - x_j` (m): from the neighbour to this agent.
     pub offset: Vector<D>,
     /// The edge's desired distance and bounds (m), from the agent's
     /// configuration.
-    pub bounds: &'a EdgeBounds,
+    pub bounds: EdgeBounds,
 }
 
 /// Everything agent k knows when it decides.
@@ -36,7 +36,7 @@ pub struct Observation<'a, const D: usize> {
     /// This agent's standoff radius R_k (m).
     pub standoff: f64,
     /// One entry per graph neighbour.
-    pub neighbours: &'a [NeighbourObservation<'a, D>],
+    pub neighbours: &'a [NeighbourObservation<D>],
     /// One entry per static obstacle ([`crate::obstacle`]); empty without.
     pub obstacles: &'a [ObstacleObservation<'a, D>],
 }
@@ -70,7 +70,7 @@ fn descend<const D: usize>(
     obs: &Observation<'_, D>,
     target_gain: f64,
     formation_gain: f64,
-    edge: impl Fn(&NeighbourObservation<'_, D>) -> Vector<D>,
+    edge: impl Fn(&NeighbourObservation<D>) -> Vector<D>,
 ) -> Vector<D> {
     let mut f = Vector::<D>::zeros();
     for n in obs.neighbours {
@@ -306,7 +306,7 @@ impl Blf {
     /// use cordon_core::Vec2;
     ///
     /// let bounds = EdgeBounds::new(2.0, 1.8, 2.2).unwrap();
-    /// let neighbours = [NeighbourObservation { offset: Vec2::new(0.0, 1.9), bounds: &bounds }];
+    /// let neighbours = [NeighbourObservation { offset: Vec2::new(0.0, 1.9), bounds }];
     /// let obs = Observation {
     ///     to_target: Vec2::new(3.0, 0.0), // from the target to this agent (m)
     ///     target_velocity: Vec2::zeros(),
@@ -338,7 +338,7 @@ impl<const D: usize> Law<D> for Blf {
     #[inline]
     fn command(&self, obs: &Observation<'_, D>) -> Vector<D> {
         descend(obs, self.target_gain, self.formation_gain, |n| {
-            self.edge_gradient(&n.offset, n.bounds)
+            self.edge_gradient(&n.offset, &n.bounds)
         })
     }
 
@@ -383,7 +383,7 @@ impl<const D: usize> Law<D> for Qlf {
     #[inline]
     fn command(&self, obs: &Observation<'_, D>) -> Vector<D> {
         descend(obs, self.target_gain, self.formation_gain, |n| {
-            quadratic_gradient(&n.offset, n.bounds)
+            quadratic_gradient(&n.offset, &n.bounds)
         })
     }
 
@@ -433,7 +433,7 @@ mod tests {
         let b = bounds();
         let nb = [NeighbourObservation {
             offset: Vec2::new(0.0, 2.0),
-            bounds: &b,
+            bounds: b,
         }];
         let obs = Observation {
             to_target: Vec2::new(2.0, 0.0),

@@ -77,6 +77,7 @@ pub mod lyapunov;
 pub mod metrics;
 pub mod obstacle;
 pub mod proximity;
+pub mod reshape;
 pub mod safe;
 pub mod sensing;
 pub mod sim;

@@ -225,6 +225,9 @@ pub struct Metrics {
     last_lyapunov: Option<f64>,
     last_t: Option<f64>,
     instants: usize,
+    /// With moving bounds ([`Self::track_bounds`]): each edge's least
+    /// margin against the bounds in force at each instant (m).
+    moving_margins: Option<Vec<f64>>,
 }
 
 /// What the edge pass reads at one instant.
@@ -482,6 +485,36 @@ impl Metrics {
             last_lyapunov: None,
             last_t: None,
             instants: 0,
+            moving_margins: None,
+        }
+    }
+
+    /// The bounds in force at the next observed instant `t` (s) are those
+    /// of `reshape` ([`crate::reshape`]), whose bound table is the
+    /// formation's: from the first call on, each edge's margin is taken
+    /// at every instant against the bounds of that instant, and
+    /// [`EdgeStats::min_margin`], [`EdgeStats::violated`],
+    /// [`Self::min_margin`] and [`Self::bounds_violated`] report those
+    /// margins (a root per edge per instant). O(entries + E).
+    pub fn track_bounds(&mut self, reshape: &crate::reshape::Reshape, t: f64) {
+        reshape.bounds_at(t, &mut self.bound_table);
+        for (b2, b) in self.bound2.iter_mut().zip(&self.bound_table) {
+            *b2 = [b.lower * b.lower, b.upper * b.upper];
+        }
+        if self.moving_margins.is_none() {
+            self.moving_margins = Some(vec![f64::INFINITY; self.edges.len()]);
+        }
+    }
+
+    /// Each edge's margin at this instant against the bounds in force, into
+    /// its running minimum (moving bounds only).
+    fn moving_margin_pass<const D: usize>(&mut self, ends: &[[u32; 2]], positions: &[Vector<D>]) {
+        let Some(margins) = self.moving_margins.as_mut() else {
+            return;
+        };
+        for ((m, &[i, j]), &b) in margins.iter_mut().zip(ends).zip(&self.bound_ids) {
+            let d = (positions[i as usize] - positions[j as usize]).norm();
+            *m = m.min(self.bound_table[b as usize].margin_at(d));
         }
     }
 
@@ -494,6 +527,7 @@ impl Metrics {
     pub fn observe<const D: usize>(&mut self, formation: &Formation, frame: &Frame<'_, D>) {
         let t = frame.t;
         let ends = formation.endpoints();
+        self.moving_margin_pass(ends, frame.positions);
         let parallel = self.edges.len() >= PARALLEL_MIN || self.max_command2.len() >= PARALLEL_MIN;
         let positions = frame.positions;
         let applied = frame.applied;
@@ -676,16 +710,25 @@ impl Metrics {
             .zip(&self.outside)
             .zip(self.bound_ids.iter().map(|&i| &self.bound_table[i as usize]))
             .zip(&self.final_distance)
-            .map(|(((a, o), b), &f)| {
+            .enumerate()
+            .map(|(e, (((a, o), b), &f))| {
                 let (min, max) = (a.min2.sqrt(), a.max2.sqrt());
+                let first_violation = (!o.first.is_nan()).then_some(o.first);
+                let (min_margin, violated) = match &self.moving_margins {
+                    Some(m) => (m[e], m[e] <= 0.0 || first_violation.is_some()),
+                    None => (
+                        (min - b.lower).min(b.upper - max),
+                        min <= b.lower || max >= b.upper,
+                    ),
+                };
                 EdgeStats {
                     min,
                     max,
                     final_distance: f,
                     time_outside: o.time,
-                    first_violation: (!o.first.is_nan()).then_some(o.first),
-                    min_margin: (min - b.lower).min(b.upper - max),
-                    violated: min <= b.lower || max >= b.upper,
+                    first_violation,
+                    min_margin,
+                    violated,
                 }
             })
             .collect()
@@ -704,6 +747,9 @@ impl Metrics {
 
     /// Whether any edge reached or crossed a bound.
     pub fn bounds_violated(&self) -> bool {
+        if let Some(m) = &self.moving_margins {
+            return m.iter().any(|&m| m <= 0.0) || self.outside.iter().any(|o| !o.first.is_nan());
+        }
         self.edges.iter().zip(&self.bound_ids).any(|(a, &i)| {
             let b = &self.bound_table[i as usize];
             a.min2.sqrt() <= b.lower || a.max2.sqrt() >= b.upper
@@ -787,6 +833,9 @@ impl Metrics {
 
     /// Smallest signed margin to a bound over all edges (m); `None` without edges.
     pub fn min_margin(&self) -> Option<f64> {
+        if let Some(m) = &self.moving_margins {
+            return m.iter().copied().reduce(f64::min);
+        }
         self.edges
             .iter()
             .zip(self.bound_ids.iter().map(|&i| &self.bound_table[i as usize]))

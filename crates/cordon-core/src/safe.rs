@@ -254,7 +254,7 @@ impl<L> Safe<L> {
     pub fn filter(&self, obs: &Observation<'_, 2>, u0: Vec2) -> Vec2 {
         let n = obs.neighbours.len();
         let (vt, rho) = (obs.target_velocity, self.rho(&obs.target_velocity));
-        let of = |nb: &NeighbourObservation<'_, 2>| {
+        let of = |nb: &NeighbourObservation<2>| {
             self.constraints(&nb.offset, nb.bounds.lower, nb.bounds.upper, &vt, rho)
         };
         let meets = |[hi, lo]: [Constraint; 2]| hi.g.dot(&u0) <= hi.c && lo.g.dot(&u0) <= lo.c;
@@ -421,7 +421,7 @@ mod tests {
         )
     }
 
-    fn obs<'a>(to_target: Vec2, neighbours: &'a [NeighbourObservation<'a, 2>]) -> Observation<'a, 2> {
+    fn obs<'a>(to_target: Vec2, neighbours: &'a [NeighbourObservation<2>]) -> Observation<'a, 2> {
         Observation {
             to_target,
             target_velocity: Vec2::zeros(),
@@ -437,7 +437,7 @@ mod tests {
         let b = EdgeBounds::new(2.0, 1.8, 2.2).unwrap();
         let nb = [NeighbourObservation {
             offset: Vec2::new(0.0, 2.0),
-            bounds: &b,
+            bounds: b,
         }];
         let o = obs(Vec2::new(2.5, 0.0), &nb);
         let plain = saturate(Law::<2>::command(&s.inner, &o), 3.0);
@@ -452,7 +452,7 @@ mod tests {
         // toward it at 2 m/s and sideways at 1 m/s.
         let nb = [NeighbourObservation {
             offset: Vec2::new(0.0, 1.81),
-            bounds: &b,
+            bounds: b,
         }];
         let o = obs(Vec2::new(2.0, 0.0), &nb);
         let u = s.filter(&o, Vec2::new(1.0, -2.0));
@@ -469,11 +469,11 @@ mod tests {
         let nb = [
             NeighbourObservation {
                 offset: Vec2::new(-1.8, 0.0),
-                bounds: &b,
+                bounds: b,
             },
             NeighbourObservation {
                 offset: Vec2::new(0.0, -1.8),
-                bounds: &b,
+                bounds: b,
             },
         ];
         let o = obs(Vec2::new(2.0, 0.0), &nb);
@@ -505,11 +505,11 @@ mod tests {
         let d = off.norm();
         let nk = [NeighbourObservation {
             offset: off * ((d + ek) / d),
-            bounds: &b,
+            bounds: b,
         }];
         let nj = [NeighbourObservation {
             offset: -off * ((d + ej) / d),
-            bounds: &b,
+            bounds: b,
         }];
         let seen = |n, v| Observation {
             target_velocity: v,

@@ -49,7 +49,7 @@ use thiserror::Error;
 use crate::dynamics::{AgentDynamics, SingleIntegrator};
 use crate::edge_once::{edge_terms, EdgeObserver, EdgeOnce, PairwiseTable, TILE};
 use crate::filter::{MeasurementFilter, TargetTrack, Track};
-use crate::formation::Formation;
+use crate::formation::{EdgeBounds, Formation};
 use crate::geometry::Vector;
 use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
 use crate::law::{combine, Law, NeighbourObservation, Observation};
@@ -57,6 +57,7 @@ use crate::lyapunov::Lyapunov;
 use crate::metrics::{triangle_pass, Frame, Measured, Metrics, Passes};
 use crate::obstacle::{ObstacleObservation, ObstacleSite};
 use crate::proximity::Nearest;
+use crate::reshape::Reshape;
 use crate::sensing::{MeasurementModel, Perfect};
 use crate::target::TargetMotion;
 
@@ -257,7 +258,7 @@ impl<const D: usize> Report<D> {
 }
 
 /// Placeholder bounds of unused scratch slots (never read by a law).
-static BLANK_BOUNDS: crate::formation::EdgeBounds = crate::formation::EdgeBounds {
+const BLANK_BOUNDS: crate::formation::EdgeBounds = crate::formation::EdgeBounds {
     desired: 1.0,
     lower: 0.5,
     upper: 2.0,
@@ -284,7 +285,7 @@ pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentD
     commands: Vec<Vector<D>>,
     streams: Vec<M::Stream>,
     /// One scratch list per chunk of agents, each as long as the largest degree.
-    scratch: Vec<Vec<NeighbourObservation<'a, D>>>,
+    scratch: Vec<Vec<NeighbourObservation<D>>>,
     edge_distances: Vec<f64>,
     target_distances: Vec<f64>,
     /// Measured distances at recorded instants (to the target, per agent;
@@ -312,6 +313,17 @@ pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentD
     obstacles: &'a [ObstacleSite<D>],
     /// One obstacle-observation list per chunk of agents.
     obstacle_scratch: Vec<Vec<ObstacleObservation<'a, D>>>,
+    /// Formation changes on the fly, if any.
+    reshape: Option<LiveBounds<'a>>,
+}
+
+/// A schedule of formation changes and the bounds the agents steer by now.
+struct LiveBounds<'a> {
+    schedule: &'a Reshape,
+    /// The bound table at the last decide's time plus `lead` (m).
+    table: Vec<EdgeBounds>,
+    /// How far ahead of a decide the agents take the bounds (s).
+    lead: f64,
 }
 
 /// The measurement filter's state: a target track per agent and a track
@@ -363,24 +375,22 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
     xt: Vector<D>,
     vt: Vector<D>,
     stream: &mut M::Stream,
-    scratch: &mut [NeighbourObservation<'a, D>],
+    scratch: &mut [NeighbourObservation<D>],
     filter: Option<(AgentFilter<'_, D>, Vector<D>)>,
     obstacles: &'a [ObstacleSite<D>],
     obstacle_scratch: &mut [ObstacleObservation<'a, D>],
+    table: &[EdgeBounds],
 ) -> Vector<D> {
     let p = positions[k];
     let mut to_target = sensing.relative(stream, p - xt);
     let mut target_velocity = sensing.target_velocity(stream, vt);
     let nbrs = formation.neighbour_ids(k);
     let bound_ids = formation.neighbour_bound_ids(k);
-    let table = formation.bound_table();
     // All measurements first, then the law: its divisions do not wait on
-    // the random draws.
-    for ((slot, &j), &b) in scratch.iter_mut().zip(nbrs).zip(bound_ids) {
-        *slot = NeighbourObservation {
-            offset: sensing.relative(stream, p - positions[j as usize]),
-            bounds: &table[b as usize],
-        };
+    // the random draws. (The pairwise path reads the bounds' constants,
+    // the others the bounds, filled in below.)
+    for (slot, &j) in scratch.iter_mut().zip(nbrs) {
+        slot.offset = sensing.relative(stream, p - positions[j as usize]);
     }
     for (slot, site) in obstacle_scratch.iter_mut().zip(obstacles) {
         *slot = ObstacleObservation {
@@ -410,6 +420,9 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
             pw.form.target_gain,
             pw.form.formation_gain,
         ));
+    }
+    for (slot, &b) in scratch.iter_mut().zip(bound_ids) {
+        slot.bounds = table[b as usize];
     }
     let obs = Observation {
         to_target,
@@ -445,7 +458,7 @@ where
             .unwrap_or(0);
         let blank = NeighbourObservation {
             offset: Vector::zeros(),
-            bounds: &BLANK_BOUNDS,
+            bounds: BLANK_BOUNDS,
         };
         let pairwise = sys
             .law
@@ -478,8 +491,47 @@ where
             last_decide: None,
             obstacles: &[],
             obstacle_scratch: vec![Vec::new(); n.div_ceil(CHUNK).max(1)],
+            reshape: None,
             sys,
         })
+    }
+
+    /// Formation changes on the fly ([`crate::reshape`]): from the next
+    /// decide on, every agent steers by the bounds `reshape` gives at the
+    /// decide's time plus `lead` (s; the control period for sampled
+    /// control, see the module docs there), and a sampled run's metrics
+    /// check every instant against the bounds in force then. The
+    /// formation must be the one [`Reshape::new`] returned. A run with
+    /// changes takes the per-agent path, and does not evaluate W (its
+    /// level sets move with the bounds).
+    pub fn set_reshape(&mut self, reshape: &'a Reshape, lead: f64) {
+        let table = self.sys.formation.bound_table().to_vec();
+        assert_eq!(
+            table.len(),
+            reshape.len(),
+            "the formation is not the one the schedule was built for"
+        );
+        // W's level sets move with the bounds: it is not evaluated.
+        self.lyapunov = None;
+        self.reshape = Some(LiveBounds {
+            schedule: reshape,
+            table,
+            lead,
+        });
+    }
+
+    /// Brings the bounds the agents steer by to decide time `t` (s), and
+    /// a pairwise law's constants with them.
+    fn move_bounds(&mut self, t: f64) {
+        let Some(live) = self.reshape.as_mut() else {
+            return;
+        };
+        live.schedule.bounds_at(t + live.lead, &mut live.table);
+        if let Some(pw) = self.pairwise.as_mut() {
+            for (c, b) in pw.constants.iter_mut().zip(&live.table) {
+                *c = pw.form.term.constants(b);
+            }
+        }
     }
 
     /// Turns measurement filtering ([`crate::filter`]) on with `filter`,
@@ -563,7 +615,11 @@ where
 
     /// Whether commands come from the edge-once path (see [`crate::edge_once`]).
     pub fn edge_once(&self) -> bool {
-        self.use_edge_once && self.edge_once.is_some() && self.filter.is_none() && self.obstacles.is_empty()
+        self.use_edge_once
+            && self.edge_once.is_some()
+            && self.filter.is_none()
+            && self.obstacles.is_empty()
+            && self.reshape.is_none()
     }
 
     /// True agent positions (m).
@@ -582,7 +638,7 @@ where
             + self
                 .scratch
                 .iter()
-                .map(|s| s.len() * size_of::<NeighbourObservation<'_, D>>())
+                .map(|s| s.len() * size_of::<NeighbourObservation<D>>())
                 .sum::<usize>()
             + self.edge_once.as_ref().map_or(0, |e| e.memory_bytes())
             + self.pairwise.as_ref().map_or(0, |p| p.memory_bytes())
@@ -631,19 +687,21 @@ where
         if self.edge_once() {
             return self.decide_edge_once(xt, vt, accumulate);
         }
+        self.move_bounds(t);
         let sys = self.sys;
         let positions = &self.positions;
         let pairwise = self.pairwise.as_ref();
+        let table = self
+            .reshape
+            .as_ref()
+            .map_or(sys.formation.bound_table(), |r| &r.table[..]);
         let offsets = sys.formation.offsets();
         let obstacles = self.obstacles;
         let chunk =
             |c: usize,
              cmds: &mut [Vector<D>],
              streams: &mut [M::Stream],
-             (scratch, oscratch): (
-                &mut [NeighbourObservation<'a, D>],
-                &mut [ObstacleObservation<'a, D>],
-            ),
+             (scratch, oscratch): (&mut [NeighbourObservation<D>], &mut [ObstacleObservation<'a, D>]),
              chatter: &mut [f64],
              filter: Option<(&MeasurementFilter, &mut [TargetTrack<D>], &mut [Track<D>])>| {
                 let k0 = c * CHUNK;
@@ -679,6 +737,7 @@ where
                         af,
                         obstacles,
                         oscratch,
+                        table,
                     );
                     if accumulate {
                         chatter[i] += (*u - old).norm_squared();
@@ -1005,6 +1064,9 @@ where
                     neighbour_distances: &self.measured_neighbours,
                 }),
             };
+            if let Some(live) = &self.reshape {
+                metrics.track_bounds(live.schedule, t);
+            }
             match fused_result {
                 Some(passes) => metrics.conclude(self.sys.formation, &frame, passes),
                 None => metrics.observe(self.sys.formation, &frame),
@@ -1300,7 +1362,7 @@ pub struct ClosedLoop<'a, const D: usize, T, L> {
     law: &'a L,
     dynamics: SingleIntegrator,
     positions: Vec<Vector<D>>,
-    scratch: Vec<NeighbourObservation<'a, D>>,
+    scratch: Vec<NeighbourObservation<D>>,
     pairwise: Option<PairwiseTable>,
     barrier: bool,
 }
@@ -1312,7 +1374,7 @@ impl<'a, const D: usize, T: TargetMotion<D>, L: Law<D>> ClosedLoop<'a, D, T, L> 
         let max_degree = (0..n).map(|k| formation.neighbours(k).len()).max().unwrap_or(0);
         let nb = NeighbourObservation {
             offset: Vector::zeros(),
-            bounds: &BLANK_BOUNDS,
+            bounds: BLANK_BOUNDS,
         };
         Self {
             formation,
@@ -1376,6 +1438,7 @@ impl<const D: usize, T: TargetMotion<D>, L: Law<D>> OdeSystem for ClosedLoop<'_,
                 None,
                 &[],
                 &mut [],
+                self.formation.bound_table(),
             );
             dy[k * D..(k + 1) * D].copy_from_slice(u.as_slice());
         }

@@ -116,13 +116,13 @@ fn law_command<L: Law<2>, M: MeasurementModel<2>>(
     let to_target = sensing.relative(&mut stream, x[k] - xt);
     let target_velocity = sensing.target_velocity(&mut stream, vt);
     let table = f.bound_table();
-    let neighbours: Vec<NeighbourObservation<'_, 2>> = f
+    let neighbours: Vec<NeighbourObservation<2>> = f
         .neighbour_ids(k)
         .iter()
         .zip(f.neighbour_bound_ids(k))
         .map(|(&j, &b)| NeighbourObservation {
             offset: sensing.relative(&mut stream, x[k] - x[j as usize]),
-            bounds: &table[b as usize],
+            bounds: table[b as usize],
         })
         .collect();
     let obs = Observation {

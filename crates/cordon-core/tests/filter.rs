@@ -4,32 +4,21 @@
 
 mod common;
 
-use common::{paper_formation, paper_initial, report_bits};
+use common::{paper_circle_target, paper_formation, paper_initial, paper_noise, report_bits};
 use cordon_core::dynamics::SingleIntegrator;
 use cordon_core::filter::MeasurementFilter;
 use cordon_core::formation::{Edge, EdgeBounds, Formation};
 use cordon_core::law::Blf;
 use cordon_core::sensing::GaussianNoise;
 use cordon_core::sim::{NoRecorder, Report, Simulator, System};
-use cordon_core::target::{Direction, Target};
+use cordon_core::target::Target;
 use cordon_core::Vec2;
 
 /// The paper's three agents (section 3), its circular target and its noise.
 fn paper_circle(seed: u64, filter: Option<MeasurementFilter>, duration: f64) -> Report<2> {
     let f = paper_formation();
-    let target = Target::Circle {
-        center: Vec2::new(6.0, 9.0),
-        radius: 5.0,
-        speed: 1.0,
-        phase: -std::f64::consts::FRAC_PI_2,
-        direction: Direction::Ccw,
-    };
-    let noise = GaussianNoise {
-        seed,
-        distance: 0.02,
-        bearing: 0.0,
-        target_velocity: 0.02,
-    };
+    let target = paper_circle_target();
+    let noise = paper_noise(seed);
     let law = Blf::new(0.03, 0.01);
     let dynamics = SingleIntegrator { max_speed: 3.0 };
     let sys = System {

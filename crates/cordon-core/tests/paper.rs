@@ -478,12 +478,12 @@ fn measured_distances_are_the_ones_the_agents_decide_on() {
         let mut s = MeasurementModel::<2>::stream(&noise, k);
         let to_target = noise.relative(&mut s, x0[k] - xt);
         let target_velocity = noise.target_velocity(&mut s, vt);
-        let neighbours: Vec<NeighbourObservation<'_, 2>> = f
+        let neighbours: Vec<NeighbourObservation<2>> = f
             .neighbours(k)
             .iter()
             .map(|h| NeighbourObservation {
                 offset: noise.relative(&mut s, x0[k] - x0[h.neighbour as usize]),
-                bounds: &f.edges()[h.edge as usize].bounds,
+                bounds: f.edges()[h.edge as usize].bounds,
             })
             .collect();
         let obs = Observation {

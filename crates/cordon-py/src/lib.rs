@@ -532,6 +532,15 @@ impl Stepper {
                 "obstacles".to_string(),
             )));
         }
+        if sc.reshape.is_some() {
+            return Err(ScenarioInputError::new_err((
+                format!(
+                    "{}: Simulation does not step [[formation_changes]] yet; run the scenario with cordon.run",
+                    sc.name
+                ),
+                "formation_changes".to_string(),
+            )));
+        }
         if sc.virtual_agent.is_some() {
             return Err(ScenarioInputError::new_err((
                 format!(

@@ -102,13 +102,13 @@ pub struct Agent<'a, L> {
     /// Recent own states, oldest first, for measurements that arrive late.
     history: VecDeque<OwnState>,
     target: Option<TargetState>,
-    scratch: Vec<NeighbourObservation<'a, 2>>,
+    scratch: Vec<NeighbourObservation<2>>,
     clusters: Vec<Cluster>,
     /// The narrowest bound width of its edges (m; infinite without edges).
     width: f64,
 }
 
-static PLACEHOLDER: EdgeBounds = EdgeBounds {
+const PLACEHOLDER: EdgeBounds = EdgeBounds {
     desired: 1.0,
     lower: 0.5,
     upper: 2.0,
@@ -130,7 +130,7 @@ impl<'a, L: Law<2>> Agent<'a, L> {
             scratch: vec![
                 NeighbourObservation {
                     offset: Vec2::zeros(),
-                    bounds: &PLACEHOLDER,
+                    bounds: PLACEHOLDER,
                 };
                 degree
             ],
@@ -368,7 +368,7 @@ impl<'a, L: Law<2>> Agent<'a, L> {
             margin = margin.min(d - b.lower).min(b.upper - d);
             self.scratch[slot] = NeighbourObservation {
                 offset: Vec2::new(offset.x, offset.y),
-                bounds: b,
+                bounds: *b,
             };
         }
         // The target moves on between its message and now.

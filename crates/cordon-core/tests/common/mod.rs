@@ -1,7 +1,9 @@
 //! Helpers shared by the integration tests.
 
 use cordon_core::formation::{Edge, EdgeBounds, Formation};
+use cordon_core::sensing::GaussianNoise;
 use cordon_core::sim::Report;
+use cordon_core::target::{Direction, Target};
 use cordon_core::Vec2;
 
 /// The paper's three agents (section 3): standoff 2 m, edges A1-A2 2 m in
@@ -32,6 +34,31 @@ pub fn paper_initial() -> [Vec2; 3] {
         Vec2::new(1.0, 3f64.sqrt()),
         Vec2::new(4.0, 0.0),
     ]
+}
+
+/// The paper's circular target (section 3): centre (6, 9) m, radius 5 m,
+/// 1 m/s counter-clockwise, starting at (6, 4).
+#[allow(dead_code)]
+pub fn paper_circle_target() -> Target<2> {
+    Target::Circle {
+        center: Vec2::new(6.0, 9.0),
+        radius: 5.0,
+        speed: 1.0,
+        phase: -std::f64::consts::FRAC_PI_2,
+        direction: Direction::Ccw,
+    }
+}
+
+/// The paper's noise of the circular case: 0.02 m on distances, 0.02 m/s
+/// on the target velocity.
+#[allow(dead_code)]
+pub fn paper_noise(seed: u64) -> GaussianNoise {
+    GaussianNoise {
+        seed,
+        distance: 0.02,
+        bearing: 0.0,
+        target_velocity: 0.02,
+    }
 }
 
 /// Every number a 2D run reports, as bits: final positions, each edge's
