@@ -1050,6 +1050,22 @@ pub fn draw_lyapunov<DB: DrawingBackend>(area: &Area<DB>, i: usize, runs: &[Run<
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2)));
         }
     }
+    let none = positive(run).is_empty();
+    if none {
+        // Say why the panel is empty rather than leave a blank chart.
+        let why = if run.scenario.reshape.is_some() {
+            "W is not evaluated: its level sets move with [[formation_changes]]"
+        } else {
+            "W is undefined at every recorded instant of this run"
+        };
+        chart
+            .draw_series(std::iter::once(Text::new(
+                why,
+                (t0 + 0.04 * (t1 - t0), (lo * hi).sqrt()),
+                (FONT, DESC).into_font().color(&BLACK),
+            )))
+            .map_err(perr)?;
+    }
     if let Some(t) = run.order_changed_at {
         chart
             .draw_series(DashedLineSeries::new(
@@ -1062,7 +1078,9 @@ pub fn draw_lyapunov<DB: DrawingBackend>(area: &Area<DB>, i: usize, runs: &[Run<
             .label(format!("cyclic order changed, t = {} s", tick(t)))
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], ORDER.stroke_width(2)));
     }
-    draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
+    if !none || run.order_changed_at.is_some() {
+        draw_labels(&mut chart, SeriesLabelPosition::UpperRight)?;
+    }
     Ok(())
 }
 

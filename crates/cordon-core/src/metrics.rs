@@ -228,6 +228,8 @@ pub struct Metrics {
     /// With moving bounds ([`Self::track_bounds`]): each edge's least
     /// margin against the bounds in force at each instant (m).
     moving_margins: Option<Vec<f64>>,
+    /// The time `bound_table` holds with moving bounds (s).
+    bounds_at: Option<f64>,
 }
 
 /// What the edge pass reads at one instant.
@@ -486,6 +488,7 @@ impl Metrics {
             last_t: None,
             instants: 0,
             moving_margins: None,
+            bounds_at: None,
         }
     }
 
@@ -497,6 +500,14 @@ impl Metrics {
     /// [`Self::min_margin`] and [`Self::bounds_violated`] report those
     /// margins (a root per edge per instant). O(entries + E).
     pub fn track_bounds(&mut self, reshape: &crate::reshape::Reshape, t: f64) {
+        if self.moving_margins.is_some()
+            && self
+                .bounds_at
+                .is_some_and(|t0| t0 <= t && reshape.constant_between(t0, t))
+        {
+            return;
+        }
+        self.bounds_at = Some(t);
         reshape.bounds_at(t, &mut self.bound_table);
         for (b2, b) in self.bound2.iter_mut().zip(&self.bound_table) {
             *b2 = [b.lower * b.lower, b.upper * b.upper];

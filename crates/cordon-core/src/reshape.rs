@@ -379,6 +379,15 @@ impl Reshape {
         }
     }
 
+    /// Whether every value is the same at `t1` as at `t0 <= t1` (s): no
+    /// change moves in between, so a table evaluated at `t0` holds.
+    #[inline]
+    pub fn constant_between(&self, t0: f64, t1: f64) -> bool {
+        self.segments
+            .iter()
+            .all(|s| t1 < s.start || t0 >= s.start + s.duration)
+    }
+
     /// Whether any value moves at `t` (s): some change has started and not
     /// ended.
     pub fn moving(&self, t: f64) -> bool {
@@ -431,6 +440,9 @@ mod tests {
             "half way at the middle: {mid:?}"
         );
         assert!(r.moving(12.0) && !r.moving(9.9) && !r.moving(14.0));
+        assert!(r.constant_between(0.0, 9.9) && r.constant_between(14.0, 50.0));
+        assert!(!r.constant_between(9.0, 10.5) && !r.constant_between(13.0, 15.0));
+        assert_eq!(r.entry_at(0, 14.0), r.entry_at(0, 50.0));
         assert_eq!(r.end(), 14.0);
     }
 

@@ -324,6 +324,8 @@ struct LiveBounds<'a> {
     table: Vec<EdgeBounds>,
     /// How far ahead of a decide the agents take the bounds (s).
     lead: f64,
+    /// The time `table` holds (s), if it was evaluated yet.
+    at: Option<f64>,
 }
 
 /// The measurement filter's state: a target track per agent and a track
@@ -517,6 +519,7 @@ where
             schedule: reshape,
             table,
             lead,
+            at: None,
         });
     }
 
@@ -526,7 +529,16 @@ where
         let Some(live) = self.reshape.as_mut() else {
             return;
         };
-        live.schedule.bounds_at(t + live.lead, &mut live.table);
+        let now = t + live.lead;
+        // Between changes the table (and the constants) already hold.
+        if live
+            .at
+            .is_some_and(|t0| t0 <= now && live.schedule.constant_between(t0, now))
+        {
+            return;
+        }
+        live.at = Some(now);
+        live.schedule.bounds_at(now, &mut live.table);
         if let Some(pw) = self.pairwise.as_mut() {
             for (c, b) in pw.constants.iter_mut().zip(&live.table) {
                 *c = pw.form.term.constants(b);

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{paper_formation, paper_initial, report_bits};
+use common::{paper_circle_target, paper_formation, paper_initial, paper_noise, report_bits};
 use cordon_core::dynamics::SingleIntegrator;
 use cordon_core::formation::{Edge, EdgeBounds, Formation};
 use cordon_core::geometry::signed_area2;
@@ -12,7 +12,7 @@ use cordon_core::lyapunov::Lyapunov;
 use cordon_core::metrics::Frame;
 use cordon_core::sensing::{GaussianNoise, MeasurementModel, Perfect};
 use cordon_core::sim::{run_continuous, NoRecorder, RecordError, Recorder, Report, Simulator, System};
-use cordon_core::target::{Direction, Target};
+use cordon_core::target::Target;
 use cordon_core::Vec2;
 
 fn straight() -> Target<2> {
@@ -23,13 +23,7 @@ fn straight() -> Target<2> {
 }
 
 fn circle() -> Target<2> {
-    Target::Circle {
-        center: Vec2::new(6.0, 9.0),
-        radius: 5.0,
-        speed: 1.0,
-        phase: -std::f64::consts::FRAC_PI_2,
-        direction: Direction::Ccw,
-    }
+    paper_circle_target()
 }
 
 const U_MAX: f64 = 3.0;
@@ -113,12 +107,7 @@ fn qlf_reorders_agents_and_violates_bounds_on_paper_straight() {
 #[test]
 fn commands_never_exceed_max_speed_with_either_law() {
     for noisy in [false, true] {
-        let noise = GaussianNoise {
-            seed: 3,
-            distance: 0.02,
-            bearing: 0.0,
-            target_velocity: 0.02,
-        };
+        let noise = paper_noise(3);
         let mut t1 = Trace::default();
         let mut t2 = Trace::default();
         let (r1, r2) = if noisy {
@@ -328,12 +317,7 @@ fn blf_keeps_bounds_on_paper_circle_with_paper_noise_for_most_seeds() {
     let mut kept = 0;
     let seeds = 10;
     for seed in 0..seeds {
-        let noise = GaussianNoise {
-            seed,
-            distance: 0.02,
-            bearing: 0.0,
-            target_velocity: 0.02,
-        };
+        let noise = paper_noise(seed);
         let r = sampled(&Blf::new(0.03, 0.01), &circle(), &noise, 60.0, &mut NoRecorder);
         assert!(r.metrics.cyclic_order_preserved(), "seed {seed}");
         if !r.metrics.bounds_violated() {
