@@ -704,11 +704,7 @@ impl Autopilot {
         } else {
             qd
         };
-        let mut mix = canonical(qd_red.inverse() * qd);
-        mix.w = mix.w.clamp(-1.0, 1.0);
-        mix.k = mix.k.clamp(-1.0, 1.0);
-        let yaw_part = Quaternion::new((w * mix.w.acos()).cos(), 0.0, 0.0, (w * mix.k.asin()).sin());
-        let qd = qd_red * UnitQuaternion::new_normalize(yaw_part);
+        let qd = qd_red * weighted_yaw(canonical(qd_red.inverse() * qd), w);
         let qe = canonical(q.inverse() * qd);
         let eq = Vec3::new(qe.i, qe.j, qe.k) * 2.0;
         let mut rate_sp = eq.component_mul(&k);
@@ -770,6 +766,17 @@ impl Autopilot {
     pub fn position_setpoint(&self) -> Vec3 {
         ned_to_enu(self.pos_sp)
     }
+}
+
+/// The yaw left between the reduced and the full attitude setpoint, `m`
+/// (a turn (cos φ, 0, 0, sin φ) about z with cos φ ≥ 0), scaled by the yaw
+/// weight `w`: PX4's `(cos(w acos(m_w)), 0, 0, sin(w asin(m_z)))`
+/// normalised, with `φ = atan2(m_z, m_w)` standing for both angles (they
+/// are equal for a turn about z), one sine and one cosine.
+#[inline]
+fn weighted_yaw(m: Quaternion<f64>, w: f64) -> UnitQuaternion<f64> {
+    let (sin_y, cos_y) = (w * m.k.atan2(m.w)).sin_cos();
+    UnitQuaternion::new_normalize(Quaternion::new(cos_y, 0.0, 0.0, sin_y))
 }
 
 /// `q` with a non-negative real part (the same rotation).
@@ -839,6 +846,28 @@ fn bodyz_to_attitude(body_z: Vec3, yaw: f64) -> UnitQuaternion<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_weighted_yaw_is_px4s_acos_and_asin_formula() {
+        for i in 0..=400 {
+            // Half-angles across [−π/2, π/2], the ends included.
+            let phi = -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * i as f64 / 400.0;
+            let m = canonical(UnitQuaternion::from_axis_angle(&Vec3::z_axis(), 2.0 * phi));
+            for w in [0.0, 0.4, 1.0] {
+                let px4 = UnitQuaternion::new_normalize(Quaternion::new(
+                    (w * m.w.clamp(-1.0, 1.0).acos()).cos(),
+                    0.0,
+                    0.0,
+                    (w * m.k.clamp(-1.0, 1.0).asin()).sin(),
+                ));
+                let ours = weighted_yaw(m, w);
+                assert!(
+                    ours.angle_to(&px4) < 1e-7,
+                    "phi {phi}, w {w}: {ours} against {px4}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn tilt_is_limited_and_kept_when_within_the_limit() {

@@ -20,7 +20,10 @@
 //! Runge-Kutta method on the whole state with the commands and the wind
 //! held, followed by renormalising `q`. A motor with a zero time constant
 //! jumps to its command at the start of the step. The physics rate (1/h)
-//! is the scenario's (default 500 Hz).
+//! is the scenario's (default 500 Hz). Inside a step the quaternion is off
+//! the unit sphere; the right-hand side uses the rotation of `q / |q|`,
+//! built from `q` with one division (`R = I + k (w [v]× + [v]×²)`,
+//! `k = 2 / |q|²`).
 //!
 //! **Ground.** The ground is the plane `z = ground` (m). A step that ends
 //! below it puts the vehicle back on it, where the step began in x and y
@@ -60,50 +63,33 @@ impl BodyState {
     }
 }
 
-/// Time derivative of a [`BodyState`] (the quaternion unnormalised).
-#[derive(Clone, Copy, Debug)]
-struct Deriv {
-    dp: Vec3,
-    dv: Vec3,
-    dq: Quaternion<f64>,
-    dw: Vec3,
-    domega: [f64; MAX_ROTORS],
+/// A body state during a Runge-Kutta step, or its time derivative, as one
+/// array: position (0..3), velocity (3..6), the quaternion w, i, j, k
+/// (6..10, not yet renormalised), body rates (10..13) and the rotor speeds
+/// (13..13 + MAX_ROTORS).
+type Flat = [f64; FLAT];
+
+const FLAT: usize = 13 + MAX_ROTORS;
+
+fn flat_of(s: &BodyState) -> Flat {
+    let mut x = [0.0; FLAT];
+    x[0..3].copy_from_slice(s.position.as_slice());
+    x[3..6].copy_from_slice(s.velocity.as_slice());
+    let q = s.attitude.quaternion();
+    x[6..10].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+    x[10..13].copy_from_slice(s.rates.as_slice());
+    x[13..].copy_from_slice(&s.rotor_speeds);
+    x
 }
 
-/// A state during a Runge-Kutta step: the quaternion is not yet renormalised.
-#[derive(Clone, Copy, Debug)]
-struct Raw {
-    p: Vec3,
-    v: Vec3,
-    q: Quaternion<f64>,
-    w: Vec3,
-    omega: [f64; MAX_ROTORS],
-}
-
-impl Raw {
-    fn of(s: &BodyState) -> Self {
-        Raw {
-            p: s.position,
-            v: s.velocity,
-            q: *s.attitude.quaternion(),
-            w: s.rates,
-            omega: s.rotor_speeds,
-        }
+/// `y + h d`, entry by entry.
+#[inline]
+fn plus(y: &Flat, d: &Flat, h: f64) -> Flat {
+    let mut out = [0.0; FLAT];
+    for i in 0..FLAT {
+        out[i] = y[i] + d[i] * h;
     }
-
-    fn plus(&self, d: &Deriv, h: f64) -> Self {
-        let mut omega = self.omega;
-        for (o, d) in omega.iter_mut().zip(&d.domega) {
-            *o += d * h;
-        }
-        Raw {
-            p: self.p + d.dp * h,
-            v: self.v + d.dv * h,
-            q: self.q + d.dq * h,
-            w: self.w + d.dw * h,
-            omega,
-        }
-    }
+    out
 }
 
 /// Forces and torques of an airframe, precomputed.
@@ -116,6 +102,14 @@ pub struct RigidBody {
     /// 1/τ_up and 1/τ_down (1/s; 0 for an instant motor, which the step
     /// sets to its command instead).
     inv_tau: (f64, f64),
+    /// Per rotor, per unit of Ω² (zero past the rotors): the roll and
+    /// pitch torque arms `y_i` and `−x_i` (m) and the reaction torque
+    /// `−s_i k_m` (m), so that the rotor loop is over a fixed length.
+    arm_x: [f64; MAX_ROTORS],
+    arm_y: [f64; MAX_ROTORS],
+    reaction: [f64; MAX_ROTORS],
+    /// 1 / v_ax (s/m).
+    inv_axial: f64,
     /// Ground height (m).
     pub ground: f64,
 }
@@ -126,9 +120,21 @@ impl RigidBody {
         let n = airframe.rotors.len();
         let inv_inertia = airframe.inertia.map(|i| 1.0 / i);
         let inv = |tau: f64| if tau > 0.0 { 1.0 / tau } else { 0.0 };
+        let mut arm_x = [0.0; MAX_ROTORS];
+        let mut arm_y = [0.0; MAX_ROTORS];
+        let mut reaction = [0.0; MAX_ROTORS];
+        for (i, r) in airframe.rotors.iter().enumerate() {
+            arm_x[i] = r.position.y;
+            arm_y[i] = -r.position.x;
+            reaction[i] = -r.spin * airframe.moment_constant;
+        }
         Self {
             inv_mass: 1.0 / airframe.mass,
             inv_tau: (inv(airframe.motor_time_up), inv(airframe.motor_time_down)),
+            arm_x,
+            arm_y,
+            reaction,
+            inv_axial: 1.0 / airframe.max_axial_airspeed,
             airframe,
             n,
             inv_inertia,
@@ -151,47 +157,82 @@ impl RigidBody {
         f
     }
 
-    fn deriv(&self, s: &Raw, cmd: &[f64; MAX_ROTORS], wind: Vec3) -> Deriv {
+    fn deriv(&self, x: &Flat, cmd: &[f64; MAX_ROTORS], wind: Vec3) -> Flat {
         let a = &self.airframe;
-        // The attitude is the normalised quaternion (inside a step it drifts
-        // off the unit sphere by O(h⁵)).
-        let r = UnitQuaternion::new_normalize(s.q).to_rotation_matrix();
-        let air = r.inverse_transform_vector(&(s.v - wind));
-        let axial = (1.0 - air.z.abs() / a.max_axial_airspeed).clamp(0.0, 1.0);
-        let mut thrust = 0.0;
-        let mut spin_sum = 0.0;
-        let mut torque = -s.w * a.rotational_drag;
-        let mut domega = [0.0; MAX_ROTORS];
-        for (i, rot) in a.rotors.iter().enumerate() {
-            let o = s.omega[i];
-            let fi = a.motor_constant * o * o * axial;
-            thrust += fi;
+        let v = Vec3::new(x[3], x[4], x[5]);
+        let (qw, qx, qy, qz) = (x[6], x[7], x[8], x[9]);
+        let w = Vec3::new(x[10], x[11], x[12]);
+        // The rotation of the normalised quaternion (inside a step it drifts
+        // off the unit sphere), built from q itself: with k = 2 / |q|²,
+        // R = I + k (w [v]× + [v]×²).
+        let k = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz);
+        let (xx, yy, zz) = (k * qx * qx, k * qy * qy, k * qz * qz);
+        let (xy, xz, yz) = (k * qx * qy, k * qx * qz, k * qy * qz);
+        let (wx, wy, wz) = (k * qw * qx, k * qw * qy, k * qw * qz);
+        let r = nalgebra::Matrix3::new(
+            1.0 - (yy + zz),
+            xy - wz,
+            xz + wy,
+            xy + wz,
+            1.0 - (xx + zz),
+            yz - wx,
+            xz - wy,
+            yz + wx,
+            1.0 - (xx + yy),
+        );
+        let air = r.tr_mul(&(v - wind));
+        let axial = (1.0 - air.z.abs() * self.inv_axial).clamp(0.0, 1.0);
+        let mut d = [0.0; FLAT];
+        // The rotor sums do not depend on the attitude: Σ Ω², its torque
+        // moments and Σ |Ω|, over every slot (zero past the rotors).
+        let (mut sq, mut tx, mut ty, mut tz, mut spin_sum) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for i in 0..MAX_ROTORS {
+            let o = x[13 + i];
+            let o2 = o * o;
+            sq += o2;
+            tx += self.arm_x[i] * o2;
+            ty += self.arm_y[i] * o2;
+            tz += self.reaction[i] * o2;
             spin_sum += o.abs();
-            // r_i × (0, 0, f_i) and the reaction torque.
-            torque.x += rot.position.y * fi;
-            torque.y -= rot.position.x * fi;
-            torque.z -= rot.spin * a.moment_constant * fi;
             let e = cmd[i] - o;
-            domega[i] = e * if e > 0.0 { self.inv_tau.0 } else { self.inv_tau.1 };
+            d[13 + i] = e * if e > 0.0 { self.inv_tau.0 } else { self.inv_tau.1 };
         }
+        let kf = a.motor_constant * axial;
+        let thrust = kf * sq;
+        let torque = Vec3::new(tx, ty, tz) * kf - w * a.rotational_drag;
         let drag = Vec3::new(air.x, air.y, 0.0) * (-a.rotor_drag * spin_sum);
         let body_force = Vec3::new(0.0, 0.0, thrust) + drag - a.linear_drag.component_mul(&air);
         let dv = r * body_force * self.inv_mass - Vec3::new(0.0, 0.0, GRAVITY);
-        let iw = a.inertia.component_mul(&s.w);
-        let dw = (torque - s.w.cross(&iw)).component_mul(&self.inv_inertia);
-        let dq = s.q * Quaternion::new(0.0, s.w.x, s.w.y, s.w.z) * 0.5;
-        Deriv {
-            dp: s.v,
-            dv,
-            dq,
-            dw,
-            domega,
-        }
+        let iw = a.inertia.component_mul(&w);
+        let dw = (torque - w.cross(&iw)).component_mul(&self.inv_inertia);
+        // dq/dt = ½ q ⊗ (0, ω).
+        let dq = Quaternion::new(qw, qx, qy, qz) * Quaternion::new(0.0, w.x, w.y, w.z) * 0.5;
+        d[0..3].copy_from_slice(&x[3..6]);
+        d[3..6].copy_from_slice(dv.as_slice());
+        d[6..10].copy_from_slice(&[dq.w, dq.i, dq.j, dq.k]);
+        d[10..13].copy_from_slice(dw.as_slice());
+        d
     }
 
     /// Advances `state` by `h` (s) with the rotor speed commands `cmd`
     /// (rad/s, clamped to [0, Ω_max]) and the wind `wind` (m/s) held.
     pub fn step(&self, state: &mut BodyState, cmd: &[f64; MAX_ROTORS], wind: Vec3, h: f64) {
+        let (c, y0) = self.begin(state, cmd);
+        let k1 = self.deriv(&y0, &c, wind);
+        let k2 = self.deriv(&plus(&y0, &k1, h / 2.0), &c, wind);
+        let k3 = self.deriv(&plus(&y0, &k2, h / 2.0), &c, wind);
+        let k4 = self.deriv(&plus(&y0, &k3, h), &c, wind);
+        let mut combined = [0.0; FLAT];
+        for i in 0..FLAT {
+            combined[i] = (k1[i] + k2[i] * 2.0 + k3[i] * 2.0 + k4[i]) / 6.0;
+        }
+        self.finish(state, &plus(&y0, &combined, h));
+    }
+
+    /// The commands clamped to [0, Ω_max], instant motors set to theirs,
+    /// and the state to integrate from.
+    #[inline]
+    fn begin(&self, state: &mut BodyState, cmd: &[f64; MAX_ROTORS]) -> ([f64; MAX_ROTORS], Flat) {
         let a = &self.airframe;
         let mut c = [0.0; MAX_ROTORS];
         for i in 0..self.n {
@@ -205,28 +246,20 @@ impl RigidBody {
                 state.rotor_speeds[i] = c[i];
             }
         }
+        (c, flat_of(state))
+    }
+
+    /// Writes the integrated `y` into `state`, with the ground contact
+    /// against the position `before` the step.
+    #[inline]
+    fn finish(&self, state: &mut BodyState, y: &Flat) {
         let before = state.position;
-        let y0 = Raw::of(state);
-        let k1 = self.deriv(&y0, &c, wind);
-        let k2 = self.deriv(&y0.plus(&k1, h / 2.0), &c, wind);
-        let k3 = self.deriv(&y0.plus(&k2, h / 2.0), &c, wind);
-        let k4 = self.deriv(&y0.plus(&k3, h), &c, wind);
-        let combined = Deriv {
-            dp: (k1.dp + k2.dp * 2.0 + k3.dp * 2.0 + k4.dp) / 6.0,
-            dv: (k1.dv + k2.dv * 2.0 + k3.dv * 2.0 + k4.dv) / 6.0,
-            dq: (k1.dq + k2.dq * 2.0 + k3.dq * 2.0 + k4.dq) / 6.0,
-            dw: (k1.dw + k2.dw * 2.0 + k3.dw * 2.0 + k4.dw) / 6.0,
-            domega: std::array::from_fn(|i| {
-                (k1.domega[i] + 2.0 * k2.domega[i] + 2.0 * k3.domega[i] + k4.domega[i]) / 6.0
-            }),
-        };
-        let y = y0.plus(&combined, h);
-        state.position = y.p;
-        state.velocity = y.v;
-        state.attitude = UnitQuaternion::from_quaternion(y.q);
-        state.rates = y.w;
+        state.position = Vec3::new(y[0], y[1], y[2]);
+        state.velocity = Vec3::new(y[3], y[4], y[5]);
+        state.attitude = UnitQuaternion::from_quaternion(Quaternion::new(y[6], y[7], y[8], y[9]));
+        state.rates = Vec3::new(y[10], y[11], y[12]);
         for i in 0..self.n {
-            state.rotor_speeds[i] = y.omega[i].clamp(0.0, a.max_rotor_speed);
+            state.rotor_speeds[i] = y[13 + i].clamp(0.0, self.airframe.max_rotor_speed);
         }
         if state.position.z < self.ground {
             // Contact: friction holds the vehicle where it touched.
@@ -241,8 +274,8 @@ impl RigidBody {
     /// acceleration (body, rad/s²) in `state` with the wind `wind` (m/s):
     /// the right-hand side the integrator steps.
     pub fn accelerations(&self, state: &BodyState, wind: Vec3) -> (Vec3, Vec3) {
-        let d = self.deriv(&Raw::of(state), &state.rotor_speeds, wind);
-        (d.dv, d.dw)
+        let d = self.deriv(&flat_of(state), &state.rotor_speeds, wind);
+        (Vec3::new(d[3], d[4], d[5]), Vec3::new(d[10], d[11], d[12]))
     }
 
     /// Total thrust (N) and body torque (N m) at the given rotor speeds.

@@ -135,22 +135,27 @@ impl NeighbourFilter {
             self.t = self.t.max(t);
             return;
         }
-        let mut f = M6::identity();
-        let (reach, decay) = motion(cfg, dt);
-        for i in 0..3 {
-            f[(i, i + 3)] = reach;
-            f[(i + 3, i + 3)] = decay;
-        }
+        let (r, d) = motion(cfg, dt);
+        // F = [[I, r I], [0, d I]] with P = [[A, B], [B', C]] in 3 × 3
+        // blocks: F P Fᵀ = [[A + r (B + B') + r² C, d (B + r C)],
+        // [d (B' + r C), d² C]], plus Q's blocks.
         let q = cfg.process_noise;
-        let mut qm = M6::zeros();
+        let (q_pp, q_pv, q_vv) = (q * dt * dt * dt / 3.0, q * dt * dt / 2.0, q * dt);
+        let p = self.p;
         for i in 0..3 {
-            qm[(i, i)] = q * dt * dt * dt / 3.0;
-            qm[(i, i + 3)] = q * dt * dt / 2.0;
-            qm[(i + 3, i)] = q * dt * dt / 2.0;
-            qm[(i + 3, i + 3)] = q * dt;
+            for j in 0..3 {
+                let (a, b, bt, c) = (p[(i, j)], p[(i, j + 3)], p[(i + 3, j)], p[(i + 3, j + 3)]);
+                let diag = if i == j { 1.0 } else { 0.0 };
+                self.p[(i, j)] = a + r * (b + bt) + r * r * c + diag * q_pp;
+                self.p[(i, j + 3)] = d * (b + r * c) + diag * q_pv;
+                self.p[(i + 3, j)] = d * (bt + r * c) + diag * q_pv;
+                self.p[(i + 3, j + 3)] = d * d * c + diag * q_vv;
+            }
         }
-        self.x = f * self.x;
-        self.p = f * self.p * f.transpose() + qm;
+        for i in 0..3 {
+            self.x[i] += r * self.x[i + 3];
+            self.x[i + 3] *= d;
+        }
         self.t = t;
     }
 
@@ -356,6 +361,38 @@ pub fn clusters(ranges: &[f64], jump: f64, out: &mut Vec<Cluster>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_block_prediction_is_f_p_ft_plus_q() {
+        let cfg = EstimatorConfig::default();
+        let mut f = NeighbourFilter::default();
+        // A started filter with correlated, asymmetric-looking entries
+        // (P symmetric, as the filter keeps it) and a state to carry.
+        let a = M6::from_fn(|i, j| ((i * 7 + j * 3) % 5) as f64 * 0.1 + if i == j { 2.0 } else { 0.0 });
+        f.p = a * a.transpose();
+        f.x = V6::new(1.0, -2.0, 0.5, 0.3, 0.1, -0.2);
+        f.started = true;
+        f.t = 1.0;
+        let (p0, x0) = (f.p, f.x);
+        let dt = 0.04;
+        f.predict(&cfg, 1.0 + dt);
+        let (r, d) = motion(&cfg, dt);
+        let mut fm = M6::identity();
+        let mut qm = M6::zeros();
+        let q = cfg.process_noise;
+        for i in 0..3 {
+            fm[(i, i + 3)] = r;
+            fm[(i + 3, i + 3)] = d;
+            qm[(i, i)] = q * dt * dt * dt / 3.0;
+            qm[(i, i + 3)] = q * dt * dt / 2.0;
+            qm[(i + 3, i)] = q * dt * dt / 2.0;
+            qm[(i + 3, i + 3)] = q * dt;
+        }
+        let want = fm * p0 * fm.transpose() + qm;
+        assert!((f.p - want).abs().max() < 1e-12, "{} against {want}", f.p);
+        assert!((f.x - fm * x0).abs().max() < 1e-15);
+        assert_eq!(f.t, 1.0 + dt);
+    }
 
     #[test]
     fn clusters_are_split_at_gaps_and_jumps_and_join_across_ray_zero() {

@@ -92,6 +92,10 @@ pub fn yaw_from_ned(yaw_ned: f64) -> f64 {
 /// An angle wrapped into (−π, π] (rad).
 #[inline]
 pub fn wrap_pi(a: f64) -> f64 {
+    if a > -std::f64::consts::PI && a <= std::f64::consts::PI {
+        // Already there (the remainder below would return it unchanged).
+        return a;
+    }
     let two_pi = std::f64::consts::TAU;
     let mut a = a % two_pi;
     if a > std::f64::consts::PI {

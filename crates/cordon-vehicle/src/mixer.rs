@@ -112,14 +112,20 @@ impl Mixer {
             u[i] = self.mix[0][i] * torque[0] + self.mix[1][i] * torque[1] + self.mix[3][i] * thrust;
         }
         let (roll, pitch, yaw, lift) = (&self.mix[0], &self.mix[1], &self.mix[2], &self.mix[3]);
-        desaturate(&mut u[..n], &lift[..n], 1.0, true);
-        desaturate(&mut u[..n], &roll[..n], 1.0, false);
-        desaturate(&mut u[..n], &pitch[..n], 1.0, false);
+        // Each pass leaves unsaturated commands as they are, so it is
+        // skipped when every command is already within its limits.
+        if !within(&u[..n], 1.0) {
+            desaturate(&mut u[..n], &lift[..n], 1.0, true);
+            desaturate(&mut u[..n], &roll[..n], 1.0, false);
+            desaturate(&mut u[..n], &pitch[..n], 1.0, false);
+        }
         for i in 0..n {
             u[i] += yaw[i] * torque[2];
         }
-        desaturate(&mut u[..n], &yaw[..n], 1.0 + YAW_MARGIN, false);
-        desaturate(&mut u[..n], &lift[..n], 1.0, true);
+        if !within(&u[..n], 1.0) {
+            desaturate(&mut u[..n], &yaw[..n], 1.0 + YAW_MARGIN, false);
+            desaturate(&mut u[..n], &lift[..n], 1.0, true);
+        }
         for v in &mut u[..n] {
             *v = v.clamp(0.0, 1.0);
         }
@@ -133,6 +139,12 @@ impl Mixer {
             unallocated,
         }
     }
+}
+
+/// Whether every entry of `u` is in [0, max].
+#[inline]
+fn within(u: &[f64], max: f64) -> bool {
+    u.iter().all(|&x| (0.0..=max).contains(&x))
 }
 
 /// The gain k along `d` that brings the saturated entries of `u` back into

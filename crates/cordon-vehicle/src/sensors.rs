@@ -295,7 +295,7 @@ pub fn lidar_scan(
     let step = std::f64::consts::TAU / n as f64;
     for (j, other) in poses.iter().enumerate() {
         let rel = other.position - own.position;
-        if j == me || rel.norm() > reach {
+        if j == me || rel.norm_squared() > reach * reach {
             continue;
         }
         // Only the rays whose bearing in the scan plane can meet the
@@ -314,8 +314,8 @@ pub fn lidar_scan(
         };
         for m in 0..count {
             let i = (first + m) % n;
-            let a = i as f64 * step;
-            let d = own.attitude * Vec3::new(a.cos(), a.sin(), 0.0);
+            let (sin_a, cos_a) = (i as f64 * step).sin_cos();
+            let d = own.attitude * Vec3::new(cos_a, sin_a, 0.0);
             if let Some(s) = ray_cylinder(own.position, d, other.position, shape) {
                 let r = &mut scan.ranges[i];
                 if s >= cfg.range_min && s <= cfg.range_max && s < *r {

@@ -27,8 +27,10 @@
 //! instants), so the loop steps each vehicle alone through the ticks up to
 //! the next event (at most 64 at a time; the wind for them is drawn first,
 //! in tick order) and visits the clocks only there: the same arithmetic in
-//! the same order as one tick at a time, with one hand-off to the threads
-//! per event instead of per tick.
+//! the same order as one tick at a time. At an event each vehicle, on
+//! whichever thread, senses (against the poses of every vehicle taken at
+//! the event), decides, has its true state kept for the observers, then
+//! steps on to the next event: one hand-off to the threads per event.
 //!
 //! Every vehicle takes off at t = 0 to the hold altitude and hovers; once
 //! all hover, and `settle` s later, the law starts (each autopilot switches
@@ -219,6 +221,30 @@ pub struct VehicleReport {
     pub offboard_lost: usize,
 }
 
+/// One vehicle of a run with everything that is its own: stepped alone
+/// between events.
+struct Lane<'a, L: Law<2>> {
+    vehicle: Vehicle,
+    agent: Agent<'a, L>,
+    gimbal: Gimbal,
+    /// Its sensors' stream.
+    rng: Pcg64Mcg,
+    scan: LidarScan,
+    /// The tick since which it has hovered (at the start of the tick), while it has.
+    hover_from: Option<u64>,
+    /// What the observers see of it at a law instant.
+    seen: Seen,
+}
+
+/// A vehicle's true state and command at a law instant, before it steps on.
+struct Seen {
+    command: Vec3,
+    position: Vec3,
+    velocity: Vec3,
+    attitude: nalgebra::UnitQuaternion<f64>,
+    mode: Mode,
+}
+
 /// The most physics ticks stepped between two looks at the clocks.
 const MAX_CHUNK: usize = 64;
 
@@ -287,41 +313,51 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
         });
     }
     let h = 1.0 / cfg.physics_rate;
-    let mut vehicles: Vec<Vehicle> = initial
+    let mut agent_cfg = cfg.agent;
+    agent_cfg.shape = cfg.shape;
+    if let Some(c) = cfg.camera {
+        agent_cfg.camera = c;
+    }
+    let mut lanes: Vec<Lane<'_, L>> = initial
         .iter()
-        .map(|&p| {
-            Vehicle::new(
+        .enumerate()
+        .map(|(k, &p)| {
+            let mut vehicle = Vehicle::new(
                 cfg.airframe.clone(),
                 cfg.params.clone(),
                 cfg.position_rate,
                 p,
                 0.0,
                 cfg.ground,
-            )
+            );
+            let s = vehicle.state;
+            vehicle.autopilot.takeoff(0.0, &s, cfg.agent.altitude);
+            Lane {
+                vehicle,
+                agent: Agent::new(k, formation, law, agent_cfg),
+                gimbal: Gimbal::default(),
+                rng: Pcg64Mcg::seed_from_u64(mix(cfg.seed, k as u64 + 1)),
+                scan: LidarScan {
+                    t: 0.0,
+                    ranges: Vec::with_capacity(cfg.lidar.map_or(0, |l| l.beams)),
+                },
+                hover_from: None,
+                seen: Seen {
+                    command: Vec3::zeros(),
+                    position: p,
+                    velocity: Vec3::zeros(),
+                    attitude: nalgebra::UnitQuaternion::identity(),
+                    mode: Mode::Disarmed,
+                },
+            }
         })
-        .collect();
-    let mut agent_cfg = cfg.agent;
-    agent_cfg.shape = cfg.shape;
-    if let Some(c) = cfg.camera {
-        agent_cfg.camera = c;
-    }
-    let mut agents: Vec<Agent<'_, L>> = (0..n).map(|k| Agent::new(k, formation, law, agent_cfg)).collect();
-    let mut gimbals = vec![Gimbal::default(); n];
-    let mut rngs: Vec<Pcg64Mcg> = (0..n)
-        .map(|k| Pcg64Mcg::seed_from_u64(mix(cfg.seed, k as u64 + 1)))
         .collect();
     let mut wind_model = Wind::new(cfg.wind, cfg.seed);
-    let mut poses: Vec<Pose> = vehicles
+    let mut poses: Vec<Pose> = lanes
         .iter()
-        .map(|v| Pose {
-            position: v.state.position,
-            attitude: v.state.attitude,
-        })
-        .collect();
-    let mut scans: Vec<LidarScan> = (0..n)
-        .map(|_| LidarScan {
-            t: 0.0,
-            ranges: Vec::with_capacity(cfg.lidar.map_or(0, |l| l.beams)),
+        .map(|l| Pose {
+            position: l.vehicle.state.position,
+            attitude: l.vehicle.state.attitude,
         })
         .collect();
     // Vehicles are stepped and sense in parallel from this many on; each
@@ -331,10 +367,6 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
     let mut target_clock = Every::new(cfg.target_feed.rate);
     let mut lidar_clock = cfg.lidar.map(|l| Every::new(l.rate));
     let mut camera_clock = cfg.camera.map(|c| Every::new(c.rate));
-    for (v, _) in vehicles.iter_mut().zip(0..) {
-        let s = v.state;
-        v.autopilot.takeoff(0.0, &s, cfg.agent.altitude);
-    }
     let mut metrics = Metrics::new(formation);
     let mut outcome = OutcomeTracker::new(cfg.duration, n);
     let lyapunov: Option<Lyapunov> = law.lyapunov();
@@ -348,9 +380,6 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
     let mut estimated = vec![f64::NAN; formation.half_edges().len()];
     let mut believed_target = vec![f64::NAN; n];
     let offsets = formation.offsets().to_vec();
-    // The tick since which each vehicle has hovered (at the start of the
-    // tick), while it has.
-    let mut hover_from: Vec<Option<u64>> = vec![None; n];
     let mut winds = [Vec3::zeros(); MAX_CHUNK];
     let mut law_start: Option<f64> = None;
     let mut steps = 0usize;
@@ -372,21 +401,58 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
             return Err(SimError::NonFinite { t });
         }
         let wind = wind_model.step(h);
-        for (p, v) in poses.iter_mut().zip(&vehicles) {
-            p.position = v.state.position;
-            p.attitude = v.state.attitude;
+        for (p, l) in poses.iter_mut().zip(&lanes) {
+            p.position = l.vehicle.state.position;
+            p.attitude = l.vehicle.state.attitude;
         }
         let law_due = law_clock.due(t, h);
         let target_due = target_clock.due(t, h);
         let lidar_due = lidar_clock.as_mut().is_some_and(|c| c.due(t, h));
         let camera_due = camera_clock.as_mut().is_some_and(|c| c.due(t, h));
         let (xt, vt) = target.state(t);
+        // Start the law once every vehicle hovers and has settled: at a law
+        // instant after the tick from which all have hovered.
+        if law_start.is_none() && law_due {
+            let since = lanes.iter().try_fold(0u64, |m, l| l.hover_from.map(|f| m.max(f)));
+            if let Some(s) = since {
+                if tick > s && t >= s as f64 * h + cfg.settle {
+                    law_start = Some(t);
+                }
+            }
+        }
+        let deciding = law_start.filter(|_| law_due);
+        // The ticks up to the next event (vehicles do not interact between
+        // events, so each is stepped through them alone), at most MAX_CHUNK.
+        winds[0] = wind;
+        let mut m = 1usize;
+        while m < MAX_CHUNK {
+            let tn = (tick + m as u64) as f64 * h;
+            let event = law_clock.peek(tn, h)
+                || target_clock.peek(tn, h)
+                || lidar_clock.as_ref().is_some_and(|c| c.peek(tn, h))
+                || camera_clock.as_ref().is_some_and(|c| c.peek(tn, h));
+            if event || past_end(tn, law_start) || (law_start.is_none() && tn > take_off_limit) {
+                break;
+            }
+            winds[m] = wind_model.step(h);
+            m += 1;
+        }
+        let chunk = &winds[..m];
+        let watch_hover = law_start.is_none();
         {
-            let vehicles = &vehicles;
             let poses = &poses;
-            let gimbals = &gimbals;
-            let sense = |k: usize, agent: &mut Agent<'_, L>, rng: &mut Pcg64Mcg, scan: &mut LidarScan| {
-                let v = &vehicles[k];
+            // Each vehicle alone: its sensors, its law and gimbal, what the
+            // observers see of it now, then its physics through the chunk.
+            let visit = |k: usize, lane: &mut Lane<'_, L>| {
+                let Lane {
+                    vehicle: v,
+                    agent,
+                    gimbal,
+                    rng,
+                    scan,
+                    seen,
+                    ..
+                } = lane;
                 if law_due {
                     agent.on_own_state(OwnState {
                         t,
@@ -408,7 +474,7 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
                     Some(c) if camera_due => {
                         for &j in formation.neighbour_ids(k) {
                             if let Some(det) =
-                                camera_detect(c, &cfg.shape, poses, k, &gimbals[k], j as usize, rng, t)
+                                camera_detect(c, &cfg.shape, poses, k, gimbal, j as usize, rng, t)
                             {
                                 agent.on_camera(&det);
                             }
@@ -422,70 +488,74 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
                     }
                     _ => {}
                 }
+                if law_due {
+                    gimbal.command = agent.gimbal_command(gimbal.yaw);
+                }
+                if let Some(t0) = deciding {
+                    seen.command = match agent.decide(t) {
+                        Ok(u) => {
+                            v.autopilot.set_velocity(t, u);
+                            if v.autopilot.mode() == Mode::Hold && t == t0 {
+                                let _ = v.autopilot.start_offboard(t);
+                            }
+                            u
+                        }
+                        Err(_) => Vec3::zeros(),
+                    };
+                    seen.position = v.state.position;
+                    seen.velocity = v.state.velocity;
+                    seen.attitude = v.state.attitude;
+                    seen.mode = v.autopilot.mode();
+                }
             };
-            if parallel {
-                agents
-                    .par_iter_mut()
-                    .zip(rngs.par_iter_mut())
-                    .zip(scans.par_iter_mut())
-                    .enumerate()
-                    .for_each(|(k, ((a, r), s))| sense(k, a, r, s));
-            } else {
-                for (k, ((a, r), s)) in agents
-                    .iter_mut()
-                    .zip(rngs.iter_mut())
-                    .zip(scans.iter_mut())
-                    .enumerate()
-                {
-                    sense(k, a, r, s);
-                }
-            }
-        }
-        // Start the law once every vehicle hovers and has settled: at a law
-        // instant after the tick from which all have hovered.
-        if law_start.is_none() && law_due {
-            let since = hover_from.iter().try_fold(0u64, |m, f| f.map(|f| m.max(f)));
-            if let Some(s) = since {
-                if tick > s && t >= s as f64 * h + cfg.settle {
-                    law_start = Some(t);
-                }
-            }
-        }
-        if law_due {
-            for k in 0..n {
-                gimbals[k].command = agents[k].gimbal_command(gimbals[k].yaw);
-            }
-        }
-        if let (Some(t0), true) = (law_start, law_due) {
-            for k in 0..n {
-                match agents[k].decide(t) {
-                    Ok(u) => {
-                        vehicles[k].autopilot.set_velocity(t, u);
-                        commands[k] = u;
-                        if vehicles[k].autopilot.mode() == Mode::Hold && t == t0 {
-                            let _ = vehicles[k].autopilot.start_offboard(t);
+            // Then its physics through the chunk.
+            let advance = |l: &mut Lane<'_, L>| {
+                for (j, &w) in chunk.iter().enumerate() {
+                    let tj = (tick + j as u64) as f64 * h;
+                    l.vehicle.step(tj, h, w);
+                    if let Some(c) = &cfg.camera {
+                        l.gimbal.step(h, c.gimbal_rate);
+                    }
+                    if watch_hover {
+                        if l.vehicle.autopilot.mode() != Mode::Hold {
+                            l.hover_from = None;
+                        } else if l.hover_from.is_none() {
+                            l.hover_from = Some(tick + j as u64 + 1);
                         }
                     }
-                    Err(_) => commands[k] = Vec3::zeros(),
+                }
+            };
+            if parallel {
+                lanes.par_iter_mut().enumerate().for_each(|(k, l)| {
+                    visit(k, l);
+                    advance(l);
+                });
+            } else {
+                for (k, l) in lanes.iter_mut().enumerate() {
+                    visit(k, l);
+                    advance(l);
                 }
             }
-            // Observe the true state.
+        }
+        if let Some(t0) = deciding {
+            // Observe the true state at t (the lanes kept it before stepping).
             let tr = t - t0;
-            for k in 0..n {
-                positions[k] = vehicles[k].state.position;
-                attitudes[k] = vehicles[k].state.attitude;
-                velocities[k] = vehicles[k].state.velocity;
-                modes[k] = vehicles[k].autopilot.mode();
+            for (k, l) in lanes.iter().enumerate() {
+                positions[k] = l.seen.position;
+                attitudes[k] = l.seen.attitude;
+                velocities[k] = l.seen.velocity;
+                modes[k] = l.seen.mode;
+                commands[k] = l.seen.command;
                 target_d[k] = (positions[k] - xt).norm();
             }
             for (d, e) in edge_d.iter_mut().zip(formation.edges()) {
                 *d = (positions[e.a] - positions[e.b]).norm();
             }
-            for k in 0..n {
-                believed_target[k] = agents[k].target_distance(t);
+            for (k, l) in lanes.iter().enumerate() {
+                believed_target[k] = l.agent.target_distance(t);
                 for (slot, he) in (offsets[k]..offsets[k + 1]).enumerate() {
                     let j = formation.neighbour_ids(k)[slot] as usize;
-                    let est = agents[k].estimated_distance(slot);
+                    let est = l.agent.estimated_distance(slot);
                     estimated[he] = est;
                     if est.is_finite() {
                         let err = (est - (positions[k] - positions[j]).norm()).abs();
@@ -534,56 +604,6 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
             in_recorder += r0.elapsed().as_secs_f64();
             steps += 1;
         }
-        // Advance this tick and the ticks after it at which nothing is due
-        // (vehicles do not interact between events, so each is stepped
-        // through them alone), at most MAX_CHUNK.
-        winds[0] = wind;
-        let mut m = 1usize;
-        while m < MAX_CHUNK {
-            let tn = (tick + m as u64) as f64 * h;
-            let event = law_clock.peek(tn, h)
-                || target_clock.peek(tn, h)
-                || lidar_clock.as_ref().is_some_and(|c| c.peek(tn, h))
-                || camera_clock.as_ref().is_some_and(|c| c.peek(tn, h));
-            if event || past_end(tn, law_start) || (law_start.is_none() && tn > take_off_limit) {
-                break;
-            }
-            winds[m] = wind_model.step(h);
-            m += 1;
-        }
-        let winds = &winds[..m];
-        let watch_hover = law_start.is_none();
-        let advance = |v: &mut Vehicle, g: &mut Gimbal, hover: &mut Option<u64>| {
-            for (j, &w) in winds.iter().enumerate() {
-                let tj = (tick + j as u64) as f64 * h;
-                v.step(tj, h, w);
-                if let Some(c) = &cfg.camera {
-                    g.step(h, c.gimbal_rate);
-                }
-                if watch_hover {
-                    if v.autopilot.mode() != Mode::Hold {
-                        *hover = None;
-                    } else if hover.is_none() {
-                        *hover = Some(tick + j as u64 + 1);
-                    }
-                }
-            }
-        };
-        if parallel {
-            vehicles
-                .par_iter_mut()
-                .zip(gimbals.par_iter_mut())
-                .zip(hover_from.par_iter_mut())
-                .for_each(|((v, g), f)| advance(v, g, f));
-        } else {
-            for ((v, g), f) in vehicles
-                .iter_mut()
-                .zip(gimbals.iter_mut())
-                .zip(hover_from.iter_mut())
-            {
-                advance(v, g, f);
-            }
-        }
         physics_steps += m;
         tick += m as u64;
     }
@@ -595,16 +615,16 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
         law_start: law_start.unwrap_or(f64::NAN),
         metrics,
         outcome: outcome.outcome(),
-        final_positions: vehicles.iter().map(|v| v.state.position).collect(),
+        final_positions: lanes.iter().map(|l| l.vehicle.state.position).collect(),
         max_estimation_error: est_max,
         rms_estimation_error: if est_count > 0 {
             (est_sq / est_count as f64).sqrt()
         } else {
             0.0
         },
-        offboard_lost: vehicles
+        offboard_lost: lanes
             .iter()
-            .filter(|v| v.autopilot.offboard_lost_at().is_some())
+            .filter(|l| l.vehicle.autopilot.offboard_lost_at().is_some())
             .count(),
     })
 }
