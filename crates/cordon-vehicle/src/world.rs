@@ -57,8 +57,8 @@ use crate::autopilot::{Mode, Px4Params};
 use crate::frames::Vec3;
 use crate::outcome::{Outcome, OutcomeTracker};
 use crate::sensors::{
-    camera_detect, lidar_scan, target_message, BodyShape, CameraConfig, Gimbal, LidarConfig, LidarScan, Pose,
-    TargetFeedConfig,
+    camera_detect, lidar_scan_with, target_message, BodyShape, CameraConfig, Gimbal, LidarConfig, LidarScan,
+    Pose, RayTable, TargetFeedConfig,
 };
 use crate::vehicle::Vehicle;
 
@@ -353,6 +353,7 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
         })
         .collect();
     let mut wind_model = Wind::new(cfg.wind, cfg.seed);
+    let rays = cfg.lidar.map(|l| RayTable::new(l.beams));
     let mut poses: Vec<Pose> = lanes
         .iter()
         .map(|l| Pose {
@@ -465,8 +466,8 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
                     agent.on_target(target_message(&cfg.target_feed, rng, t, xt, vt));
                 }
                 if lidar_due {
-                    if let Some(l) = &cfg.lidar {
-                        lidar_scan(l, &cfg.shape, poses, k, rng, t, scan);
+                    if let (Some(l), Some(rays)) = (&cfg.lidar, &rays) {
+                        lidar_scan_with(l, rays, &cfg.shape, poses, k, rng, t, scan);
                         agent.on_lidar(scan);
                     }
                 }
