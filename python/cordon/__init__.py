@@ -154,16 +154,20 @@ class Run:
         )
 
 
-def run(scenario: ScenarioLike, *, law: Optional[str] = None, seed: Optional[int] = None) -> Run:
+def run(
+    scenario: ScenarioLike, *, law: Optional[str] = None, seed: Optional[int] = None, safe: bool = False
+) -> Run:
     """Runs ``scenario`` (see :func:`load`) as ``cordon run`` does.
 
     ``law`` (``"blf"`` or ``"qlf"``) and ``seed`` (the noise seed) override
-    the scenario's, as ``--law`` and ``--seed``. The numbers are the bits
+    the scenario's, as ``--law`` and ``--seed``; ``safe=True`` turns the
+    sampled-data safe mode on, as ``--safe`` (``control.safe = true``;
+    otherwise the scenario's own setting holds). The numbers are the bits
     of ``cordon run``'s files for the same scenario and seed.
     ``summary["wall_seconds"]`` is the time spent simulating only.
     """
     sc = load(scenario)
-    summary, header, columns = _cordon.run(sc.text, sc.source, law, seed)
+    summary, header, columns = _cordon.run(sc.text, sc.source, law, seed, bool(safe))
     return Run(json.loads(summary), dict(zip(header, columns)), sc)
 
 
@@ -194,6 +198,7 @@ def sweep(
     vary: Optional[Mapping[str, Sequence[Any]]] = None,
     threads: Optional[int] = None,
     out: Optional[Union[str, "os.PathLike[str]"]] = None,
+    safe: bool = False,
 ) -> Dict[str, np.ndarray]:
     """Runs ``scenario`` many times in parallel, as ``cordon sweep``.
 
@@ -205,9 +210,10 @@ def sweep(
     (float64 1/0/NaN where a failed run has none), numbers float64 (NaN for
     no value), text (``closest_edge``, agent ids, ``error``) str. With
     ``out``, also writes ``runs.csv``, ``sweep.json`` and the plot there.
+    ``safe=True`` runs every point in the safe mode, as ``--safe``.
     """
     sc = load(scenario)
-    table = _cordon.sweep_table(sc.text, sc.source, int(runs), law, _vary_specs(vary), threads, None)
+    table = _cordon.sweep_table(sc.text, sc.source, int(runs), law, _vary_specs(vary), threads, None, bool(safe))
     if out is not None:
         table.write(os.fspath(out))
     return _columns(table)
@@ -247,13 +253,16 @@ def sweep_shard(
     law: Optional[str] = None,
     vary: Optional[Mapping[str, Sequence[Any]]] = None,
     threads: Optional[int] = None,
+    safe: bool = False,
 ) -> Shard:
     """Runs shard ``shard = (i, n)`` (the i-th from 1 of n contiguous
     slices of the run indices) of the sweep :func:`sweep` would run, as
     ``cordon sweep --shard i/n`` does."""
     sc = load(scenario)
     i, n = shard
-    table = _cordon.sweep_table(sc.text, sc.source, int(runs), law, _vary_specs(vary), threads, (int(i), int(n)))
+    table = _cordon.sweep_table(
+        sc.text, sc.source, int(runs), law, _vary_specs(vary), threads, (int(i), int(n)), bool(safe)
+    )
     j, c = table.shard_texts()
     return Shard(int(i), int(n), j, c, table.wall_seconds)
 
@@ -293,12 +302,15 @@ class Simulation:
     commands for 1 / rate, as ``cordon run`` does, so stepping to the end
     reaches ``run``'s final positions bit for bit. ``override`` replaces
     chosen agents' commands (saturated at u_max as every command is): a
-    learned or hand-written controller beside the law's agents.
+    learned or hand-written controller beside the law's agents. ``law``,
+    ``seed`` and ``safe`` are those of :func:`run`.
     """
 
-    def __init__(self, scenario: ScenarioLike, *, law: Optional[str] = None, seed: Optional[int] = None):
+    def __init__(
+        self, scenario: ScenarioLike, *, law: Optional[str] = None, seed: Optional[int] = None, safe: bool = False
+    ):
         self.scenario = load(scenario)
-        self._s = _cordon.Stepper(self.scenario.text, self.scenario.source, law, seed)
+        self._s = _cordon.Stepper(self.scenario.text, self.scenario.source, law, seed, bool(safe))
         self._index = {a: k for k, a in enumerate(self.scenario.agents)}
 
     @property

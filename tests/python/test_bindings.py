@@ -162,6 +162,29 @@ def test_stepping_to_the_end_reaches_the_final_positions_of_run_bit_for_bit():
     assert sim.t == 5.0
 
 
+def test_the_safe_keyword_is_the_command_lines_safe_flag(tmp_path):
+    f = tmp_path / "circle.toml"
+    f.write_text(short("paper-circle-noisy", 3.0))
+    plain = cordon.run(f, seed=3)
+    safe = cordon.run(f, seed=3, safe=True)
+    assert safe.summary["safe"] and not plain.summary["safe"]
+    out = tmp_path / "cli"
+    cli("run", f, "--seed", 3, "--safe", "--out", out, "-q")
+    with open(out / "summary.json") as fh:
+        assert without_timing(safe.summary) == without_timing(json.load(fh))
+    # The stepped run takes the same keyword and ends where run does.
+    sim = cordon.Simulation(f, seed=3, safe=True)
+    sim.step(sim.steps)
+    final = np.array([a["final_position"] for a in safe.summary["agents"]])
+    np.testing.assert_array_equal(sim.positions, final)
+    # A sweep with safe=True is the sweep of control.safe = true.
+    rows = cordon.sweep(f, runs=3, safe=True)
+    same = cordon.sweep(f, runs=3, vary={"control.safe": [True]})
+    for name in rows:
+        if name not in ("wall_seconds", "control.safe"):
+            np.testing.assert_array_equal(rows[name], same[name], err_msg=name)
+
+
 def test_an_overridden_agent_moves_at_its_own_command_saturated_at_the_speed_limit():
     text = short("paper-straight", 5.0)
     sim = cordon.Simulation(text)

@@ -54,12 +54,12 @@ fn law_of(law: Option<&str>) -> PyResult<Option<LawKind>> {
     }
 }
 
-fn load(text: &str, name: &str, law: Option<&str>, seed: Option<u64>) -> PyResult<Scenario> {
+fn load(text: &str, name: &str, law: Option<&str>, seed: Option<u64>, safe: bool) -> PyResult<Scenario> {
     let o = Overrides {
         law: law_of(law)?,
         seed,
         set: Vec::new(),
-        ..Overrides::default()
+        safe,
     };
     scenario::load(text, name, &o).map_err(scenario_err)
 }
@@ -168,7 +168,7 @@ fn check(
     Option<f64>,
     f64,
 )> {
-    let sc = load(text, name, law, seed)?;
+    let sc = load(text, name, law, seed, false)?;
     let edges = sc
         .formation
         .edges()
@@ -193,9 +193,9 @@ fn check(
 }
 
 /// Runs a scenario: (summary.json text, column names, columns as float64
-/// arrays).
+/// arrays). `safe` turns the sampled-data safe mode on (`--safe`).
 #[pyfunction]
-#[pyo3(signature = (text, name, law=None, seed=None))]
+#[pyo3(signature = (text, name, law=None, seed=None, safe=false))]
 #[allow(clippy::type_complexity)]
 fn run<'py>(
     py: Python<'py>,
@@ -203,8 +203,9 @@ fn run<'py>(
     name: &str,
     law: Option<&str>,
     seed: Option<u64>,
+    safe: bool,
 ) -> PyResult<(String, Vec<String>, Vec<Bound<'py, PyArray1<f64>>>)> {
-    let sc = load(text, name, law, seed)?;
+    let sc = load(text, name, law, seed, safe)?;
     let out = py.detach(|| app::run_in_memory(&sc)).map_err(app_err)?;
     let cols = out.columns.into_iter().map(|c| c.into_pyarray(py)).collect();
     Ok((out.summary, out.header, cols))
@@ -313,6 +314,7 @@ impl Table {
 }
 
 /// The arguments of a sweep of the scenario `text`, quiet, writing nothing.
+#[allow(clippy::too_many_arguments)]
 fn sweep_args(
     text: String,
     name: String,
@@ -321,6 +323,7 @@ fn sweep_args(
     vary: Vec<String>,
     threads: Option<usize>,
     shard: Option<(usize, usize)>,
+    safe: bool,
 ) -> PyResult<SweepArgs> {
     let shard = match shard {
         Some((i, n)) => Some(Shard::parse(&format!("{i}/{n}")).map_err(|m| {
@@ -338,14 +341,14 @@ fn sweep_args(
         quiet: true,
         text: Some((text, name)),
         shard,
-        // The safe mode is the scenario's own (`control.safe`).
-        safe: false,
+        // `--safe`; without it the safe mode is the scenario's own (`control.safe`).
+        safe,
     })
 }
 
 /// Runs a sweep, or one shard `(i, n)` of it, without writing anything.
 #[pyfunction]
-#[pyo3(signature = (text, name, runs, law=None, vary=Vec::new(), threads=None, shard=None))]
+#[pyo3(signature = (text, name, runs, law=None, vary=Vec::new(), threads=None, shard=None, safe=false))]
 #[allow(clippy::too_many_arguments)]
 fn sweep_table(
     py: Python<'_>,
@@ -356,8 +359,9 @@ fn sweep_table(
     vary: Vec<String>,
     threads: Option<usize>,
     shard: Option<(usize, usize)>,
+    safe: bool,
 ) -> PyResult<Table> {
-    let args = sweep_args(text, name, runs, law, vary, threads, shard)?;
+    let args = sweep_args(text, name, runs, law, vary, threads, shard, safe)?;
     let table = py
         .detach(|| sweep::compute(&args, &mut |_, _| Ok(())))
         .map_err(app_err)?;
@@ -366,7 +370,7 @@ fn sweep_table(
 
 /// Validates a sweep (its arguments and every grid point) and runs nothing.
 #[pyfunction]
-#[pyo3(signature = (text, name, runs, law=None, vary=Vec::new()))]
+#[pyo3(signature = (text, name, runs, law=None, vary=Vec::new(), safe=false))]
 fn sweep_validate(
     py: Python<'_>,
     text: String,
@@ -374,8 +378,9 @@ fn sweep_validate(
     runs: usize,
     law: Option<&str>,
     vary: Vec<String>,
+    safe: bool,
 ) -> PyResult<()> {
-    let args = sweep_args(text, name, runs, law, vary, Some(1), None)?;
+    let args = sweep_args(text, name, runs, law, vary, Some(1), None, safe)?;
     py.detach(|| sweep::validate(&args)).map_err(app_err)
 }
 
@@ -502,9 +507,9 @@ struct Stepper {
 #[pymethods]
 impl Stepper {
     #[new]
-    #[pyo3(signature = (text, name, law=None, seed=None))]
-    fn new(text: &str, name: &str, law: Option<&str>, seed: Option<u64>) -> PyResult<Self> {
-        let sc = load(text, name, law, seed)?;
+    #[pyo3(signature = (text, name, law=None, seed=None, safe=false))]
+    fn new(text: &str, name: &str, law: Option<&str>, seed: Option<u64>, safe: bool) -> PyResult<Self> {
+        let sc = load(text, name, law, seed, safe)?;
         if sc.vehicle.is_some() {
             return Err(ScenarioInputError::new_err((
                 format!(
