@@ -14,7 +14,7 @@ use std::sync::mpsc::{channel, Receiver};
 
 use cordon_core::formation::Formation;
 use cordon_vehicle::frames::Vec3;
-use cordon_vehicle::sensors::{camera_detect, lidar_scan, target_message, Gimbal, LidarScan, Pose};
+use cordon_vehicle::sensors::{camera_detect, lidar_scan, target_message, Gimbal, LidarScan, Pose, RayTable};
 use cordon_vehicle::world::WorldConfig;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
@@ -70,6 +70,8 @@ pub struct WorldBus {
     truth_clock: Every,
     target_clock: Every,
     lidar_clock: Option<Every>,
+    /// The lidar's ray directions, with the lidar.
+    rays: Option<RayTable>,
     camera_clock: Option<Every>,
     published: u64,
 }
@@ -109,6 +111,7 @@ impl WorldBus {
             truth_clock: Every::new(cfg.law_rate),
             target_clock: Every::new(cfg.target_feed.rate),
             lidar_clock: cfg.lidar.map(|l| Every::new(l.rate)),
+            rays: cfg.lidar.map(|l| RayTable::new(l.beams)),
             camera_clock: cfg.camera.map(|c| Every::new(c.rate)),
             published: 0,
         })
@@ -168,8 +171,8 @@ impl WorldBus {
                 self.published += 1;
             }
             if lidar_due {
-                if let Some(l) = &cfg.lidar {
-                    lidar_scan(l, &cfg.shape, poses, k, &mut v.rng, t, &mut v.scan);
+                if let (Some(l), Some(rays)) = (&cfg.lidar, &self.rays) {
+                    lidar_scan(l, rays, &cfg.shape, poses, k, &mut v.rng, t, &mut v.scan);
                     v.lidar.put(bus::encode(&LidarMsg::from(&v.scan)));
                     self.published += 1;
                 }

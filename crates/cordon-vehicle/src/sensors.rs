@@ -275,28 +275,10 @@ pub struct Pose {
     pub attitude: UnitQuaternion<f64>,
 }
 
-/// Fills `scan` (resized to the beam count once) with a scan by vehicle
-/// `me` of the other vehicles in `poses`.
-pub fn lidar_scan(
-    cfg: &LidarConfig,
-    shape: &BodyShape,
-    poses: &[Pose],
-    me: usize,
-    rng: &mut Pcg64Mcg,
-    t: f64,
-    scan: &mut LidarScan,
-) {
-    let step = std::f64::consts::TAU / cfg.beams as f64;
-    scan_rays(cfg, shape, poses, me, rng, t, scan, |i| {
-        (i as f64 * step).sin_cos()
-    });
-}
-
 /// The sine and cosine of every ray's angle in the body, `i · 2π / beams`,
 /// computed once for the many scans of a run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RayTable {
-    beams: usize,
     sin_cos: Vec<(f64, f64)>,
 }
 
@@ -305,18 +287,18 @@ impl RayTable {
     pub fn new(beams: usize) -> Self {
         let step = std::f64::consts::TAU / beams as f64;
         RayTable {
-            beams,
             sin_cos: (0..beams).map(|i| (i as f64 * step).sin_cos()).collect(),
         }
     }
 }
 
-/// [`lidar_scan`] with the rays' directions from `rays` (the same bits).
+/// Fills `scan` (resized to the beam count once) with a scan by vehicle
+/// `me` of the other vehicles in `poses`, the rays' directions from `rays`.
 ///
 /// # Panics
 /// If `rays` is not the table of `cfg`'s beam count.
 #[allow(clippy::too_many_arguments)]
-pub fn lidar_scan_with(
+pub fn lidar_scan(
     cfg: &LidarConfig,
     rays: &RayTable,
     shape: &BodyShape,
@@ -327,24 +309,10 @@ pub fn lidar_scan_with(
     scan: &mut LidarScan,
 ) {
     assert_eq!(
-        rays.beams, cfg.beams,
-        "lidar_scan_with: a ray table of another beam count"
+        rays.sin_cos.len(),
+        cfg.beams,
+        "lidar_scan: a ray table of another beam count"
     );
-    scan_rays(cfg, shape, poses, me, rng, t, scan, |i| rays.sin_cos[i]);
-}
-
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn scan_rays(
-    cfg: &LidarConfig,
-    shape: &BodyShape,
-    poses: &[Pose],
-    me: usize,
-    rng: &mut Pcg64Mcg,
-    t: f64,
-    scan: &mut LidarScan,
-    sin_cos: impl Fn(usize) -> (f64, f64),
-) {
     scan.t = t;
     scan.ranges.clear();
     scan.ranges.resize(cfg.beams, f64::INFINITY);
@@ -373,7 +341,7 @@ fn scan_rays(
         };
         for m in 0..count {
             let i = (first + m) % n;
-            let (sin_a, cos_a) = sin_cos(i);
+            let (sin_a, cos_a) = rays.sin_cos[i];
             let d = own.attitude * Vec3::new(cos_a, sin_a, 0.0);
             if let Some(s) = ray_cylinder(own.position, d, other.position, shape) {
                 let r = &mut scan.ranges[i];
@@ -507,7 +475,16 @@ mod tests {
             t: 0.0,
             ranges: vec![],
         };
-        lidar_scan(&cfg, &shape, &poses, 0, &mut rng, 0.0, &mut scan);
+        lidar_scan(
+            &cfg,
+            &RayTable::new(cfg.beams),
+            &shape,
+            &poses,
+            0,
+            &mut rng,
+            0.0,
+            &mut scan,
+        );
         let (i, r) = scan
             .ranges
             .iter()
@@ -556,7 +533,16 @@ mod tests {
                     0.0,
                 ));
             }
-            lidar_scan(&cfg, &shape, &poses, 0, &mut rng, 0.0, &mut scan);
+            lidar_scan(
+                &cfg,
+                &RayTable::new(cfg.beams),
+                &shape,
+                &poses,
+                0,
+                &mut rng,
+                0.0,
+                &mut scan,
+            );
             for (i, &r) in scan.ranges.iter().enumerate() {
                 let a = i as f64 * (std::f64::consts::TAU / cfg.beams as f64);
                 let d = q * Vec3::new(a.cos(), a.sin(), 0.0);
@@ -571,58 +557,6 @@ mod tests {
     }
 
     #[test]
-    fn a_scan_with_the_ray_table_is_the_same_scan() {
-        let cfg = LidarConfig::default();
-        let shape = BodyShape::default();
-        let rays = RayTable::new(cfg.beams);
-        let poses: Vec<Pose> = (0..6)
-            .map(|k| {
-                let a = k as f64 * 1.1;
-                Pose {
-                    position: Vec3::new(3.0 * a.cos(), 3.0 * a.sin(), 4.0),
-                    attitude: UnitQuaternion::from_euler_angles(0.0, 0.0, a),
-                }
-            })
-            .collect();
-        for me in 0..poses.len() {
-            let (mut a, mut b) = (
-                LidarScan {
-                    t: 0.0,
-                    ranges: vec![],
-                },
-                LidarScan {
-                    t: 0.0,
-                    ranges: vec![],
-                },
-            );
-            lidar_scan(
-                &cfg,
-                &shape,
-                &poses,
-                me,
-                &mut Pcg64Mcg::seed_from_u64(3),
-                1.0,
-                &mut a,
-            );
-            lidar_scan_with(
-                &cfg,
-                &rays,
-                &shape,
-                &poses,
-                me,
-                &mut Pcg64Mcg::seed_from_u64(3),
-                1.0,
-                &mut b,
-            );
-            assert_eq!(a, b);
-            assert!(
-                a.ranges.iter().filter(|r| r.is_finite()).count() > 10,
-                "vehicle {me} sees others"
-            );
-        }
-    }
-
-    #[test]
     fn a_neighbour_beyond_range_or_above_the_scan_plane_is_not_seen() {
         let cfg = LidarConfig::default();
         let shape = BodyShape::default();
@@ -633,7 +567,16 @@ mod tests {
         };
         for other in [Vec3::new(9.0, 0.0, 4.0), Vec3::new(2.0, 0.0, 5.0)] {
             let poses = [level(Vec3::new(0.0, 0.0, 4.0), 0.0), level(other, 0.0)];
-            lidar_scan(&cfg, &shape, &poses, 0, &mut rng, 0.0, &mut scan);
+            lidar_scan(
+                &cfg,
+                &RayTable::new(cfg.beams),
+                &shape,
+                &poses,
+                0,
+                &mut rng,
+                0.0,
+                &mut scan,
+            );
             assert!(scan.ranges.iter().all(|r| r.is_infinite()), "{other}");
         }
     }

@@ -57,8 +57,8 @@ use crate::autopilot::{Mode, Px4Params};
 use crate::frames::Vec3;
 use crate::outcome::{Outcome, OutcomeTracker};
 use crate::sensors::{
-    camera_detect, lidar_scan_with, target_message, BodyShape, CameraConfig, Gimbal, LidarConfig, LidarScan,
-    Pose, RayTable, TargetFeedConfig,
+    camera_detect, lidar_scan, target_message, BodyShape, CameraConfig, Gimbal, LidarConfig, LidarScan, Pose,
+    RayTable, TargetFeedConfig,
 };
 use crate::vehicle::Vehicle;
 
@@ -467,7 +467,7 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
                 }
                 if lidar_due {
                     if let (Some(l), Some(rays)) = (&cfg.lidar, &rays) {
-                        lidar_scan_with(l, rays, &cfg.shape, poses, k, rng, t, scan);
+                        lidar_scan(l, rays, &cfg.shape, poses, k, rng, t, scan);
                         agent.on_lidar(scan);
                     }
                 }
