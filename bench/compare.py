@@ -4,19 +4,25 @@
     python3 bench/compare.py            # full comparison (a few minutes)
     python3 bench/compare.py --quick    # fewer repeats, no 10^6 ring
 
-Builds cordon in release mode, makes a virtual environment with NumPy in
-bench/.venv if there is none, then times:
+Builds cordon in release mode, makes a virtual environment with NumPy and
+JAX (bench/requirements.txt) in bench/.venv if there is none, then times:
 
 * paper-straight (3 agents, 10,000 steps) and paper-circle-noisy (3 agents,
   6,000 steps, noise): `cordon run` with outputs off, its `wall_seconds`,
   against the NumPy loop (`numpy_baseline.py`, edge-vectorised and plain
   per-agent versions), each the best of several runs;
 * `cordon sweep paper-circle-noisy --runs 10000`: wall time per run against
-  one run of each NumPy loop;
+  one run of each NumPy loop, and against the same sweep in JAX
+  (`jax_baseline.py sweep`: float64, `lax.scan` over the steps, `vmap`
+  over the seeds, `pmap` over the cores), seconds per run;
 * rings of N = 10^4, 10^5 (and 10^6) agents with k = 2, 100 steps at 100 Hz,
   outputs off: agent-steps per second against the vectorised NumPy version,
   stepping only and with the per-step metrics cordon keeps (edge minima,
-  maxima and violations, triangle orientation, largest command);
+  maxima and violations, triangle orientation, largest command); the same
+  rings again with every agent and edge a row of CSV files, each edge its
+  own bounds (`explicit`), against the JAX step (`jax_baseline.py ring`:
+  one jit-compiled `lax.fori_loop`, float64), stepping only and with the
+  same metrics;
 * beside each ring, the reference kernel `ring_floor` (an example of
   cordon-core): the same BLF step over contiguous arrays at the ring's fixed
   neighbour offsets, in 8-lane vectors, with no neighbour lists and no
@@ -69,10 +75,14 @@ def sh(cmd, **kw) -> str:
 
 
 def numpy_python() -> str:
+    """bench/.venv's Python, with bench/requirements.txt (NumPy, JAX)
+    installed: made if there is none, completed if a package is missing."""
     py = VENV / "bin" / "python"
     if not py.exists():
-        print("creating bench/.venv with NumPy ...", file=sys.stderr)
+        print("creating bench/.venv with NumPy and JAX ...", file=sys.stderr)
         venv.create(VENV, with_pip=True)
+    if subprocess.run([str(py), "-c", "import numpy, jax"], capture_output=True).returncode != 0:
+        print("installing bench/requirements.txt into bench/.venv ...", file=sys.stderr)
         sh([str(py), "-m", "pip", "install", "-q", "-r", str(BENCH / "requirements.txt")])
     return str(py)
 
@@ -90,17 +100,16 @@ def run_numpy(py: str, *args: str) -> dict:
     return json.loads(out)
 
 
+def run_jax(py: str, *args: str) -> dict:
+    out = sh([py, str(BENCH / "jax_baseline.py"), *args, "--json"], env=numpy_env())
+    return json.loads(out)
+
+
 def cordon_run(scenario_text: str, repeat: int, tmp: Path) -> dict:
+    """The fastest of `repeat` runs of the scenario text (wall_seconds)."""
     f = tmp / "scenario.toml"
     f.write_text(scenario_text)
-    best = None
-    for _ in range(repeat):
-        out = tmp / "out"
-        sh([str(CORDON), "run", str(f), "--out", str(out), "-q"])
-        s = json.loads((out / "summary.json").read_text())
-        if best is None or s["wall_seconds"] < best["wall_seconds"]:
-            best = s
-    return best
+    return cordon_run_file(f, repeat, tmp)
 
 
 def outputs_off(text: str) -> str:
@@ -131,6 +140,22 @@ summary_lists = false
 """
 
 
+# The ring's other tables when its agents and edges are CSV rows.
+RING_EXPLICIT = RING.split("[formation]")[0] + "[output]" + RING.split("[output]")[1]
+
+
+def cordon_run_file(scenario: Path, repeat: int, tmp: Path) -> dict:
+    """The fastest of `repeat` runs of the scenario file (wall_seconds)."""
+    best = None
+    for _ in range(repeat):
+        out = tmp / "out"
+        sh([str(CORDON), "run", str(scenario), "--out", str(out), "-q"])
+        s = json.loads((out / "summary.json").read_text())
+        if best is None or s["wall_seconds"] < best["wall_seconds"]:
+            best = s
+    return best
+
+
 VEHICLE_RING = """name = "vehicle-ring-bench"
 duration = 60.0
 [control]
@@ -156,29 +181,40 @@ plots = false
 """
 
 
-def write_ring_files(n: int, d: Path) -> tuple:
-    """A ring of n agents at 1 m spacing, k = 2, every edge its own row:
-    agents.csv, edges.csv, the scenario naming them, and the same ring in
-    TOML ([[agents]], [[edges]]) when n is at most 10^5."""
+LOAD_HEAD = ('name = "csv-ring"\nduration = 1.0\n[control]\ntarget_gain = 1e-9\nformation_gain = 0.01\n'
+             'max_speed = 1.0\nrate = 100.0\n[target]\nmotion = "stationary"\nposition = [0.0, 0.0]\n')
+
+
+def write_ring_files(n: int, d: Path, head: str = LOAD_HEAD, toml: bool = True) -> tuple:
+    """A ring of n agents at 1 m spacing, k = 2, every edge its own row
+    with its own bounds: agents.csv, edges.csv, the scenario naming them
+    (`head` its other tables), and the same ring in TOML ([[agents]],
+    [[edges]]) when `toml` and n is at most 10^5. It is NumPy's and JAX's
+    ring (`numpy_baseline.ring`) to the bit: agent i at angle 2 pi i / n on
+    a circle of radius n / (2 pi), each edge's desired distance the
+    distance between its ends as written, its bounds 0.9 and 1.1 times it
+    (so the bounds differ from edge to edge in their last digits, as a
+    converted data set's do)."""
     import math
-    radius = n / (2 * math.pi)
+    radius = n * 1.0 / (2.0 * math.pi)
     agents = ["id,x,y,standoff"]
     edges = ["a,b,desired,lower,upper"]
+    xy = []
     for k in range(n):
-        a = 2 * math.pi * k / n
-        agents.append(f"A{k},{radius * math.cos(a)!r},{radius * math.sin(a)!r},{radius!r}")
-    for k in range(n):
-        for j in (1, 2):
-            c = 2 * radius * math.sin(math.pi * j / n)
-            edges.append(f"A{k},A{(k + j) % n},{c!r},{0.9 * c!r},{1.1 * c!r}")
+        a = 2.0 * math.pi * k / n
+        xy.append((radius * math.cos(a), radius * math.sin(a)))
+        agents.append(f"A{k},{xy[-1][0]!r},{xy[-1][1]!r},{radius!r}")
+    for j in (1, 2):
+        for k in range(n):
+            dx, dy = xy[k][0] - xy[(k + j) % n][0], xy[k][1] - xy[(k + j) % n][1]
+            c = math.sqrt(dx * dx + dy * dy)
+            edges.append(f"A{k},A{(k + j) % n},{c!r},{c * (1.0 - 0.1)!r},{c * (1.0 + 0.1)!r}")
     (d / "agents.csv").write_text("\n".join(agents) + "\n")
     (d / "edges.csv").write_text("\n".join(edges) + "\n")
-    head = ('name = "csv-ring"\nduration = 1.0\n[control]\ntarget_gain = 1e-9\nformation_gain = 0.01\n'
-            'max_speed = 1.0\nrate = 100.0\n[target]\nmotion = "stationary"\nposition = [0.0, 0.0]\n')
     csv_s = d / "csv.toml"
     csv_s.write_text('agents_file = "agents.csv"\nedges_file = "edges.csv"\n' + head)
     toml_s = None
-    if n <= 100_000:
+    if toml and n <= 100_000:
         rows = [head]
         for line in agents[1:]:
             i, x, y, r = line.split(",")
@@ -189,6 +225,20 @@ def write_ring_files(n: int, d: Path) -> tuple:
         toml_s = d / "toml.toml"
         toml_s.write_text("".join(rows))
     return csv_s, toml_s
+
+
+def write_ring_files_apart(n: int, d: Path, head: str = LOAD_HEAD, toml: bool = True) -> tuple:
+    """`write_ring_files` in a Python process of its own, so that this one
+    stays small: a child's peak resident memory (`ru_maxrss`) counts from
+    its parent's at the fork, so a large bench process would inflate every
+    `cordon check` measured after it."""
+    code = ("import json, sys; from pathlib import Path; sys.path.insert(0, sys.argv[1]); import compare; "
+            "a = json.loads(sys.argv[2]); "
+            "r = compare.write_ring_files(a['n'], Path(a['d']), a['head'], a['toml']); "
+            "print(json.dumps([None if p is None else str(p) for p in r]))")
+    out = sh([sys.executable, "-c", code, str(BENCH), json.dumps(dict(n=n, d=str(d), head=head, toml=toml))])
+    csv_s, toml_s = json.loads(out)
+    return Path(csv_s), None if toml_s is None else Path(toml_s)
 
 
 def timed_check(scenario: Path) -> tuple:
@@ -259,13 +309,25 @@ def main() -> int:
                               f"{sj['wall_seconds']:.2f} s, {sj['threads']} threads)",
                          cordon_s=per_run, numpy_loop_s=cl["wall_seconds_best"],
                          numpy_plain_s=cpl["wall_seconds_best"]))
+        print("the same sweep in JAX (vmap over seeds, pmap over cores) ...", file=sys.stderr)
+        js = run_jax(py, "sweep", "--runs", "500" if a.quick else "2000", "--repeat", "2")
+        jax_sweep = dict(cordon_s_per_run=per_run, cordon_runs=sj["runs"], jax_s_per_run=js["seconds_per_run"],
+                         jax_runs=js["runs"], jax_devices=js["devices"], ratio=js["seconds_per_run"] / per_run)
 
         ring_rows = []
         sizes = [10_000, 100_000] if a.quick else [10_000, 100_000, 1_000_000]
         for n in sizes:
             print(f"ring of {n} agents ...", file=sys.stderr)
             c = cordon_run(RING.format(n=n), 3 if n < 1_000_000 else 2, tmp)
+            d = tmp / f"explicit-{n}"
+            d.mkdir()
+            ex_s, _ = write_ring_files_apart(n, d, head=RING_EXPLICIT, toml=False)
+            ce = cordon_run_file(ex_s, 3 if n < 1_000_000 else 2, tmp)
+            shutil.rmtree(d)
             reps = "3" if n < 1_000_000 else "1"
+            jreps = "3" if n < 1_000_000 else "2"
+            jv = run_jax(py, "ring", "--n", str(n), "--k", "2", "--steps", "100", "--repeat", jreps)
+            jm = run_jax(py, "ring", "--n", str(n), "--k", "2", "--steps", "100", "--repeat", jreps, "--metrics")
             nv = run_numpy(py, "ring", "--n", str(n), "--k", "2", "--steps", "100", "--repeat", reps)
             nm = run_numpy(py, "ring", "--n", str(n), "--k", "2", "--steps", "100", "--repeat", reps,
                            "--metrics")
@@ -281,7 +343,12 @@ def main() -> int:
                                   cordon_agent_steps_per_s=n * steps / c["wall_seconds"],
                                   cordon_ns_per_agent_step=1e9 * c["wall_seconds"] / (n * steps),
                                   numpy_agent_steps_per_s=nv["agent_steps_per_second"],
-                                  numpy_metrics_agent_steps_per_s=nm["agent_steps_per_second"]))
+                                  numpy_metrics_agent_steps_per_s=nm["agent_steps_per_second"],
+                                  cordon_explicit_agent_steps_per_s=n * ce["steps"] / ce["wall_seconds"],
+                                  cordon_explicit_ns_per_agent_step=1e9 * ce["wall_seconds"] / (n * ce["steps"]),
+                                  jax_agent_steps_per_s=jv["agent_steps_per_second"],
+                                  jax_metrics_agent_steps_per_s=jm["agent_steps_per_second"],
+                                  jax_devices=jv["devices"]))
         print("order and collision checks on a ring of 100,000 agents ...", file=sys.stderr)
         checks = json.loads(sh([str(CHECKS), "100000", "--steps", "400", "--repeat", "3" if a.quick else "5"]))
         vehicle_rows = []
@@ -299,7 +366,7 @@ def main() -> int:
             print(f"loading a ring of {n} agents from CSV files ...", file=sys.stderr)
             d = tmp / f"load-{n}"
             d.mkdir()
-            csv_s, toml_s = write_ring_files(n, d)
+            csv_s, toml_s = write_ring_files_apart(n, d)
             wall, mb = min(timed_check(csv_s) for _ in range(3))
             row = dict(agents=n, edges=2 * n, csv_bytes=(d / "agents.csv").stat().st_size
                        + (d / "edges.csv").stat().st_size, csv_check_s=wall, csv_peak_mb=mb)
@@ -311,7 +378,7 @@ def main() -> int:
         shutil.rmtree(tmp, ignore_errors=True)
 
     print(f"\nmachine: {machine()}")
-    print(f"NumPy {nl['numpy']}, Python {nl['python']}\n")
+    print(f"NumPy {nl['numpy']}, JAX {js['jax']} (x64, {js['devices']} CPU devices), Python {nl['python']}\n")
     print("| case | cordon (s) | NumPy loop (s) | ratio | NumPy plain (s) | ratio |")
     print("|---|---|---|---|---|---|")
     for r in rows:
@@ -328,6 +395,22 @@ def main() -> int:
         print(f"| {r['agents']:,} agents | {r['cordon_agent_steps_per_s']:.3g} | {r['cordon_ns_per_agent_step']:.1f} "
               f"| {r['numpy_agent_steps_per_s']:.3g} | {r['ratio']:.1f}x "
               f"| {r['numpy_metrics_agent_steps_per_s']:.3g} | {r['ratio_metrics']:.1f}x |")
+    print("\n| sweep paper-circle-noisy | cordon s per run | JAX s per run | JAX / cordon |")
+    print("|---|---|---|---|")
+    print(f"| cordon {jax_sweep['cordon_runs']} runs, JAX {jax_sweep['jax_runs']} runs "
+          f"(vmap over seeds, pmap over {jax_sweep['jax_devices']} cores) | {jax_sweep['cordon_s_per_run']:.6f} "
+          f"| {jax_sweep['jax_s_per_run']:.6f} | {jax_sweep['ratio']:.1f}x |")
+    print("\n| ring, k = 2, 100 steps, all metrics | cordon generated ns/agent-step | cordon explicit (CSV, "
+          "each edge its own bounds) | JAX jit, stepping only | JAX with cordon's metrics "
+          "| explicit vs JAX | explicit vs JAX with metrics |")
+    print("|---|---|---|---|---|---|---|")
+    for r in ring_rows:
+        r["explicit_over_jax"] = r["cordon_explicit_agent_steps_per_s"] / r["jax_agent_steps_per_s"]
+        r["explicit_over_jax_metrics"] = r["cordon_explicit_agent_steps_per_s"] / r["jax_metrics_agent_steps_per_s"]
+        print(f"| {r['agents']:,} agents | {r['cordon_ns_per_agent_step']:.1f} "
+              f"| {r['cordon_explicit_ns_per_agent_step']:.1f} | {1e9 / r['jax_agent_steps_per_s']:.1f} "
+              f"| {1e9 / r['jax_metrics_agent_steps_per_s']:.1f} | {r['explicit_over_jax']:.1f}x "
+              f"| {r['explicit_over_jax_metrics']:.1f}x |")
     print("\n| ring, k = 2, 100 steps | floor kernel ns per agent-step | vs NumPy vectorised "
           "| floor with edge min/max | vs NumPy vectorised | cordon / floor with edge min/max |")
     print("|---|---|---|---|---|---|")
@@ -366,7 +449,8 @@ def main() -> int:
         if "toml_check_s" in r:
             print(f"| the same in TOML | {r['toml_bytes'] / 1e6:.0f} | {r['toml_check_s']:.2f} "
                   f"| {r['toml_peak_mb']:.0f} |")
-    res = dict(machine=machine(), numpy=nl["numpy"], python=nl["python"], runs=rows, rings=ring_rows,
+    res = dict(machine=machine(), numpy=nl["numpy"], jax=js["jax"], python=nl["python"], runs=rows,
+               jax_sweep=jax_sweep, rings=ring_rows,
                checks=checks, vehicles=vehicle_rows, loading=load_rows)
     (BENCH / "out").mkdir(exist_ok=True)
     (BENCH / "out" / "results.json").write_text(json.dumps(res, indent=2) + "\n")

@@ -461,7 +461,7 @@ struct Ctx<'a> {
     /// Where `[[agents]]` and `[[edges]]` came from when read from files.
     agents_from: Option<csv_files::Origin>,
     /// Set when the edges are read, which is while they are validated.
-    edges_from: std::cell::OnceCell<csv_files::Origin>,
+    edges_from: std::sync::OnceLock<csv_files::Origin>,
     /// The edges file, resolved.
     edges_path: Option<std::path::PathBuf>,
 }
@@ -472,7 +472,7 @@ impl<'a> Ctx<'a> {
             text,
             source_name,
             agents_from: None,
-            edges_from: std::cell::OnceCell::new(),
+            edges_from: std::sync::OnceLock::new(),
             edges_path: None,
         }
     }
@@ -1820,68 +1820,40 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
             "at least one [[agents]] entry (or a [formation] generator) is required",
         ));
     }
+    use rayon::prelude::*;
+    let vehicle_on = raw.vehicle.is_some();
+    // Each entry on its own first, in parallel (a million agents from a
+    // file), then the ids in order up to the first entry that failed; that
+    // entry is then validated in full, so the error is the one a pass in
+    // order gives.
+    let checked: Vec<Option<(Vec2, f64)>> = raw
+        .agents
+        .par_iter()
+        .map(|a| agent_alone(a, vehicle_on))
+        .collect();
+    let bad = checked.iter().position(Option::is_none);
     let mut index: rustc_hash::FxHashMap<&str, usize> =
         rustc_hash::FxHashMap::with_capacity_and_hasher(raw.agents.len(), Default::default());
-    let mut ids = Vec::with_capacity(raw.agents.len());
-    let mut initial = Vec::with_capacity(raw.agents.len());
-    let mut standoffs = Vec::with_capacity(raw.agents.len());
-    for (i, a) in raw.agents.iter().enumerate() {
-        if a.id.trim().is_empty() {
-            return Err(ctx.err(format!("agents[{i}].id"), "must not be empty"));
-        }
-        if a.id.chars().any(char::is_control) {
-            return Err(ctx.err(
-                format!("agents[{i}].id"),
-                "must not contain control characters (newlines, tabs)",
-            ));
-        }
-        if let Some(c) = a.id.chars().find(|&c| is_format_char(c)) {
-            return Err(ctx.err(
-                format!("agents[{i}].id"),
-                format!(
-                    "contains the invisible format character U+{:04X}; ids that look the same must be the same",
-                    c as u32
-                ),
-            ));
-        }
-        if a.id == "target" || a.id == "t" || a.id == "W" {
-            return Err(ctx.err(
-                format!("agents[{i}].id"),
-                format!("\"{}\" is reserved (it names a time-series column)", a.id),
-            ));
-        }
+    for (i, a) in raw.agents[..bad.unwrap_or(raw.agents.len())].iter().enumerate() {
         if let Some(first) = index.insert(a.id.as_str(), i) {
-            return Err(ctx.err(
-                format!("agents[{i}].id"),
-                format!("\"{}\" is already the id of agents[{first}]", a.id),
-            ));
+            return Err(duplicate_id(ctx, i, a, first));
         }
-        ids.push(a.id.clone());
-        let vehicle_on = raw.vehicle.is_some();
-        // Valid entries take the fast path: field names are formatted for
-        // errors only (a million agents from a file).
-        let p = &a.position;
-        initial.push(
-            if (p.len() == 2 || (vehicle_on && p.len() == 3)) && p.iter().all(|&c| in_range(c)) {
-                Vec2::new(p[0], p[1])
-            } else {
-                plane(ctx, &format!("agents[{i}].position"), p.clone(), vehicle_on)?.0
-            },
-        );
-        standoffs.push(if in_range(a.standoff) && a.standoff > 0.0 {
-            a.standoff
-        } else {
-            positive(ctx, &format!("agents[{i}].standoff"), a.standoff)?
-        });
     }
+    if let Some(i) = bad {
+        return Err(agent_entry(ctx, &index, i, &raw.agents[i], vehicle_on)
+            .expect_err("an entry that fails alone fails in full"));
+    }
+    let ids: Vec<String> = raw.agents.par_iter().map(|a| a.id.clone()).collect();
+    let initial: Vec<Vec2> = checked.iter().map(|c| c.expect("checked").0).collect();
+    let standoffs: Vec<f64> = checked.iter().map(|c| c.expect("checked").1).collect();
     let mut edges = Vec::with_capacity(raw.edges.len());
     match &ctx.edges_path {
         // Rows from a file go straight into edges, validated as they come.
         Some(path) => {
-            let from = csv_files::edges_into(path, |i, between, values| {
-                edges.push(edge_entry(ctx, &index, i, between, values)?);
-                Ok(())
+            let (read, from) = csv_files::edges(path, |i, between, values| {
+                edge_entry(ctx, &index, i, between, values)
             })?;
+            edges = read;
             let _ = ctx.edges_from.set(from);
         }
         None => {
@@ -1912,6 +1884,73 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
         }
     }
     Ok((ids, initial, standoffs, edges))
+}
+
+/// Agent entry `a`'s position (m) and standoff (m) when every check of the
+/// entry on its own passes (its id's form, its position and standoff), or
+/// `None`; whether its id is new is checked apart.
+fn agent_alone(a: &RawAgent, vehicle_on: bool) -> Option<(Vec2, f64)> {
+    let id_ok = !a.id.trim().is_empty()
+        && !a.id.chars().any(|c| c.is_control() || is_format_char(c))
+        && !matches!(a.id.as_str(), "target" | "t" | "W");
+    let p = &a.position;
+    let at_ok = (p.len() == 2 || (vehicle_on && p.len() == 3)) && p.iter().all(|&c| in_range(c));
+    let standoff_ok = in_range(a.standoff) && a.standoff > 0.0;
+    (id_ok && at_ok && standoff_ok).then(|| (Vec2::new(p[0], p[1]), a.standoff))
+}
+
+fn duplicate_id(ctx: &Ctx, i: usize, a: &RawAgent, first: usize) -> ScenarioError {
+    ctx.err(
+        format!("agents[{i}].id"),
+        format!("\"{}\" is already the id of agents[{first}]", a.id),
+    )
+}
+
+/// Agent entry `i`, validated in full against the ids before it (`index`):
+/// its position (m) and standoff (m), or the first thing wrong with it.
+fn agent_entry(
+    ctx: &Ctx,
+    index: &rustc_hash::FxHashMap<&str, usize>,
+    i: usize,
+    a: &RawAgent,
+    vehicle_on: bool,
+) -> Result<(Vec2, f64), ScenarioError> {
+    if a.id.trim().is_empty() {
+        return Err(ctx.err(format!("agents[{i}].id"), "must not be empty"));
+    }
+    if a.id.chars().any(char::is_control) {
+        return Err(ctx.err(
+            format!("agents[{i}].id"),
+            "must not contain control characters (newlines, tabs)",
+        ));
+    }
+    if let Some(c) = a.id.chars().find(|&c| is_format_char(c)) {
+        return Err(ctx.err(
+            format!("agents[{i}].id"),
+            format!(
+                "contains the invisible format character U+{:04X}; ids that look the same must be the same",
+                c as u32
+            ),
+        ));
+    }
+    if a.id == "target" || a.id == "t" || a.id == "W" {
+        return Err(ctx.err(
+            format!("agents[{i}].id"),
+            format!("\"{}\" is reserved (it names a time-series column)", a.id),
+        ));
+    }
+    if let Some(&first) = index.get(a.id.as_str()) {
+        return Err(duplicate_id(ctx, i, a, first));
+    }
+    let p = plane(
+        ctx,
+        &format!("agents[{i}].position"),
+        a.position.clone(),
+        vehicle_on,
+    )?
+    .0;
+    let r = positive(ctx, &format!("agents[{i}].standoff"), a.standoff)?;
+    Ok((p, r))
 }
 
 /// Edge `i` between the agents named `between`, with `[desired, lower,

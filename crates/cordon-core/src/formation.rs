@@ -268,7 +268,7 @@ impl Formation {
         // Deduplicate bounds (exact bit patterns): generated formations share a
         // handful, so the step loop reads a small table that stays in cache.
         let mut bound_table: Vec<EdgeBounds> = Vec::new();
-        let mut seen = std::collections::HashMap::new();
+        let mut seen = rustc_hash::FxHashMap::default();
         let edge_bound: Vec<u32> = edges
             .iter()
             .map(|e| {

@@ -49,24 +49,31 @@ fn error(name: &str, line: Option<u64>, field: &str, message: impl Into<String>)
     }
 }
 
-/// A file's reader, the column of each wanted name, and the file's name.
-type Opened = (csv::Reader<std::fs::File>, Vec<Option<usize>>, String);
+/// A file read whole: its bytes, the column of each wanted name, the
+/// header's field count, where the data rows start (byte, 1-based line)
+/// and the file's name.
+struct Table {
+    bytes: Vec<u8>,
+    at: Vec<Option<usize>>,
+    fields: usize,
+    start: usize,
+    line: u64,
+    name: String,
+}
 
-/// A reader of `path` and, per name in `wanted`, its column index; every
-/// `required` column must be there and no unknown one.
-fn open(path: &Path, key: &str, wanted: &[&str], required: &[&str]) -> Result<Opened, ScenarioError> {
+/// `path` read whole, its header checked: per name in `wanted`, its column
+/// index; every `required` column must be there and no unknown one.
+fn open(path: &Path, key: &str, wanted: &[&str], required: &[&str]) -> Result<Table, ScenarioError> {
     let name = path.display().to_string();
-    let file =
-        std::fs::File::open(path).map_err(|e| error(&name, None, key, format!("cannot read {name}: {e}")))?;
-    let mut rd = csv::ReaderBuilder::new()
-        .trim(csv::Trim::Headers)
-        .comment(Some(b'#'))
-        .buffer_capacity(1 << 20)
-        .from_reader(file);
+    let bytes =
+        std::fs::read(path).map_err(|e| error(&name, None, key, format!("cannot read {name}: {e}")))?;
+    let mut rd = reader(true).from_reader(&bytes[..]);
     let header = rd
         .headers()
         .map_err(|e| error(&name, Some(1), key, format!("cannot read the header: {e}")))?
         .clone();
+    let next = rd.position().clone();
+    drop(rd);
     let mut at = vec![None; wanted.len()];
     for (i, h) in header.iter().enumerate() {
         match wanted.iter().position(|&w| w == h) {
@@ -98,7 +105,25 @@ fn open(path: &Path, key: &str, wanted: &[&str], required: &[&str]) -> Result<Op
             ));
         }
     }
-    Ok((rd, at, name))
+    Ok(Table {
+        start: next.byte() as usize,
+        line: next.line(),
+        fields: header.len(),
+        bytes,
+        at,
+        name,
+    })
+}
+
+/// The reader every piece of a file is read with (`#` starts a comment
+/// line); `headers` for the piece holding the header.
+fn reader(headers: bool) -> csv::ReaderBuilder {
+    let mut b = csv::ReaderBuilder::new();
+    b.trim(csv::Trim::Headers)
+        .comment(Some(b'#'))
+        .has_headers(headers)
+        .flexible(true);
+    b
 }
 
 /// One data row being read: its fields and where it is.
@@ -136,53 +161,163 @@ impl Row<'_> {
     }
 }
 
-/// Reads the rows of `rd` with `row`; a malformed row is refused naming
-/// its line. Returns the entries and each one's line.
-fn rows<T>(
-    rd: &mut csv::Reader<std::fs::File>,
-    name: &str,
+/// Bytes per piece of a file read in parallel.
+const PIECE: usize = 1 << 20;
+
+/// The data rows of `t` through `row`, which gets each row and its index
+/// among the rows, an index to name in an error only (a piece is read
+/// first with its rows indexed from 0, and again with their true indices if
+/// it fails); a malformed row is refused naming its line. Returns the
+/// entries and each one's line, in file order.
+///
+/// A file without quotes (`"`) is cut at line ends into pieces of about
+/// `piece` bytes that rayon's threads read at once, each piece's lines
+/// counted from the newlines before it. A record cannot span pieces, since
+/// only a quoted field holds a line end, and a quoted file is read as one
+/// piece. The result, and the error of a bad file, are those of reading it
+/// in one piece: the first piece that fails is read again with its rows'
+/// true indices, so its error is the one a serial read gives.
+fn rows<T: Send>(
+    t: &Table,
     key: &'static str,
-    mut row: impl FnMut(&Row<'_>) -> Result<T, ScenarioError>,
+    piece: usize,
+    row: impl Fn(&Row<'_>, usize) -> Result<T, ScenarioError> + Sync,
 ) -> Result<(Vec<T>, Vec<u64>), ScenarioError> {
-    let (mut out, mut lines) = (Vec::new(), Vec::new());
+    use rayon::prelude::*;
+    let data = &t.bytes[t.start.min(t.bytes.len())..];
+    let mut cuts = vec![0];
+    if !data.contains(&b'"') {
+        let mut at = piece.max(1);
+        while at < data.len() {
+            match data[at..].iter().position(|&b| b == b'\n') {
+                Some(nl) if at + nl + 1 < data.len() => {
+                    cuts.push(at + nl + 1);
+                    at += nl + 1 + piece.max(1);
+                }
+                _ => break,
+            }
+        }
+    }
+    cuts.push(data.len());
+    let spans: Vec<(usize, usize)> = cuts.windows(2).map(|w| (w[0], w[1])).collect();
+    let newlines: Vec<u64> = spans
+        .par_iter()
+        .map(|&(a, b)| data[a..b].iter().filter(|&&c| c == b'\n').count() as u64)
+        .collect();
+    let firsts: Vec<u64> = newlines
+        .iter()
+        .scan(t.line, |line, &n| {
+            let first = *line;
+            *line += n;
+            Some(first)
+        })
+        .collect();
+    let read = |k: usize, base: usize| {
+        let rows = newlines[k] as usize + 1;
+        piece_rows(
+            t,
+            key,
+            &data[spans[k].0..spans[k].1],
+            (firsts[k], rows),
+            base,
+            &row,
+        )
+    };
+    let mut parts: Vec<_> = (0..spans.len()).into_par_iter().map(|k| read(k, 0)).collect();
+    if let Some(bad) = parts.iter().position(Result::is_err) {
+        let base = parts[..bad]
+            .iter()
+            .map(|p| p.as_ref().map_or(0, |(v, _)| v.len()))
+            .sum();
+        return read(bad, base);
+    }
+    let total = parts.iter().map(|p| p.as_ref().map_or(0, |(v, _)| v.len())).sum();
+    let (mut out, mut lines) = (Vec::with_capacity(total), Vec::with_capacity(total));
+    for p in parts.drain(..) {
+        let (v, l) = p.expect("no piece failed");
+        out.extend(v);
+        lines.extend(l);
+    }
+    Ok((out, lines))
+}
+
+/// The rows of one piece of `t`'s data, whose first line is `first` and
+/// which holds at most `rows` rows, the rows indexed from `base`.
+fn piece_rows<T>(
+    t: &Table,
+    key: &'static str,
+    bytes: &[u8],
+    (first, rows): (u64, usize),
+    base: usize,
+    row: &impl Fn(&Row<'_>, usize) -> Result<T, ScenarioError>,
+) -> Result<(Vec<T>, Vec<u64>), ScenarioError> {
+    let mut rd = reader(false).from_reader(bytes);
+    let (mut out, mut lines) = (Vec::with_capacity(rows), Vec::with_capacity(rows));
     let mut rec = csv::ByteRecord::new();
     loop {
         match rd.read_byte_record(&mut rec) {
             Ok(false) => break,
             Ok(true) => {
-                let line = rec.position().map_or(0, |p| p.line());
-                out.push(row(&Row {
-                    rec: &rec,
-                    name,
-                    line,
-                    key,
-                })?);
+                let line = first + rec.position().map_or(0, |p| record_line(bytes, p)) - 1;
+                if rec.len() != t.fields {
+                    return Err(error(
+                        &t.name,
+                        Some(line),
+                        key,
+                        format!("has {} fields, the header {}", rec.len(), t.fields),
+                    ));
+                }
+                out.push(row(
+                    &Row {
+                        rec: &rec,
+                        name: &t.name,
+                        line,
+                        key,
+                    },
+                    base + out.len(),
+                )?);
                 lines.push(line);
             }
             Err(e) => {
-                let line = e.position().map(|p| p.line());
-                let msg = match e.kind() {
-                    csv::ErrorKind::UnequalLengths {
-                        expected_len, len, ..
-                    } => {
-                        format!("has {len} fields, the header {expected_len}")
-                    }
-                    _ => e.to_string(),
-                };
-                return Err(error(name, line, key, msg));
+                let line = e.position().map(|p| first + p.line() - 1);
+                return Err(error(&t.name, line, key, e.to_string()));
             }
         }
     }
     Ok((out, lines))
 }
 
+/// The 1-based line, within `bytes`, of the record the reader placed at
+/// `p`: the reader's position is where its search for the record began,
+/// before the comment and empty lines it skipped, so those are skipped here.
+fn record_line(bytes: &[u8], p: &csv::Position) -> u64 {
+    let (mut at, mut line) = (p.byte() as usize, p.line());
+    while at < bytes.len() {
+        let end = bytes[at..]
+            .iter()
+            .position(|&b| b == b'\n')
+            .map_or(bytes.len(), |e| at + e);
+        let text = &bytes[at..end];
+        if !(text.first() == Some(&b'#') || text.is_empty() || text == b"\r") {
+            break;
+        }
+        at = end + 1;
+        line += 1;
+    }
+    line
+}
+
 /// The agents of `path` as `[[agents]]` entries.
 pub(super) fn agents(path: &Path) -> Result<(Vec<RawAgent>, Origin), ScenarioError> {
+    agents_in_pieces(path, PIECE)
+}
+
+fn agents_in_pieces(path: &Path, piece: usize) -> Result<(Vec<RawAgent>, Origin), ScenarioError> {
     let key = "agents_file";
-    let (mut rd, at, name) = open(path, key, &AGENT_COLUMNS, &["id", "x", "y", "standoff"])?;
-    let [id, x, y, z, standoff] = [at[0], at[1], at[2], at[3], at[4]];
+    let t = open(path, key, &AGENT_COLUMNS, &["id", "x", "y", "standoff"])?;
+    let [id, x, y, z, standoff] = [t.at[0], t.at[1], t.at[2], t.at[3], t.at[4]];
     let (id, x, y, standoff) = (id.unwrap(), x.unwrap(), y.unwrap(), standoff.unwrap());
-    let (agents, lines) = rows(&mut rd, &name, key, |r| {
+    let (agents, lines) = rows(&t, key, piece, |r, _| {
         let mut position = vec![r.number(x, "x")?, r.number(y, "y")?];
         if let Some(z) = z {
             position.push(r.number(z, "z")?);
@@ -193,22 +328,29 @@ pub(super) fn agents(path: &Path) -> Result<(Vec<RawAgent>, Origin), ScenarioErr
             standoff: r.number(standoff, "standoff")?,
         })
     })?;
-    Ok((agents, Origin { name, lines }))
+    Ok((agents, Origin { name: t.name, lines }))
 }
 
 /// The edges of `path`, row by row: `entry` gets each row's index, its
 /// agent ids and `[desired, lower, upper]`, and validates it as an
 /// `[[edges]]` entry; an error it returns is given the row's file and line.
-/// Returns where the rows came from.
-pub(super) fn edges_into(
+/// Returns the entries, in file order, and where the rows came from.
+pub(super) fn edges<T: Send>(
     path: &Path,
-    mut entry: impl FnMut(usize, [&str; 2], [f64; 3]) -> Result<(), ScenarioError>,
-) -> Result<Origin, ScenarioError> {
+    entry: impl Fn(usize, [&str; 2], [f64; 3]) -> Result<T, ScenarioError> + Sync,
+) -> Result<(Vec<T>, Origin), ScenarioError> {
+    edges_in_pieces(path, PIECE, entry)
+}
+
+fn edges_in_pieces<T: Send>(
+    path: &Path,
+    piece: usize,
+    entry: impl Fn(usize, [&str; 2], [f64; 3]) -> Result<T, ScenarioError> + Sync,
+) -> Result<(Vec<T>, Origin), ScenarioError> {
     let key = "edges_file";
-    let (mut rd, at, name) = open(path, key, &EDGE_COLUMNS, &EDGE_COLUMNS)?;
-    let [a, b, desired, lower, upper] = [at[0], at[1], at[2], at[3], at[4]].map(Option::unwrap);
-    let mut i = 0;
-    let (_, lines) = rows(&mut rd, &name, key, |r| {
+    let t = open(path, key, &EDGE_COLUMNS, &EDGE_COLUMNS)?;
+    let [a, b, desired, lower, upper] = [t.at[0], t.at[1], t.at[2], t.at[3], t.at[4]].map(Option::unwrap);
+    let (out, lines) = rows(&t, key, piece, |r, i| {
         let between = [r.text(a, "a")?, r.text(b, "b")?];
         let values = [
             r.number(desired, "desired")?,
@@ -216,13 +358,114 @@ pub(super) fn edges_into(
             r.number(upper, "upper")?,
         ];
         entry(i, between, values).map_err(|mut e| {
-            e.source_name = name.clone();
+            e.source_name = t.name.clone();
             e.line = Some(r.line as usize);
             e.column = None;
             e
-        })?;
-        i += 1;
-        Ok(())
+        })
     })?;
-    Ok(Origin { name, lines })
+    Ok((out, Origin { name: t.name, lines }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file(name: &str, text: &str) -> PathBuf {
+        let p = std::env::temp_dir().join(format!("cordon-csv-{}-{name}", std::process::id()));
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    /// Each row's ends and values, refusing the end "BAD".
+    fn entry(i: usize, [a, b]: [&str; 2], v: [f64; 3]) -> Result<(String, String, [f64; 3]), ScenarioError> {
+        if b == "BAD" {
+            return Err(error("", None, "edges_file", format!("edges[{i}] names BAD")));
+        }
+        Ok((a.to_string(), b.to_string(), v))
+    }
+
+    fn edges_text(rows: usize) -> String {
+        let mut s = String::from("a,b,desired,lower,upper\n# a comment line\n");
+        for k in 0..rows {
+            s.push_str(&format!("A{k},A{},{}.5,1,{}\n", k + 1, k + 2, k + 3));
+            if k % 7 == 3 {
+                s.push_str("# another comment\n\n");
+            }
+        }
+        s
+    }
+
+    #[test]
+    fn a_file_read_in_many_pieces_gives_the_rows_and_lines_of_one_piece() {
+        let p = file("pieces.csv", &edges_text(300));
+        let (one, from_one) = edges_in_pieces(&p, 1 << 30, entry).unwrap();
+        let (many, from_many) = edges_in_pieces(&p, 64, entry).unwrap();
+        assert_eq!(one.len(), 300);
+        assert_eq!(one, many);
+        assert_eq!(from_one.lines, from_many.lines);
+        // The header is line 1, the comment line 2: the first row is line 3,
+        // and every row's line holds that row.
+        assert_eq!(from_one.lines[0], 3);
+        let text = edges_text(300);
+        let lines: Vec<&str> = text.lines().collect();
+        for (r, &l) in one.iter().zip(&from_one.lines) {
+            assert!(
+                lines[l as usize - 1].starts_with(&format!("{},{},", r.0, r.1)),
+                "line {l}"
+            );
+        }
+        std::fs::remove_file(p).unwrap();
+    }
+
+    #[test]
+    fn a_bad_row_read_in_pieces_is_refused_with_its_true_index_and_line() {
+        let text = edges_text(300);
+        let (one, _) = edges_in_pieces(&file("ok.csv", &text), 1 << 30, entry).unwrap();
+        let (i, a) = (250, "A250");
+        let line_of = |text: &str| {
+            text.lines()
+                .position(|l| l.starts_with(&format!("{a},")))
+                .unwrap() as u64
+                + 1
+        };
+        assert_eq!(one[i].0, a);
+        for (what, bad) in [
+            (
+                "an entry refused",
+                text.replacen(&format!("{a},A251,"), &format!("{a},BAD,"), 1),
+            ),
+            (
+                "a short row",
+                text.replacen(&format!("{a},A251,"), &format!("{a},"), 1),
+            ),
+            (
+                "a number",
+                text.replacen(&format!("{a},A251,252.5"), &format!("{a},A251,x"), 1),
+            ),
+        ] {
+            let p = file("bad.csv", &bad);
+            let e1 = edges_in_pieces(&p, 1 << 30, entry).unwrap_err();
+            let e2 = edges_in_pieces(&p, 64, entry).unwrap_err();
+            assert_eq!(e1.to_string(), e2.to_string(), "{what}");
+            assert_eq!(e2.line, Some(line_of(&bad) as usize), "{what}: {e2}");
+            if what == "an entry refused" {
+                assert!(e2.message.contains(&format!("edges[{i}]")), "{e2}");
+            }
+            std::fs::remove_file(p).unwrap();
+        }
+    }
+
+    #[test]
+    fn a_quoted_field_may_hold_a_line_end() {
+        let mut text = String::from("id,x,y,standoff\n\"A\n0\",0,0,1\n");
+        for k in 1..200 {
+            text.push_str(&format!("A{k},{k},0,1\n"));
+        }
+        let (agents, from) = agents_in_pieces(&file("quoted.csv", &text), 16).unwrap();
+        assert_eq!(agents.len(), 200);
+        assert_eq!(agents[0].id, "A\n0");
+        assert_eq!(agents[1].id, "A1");
+        assert_eq!(from.lines[1], 4);
+    }
 }
