@@ -32,9 +32,9 @@ except ImportError as e:  # pragma: no cover - depends on the environment
 
 
 @_ray.remote
-def _shard_task(text: str, source: str, runs: int, shard, law, vary, threads):
+def _shard_task(text: str, source: str, runs: int, shard, law, vary, threads, safe):
     sc = cordon.Scenario(text, source)
-    s = cordon.sweep_shard(sc, runs=runs, shard=shard, law=law, vary=vary, threads=threads)
+    s = cordon.sweep_shard(sc, runs=runs, shard=shard, law=law, vary=vary, threads=threads, safe=safe)
     return s.index, s.count, s.json, s.csv, s.wall_seconds
 
 
@@ -52,6 +52,7 @@ def sweep(
     shards: int,
     law: Optional[str] = None,
     vary: Optional[Mapping[str, Sequence[Any]]] = None,
+    safe: bool = False,
     threads_per_task: int = 1,
     out: Optional[Union[str, "os.PathLike[str]"]] = None,
     progress: Union[bool, Callable[[int, int, int, int], None]] = True,
@@ -59,6 +60,9 @@ def sweep(
     """Runs the sweep :func:`cordon.sweep` would run as ``shards`` Ray
     tasks, and returns the same columns (rows equal to ``cordon sweep``'s,
     timings aside).
+
+    ``law``, ``vary`` and ``safe`` are those of :func:`cordon.sweep`
+    (``safe=True`` is ``--safe``: every point in the safe mode).
 
     Ray must be initialised (``ray.init``). Each task takes
     ``threads_per_task`` CPUs and runs its shard on as many threads.
@@ -76,10 +80,10 @@ def sweep(
     vary = dict(vary) if vary else None
     # Every grid point is validated here, before any task starts: a bad
     # grid fails at once with the message that names its field.
-    cordon._cordon.sweep_validate(sc.text, sc.source, int(runs), law, cordon._vary_specs(vary))
+    cordon._cordon.sweep_validate(sc.text, sc.source, int(runs), law, cordon._vary_specs(vary), bool(safe))
     task = _shard_task.options(num_cpus=threads_per_task)
     pending = [
-        task.remote(sc.text, sc.source, int(runs), (i, shards), law, vary, int(threads_per_task))
+        task.remote(sc.text, sc.source, int(runs), (i, shards), law, vary, int(threads_per_task), bool(safe))
         for i in range(1, shards + 1)
     ]
     report = _print_progress if progress is True else (progress or None)

@@ -55,6 +55,24 @@ def test_the_slurm_array_scripts_shard_and_merge_into_the_rows_of_cordon_sweep(t
     subprocess.run([CORDON, "sweep", str(f), "--runs", "5", "--vary", "control.formation_gain=0.01,0.02",
                     "--out", str(full), "-q"], check=True)
     assert rows(out / "merged" / "runs.csv") == rows(full / "runs.csv")
+    # CORDON_SAFE=1 shards the sweep of --safe; anything but 1 or 0 is refused.
+    safe_out = tmp_path / "slurm-safe"
+    safe_env = {**env, "CORDON_OUT": str(safe_out), "CORDON_SAFE": "1", "SLURM_ARRAY_TASK_COUNT": "2"}
+    for i in (1, 2):
+        r = subprocess.run(["bash", str(SLURM / "sweep.sbatch")], env={**safe_env, "SLURM_ARRAY_TASK_ID": str(i)},
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+    r = subprocess.run(["bash", str(SLURM / "merge.sbatch")], env=safe_env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    full_safe = tmp_path / "full-safe"
+    subprocess.run([CORDON, "sweep", str(f), "--runs", "5", "--vary", "control.formation_gain=0.01,0.02",
+                    "--safe", "--out", str(full_safe), "-q"], check=True)
+    assert rows(safe_out / "merged" / "runs.csv") == rows(full_safe / "runs.csv")
+    assert rows(full_safe / "runs.csv") != rows(full / "runs.csv")
+    r = subprocess.run(["bash", str(SLURM / "sweep.sbatch")],
+                       env={**safe_env, "CORDON_SAFE": "yes", "SLURM_ARRAY_TASK_ID": "1"},
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "CORDON_SAFE" in r.stderr
     # A lost array task fails the merge, and it writes nothing.
     import shutil
 
@@ -84,8 +102,17 @@ def test_a_ray_sweep_on_a_local_two_worker_instance_gives_the_rows_of_cordon_swe
         assert [s[0] for s in seen] == [1, 2, 3, 4, 5] and seen[-1][2:] == (12, 12)
         with pytest.raises(cordon.ScenarioError, match="formation_gain"):
             cordon.ray.sweep(f, runs=2, shards=2, vary={"control.formation_gain": [-1.0]})
+        safe = cordon.ray.sweep(f, runs=4, shards=3, safe=True, progress=False)
     finally:
         ray.shutdown()
+    # safe=True is the sweep of the safe mode, and the safe mode changes the runs.
+    whole_safe = cordon.sweep(f, runs=4, safe=True)
+    plain = cordon.sweep(f, runs=4)
+    for k in whole_safe:
+        if k != "wall_seconds":
+            np.testing.assert_array_equal(safe[k], whole_safe[k], err_msg=k)
+    assert any(not np.array_equal(whole_safe[k], plain[k], equal_nan=True)
+               for k in whole_safe if k != "wall_seconds" and whole_safe[k].dtype.kind == "f")
     whole = cordon.sweep(f, runs=6, vary={"control.formation_gain": [0.01, 0.02]})
     for k in whole:
         if k != "wall_seconds":
