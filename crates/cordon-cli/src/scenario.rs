@@ -16,6 +16,7 @@ use cordon_core::obstacle::{Obstacle, ObstacleSite};
 use cordon_core::reshape::{Change, Reshape, ReshapeError};
 
 mod csv_files;
+mod toml_pieces;
 use cordon_core::safe::{Margins, Safe};
 use cordon_core::sensing::GaussianNoise;
 use cordon_core::sim::Timing;
@@ -739,7 +740,13 @@ pub fn parse_value(text: &str) -> Result<toml::Value, String> {
 /// Parses and validates scenario `text`; `source_name` names it in errors
 /// and gives the default name.
 pub fn load(text: &str, source_name: &str, overrides: &Overrides) -> Result<Scenario, ScenarioError> {
-    let raw: RawScenario = match toml::from_str(text) {
+    // A large file's entries in pieces (the same result; see toml_pieces).
+    let pieces = if overrides.is_empty() {
+        toml_pieces::parse(text)
+    } else {
+        None
+    };
+    let raw: RawScenario = match pieces.map_or_else(|| toml::from_str(text), Ok) {
         Ok(r) => r,
         Err(e) => return Err(toml_error(&e, text, source_name)),
     };
