@@ -32,6 +32,23 @@ def rows(path):
     return [row[:wall] + row[wall + 1 :] for row in r]
 
 
+def run_array(env, tasks):
+    """Runs sweep.sbatch as array tasks 1..tasks, then merge.sbatch, as Slurm would."""
+    for i in range(1, tasks + 1):
+        r = subprocess.run(["bash", str(SLURM / "sweep.sbatch")], env={**env, "SLURM_ARRAY_TASK_ID": str(i)},
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+    r = subprocess.run(["bash", str(SLURM / "merge.sbatch")], env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def whole_sweep(f, out, *flags):
+    """`cordon sweep` of the test's grid, unsharded, into `out`; its rows."""
+    subprocess.run([CORDON, "sweep", str(f), "--runs", "5", "--vary", "control.formation_gain=0.01,0.02",
+                    *flags, "--out", str(out), "-q"], check=True)
+    return rows(out / "runs.csv")
+
+
 def test_the_slurm_array_scripts_shard_and_merge_into_the_rows_of_cordon_sweep(tmp_path):
     f = short_circle(tmp_path)
     out = tmp_path / "slurm"
@@ -45,30 +62,16 @@ def test_the_slurm_array_scripts_shard_and_merge_into_the_rows_of_cordon_sweep(t
         "SLURM_CPUS_PER_TASK": "1",
         "SLURM_ARRAY_TASK_COUNT": "3",
     }
-    for i in (1, 2, 3):
-        r = subprocess.run(["bash", str(SLURM / "sweep.sbatch")], env={**env, "SLURM_ARRAY_TASK_ID": str(i)},
-                           capture_output=True, text=True)
-        assert r.returncode == 0, r.stderr
-    r = subprocess.run(["bash", str(SLURM / "merge.sbatch")], env=env, capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    full = tmp_path / "full"
-    subprocess.run([CORDON, "sweep", str(f), "--runs", "5", "--vary", "control.formation_gain=0.01,0.02",
-                    "--out", str(full), "-q"], check=True)
-    assert rows(out / "merged" / "runs.csv") == rows(full / "runs.csv")
+    run_array(env, 3)
+    plain = whole_sweep(f, tmp_path / "full")
+    assert rows(out / "merged" / "runs.csv") == plain
     # CORDON_SAFE=1 shards the sweep of --safe; anything but 1 or 0 is refused.
     safe_out = tmp_path / "slurm-safe"
     safe_env = {**env, "CORDON_OUT": str(safe_out), "CORDON_SAFE": "1", "SLURM_ARRAY_TASK_COUNT": "2"}
-    for i in (1, 2):
-        r = subprocess.run(["bash", str(SLURM / "sweep.sbatch")], env={**safe_env, "SLURM_ARRAY_TASK_ID": str(i)},
-                           capture_output=True, text=True)
-        assert r.returncode == 0, r.stderr
-    r = subprocess.run(["bash", str(SLURM / "merge.sbatch")], env=safe_env, capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    full_safe = tmp_path / "full-safe"
-    subprocess.run([CORDON, "sweep", str(f), "--runs", "5", "--vary", "control.formation_gain=0.01,0.02",
-                    "--safe", "--out", str(full_safe), "-q"], check=True)
-    assert rows(safe_out / "merged" / "runs.csv") == rows(full_safe / "runs.csv")
-    assert rows(full_safe / "runs.csv") != rows(full / "runs.csv")
+    run_array(safe_env, 2)
+    safe = whole_sweep(f, tmp_path / "full-safe", "--safe")
+    assert rows(safe_out / "merged" / "runs.csv") == safe
+    assert safe != plain
     r = subprocess.run(["bash", str(SLURM / "sweep.sbatch")],
                        env={**safe_env, "CORDON_SAFE": "yes", "SLURM_ARRAY_TASK_ID": "1"},
                        capture_output=True, text=True)

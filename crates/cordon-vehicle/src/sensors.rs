@@ -451,6 +451,17 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
 
+    /// The first vehicle's scan at t = 0 with a ray table of its own.
+    fn scan_from_the_first(
+        cfg: &LidarConfig,
+        shape: &BodyShape,
+        poses: &[Pose],
+        rng: &mut Pcg64Mcg,
+        scan: &mut LidarScan,
+    ) {
+        lidar_scan(cfg, &RayTable::new(cfg.beams), shape, poses, 0, rng, 0.0, scan);
+    }
+
     fn level(p: Vec3, yaw: f64) -> Pose {
         Pose {
             position: p,
@@ -475,16 +486,7 @@ mod tests {
             t: 0.0,
             ranges: vec![],
         };
-        lidar_scan(
-            &cfg,
-            &RayTable::new(cfg.beams),
-            &shape,
-            &poses,
-            0,
-            &mut rng,
-            0.0,
-            &mut scan,
-        );
+        scan_from_the_first(&cfg, &shape, &poses, &mut rng, &mut scan);
         let (i, r) = scan
             .ranges
             .iter()
@@ -533,16 +535,7 @@ mod tests {
                     0.0,
                 ));
             }
-            lidar_scan(
-                &cfg,
-                &RayTable::new(cfg.beams),
-                &shape,
-                &poses,
-                0,
-                &mut rng,
-                0.0,
-                &mut scan,
-            );
+            scan_from_the_first(&cfg, &shape, &poses, &mut rng, &mut scan);
             for (i, &r) in scan.ranges.iter().enumerate() {
                 let a = i as f64 * (std::f64::consts::TAU / cfg.beams as f64);
                 let d = q * Vec3::new(a.cos(), a.sin(), 0.0);
@@ -567,16 +560,7 @@ mod tests {
         };
         for other in [Vec3::new(9.0, 0.0, 4.0), Vec3::new(2.0, 0.0, 5.0)] {
             let poses = [level(Vec3::new(0.0, 0.0, 4.0), 0.0), level(other, 0.0)];
-            lidar_scan(
-                &cfg,
-                &RayTable::new(cfg.beams),
-                &shape,
-                &poses,
-                0,
-                &mut rng,
-                0.0,
-                &mut scan,
-            );
+            scan_from_the_first(&cfg, &shape, &poses, &mut rng, &mut scan);
             assert!(scan.ranges.iter().all(|r| r.is_infinite()), "{other}");
         }
     }
