@@ -272,7 +272,7 @@ fn run_into(
     title: &str,
     progress: bool,
     keep_trace: bool,
-    extra: Option<&mut dyn cordon_vehicle::world::VehicleRecorder>,
+    extra: Option<&mut (dyn cordon_vehicle::world::VehicleRecorder + Send)>,
 ) -> Result<(Report<2>, PlotTrace, Option<cordon_vehicle::world::VehicleReport>)> {
     let mut trace = PlotTrace::new(sc);
     let want_trace = sc.output.plots || animate.is_some() || keep_trace;

@@ -43,7 +43,7 @@ pub fn simulate_full(
 pub fn simulate_full_with(
     scenario: &Scenario,
     recorder: &mut (impl Recorder<2> + Send),
-    extra: Option<&mut dyn cordon_vehicle::world::VehicleRecorder>,
+    extra: Option<&mut (dyn cordon_vehicle::world::VehicleRecorder + Send)>,
 ) -> Result<(Report<2>, Option<VehicleReport>), SimError> {
     match &scenario.vehicle {
         Some(v) => crate::vehicle::simulate_with(scenario, v, recorder, extra).map(|(r, v)| (r, Some(v))),

@@ -553,7 +553,7 @@ impl<'r, R> Planar<'r, R> {
 /// recorder (a log) if there is one.
 struct Both<'r, 'x, R> {
     planar: Planar<'r, R>,
-    extra: Option<&'x mut dyn VehicleRecorder>,
+    extra: Option<&'x mut (dyn VehicleRecorder + Send)>,
 }
 
 impl<R: Recorder<2>> VehicleRecorder for Both<'_, '_, R> {
@@ -608,7 +608,7 @@ pub fn paper_law(sc: &Scenario) -> PaperLaw {
 
 /// Runs a vehicle scenario: the planar report every output uses, and the
 /// vehicle report.
-pub fn simulate<R: Recorder<2>>(
+pub fn simulate<R: Recorder<2> + Send>(
     sc: &Scenario,
     setup: &VehicleSetup,
     recorder: &mut R,
@@ -617,11 +617,11 @@ pub fn simulate<R: Recorder<2>>(
 }
 
 /// [`simulate`], handing every law instant to `extra` as well (a log).
-pub fn simulate_with<R: Recorder<2>>(
+pub fn simulate_with<R: Recorder<2> + Send>(
     sc: &Scenario,
     setup: &VehicleSetup,
     recorder: &mut R,
-    extra: Option<&mut dyn VehicleRecorder>,
+    extra: Option<&mut (dyn VehicleRecorder + Send)>,
 ) -> Result<(Report<2>, VehicleReport), SimError> {
     let n = sc.formation.len();
     let mut both = Both {

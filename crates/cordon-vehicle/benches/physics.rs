@@ -1,11 +1,12 @@
 //! Vehicle physics benchmarks (divan): one Runge-Kutta step of a
-//! Typhoon H480's body and one physics tick of a hovering vehicle (autopilot, mixer and body). `cargo bench -p cordon-vehicle`.
+//! Typhoon H480's body (alone and four in vector lanes) and one physics tick of a hovering vehicle (autopilot, mixer and body). `cargo bench -p cordon-vehicle`.
 //! `bench/compare.py` times whole vehicle runs.
 
 use cordon_vehicle::airframe::{Airframe, MAX_ROTORS};
 use cordon_vehicle::autopilot::Px4Params;
 use cordon_vehicle::body::{BodyState, RigidBody};
 use cordon_vehicle::frames::{Vec3, GRAVITY};
+use cordon_vehicle::lanes::LANES;
 use cordon_vehicle::vehicle::Vehicle;
 use divan::{black_box, Bencher};
 
@@ -39,6 +40,20 @@ fn body_step_one(b: Bencher) {
     let (body, mut s, cmd) = hovering();
     b.bench_local(|| {
         body.step(black_box(&mut s), &cmd, WIND, H);
+    });
+}
+
+/// The same step for `LANES` vehicles at once in vector lanes (divide by
+/// `LANES` for a vehicle's share).
+#[divan::bench]
+fn body_step_four_in_lanes(b: Bencher) {
+    let (body, s, cmd) = hovering();
+    let mut s4 = [s; LANES];
+    for (i, s) in s4.iter_mut().enumerate() {
+        s.velocity.x += 0.1 * i as f64;
+    }
+    b.bench_local(|| {
+        body.step_lanes(black_box(&mut s4).each_mut(), &[cmd; LANES], WIND, H);
     });
 }
 

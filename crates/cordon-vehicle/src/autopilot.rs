@@ -19,6 +19,12 @@
 //! mixer      motors = mix(τ, |thr|) (crate::mixer), Ω_cmd = ESC(motors)
 //! ```
 //!
+//! The attitude and rate loops are written once for one vehicle or
+//! [`LANES`] of them in vector lanes ([`Autopilot::update_lanes`],
+//! [`crate::lanes`]); the mixer of a group's vehicles runs in lanes too
+//! unless one needs desaturating. Each vehicle gets the same bits either
+//! way.
+//!
 //! The autopilot reads the true state of the body (a perfect estimator).
 //! Its hover thrust is the airframe's hover command, as PX4's hover-thrust
 //! estimator (on by default) converges to it.
@@ -32,13 +38,14 @@
 //! is entered; if none arrives for COM_OF_LOSS_T the vehicle falls back
 //! to hold at the position where the last one left it.
 
-use nalgebra::{Quaternion, UnitQuaternion};
+use nalgebra::UnitQuaternion;
 use thiserror::Error;
 
 use crate::airframe::{Airframe, MAX_ROTORS};
 use crate::body::BodyState;
 use crate::frames::{attitude_to_ned, enu_to_ned, ned_to_enu, yaw_of, yaw_to_ned, Vec3, GRAVITY};
-use crate::mixer::Mixer;
+use crate::lanes::{Real, Wide, LANES};
+use crate::mixer::{Allocation, Mixer};
 
 /// PX4 parameters, by their PX4 names (values in PX4's units: degrees
 /// where PX4 takes degrees).
@@ -535,10 +542,70 @@ impl Autopilot {
     /// One physics step at `t` (s) of length `dt` (s): the rotor speed
     /// commands (rad/s) for the body in `state`.
     pub fn update(&mut self, t: f64, dt: f64, state: &BodyState) -> [f64; MAX_ROTORS] {
+        let Some((q, w)) = self.prepare(t, state) else {
+            return [0.0; MAX_ROTORS];
+        };
+        let mut x = self.loops_in(q, w);
+        let torque = inner_loops(&self.params, dt, &mut x);
+        self.loops_out(&x, |v| v);
+        self.allocate(torque)
+    }
+
+    /// [`Autopilot::update`] for [`LANES`] autopilots of the same
+    /// parameters and airframe, each with its own body state: the attitude
+    /// and rate loops in vector lanes, with the same bits as each alone.
+    pub fn update_lanes(
+        aps: [&mut Autopilot; LANES],
+        t: f64,
+        dt: f64,
+        states: &[BodyState; LANES],
+    ) -> [[f64; MAX_ROTORS]; LANES] {
+        let mut cmds = [[0.0; MAX_ROTORS]; LANES];
+        let mut prepared = [None; LANES];
+        let mut armed = 0;
+        for l in 0..LANES {
+            prepared[l] = aps[l].prepare(t, &states[l]);
+            armed += usize::from(prepared[l].is_some());
+        }
+        if armed < LANES {
+            // Some are disarmed: each alone.
+            for l in 0..LANES {
+                if let Some((q, w)) = prepared[l] {
+                    let mut x = aps[l].loops_in(q, w);
+                    let torque = inner_loops(&aps[l].params, dt, &mut x);
+                    aps[l].loops_out(&x, |v| v);
+                    cmds[l] = aps[l].allocate(torque);
+                }
+            }
+            return cmds;
+        }
+        debug_assert!(aps.iter().all(|a| a.params == aps[0].params));
+        let one = |l: usize| {
+            let (q, w) = prepared[l].expect("armed");
+            aps[l].loops_in(q, w)
+        };
+        let xs: [Loops<f64>; LANES] = std::array::from_fn(one);
+        let mut x = Loops::<Wide>::gather(&xs);
+        let torque = inner_loops(&aps[0].params, dt, &mut x);
+        let torques: [[f64; 3]; LANES] = std::array::from_fn(|l| torque.map(|v| v.to_array()[l]));
+        let thrusts: [f64; LANES] = std::array::from_fn(|l| aps[l].thr_sp.norm());
+        let allocs = aps[0].mixer.allocate_lanes(&torques, &thrusts);
+        for (l, ap) in aps.into_iter().enumerate() {
+            ap.loops_out(&x, |v: Wide| v.to_array()[l]);
+            cmds[l] = ap.commands(&allocs[l]);
+        }
+        cmds
+    }
+
+    /// The tick up to the attitude loop: the mode logic and the position
+    /// loop when due; the attitude (NED/FRD) and body rates (FRD, rad/s) the
+    /// inner loops take, or `None` when disarmed.
+    #[inline]
+    fn prepare(&mut self, t: f64, state: &BodyState) -> Option<(UnitQuaternion<f64>, Vec3)> {
         if self.mode == Mode::Disarmed {
             self.reset_integrators();
             self.landed = true;
-            return [0.0; MAX_ROTORS];
+            return None;
         }
         let p = enu_to_ned(state.position);
         let v = enu_to_ned(state.velocity);
@@ -552,9 +619,47 @@ impl Autopilot {
             }
             self.position_loop(t, p, v);
         }
-        let rate_sp = self.attitude_control(&q);
-        let torque = self.rate_control(rate_sp, w, dt);
+        Some((q, w))
+    }
+
+    /// What the inner loops read of this autopilot, with the attitude `q`
+    /// and rates `w` of [`Autopilot::prepare`].
+    #[inline]
+    fn loops_in(&self, q: UnitQuaternion<f64>, w: Vec3) -> Loops<f64> {
+        let (qc, sp) = (q.quaternion(), self.q_sp.quaternion());
+        let prev = self.rates_prev.unwrap_or_else(Vec3::zeros);
+        Loops {
+            q: [qc.w, qc.i, qc.j, qc.k],
+            q_sp: [sp.w, sp.i, sp.j, sp.k],
+            w: [w.x, w.y, w.z],
+            rates_prev: [prev.x, prev.y, prev.z],
+            has_prev: if self.rates_prev.is_some() { 1.0 } else { 0.0 },
+            rates_dot: [self.rates_dot.x, self.rates_dot.y, self.rates_dot.z],
+            rate_int: [self.rate_int.x, self.rate_int.y, self.rate_int.z],
+            landed: if self.landed { 1.0 } else { 0.0 },
+            unallocated: self.unallocated,
+        }
+    }
+
+    /// Keeps the rate loop's state from `x`, each value read by `lane`.
+    #[inline]
+    fn loops_out<R: Real>(&mut self, x: &Loops<R>, lane: impl Fn(R) -> f64) {
+        let v = |a: &[R; 3]| Vec3::new(lane(a[0]), lane(a[1]), lane(a[2]));
+        self.rates_prev = Some(v(&x.rates_prev));
+        self.rates_dot = v(&x.rates_dot);
+        self.rate_int = v(&x.rate_int);
+    }
+
+    /// The mixer's allocation of `torque` and the motors' speed commands (rad/s).
+    #[inline]
+    fn allocate(&mut self, torque: [f64; 3]) -> [f64; MAX_ROTORS] {
         let alloc = self.mixer.allocate(torque, self.thr_sp.norm());
+        self.commands(&alloc)
+    }
+
+    /// The motors' speed commands (rad/s) of the mixer's `alloc`.
+    #[inline]
+    fn commands(&mut self, alloc: &Allocation) -> [f64; MAX_ROTORS] {
         self.unallocated = alloc.unallocated;
         let (offset, scaling, max) = self.airframe_speeds;
         let mut cmd = [0.0; MAX_ROTORS];
@@ -678,85 +783,6 @@ impl Autopilot {
         self.thr_sp = thr;
     }
 
-    fn attitude_control(&self, q: &UnitQuaternion<f64>) -> Vec3 {
-        let pr = &self.params;
-        let w = pr.MC_YAW_WEIGHT.clamp(0.0, 1.0);
-        let mut k = Vec3::new(pr.MC_ROLL_P, pr.MC_PITCH_P, pr.MC_YAW_P);
-        if w > 1e-4 {
-            k.z /= w;
-        }
-        let qd = self.q_sp;
-        let e_z = q * Vec3::z();
-        let e_zd = qd * Vec3::z();
-        // The shortest arc from e_z to e_zd, (1 + e_z·e_zd, e_z × e_zd)
-        // normalised, as PX4 builds it (no trigonometry); undefined for
-        // opposite axes, where the full setpoint is used.
-        let cr = e_z.cross(&e_zd);
-        let arc = Quaternion::new(1.0 + e_z.dot(&e_zd), cr.x, cr.y, cr.z);
-        let norm = arc.norm();
-        let qd_red = if norm > 1e-9 {
-            let r = UnitQuaternion::new_unchecked(arc / norm);
-            if r.coords.x.abs() <= 1.0 - 1e-5 && r.coords.y.abs() <= 1.0 - 1e-5 {
-                r * q
-            } else {
-                qd
-            }
-        } else {
-            qd
-        };
-        let qd = qd_red * weighted_yaw(canonical(qd_red.inverse() * qd), w);
-        let qe = canonical(q.inverse() * qd);
-        let eq = Vec3::new(qe.i, qe.j, qe.k) * 2.0;
-        let mut rate_sp = eq.component_mul(&k);
-        let max = Vec3::new(pr.MC_ROLLRATE_MAX, pr.MC_PITCHRATE_MAX, pr.MC_YAWRATE_MAX).map(f64::to_radians);
-        for i in 0..3 {
-            rate_sp[i] = rate_sp[i].clamp(-max[i], max[i]);
-        }
-        rate_sp
-    }
-
-    fn rate_control(&mut self, rate_sp: Vec3, w: Vec3, dt: f64) -> [f64; 3] {
-        let pr = &self.params;
-        let kp = Vec3::new(
-            pr.MC_ROLLRATE_P * pr.MC_ROLLRATE_K,
-            pr.MC_PITCHRATE_P * pr.MC_PITCHRATE_K,
-            pr.MC_YAWRATE_P * pr.MC_YAWRATE_K,
-        );
-        let ki = Vec3::new(
-            pr.MC_ROLLRATE_I * pr.MC_ROLLRATE_K,
-            pr.MC_PITCHRATE_I * pr.MC_PITCHRATE_K,
-            pr.MC_YAWRATE_I * pr.MC_YAWRATE_K,
-        );
-        let kd = Vec3::new(
-            pr.MC_ROLLRATE_D * pr.MC_ROLLRATE_K,
-            pr.MC_PITCHRATE_D * pr.MC_PITCHRATE_K,
-            pr.MC_YAWRATE_D * pr.MC_YAWRATE_K,
-        );
-        let lim = Vec3::new(pr.MC_RR_INT_LIM, pr.MC_PR_INT_LIM, pr.MC_YR_INT_LIM);
-        if let Some(prev) = self.rates_prev {
-            self.rates_dot = lowpass(self.rates_dot, (w - prev) / dt, pr.IMU_DGYRO_CUTOFF, dt);
-        }
-        self.rates_prev = Some(w);
-        let e = rate_sp - w;
-        let torque = e.component_mul(&kp) + self.rate_int - self.rates_dot.component_mul(&kd);
-        if !self.landed {
-            for i in 0..3 {
-                let mut ei = e[i];
-                if self.unallocated[i] > 1e-6 {
-                    ei = ei.min(0.0);
-                } else if self.unallocated[i] < -1e-6 {
-                    ei = ei.max(0.0);
-                }
-                let f = (1.0 - (ei / 400f64.to_radians()).powi(2)).max(0.0);
-                let next = self.rate_int[i] + f * ki[i] * ei * dt;
-                if next.is_finite() {
-                    self.rate_int[i] = next.clamp(-lim[i], lim[i]);
-                }
-            }
-        }
-        [torque.x, torque.y, torque.z]
-    }
-
     /// The attitude setpoint (NED/FRD).
     pub fn attitude_setpoint(&self) -> UnitQuaternion<f64> {
         self.q_sp
@@ -765,27 +791,6 @@ impl Autopilot {
     /// The position setpoint of hold and take-off (ENU, m).
     pub fn position_setpoint(&self) -> Vec3 {
         ned_to_enu(self.pos_sp)
-    }
-}
-
-/// The yaw left between the reduced and the full attitude setpoint, `m`
-/// (a turn (cos φ, 0, 0, sin φ) about z with cos φ ≥ 0), scaled by the yaw
-/// weight `w`: PX4's `(cos(w acos(m_w)), 0, 0, sin(w asin(m_z)))`
-/// normalised, with `φ = atan2(m_z, m_w)` standing for both angles (they
-/// are equal for a turn about z), one sine and one cosine.
-#[inline]
-fn weighted_yaw(m: Quaternion<f64>, w: f64) -> UnitQuaternion<f64> {
-    let (sin_y, cos_y) = (w * m.k.atan2(m.w)).sin_cos();
-    UnitQuaternion::new_normalize(Quaternion::new(cos_y, 0.0, 0.0, sin_y))
-}
-
-/// `q` with a non-negative real part (the same rotation).
-fn canonical(q: UnitQuaternion<f64>) -> Quaternion<f64> {
-    let c = *q.quaternion();
-    if c.w < 0.0 {
-        -c
-    } else {
-        c
     }
 }
 
@@ -846,13 +851,16 @@ fn bodyz_to_attitude(body_z: Vec3, yaw: f64) -> UnitQuaternion<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Quaternion;
 
     #[test]
     fn the_weighted_yaw_is_px4s_acos_and_asin_formula() {
         for i in 0..=400 {
             // Half-angles across [−π/2, π/2], the ends included.
             let phi = -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * i as f64 / 400.0;
-            let m = canonical(UnitQuaternion::from_axis_angle(&Vec3::z_axis(), 2.0 * phi));
+            let c = *UnitQuaternion::from_axis_angle(&Vec3::z_axis(), 2.0 * phi).quaternion();
+            let m = canon([c.w, c.i, c.j, c.k]);
+            let m = Quaternion::new(m[0], m[1], m[2], m[3]);
             for w in [0.0, 0.4, 1.0] {
                 let px4 = UnitQuaternion::new_normalize(Quaternion::new(
                     (w * m.w.clamp(-1.0, 1.0).acos()).cos(),
@@ -860,7 +868,8 @@ mod tests {
                     0.0,
                     (w * m.k.clamp(-1.0, 1.0).asin()).sin(),
                 ));
-                let ours = weighted_yaw(m, w);
+                let y = weighted_yaw([m.w, m.i, m.j, m.k], w);
+                let ours = UnitQuaternion::new_unchecked(Quaternion::new(y[0], y[1], y[2], y[3]));
                 assert!(
                     ours.angle_to(&px4) < 1e-7,
                     "phi {phi}, w {w}: {ours} against {px4}"
@@ -913,4 +922,204 @@ mod tests {
         assert_eq!(t.MPC_XY_VEL_I_ACC, 4.0);
         assert!((t.MPC_THR_HOVER - 0.41).abs() < 0.01, "{}", t.MPC_THR_HOVER);
     }
+}
+
+/// What the attitude and rate loops read and keep, for one vehicle or one
+/// per lane: the attitude, its setpoint (NED/FRD quaternions w, x, y, z),
+/// the body rates (FRD, rad/s), the rate loop's previous rates, whether it
+/// has them (1 or 0), its filtered rate derivative and integral, whether
+/// the vehicle is landed (1 or 0) and the torque the mixer left unallocated.
+#[derive(Clone, Copy, Debug)]
+struct Loops<R> {
+    q: [R; 4],
+    q_sp: [R; 4],
+    w: [R; 3],
+    rates_prev: [R; 3],
+    has_prev: R,
+    rates_dot: [R; 3],
+    rate_int: [R; 3],
+    landed: R,
+    unallocated: [R; 3],
+}
+
+impl Loops<Wide> {
+    /// One vehicle per lane.
+    #[inline(always)]
+    fn gather(xs: &[Loops<f64>; LANES]) -> Self {
+        use crate::lanes::gather as g;
+        fn each<const K: usize>(xs: &[Loops<f64>; LANES], f: impl Fn(&Loops<f64>) -> [f64; K]) -> [Wide; K] {
+            let v: [[f64; K]; LANES] = std::array::from_fn(|l| f(&xs[l]));
+            std::array::from_fn(|i| crate::lanes::gather(|l| v[l][i]))
+        }
+        Loops {
+            q: each(xs, |x| x.q),
+            q_sp: each(xs, |x| x.q_sp),
+            w: each(xs, |x| x.w),
+            rates_prev: each(xs, |x| x.rates_prev),
+            has_prev: g(|l| xs[l].has_prev),
+            rates_dot: each(xs, |x| x.rates_dot),
+            rate_int: each(xs, |x| x.rate_int),
+            landed: g(|l| xs[l].landed),
+            unallocated: each(xs, |x| x.unallocated),
+        }
+    }
+}
+
+/// The Hamilton product `a ⊗ b` of quaternions (w, x, y, z).
+#[inline(always)]
+fn qmul<R: Real>(a: [R; 4], b: [R; 4]) -> [R; 4] {
+    [
+        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+    ]
+}
+
+/// The conjugate (the inverse of a unit quaternion).
+#[inline(always)]
+fn conj<R: Real>(a: [R; 4]) -> [R; 4] {
+    [a[0], -a[1], -a[2], -a[3]]
+}
+
+/// `a` with a non-negative real part (the same rotation).
+#[inline(always)]
+fn canon<R: Real>(a: [R; 4]) -> [R; 4] {
+    let neg = R::lt(a[0], R::splat(0.0));
+    a.map(|c| R::select(neg, -c, c))
+}
+
+/// The yaw left between the reduced and the full attitude setpoint, `m`
+/// (a turn (cos φ, 0, 0, sin φ) about z with cos φ ≥ 0), scaled by the yaw
+/// weight `w`: PX4's `(cos(w acos(m_w)), 0, 0, sin(w asin(m_z)))`
+/// normalised, with `φ = atan2(m_z, m_w)` standing for both angles (they
+/// are equal for a turn about z), one sine and one cosine.
+#[inline(always)]
+fn weighted_yaw<R: Real>(m: [R; 4], w: f64) -> [R; 4] {
+    let (sin_y, cos_y) = (R::splat(w) * m[3].atan2(m[0])).sin_cos();
+    let n = (cos_y * cos_y + sin_y * sin_y).sqrt();
+    let zero = R::splat(0.0);
+    [cos_y / n, zero, zero, sin_y / n]
+}
+
+/// The body z axis of the unit quaternion `q` in the reference frame.
+#[inline(always)]
+fn z_axis<R: Real>(q: [R; 4]) -> [R; 3] {
+    let two = R::splat(2.0);
+    let [w, x, y, z] = q;
+    [
+        two * (x * z + w * y),
+        two * (y * z - w * x),
+        R::splat(1.0) - two * (x * x + y * y),
+    ]
+}
+
+/// The loops PX4 runs on every attitude estimate, for one vehicle or one
+/// per lane: the attitude P loop (mc_att_control) and the body-rate PID
+/// (mc_rate_control). Returns the normalised torque (FRD) and keeps the
+/// rate loop's state in `x`.
+///
+/// **Attitude.** The reduced setpoint turns the body z axis `e_z` onto the
+/// setpoint's `e_zd` along the shortest arc, `(1 + e_z·e_zd, e_z × e_zd)`
+/// normalised, as PX4 builds it (no trigonometry; the full setpoint where
+/// the arc is undefined, for opposite axes). The yaw left between the
+/// reduced and the full setpoint, a turn `m = (cos φ, 0, 0, sin φ)` about z
+/// with `cos φ ≥ 0`, is scaled by the yaw weight `w` (MC_YAW_WEIGHT): PX4
+/// writes it `(cos(w acos(m_w)), 0, 0, sin(w asin(m_z)))` normalised, the
+/// same turn as `(cos wφ, 0, 0, sin wφ)` with `φ = atan2(m_z, m_w)`, which
+/// takes one atan2 and one sine and cosine. The rate setpoint is
+/// `2 (q_e,x, q_e,y, q_e,z) ⊙ (MC_ROLL_P, MC_PITCH_P, MC_YAW_P / w)` with
+/// `q_e = q⁻¹ q_d` of non-negative real part, limited to MC_*RATE_MAX.
+///
+/// **Rates.** `τ = K_P e + ∫ − K_D ω̇_f` with `e` the rate error, `ω̇_f`
+/// the rate derivative low-passed at IMU_DGYRO_CUTOFF, the integral
+/// (MC_*RR_INT_LIM) frozen on the ground and, per axis, against the sign
+/// the mixer could not give, and scaled by `max(1 − (e / 400°/s)², 0)`, as
+/// PX4 does.
+#[inline(always)]
+fn inner_loops<R: Real>(pr: &Px4Params, dt: f64, x: &mut Loops<R>) -> [R; 3] {
+    let s = R::splat;
+    // Constants, in f64 whatever R.
+    let yw = pr.MC_YAW_WEIGHT.clamp(0.0, 1.0);
+    let mut k = [pr.MC_ROLL_P, pr.MC_PITCH_P, pr.MC_YAW_P];
+    if yw > 1e-4 {
+        k[2] /= yw;
+    }
+    let max = [pr.MC_ROLLRATE_MAX, pr.MC_PITCHRATE_MAX, pr.MC_YAWRATE_MAX].map(f64::to_radians);
+    let kp = [
+        pr.MC_ROLLRATE_P * pr.MC_ROLLRATE_K,
+        pr.MC_PITCHRATE_P * pr.MC_PITCHRATE_K,
+        pr.MC_YAWRATE_P * pr.MC_YAWRATE_K,
+    ];
+    let ki = [
+        pr.MC_ROLLRATE_I * pr.MC_ROLLRATE_K,
+        pr.MC_PITCHRATE_I * pr.MC_PITCHRATE_K,
+        pr.MC_YAWRATE_I * pr.MC_YAWRATE_K,
+    ];
+    let kd = [
+        pr.MC_ROLLRATE_D * pr.MC_ROLLRATE_K,
+        pr.MC_PITCHRATE_D * pr.MC_PITCHRATE_K,
+        pr.MC_YAWRATE_D * pr.MC_YAWRATE_K,
+    ];
+    let lim = [pr.MC_RR_INT_LIM, pr.MC_PR_INT_LIM, pr.MC_YR_INT_LIM];
+    let rc = 1.0 / (std::f64::consts::TAU * pr.IMU_DGYRO_CUTOFF);
+    let alpha = dt / (dt + rc);
+    let big = 400f64.to_radians();
+
+    // Attitude.
+    let (q, qd) = (x.q, x.q_sp);
+    let (e_z, e_zd) = (z_axis(q), z_axis(qd));
+    let cr = [
+        e_z[1] * e_zd[2] - e_z[2] * e_zd[1],
+        e_z[2] * e_zd[0] - e_z[0] * e_zd[2],
+        e_z[0] * e_zd[1] - e_z[1] * e_zd[0],
+    ];
+    let arc = [
+        s(1.0) + (e_z[0] * e_zd[0] + e_z[1] * e_zd[1] + e_z[2] * e_zd[2]),
+        cr[0],
+        cr[1],
+        cr[2],
+    ];
+    let norm = (arc[0] * arc[0] + arc[1] * arc[1] + arc[2] * arc[2] + arc[3] * arc[3]).sqrt();
+    let r = arc.map(|c| c / norm);
+    let edge = s(1.0 - 1e-5);
+    let ok = R::gt(norm, s(1e-9)) & R::le(r[1].abs(), edge) & R::le(r[2].abs(), edge);
+    let rq = qmul(r, q);
+    let qd_red: [R; 4] = std::array::from_fn(|i| R::select(ok, rq[i], qd[i]));
+    let m = canon(qmul(conj(qd_red), qd));
+    let qd = qmul(qd_red, weighted_yaw(m, yw));
+    let zero = s(0.0);
+    let qe = canon(qmul(conj(q), qd));
+    let rate_sp: [R; 3] = std::array::from_fn(|i| {
+        let v = qe[i + 1] * s(2.0) * s(k[i]);
+        v.max(s(-max[i])).min(s(max[i]))
+    });
+
+    // Rates.
+    let has_prev = R::gt(x.has_prev, s(0.5));
+    for i in 0..3 {
+        let diff = (x.w[i] - x.rates_prev[i]) / s(dt);
+        let filtered = x.rates_dot[i] + (diff - x.rates_dot[i]) * s(alpha);
+        x.rates_dot[i] = R::select(has_prev, filtered, x.rates_dot[i]);
+    }
+    x.rates_prev = x.w;
+    x.has_prev = s(1.0);
+    let flying = !R::gt(x.landed, s(0.5));
+    let mut torque = [zero; 3];
+    for i in 0..3 {
+        let e = rate_sp[i] - x.w[i];
+        torque[i] = e * s(kp[i]) + x.rate_int[i] - x.rates_dot[i] * s(kd[i]);
+        let un = x.unallocated[i];
+        let ei = R::select(
+            R::gt(un, s(1e-6)),
+            e.min(zero),
+            R::select(R::lt(un, s(-1e-6)), e.max(zero), e),
+        );
+        let t = ei / s(big);
+        let f = (s(1.0) - t * t).max(zero);
+        let next = x.rate_int[i] + f * s(ki[i]) * ei * s(dt);
+        let kept = next.max(s(-lim[i])).min(s(lim[i]));
+        x.rate_int[i] = R::select(flying & next.finite(), kept, x.rate_int[i]);
+    }
+    torque
 }

@@ -23,7 +23,13 @@
 //! is the scenario's (default 500 Hz). Inside a step the quaternion is off
 //! the unit sphere; the right-hand side uses the rotation of `q / |q|`,
 //! built from `q` with one division (`R = I + k (w [v]× + [v]×²)`,
-//! `k = 2 / |q|²`).
+//! `k = 2 / |q|²`). The step is `y + (h/6) (k₁ + 2k₂ + 2k₃ + k₄)`, with
+//! `h/6` formed once.
+//!
+//! **Lanes.** [`RigidBody::step_lanes`] steps [`LANES`] vehicles of one
+//! body at once, one per vector lane ([`crate::lanes`]): the same
+//! right-hand side and Runge-Kutta code, so each vehicle gets the bits of
+//! its own [`RigidBody::step`].
 //!
 //! **Ground.** The ground is the plane `z = ground` (m). A step that ends
 //! below it puts the vehicle back on it, where the step began in x and y
@@ -34,6 +40,7 @@ use nalgebra::{Quaternion, UnitQuaternion};
 
 use crate::airframe::{Airframe, MAX_ROTORS};
 use crate::frames::{yaw_of, Vec3, GRAVITY};
+use crate::lanes::{Real, Wide, LANES};
 
 /// The state of one vehicle's body.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -83,9 +90,9 @@ fn flat_of(s: &BodyState) -> Flat {
 }
 
 /// `y + h d`, entry by entry.
-#[inline]
-fn plus(y: &Flat, d: &Flat, h: f64) -> Flat {
-    let mut out = [0.0; FLAT];
+#[inline(always)]
+fn plus<R: Real>(y: &[R; FLAT], d: &[R; FLAT], h: R) -> [R; FLAT] {
+    let mut out = [R::splat(0.0); FLAT];
     for i in 0..FLAT {
         out[i] = y[i] + d[i] * h;
     }
@@ -158,75 +165,155 @@ impl RigidBody {
     }
 
     fn deriv(&self, x: &Flat, cmd: &[f64; MAX_ROTORS], wind: Vec3) -> Flat {
+        self.deriv_in(x, cmd, [wind.x, wind.y, wind.z])
+    }
+
+    /// The right-hand side, in lanes of `R` (one vehicle per lane, all of
+    /// this body): the same operations in the same order whatever `R`, so
+    /// a vehicle's bits do not depend on the lanes it shares.
+    #[inline(always)]
+    fn deriv_in<R: Real>(&self, x: &[R; FLAT], cmd: &[R; MAX_ROTORS], wind: [R; 3]) -> [R; FLAT] {
         let a = &self.airframe;
-        let v = Vec3::new(x[3], x[4], x[5]);
+        let s = R::splat;
+        let (vx, vy, vz) = (x[3], x[4], x[5]);
         let (qw, qx, qy, qz) = (x[6], x[7], x[8], x[9]);
-        let w = Vec3::new(x[10], x[11], x[12]);
+        let (wx_, wy_, wz_) = (x[10], x[11], x[12]);
         // The rotation of the normalised quaternion (inside a step it drifts
         // off the unit sphere), built from q itself: with k = 2 / |q|²,
         // R = I + k (w [v]× + [v]×²).
-        let k = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz);
+        let k = s(2.0) / (qw * qw + qx * qx + qy * qy + qz * qz);
         let (xx, yy, zz) = (k * qx * qx, k * qy * qy, k * qz * qz);
         let (xy, xz, yz) = (k * qx * qy, k * qx * qz, k * qy * qz);
         let (wx, wy, wz) = (k * qw * qx, k * qw * qy, k * qw * qz);
-        let r = nalgebra::Matrix3::new(
-            1.0 - (yy + zz),
-            xy - wz,
-            xz + wy,
-            xy + wz,
-            1.0 - (xx + zz),
-            yz - wx,
-            xz - wy,
-            yz + wx,
-            1.0 - (xx + yy),
-        );
-        let air = r.tr_mul(&(v - wind));
-        let axial = (1.0 - air.z.abs() * self.inv_axial).clamp(0.0, 1.0);
-        let mut d = [0.0; FLAT];
+        let one = s(1.0);
+        let r = [
+            [one - (yy + zz), xy - wz, xz + wy],
+            [xy + wz, one - (xx + zz), yz - wx],
+            [xz - wy, yz + wx, one - (xx + yy)],
+        ];
+        // Airspeed in body axes: Rᵀ (v − w).
+        let (ex, ey, ez) = (vx - wind[0], vy - wind[1], vz - wind[2]);
+        let air = [
+            r[0][0] * ex + r[1][0] * ey + r[2][0] * ez,
+            r[0][1] * ex + r[1][1] * ey + r[2][1] * ez,
+            r[0][2] * ex + r[1][2] * ey + r[2][2] * ez,
+        ];
+        let axial = (one - air[2].abs() * s(self.inv_axial)).max(s(0.0)).min(one);
+        let mut d = [R::splat(0.0); FLAT];
         // The rotor sums do not depend on the attitude: Σ Ω², its torque
         // moments and Σ |Ω|, over every slot (zero past the rotors).
-        let (mut sq, mut tx, mut ty, mut tz, mut spin_sum) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let zero = s(0.0);
+        let (mut sq, mut tx, mut ty, mut tz, mut spin_sum) = (zero, zero, zero, zero, zero);
+        let (up, down) = (s(self.inv_tau.0), s(self.inv_tau.1));
         for i in 0..MAX_ROTORS {
             let o = x[13 + i];
             let o2 = o * o;
-            sq += o2;
-            tx += self.arm_x[i] * o2;
-            ty += self.arm_y[i] * o2;
-            tz += self.reaction[i] * o2;
-            spin_sum += o.abs();
+            sq = sq + o2;
+            tx = tx + s(self.arm_x[i]) * o2;
+            ty = ty + s(self.arm_y[i]) * o2;
+            tz = tz + s(self.reaction[i]) * o2;
+            spin_sum = spin_sum + o.abs();
             let e = cmd[i] - o;
-            d[13 + i] = e * if e > 0.0 { self.inv_tau.0 } else { self.inv_tau.1 };
+            d[13 + i] = e * R::if_positive(e, up, down);
         }
-        let kf = a.motor_constant * axial;
+        let kf = s(a.motor_constant) * axial;
         let thrust = kf * sq;
-        let torque = Vec3::new(tx, ty, tz) * kf - w * a.rotational_drag;
-        let drag = Vec3::new(air.x, air.y, 0.0) * (-a.rotor_drag * spin_sum);
-        let body_force = Vec3::new(0.0, 0.0, thrust) + drag - a.linear_drag.component_mul(&air);
-        let dv = r * body_force * self.inv_mass - Vec3::new(0.0, 0.0, GRAVITY);
-        let iw = a.inertia.component_mul(&w);
-        let dw = (torque - w.cross(&iw)).component_mul(&self.inv_inertia);
+        let crd = s(a.rotational_drag);
+        let torque = [tx * kf - wx_ * crd, ty * kf - wy_ * crd, tz * kf - wz_ * crd];
+        let rd = -(s(a.rotor_drag) * spin_sum);
+        let ld = a.linear_drag;
+        let f = [
+            air[0] * rd - s(ld.x) * air[0],
+            air[1] * rd - s(ld.y) * air[1],
+            thrust - s(ld.z) * air[2],
+        ];
+        let im = s(self.inv_mass);
+        for i in 0..3 {
+            d[3 + i] = (r[i][0] * f[0] + r[i][1] * f[1] + r[i][2] * f[2]) * im;
+        }
+        d[5] = d[5] - s(GRAVITY);
+        // I dω/dt = τ − ω × I ω.
+        let (ix, iy, iz) = (s(a.inertia.x), s(a.inertia.y), s(a.inertia.z));
+        let (iwx, iwy, iwz) = (ix * wx_, iy * wy_, iz * wz_);
+        d[10] = (torque[0] - (wy_ * iwz - wz_ * iwy)) * s(self.inv_inertia.x);
+        d[11] = (torque[1] - (wz_ * iwx - wx_ * iwz)) * s(self.inv_inertia.y);
+        d[12] = (torque[2] - (wx_ * iwy - wy_ * iwx)) * s(self.inv_inertia.z);
         // dq/dt = ½ q ⊗ (0, ω).
-        let dq = Quaternion::new(qw, qx, qy, qz) * Quaternion::new(0.0, w.x, w.y, w.z) * 0.5;
-        d[0..3].copy_from_slice(&x[3..6]);
-        d[3..6].copy_from_slice(dv.as_slice());
-        d[6..10].copy_from_slice(&[dq.w, dq.i, dq.j, dq.k]);
-        d[10..13].copy_from_slice(dw.as_slice());
+        let half = s(0.5);
+        d[6] = (zero - (qx * wx_ + qy * wy_ + qz * wz_)) * half;
+        d[7] = (qw * wx_ + (qy * wz_ - qz * wy_)) * half;
+        d[8] = (qw * wy_ + (qz * wx_ - qx * wz_)) * half;
+        d[9] = (qw * wz_ + (qx * wy_ - qy * wx_)) * half;
+        d[0] = vx;
+        d[1] = vy;
+        d[2] = vz;
         d
+    }
+
+    /// One classical Runge-Kutta step of length `h` from `y0` with the
+    /// (clamped) commands `c` and the wind held, in lanes of `R`.
+    #[inline(always)]
+    fn rk4<R: Real>(&self, y0: &[R; FLAT], c: &[R; MAX_ROTORS], wind: [R; 3], h: f64) -> [R; FLAT] {
+        let (hh, hf) = (R::splat(h / 2.0), R::splat(h));
+        let k1 = self.deriv_in(y0, c, wind);
+        let k2 = self.deriv_in(&plus(y0, &k1, hh), c, wind);
+        let k3 = self.deriv_in(&plus(y0, &k2, hh), c, wind);
+        let k4 = self.deriv_in(&plus(y0, &k3, hf), c, wind);
+        // y0 + h/6 (k1 + 2 k2 + 2 k3 + k4), h/6 formed once.
+        let (two, h6) = (R::splat(2.0), R::splat(h / 6.0));
+        let mut combined = [R::splat(0.0); FLAT];
+        for i in 0..FLAT {
+            combined[i] = k1[i] + k2[i] * two + k3[i] * two + k4[i];
+        }
+        plus(y0, &combined, h6)
     }
 
     /// Advances `state` by `h` (s) with the rotor speed commands `cmd`
     /// (rad/s, clamped to [0, Ω_max]) and the wind `wind` (m/s) held.
     pub fn step(&self, state: &mut BodyState, cmd: &[f64; MAX_ROTORS], wind: Vec3, h: f64) {
         let (c, y0) = self.begin(state, cmd);
-        let k1 = self.deriv(&y0, &c, wind);
-        let k2 = self.deriv(&plus(&y0, &k1, h / 2.0), &c, wind);
-        let k3 = self.deriv(&plus(&y0, &k2, h / 2.0), &c, wind);
-        let k4 = self.deriv(&plus(&y0, &k3, h), &c, wind);
-        let mut combined = [0.0; FLAT];
-        for i in 0..FLAT {
-            combined[i] = (k1[i] + k2[i] * 2.0 + k3[i] * 2.0 + k4[i]) / 6.0;
+        let y = self.rk4(&y0, &c, [wind.x, wind.y, wind.z], h);
+        self.finish(state, &y);
+    }
+
+    /// [`RigidBody::step`] for [`LANES`] vehicles of this body at once,
+    /// each with its own state and commands, in one wind: the vehicles
+    /// share the vector lanes of the arithmetic and each gets the same bits
+    /// as its own `step`.
+    pub fn step_lanes(
+        &self,
+        states: [&mut BodyState; LANES],
+        cmds: &[[f64; MAX_ROTORS]; LANES],
+        wind: Vec3,
+        h: f64,
+    ) {
+        let mut y0 = [Wide::splat(0.0); FLAT];
+        let mut c = [Wide::splat(0.0); MAX_ROTORS];
+        let mut y0s = [[0.0; FLAT]; LANES];
+        let mut cs = [[0.0; MAX_ROTORS]; LANES];
+        for l in 0..LANES {
+            let (cl, yl) = self.begin(states[l], &cmds[l]);
+            y0s[l] = yl;
+            cs[l] = cl;
         }
-        self.finish(state, &plus(&y0, &combined, h));
+        for i in 0..FLAT {
+            y0[i] = crate::lanes::gather(|l| y0s[l][i]);
+        }
+        for i in 0..MAX_ROTORS {
+            c[i] = crate::lanes::gather(|l| cs[l][i]);
+        }
+        let w = [Wide::splat(wind.x), Wide::splat(wind.y), Wide::splat(wind.z)];
+        let y = self.rk4(&y0, &c, w, h);
+        let mut ys = [[0.0; FLAT]; LANES];
+        for i in 0..FLAT {
+            let lanes = y[i].to_array();
+            for l in 0..LANES {
+                ys[l][i] = lanes[l];
+            }
+        }
+        for (state, yl) in states.into_iter().zip(&ys) {
+            self.finish(state, yl);
+        }
     }
 
     /// The commands clamped to [0, Ω_max], instant motors set to theirs,

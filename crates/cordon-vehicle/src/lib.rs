@@ -60,6 +60,7 @@ pub mod autopilot;
 pub mod body;
 pub mod estimator;
 pub mod frames;
+pub mod lanes;
 pub mod mixer;
 pub mod outcome;
 pub mod sensors;

@@ -23,6 +23,7 @@
 use nalgebra::DMatrix;
 
 use crate::airframe::{Airframe, MAX_ROTORS};
+use crate::lanes::{gather, Wide, LANES};
 
 /// Extra headroom above full command allowed while desaturating yaw.
 const YAW_MARGIN: f64 = 0.15;
@@ -131,13 +132,63 @@ impl Mixer {
         }
         let mut unallocated = [0.0; 3];
         for (r, un) in unallocated.iter_mut().enumerate() {
-            let got: f64 = (0..n).map(|i| self.effect[r][i] * u[i]).sum();
+            let mut got = 0.0;
+            for i in 0..n {
+                got += self.effect[r][i] * u[i];
+            }
             *un = torque[r] - got;
         }
         Allocation {
             motors: u,
             unallocated,
         }
+    }
+}
+
+impl Mixer {
+    /// [`Mixer::allocate`] for [`LANES`] vehicles of this mixer at once:
+    /// the mix in vector lanes; a vehicle whose commands need desaturating
+    /// is allocated alone. Each gets the same bits as its own `allocate`.
+    pub fn allocate_lanes(&self, torque: &[[f64; 3]; LANES], thrust: &[f64; LANES]) -> [Allocation; LANES] {
+        let n = self.n;
+        let tx = gather(|l| torque[l][0]);
+        let ty = gather(|l| torque[l][1]);
+        let tz = gather(|l| torque[l][2]);
+        let th = gather(|l| thrust[l]);
+        let (zero, one) = (Wide::splat(0.0), Wide::splat(1.0));
+        let mut u = [zero; MAX_ROTORS];
+        // Lanes whose commands stay in [0, 1] before and after the yaw is added.
+        let mut inside = Wide::splat(0.0).simd_eq(zero);
+        for i in 0..n {
+            let m = |c: usize| Wide::splat(self.mix[c][i]);
+            let v = m(0) * tx + m(1) * ty + m(3) * th;
+            inside = inside & zero.simd_le(v) & v.simd_le(one);
+            let v = v + m(2) * tz;
+            inside = inside & zero.simd_le(v) & v.simd_le(one);
+            u[i] = v;
+        }
+        let mut got = [zero; 3];
+        for (r, g) in got.iter_mut().enumerate() {
+            for i in 0..n {
+                *g += Wide::splat(self.effect[r][i]) * u[i];
+            }
+        }
+        let un = [tx - got[0], ty - got[1], tz - got[2]].map(|v| v.to_array());
+        let u = u.map(|v| v.to_array());
+        let ok = inside.to_bitmask();
+        std::array::from_fn(|l| {
+            if ok & (1 << l) == 0 {
+                return self.allocate(torque[l], thrust[l]);
+            }
+            let mut motors = [0.0; MAX_ROTORS];
+            for i in 0..n {
+                motors[i] = u[i][l];
+            }
+            Allocation {
+                motors,
+                unallocated: [un[0][l], un[1][l], un[2][l]],
+            }
+        })
     }
 }
 

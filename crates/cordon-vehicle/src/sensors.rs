@@ -320,6 +320,7 @@ pub fn lidar_scan(
     let reach = cfg.range_max + shape.body_radius;
     let n = cfg.beams;
     let step = std::f64::consts::TAU / n as f64;
+    let axes = scan_axes(&own.attitude);
     for (j, other) in poses.iter().enumerate() {
         let rel = other.position - own.position;
         if j == me || rel.norm_squared() > reach * reach {
@@ -342,7 +343,7 @@ pub fn lidar_scan(
         for m in 0..count {
             let i = (first + m) % n;
             let (sin_a, cos_a) = rays.sin_cos[i];
-            let d = own.attitude * Vec3::new(cos_a, sin_a, 0.0);
+            let d = ray_direction(&axes, sin_a, cos_a);
             if let Some(s) = ray_cylinder(own.position, d, other.position, shape) {
                 let r = &mut scan.ranges[i];
                 if s >= cfg.range_min && s <= cfg.range_max && s < *r {
@@ -357,6 +358,19 @@ pub fn lidar_scan(
             *r = (*r + cfg.range_noise * n).max(0.0);
         }
     }
+}
+
+/// The body's x and y axes in the world: the scan plane.
+#[inline]
+fn scan_axes(attitude: &UnitQuaternion<f64>) -> (Vec3, Vec3) {
+    (attitude * Vec3::x(), attitude * Vec3::y())
+}
+
+/// The world direction of the ray at angle `a` in the scan plane of
+/// `axes`, with `sin_a` and `cos_a` its sine and cosine: `cos a x + sin a y`.
+#[inline]
+fn ray_direction(axes: &(Vec3, Vec3), sin_a: f64, cos_a: f64) -> Vec3 {
+    axes.0 * cos_a + axes.1 * sin_a
 }
 
 /// Distance along the unit ray `o + s d` to a vertical cylinder about `c`.
@@ -538,7 +552,8 @@ mod tests {
             scan_from_the_first(&cfg, &shape, &poses, &mut rng, &mut scan);
             for (i, &r) in scan.ranges.iter().enumerate() {
                 let a = i as f64 * (std::f64::consts::TAU / cfg.beams as f64);
-                let d = q * Vec3::new(a.cos(), a.sin(), 0.0);
+                let d = ray_direction(&scan_axes(&q), a.sin(), a.cos());
+                assert!((d - q * Vec3::new(a.cos(), a.sin(), 0.0)).norm() < 1e-15);
                 let want = poses[1..]
                     .iter()
                     .filter_map(|p| ray_cylinder(poses[0].position, d, p.position, &shape))

@@ -31,6 +31,11 @@
 //! whichever thread, senses (against the poses of every vehicle taken at
 //! the event), decides, has its true state kept for the observers, then
 //! steps on to the next event: one hand-off to the threads per event.
+//! Vehicles are handed out in groups of [`LANES`] (by index, so the groups
+//! do not depend on the thread count): a full group's autopilots run their
+//! attitude and rate loops and mixers, and its bodies their Runge-Kutta
+//! steps, in vector lanes ([`crate::lanes`]), with the same bits as each
+//! vehicle stepped alone.
 //!
 //! Every vehicle takes off at t = 0 to the hold altitude and hovers; once
 //! all hover, and `settle` s later, the law starts (each autopilot switches
@@ -53,8 +58,10 @@ use rayon::prelude::*;
 
 use crate::agent::{Agent, AgentConfig, OwnState};
 use crate::airframe::Airframe;
-use crate::autopilot::{Mode, Px4Params};
+use crate::autopilot::{Autopilot, Mode, Px4Params};
+use crate::body::RigidBody;
 use crate::frames::Vec3;
+use crate::lanes::LANES;
 use crate::outcome::{Outcome, OutcomeTracker};
 use crate::sensors::{
     camera_detect, lidar_scan, target_message, BodyShape, CameraConfig, Gimbal, LidarConfig, LidarScan, Pose,
@@ -297,7 +304,27 @@ fn mix(seed: u64, k: u64) -> u64 {
 
 /// Runs a vehicle scenario: vehicles of `cfg.airframe` starting at rest at
 /// `initial` (ENU, m), each with an agent running `law`, tracking `target`.
+///
+/// A formation of [`PARALLEL_MIN_VEHICLES`] or more runs its whole loop on
+/// one of rayon's threads, so that the hand-off to the threads at each
+/// event wakes no thread outside the pool.
 pub fn run<T: TargetMotion<3>, L: Law<2>>(
+    formation: &Formation,
+    target: &T,
+    law: &L,
+    cfg: &WorldConfig,
+    initial: &[Vec3],
+    recorder: &mut (impl VehicleRecorder + Send),
+) -> Result<VehicleReport, SimError> {
+    if formation.len() >= PARALLEL_MIN_VEHICLES {
+        rayon::scope(|_| run_here(formation, target, law, cfg, initial, recorder))
+    } else {
+        run_here(formation, target, law, cfg, initial, recorder)
+    }
+}
+
+/// [`run`] on the calling thread.
+fn run_here<T: TargetMotion<3>, L: Law<2>>(
     formation: &Formation,
     target: &T,
     law: &L,
@@ -318,6 +345,8 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
     if let Some(c) = cfg.camera {
         agent_cfg.camera = c;
     }
+    // Every vehicle's body: the lanes of a group share it.
+    let body = RigidBody::new(cfg.airframe.clone(), cfg.ground);
     let mut lanes: Vec<Lane<'_, L>> = initial
         .iter()
         .enumerate()
@@ -509,32 +538,49 @@ pub fn run<T: TargetMotion<3>, L: Law<2>>(
                     seen.mode = v.autopilot.mode();
                 }
             };
-            // Then its physics through the chunk.
-            let advance = |l: &mut Lane<'_, L>| {
+            // Then the physics of a group of vehicles through the chunk: each
+            // autopilot alone, the bodies in vector lanes when the group is
+            // full (the same bits as one at a time).
+            let advance = |group: &mut [Lane<'_, L>]| {
                 for (j, &w) in chunk.iter().enumerate() {
                     let tj = (tick + j as u64) as f64 * h;
-                    l.vehicle.step(tj, h, w);
-                    if let Some(c) = &cfg.camera {
-                        l.gimbal.step(h, c.gimbal_rate);
+                    if let Ok(full) = <&mut [Lane<'_, L>; LANES]>::try_from(&mut *group) {
+                        let states = full.each_ref().map(|l| l.vehicle.state);
+                        let aps = full.each_mut().map(|l| &mut l.vehicle.autopilot);
+                        let cmds = Autopilot::update_lanes(aps, tj, h, &states);
+                        body.step_lanes(full.each_mut().map(|l| &mut l.vehicle.state), &cmds, w, h);
+                    } else {
+                        for l in group.iter_mut() {
+                            l.vehicle.step(tj, h, w);
+                        }
                     }
-                    if watch_hover {
-                        if l.vehicle.autopilot.mode() != Mode::Hold {
-                            l.hover_from = None;
-                        } else if l.hover_from.is_none() {
-                            l.hover_from = Some(tick + j as u64 + 1);
+                    for l in group.iter_mut() {
+                        if let Some(c) = &cfg.camera {
+                            l.gimbal.step(h, c.gimbal_rate);
+                        }
+                        if watch_hover {
+                            if l.vehicle.autopilot.mode() != Mode::Hold {
+                                l.hover_from = None;
+                            } else if l.hover_from.is_none() {
+                                l.hover_from = Some(tick + j as u64 + 1);
+                            }
                         }
                     }
                 }
             };
             if parallel {
-                lanes.par_iter_mut().enumerate().for_each(|(k, l)| {
-                    visit(k, l);
-                    advance(l);
+                lanes.par_chunks_mut(LANES).enumerate().for_each(|(g, group)| {
+                    for (i, l) in group.iter_mut().enumerate() {
+                        visit(g * LANES + i, l);
+                    }
+                    advance(group);
                 });
             } else {
-                for (k, l) in lanes.iter_mut().enumerate() {
-                    visit(k, l);
-                    advance(l);
+                for (g, group) in lanes.chunks_mut(LANES).enumerate() {
+                    for (i, l) in group.iter_mut().enumerate() {
+                        visit(g * LANES + i, l);
+                    }
+                    advance(group);
                 }
             }
         }
@@ -674,7 +720,7 @@ impl Law<2> for PaperLaw {
     }
 }
 
-impl VehicleRecorder for &mut dyn VehicleRecorder {
+impl VehicleRecorder for &mut (dyn VehicleRecorder + Send) {
     fn record(&mut self, f: &VehicleFrame<'_>) -> Result<(), RecordError> {
         (**self).record(f)
     }
@@ -687,7 +733,7 @@ pub fn run_paper(
     law: &PaperLaw,
     cfg: &WorldConfig,
     initial: &[Vec3],
-    mut recorder: &mut dyn VehicleRecorder,
+    mut recorder: &mut (dyn VehicleRecorder + Send),
 ) -> Result<VehicleReport, SimError> {
     run(formation, target, law, cfg, initial, &mut recorder)
 }
