@@ -377,9 +377,14 @@ pub enum ModeError {
 /// A first-order low-pass (alpha filter) with cut-off `hz` at sample interval `dt`.
 #[inline]
 fn lowpass(prev: Vec3, x: Vec3, hz: f64, dt: f64) -> Vec3 {
+    prev + (x - prev) * lowpass_gain(hz, dt)
+}
+
+/// The gain `a = dt / (dt + 1/(2π f_c))` of [`lowpass`] at `hz` (Hz) and `dt` (s).
+#[inline]
+fn lowpass_gain(hz: f64, dt: f64) -> f64 {
     let rc = 1.0 / (std::f64::consts::TAU * hz);
-    let a = dt / (dt + rc);
-    prev + (x - prev) * a
+    dt / (dt + rc)
 }
 
 /// The autopilot of one vehicle.
@@ -542,9 +547,16 @@ impl Autopilot {
     /// One physics step at `t` (s) of length `dt` (s): the rotor speed
     /// commands (rad/s) for the body in `state`.
     pub fn update(&mut self, t: f64, dt: f64, state: &BodyState) -> [f64; MAX_ROTORS] {
-        let Some((q, w)) = self.prepare(t, state) else {
-            return [0.0; MAX_ROTORS];
-        };
+        match self.prepare(t, state) {
+            Some((q, w)) => self.inner_alone(q, w, dt),
+            None => [0.0; MAX_ROTORS],
+        }
+    }
+
+    /// The inner loops and the mixer of this vehicle alone, from the
+    /// attitude `q` and rates `w` of [`Autopilot::prepare`].
+    #[inline]
+    fn inner_alone(&mut self, q: UnitQuaternion<f64>, w: Vec3, dt: f64) -> [f64; MAX_ROTORS] {
         let mut x = self.loops_in(q, w);
         let torque = inner_loops(&self.params, dt, &mut x);
         self.loops_out(&x, |v| v);
@@ -571,10 +583,7 @@ impl Autopilot {
             // Some are disarmed: each alone.
             for l in 0..LANES {
                 if let Some((q, w)) = prepared[l] {
-                    let mut x = aps[l].loops_in(q, w);
-                    let torque = inner_loops(&aps[l].params, dt, &mut x);
-                    aps[l].loops_out(&x, |v| v);
-                    cmds[l] = aps[l].allocate(torque);
+                    cmds[l] = aps[l].inner_alone(q, w, dt);
                 }
             }
             return cmds;
@@ -848,82 +857,6 @@ fn bodyz_to_attitude(body_z: Vec3, yaw: f64) -> UnitQuaternion<f64> {
     UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(m))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use nalgebra::Quaternion;
-
-    #[test]
-    fn the_weighted_yaw_is_px4s_acos_and_asin_formula() {
-        for i in 0..=400 {
-            // Half-angles across [−π/2, π/2], the ends included.
-            let phi = -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * i as f64 / 400.0;
-            let c = *UnitQuaternion::from_axis_angle(&Vec3::z_axis(), 2.0 * phi).quaternion();
-            let m = canon([c.w, c.i, c.j, c.k]);
-            let m = Quaternion::new(m[0], m[1], m[2], m[3]);
-            for w in [0.0, 0.4, 1.0] {
-                let px4 = UnitQuaternion::new_normalize(Quaternion::new(
-                    (w * m.w.clamp(-1.0, 1.0).acos()).cos(),
-                    0.0,
-                    0.0,
-                    (w * m.k.clamp(-1.0, 1.0).asin()).sin(),
-                ));
-                let y = weighted_yaw([m.w, m.i, m.j, m.k], w);
-                let ours = UnitQuaternion::new_unchecked(Quaternion::new(y[0], y[1], y[2], y[3]));
-                assert!(
-                    ours.angle_to(&px4) < 1e-7,
-                    "phi {phi}, w {w}: {ours} against {px4}"
-                );
-            }
-        }
-    }
-
-    #[test]
-    fn tilt_is_limited_and_kept_when_within_the_limit() {
-        let mut z = Vec3::new(1.0, 0.0, 1.0).normalize();
-        limit_tilt(&mut z, 30f64.to_radians());
-        assert!((z.z.acos() - 30f64.to_radians()).abs() < 1e-12);
-        assert!(z.x > 0.0 && z.y.abs() < 1e-12);
-        let mut small = Vec3::new(0.1, 0.0, 1.0).normalize();
-        let before = small;
-        limit_tilt(&mut small, 30f64.to_radians());
-        assert!((small - before).norm() < 1e-12);
-    }
-
-    #[test]
-    fn level_thrust_gives_the_heading_as_the_only_rotation() {
-        let q = bodyz_to_attitude(Vec3::z(), 0.7);
-        assert!((q * Vec3::z() - Vec3::z()).norm() < 1e-12);
-        let x = q * Vec3::x();
-        assert!((x.y.atan2(x.x) - 0.7).abs() < 1e-12);
-    }
-
-    #[test]
-    fn constrained_velocity_keeps_the_position_correction_first() {
-        use nalgebra::Vector2;
-        let v = constrain_xy(Vector2::new(3.0, 0.0), Vector2::new(0.0, 10.0), 5.0);
-        assert!((v.norm() - 5.0).abs() < 1e-12);
-        assert!((v.x - 3.0).abs() < 1e-12 && v.y > 0.0);
-        let v = constrain_xy(Vector2::new(1.0, 1.0), Vector2::new(1.0, 0.0), 5.0);
-        assert_eq!(v, Vector2::new(2.0, 1.0));
-    }
-
-    #[test]
-    fn parameters_are_set_by_px4_name_and_unknown_names_refused() {
-        let mut p = Px4Params::default();
-        p.set("MPC_XY_VEL_P_ACC", 2.5).unwrap();
-        assert_eq!(p.MPC_XY_VEL_P_ACC, 2.5);
-        assert_eq!(p.get("MPC_XY_VEL_P_ACC"), Some(2.5));
-        assert!(matches!(p.set("MPC_NOPE", 1.0), Err(ParamError::Unknown(_))));
-        p.MPC_TILTMAX_AIR = 95.0;
-        assert!(p.validate().is_err());
-        assert!(Px4Params::default().validate().is_ok());
-        let t = Px4Params::for_airframe(&Airframe::typhoon_h480());
-        assert_eq!(t.MPC_XY_VEL_I_ACC, 4.0);
-        assert!((t.MPC_THR_HOVER - 0.41).abs() < 0.01, "{}", t.MPC_THR_HOVER);
-    }
-}
-
 /// What the attitude and rate loops read and keep, for one vehicle or one
 /// per lane: the attitude, its setpoint (NED/FRD quaternions w, x, y, z),
 /// the body rates (FRD, rad/s), the rate loop's previous rates, whether it
@@ -949,7 +882,7 @@ impl Loops<Wide> {
         use crate::lanes::gather as g;
         fn each<const K: usize>(xs: &[Loops<f64>; LANES], f: impl Fn(&Loops<f64>) -> [f64; K]) -> [Wide; K] {
             let v: [[f64; K]; LANES] = std::array::from_fn(|l| f(&xs[l]));
-            std::array::from_fn(|i| crate::lanes::gather(|l| v[l][i]))
+            std::array::from_fn(|i| g(|l| v[l][i]))
         }
         Loops {
             q: each(xs, |x| x.q),
@@ -1062,8 +995,7 @@ fn inner_loops<R: Real>(pr: &Px4Params, dt: f64, x: &mut Loops<R>) -> [R; 3] {
         pr.MC_YAWRATE_D * pr.MC_YAWRATE_K,
     ];
     let lim = [pr.MC_RR_INT_LIM, pr.MC_PR_INT_LIM, pr.MC_YR_INT_LIM];
-    let rc = 1.0 / (std::f64::consts::TAU * pr.IMU_DGYRO_CUTOFF);
-    let alpha = dt / (dt + rc);
+    let alpha = lowpass_gain(pr.IMU_DGYRO_CUTOFF, dt);
     let big = 400f64.to_radians();
 
     // Attitude.
@@ -1099,6 +1031,7 @@ fn inner_loops<R: Real>(pr: &Px4Params, dt: f64, x: &mut Loops<R>) -> [R; 3] {
     let has_prev = R::gt(x.has_prev, s(0.5));
     for i in 0..3 {
         let diff = (x.w[i] - x.rates_prev[i]) / s(dt);
+        // lowpass(), lane by lane.
         let filtered = x.rates_dot[i] + (diff - x.rates_dot[i]) * s(alpha);
         x.rates_dot[i] = R::select(has_prev, filtered, x.rates_dot[i]);
     }
@@ -1122,4 +1055,80 @@ fn inner_loops<R: Real>(pr: &Px4Params, dt: f64, x: &mut Loops<R>) -> [R; 3] {
         x.rate_int[i] = R::select(flying & next.finite(), kept, x.rate_int[i]);
     }
     torque
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Quaternion;
+
+    #[test]
+    fn the_weighted_yaw_is_px4s_acos_and_asin_formula() {
+        for i in 0..=400 {
+            // Half-angles across [−π/2, π/2], the ends included.
+            let phi = -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * i as f64 / 400.0;
+            let c = *UnitQuaternion::from_axis_angle(&Vec3::z_axis(), 2.0 * phi).quaternion();
+            let m = canon([c.w, c.i, c.j, c.k]);
+            let m = Quaternion::new(m[0], m[1], m[2], m[3]);
+            for w in [0.0, 0.4, 1.0] {
+                let px4 = UnitQuaternion::new_normalize(Quaternion::new(
+                    (w * m.w.clamp(-1.0, 1.0).acos()).cos(),
+                    0.0,
+                    0.0,
+                    (w * m.k.clamp(-1.0, 1.0).asin()).sin(),
+                ));
+                let y = weighted_yaw([m.w, m.i, m.j, m.k], w);
+                let ours = UnitQuaternion::new_unchecked(Quaternion::new(y[0], y[1], y[2], y[3]));
+                assert!(
+                    ours.angle_to(&px4) < 1e-7,
+                    "phi {phi}, w {w}: {ours} against {px4}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn tilt_is_limited_and_kept_when_within_the_limit() {
+        let mut z = Vec3::new(1.0, 0.0, 1.0).normalize();
+        limit_tilt(&mut z, 30f64.to_radians());
+        assert!((z.z.acos() - 30f64.to_radians()).abs() < 1e-12);
+        assert!(z.x > 0.0 && z.y.abs() < 1e-12);
+        let mut small = Vec3::new(0.1, 0.0, 1.0).normalize();
+        let before = small;
+        limit_tilt(&mut small, 30f64.to_radians());
+        assert!((small - before).norm() < 1e-12);
+    }
+
+    #[test]
+    fn level_thrust_gives_the_heading_as_the_only_rotation() {
+        let q = bodyz_to_attitude(Vec3::z(), 0.7);
+        assert!((q * Vec3::z() - Vec3::z()).norm() < 1e-12);
+        let x = q * Vec3::x();
+        assert!((x.y.atan2(x.x) - 0.7).abs() < 1e-12);
+    }
+
+    #[test]
+    fn constrained_velocity_keeps_the_position_correction_first() {
+        use nalgebra::Vector2;
+        let v = constrain_xy(Vector2::new(3.0, 0.0), Vector2::new(0.0, 10.0), 5.0);
+        assert!((v.norm() - 5.0).abs() < 1e-12);
+        assert!((v.x - 3.0).abs() < 1e-12 && v.y > 0.0);
+        let v = constrain_xy(Vector2::new(1.0, 1.0), Vector2::new(1.0, 0.0), 5.0);
+        assert_eq!(v, Vector2::new(2.0, 1.0));
+    }
+
+    #[test]
+    fn parameters_are_set_by_px4_name_and_unknown_names_refused() {
+        let mut p = Px4Params::default();
+        p.set("MPC_XY_VEL_P_ACC", 2.5).unwrap();
+        assert_eq!(p.MPC_XY_VEL_P_ACC, 2.5);
+        assert_eq!(p.get("MPC_XY_VEL_P_ACC"), Some(2.5));
+        assert!(matches!(p.set("MPC_NOPE", 1.0), Err(ParamError::Unknown(_))));
+        p.MPC_TILTMAX_AIR = 95.0;
+        assert!(p.validate().is_err());
+        assert!(Px4Params::default().validate().is_ok());
+        let t = Px4Params::for_airframe(&Airframe::typhoon_h480());
+        assert_eq!(t.MPC_XY_VEL_I_ACC, 4.0);
+        assert!((t.MPC_THR_HOVER - 0.41).abs() < 0.01, "{}", t.MPC_THR_HOVER);
+    }
 }

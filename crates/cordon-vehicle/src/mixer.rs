@@ -143,9 +143,7 @@ impl Mixer {
             unallocated,
         }
     }
-}
 
-impl Mixer {
     /// [`Mixer::allocate`] for [`LANES`] vehicles of this mixer at once:
     /// the mix in vector lanes; a vehicle whose commands need desaturating
     /// is allocated alone. Each gets the same bits as its own `allocate`.
@@ -157,8 +155,9 @@ impl Mixer {
         let th = gather(|l| thrust[l]);
         let (zero, one) = (Wide::splat(0.0), Wide::splat(1.0));
         let mut u = [zero; MAX_ROTORS];
-        // Lanes whose commands stay in [0, 1] before and after the yaw is added.
-        let mut inside = Wide::splat(0.0).simd_eq(zero);
+        // Lanes whose commands stay in [0, 1] before and after the yaw is
+        // added (every lane to begin with).
+        let mut inside = zero.simd_eq(zero);
         for i in 0..n {
             let m = |c: usize| Wide::splat(self.mix[c][i]);
             let v = m(0) * tx + m(1) * ty + m(3) * th;
