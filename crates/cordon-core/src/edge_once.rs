@@ -234,18 +234,18 @@ fn tiled<const D: usize, const T: usize>(
 pub const TILE: usize = 256;
 
 /// A tile's (`T` a multiple of [`LANES`]) squared distances (replaced by `g`) and constants (m²).
-struct Tile<const T: usize> {
-    s: [f64; T],
+pub(crate) struct Tile<const T: usize> {
+    pub(crate) s: [f64; T],
     lo2: [f64; T],
     hi2: [f64; T],
-    r2: [f64; T],
+    pub(crate) r2: [f64; T],
     s_min: [f64; T],
     s_max: [f64; T],
 }
 
 impl<const T: usize> Tile<T> {
     #[inline(always)]
-    fn new() -> Self {
+    pub(crate) fn new() -> Self {
         // Finite starting values: the lanes past a short tile's end compute
         // from these or from the previous tile's, and nobody reads them.
         Self {
@@ -259,7 +259,7 @@ impl<const T: usize> Tile<T> {
     }
 
     #[inline(always)]
-    fn set(&mut self, i: usize, s: f64, k: &EdgeConstants) {
+    pub(crate) fn set(&mut self, i: usize, s: f64, k: &EdgeConstants) {
         self.s[i] = s;
         self.lo2[i] = k.lo2;
         self.hi2[i] = k.hi2;
@@ -274,7 +274,7 @@ impl<const T: usize> Tile<T> {
 /// multiply-adds where the scalar code fuses), so the same bits.
 #[cfg(target_feature = "fma")]
 #[inline(always)]
-fn barrier_tile<const T: usize>(t: &mut Tile<T>, m: usize) {
+pub(crate) fn barrier_tile<const T: usize>(t: &mut Tile<T>, m: usize) {
     use wide::f64x8;
     let lane = |a: &[f64; T], i: usize| f64x8::new(a[i..i + LANES].try_into().expect("8 lanes"));
     for i in (0..m.div_ceil(LANES) * LANES).step_by(LANES) {
@@ -295,7 +295,7 @@ fn barrier_tile<const T: usize>(t: &mut Tile<T>, m: usize) {
 /// Without hardware fused multiply-add, one at a time.
 #[cfg(not(target_feature = "fma"))]
 #[inline(always)]
-fn barrier_tile<const T: usize>(t: &mut Tile<T>, m: usize) {
+pub(crate) fn barrier_tile<const T: usize>(t: &mut Tile<T>, m: usize) {
     for i in 0..m {
         t.s[i] = crate::law::barrier_scale_clamped(
             t.s[i],

@@ -338,6 +338,12 @@ impl Formation {
         &self.half_neighbour[self.offsets[k]..self.offsets[k + 1]]
     }
 
+    /// The neighbours of agents `a..b` (`a <= b <= len`), one list after another.
+    #[inline]
+    pub fn neighbour_ids_from(&self, a: usize, b: usize) -> &[u32] {
+        &self.half_neighbour[self.offsets[a]..self.offsets[b]]
+    }
+
     /// Indices into [`Self::bound_table`] of agent `k`'s half-edges,
     /// aligned with [`Self::neighbours`].
     #[inline]

@@ -16,6 +16,10 @@ pub trait MeasurementModel<const D: usize>: Sync {
     /// Per-agent random state.
     type Stream: Clone + Send;
 
+    /// The random part of one [`Self::relative`] measurement, drawn apart
+    /// from the arithmetic that applies it (see [`Self::draw_relative`]).
+    type Draw: Copy + Default + Send;
+
     /// The stream of agent `agent` (a function of the model's seed and the index only).
     fn stream(&self, agent: usize) -> Self::Stream;
 
@@ -25,6 +29,20 @@ pub trait MeasurementModel<const D: usize>: Sync {
 
     /// An estimate of the true target velocity `truth` (m/s).
     fn target_velocity(&self, stream: &mut Self::Stream, truth: Vector<D>) -> Vector<D>;
+
+    /// The draws [`Self::relative`] takes from `stream` for a true offset
+    /// whose squared length is `s` (m²), in the same order.
+    ///
+    /// `relative(stream, x)` and `apply_relative` of `[x]`, `[|x|²]` and
+    /// `[draw_relative(stream, |x|²)]` give the same bits and leave the
+    /// stream in the same state, so a simulator can draw an agent's
+    /// measurements first and apply many agents' side by side.
+    fn draw_relative(&self, stream: &mut Self::Stream, s: f64) -> Self::Draw;
+
+    /// Turns each true offset `offsets[i]` (m), with `squares[i] = |offsets[i]|²`
+    /// (m²) as `nalgebra` computes it, into its measurement with the draws
+    /// `draws[i]`, in place.
+    fn apply_relative(&self, offsets: &mut [Vector<D>], squares: &[f64], draws: &[Self::Draw]);
 
     /// Whether every measurement is the truth, unchanged, and draws nothing.
     /// The simulator then evaluates each edge's term once for both ends
@@ -40,6 +58,7 @@ pub struct Perfect;
 
 impl<const D: usize> MeasurementModel<D> for Perfect {
     type Stream = ();
+    type Draw = ();
 
     fn stream(&self, _agent: usize) {}
 
@@ -52,6 +71,12 @@ impl<const D: usize> MeasurementModel<D> for Perfect {
     fn target_velocity(&self, _: &mut (), truth: Vector<D>) -> Vector<D> {
         truth
     }
+
+    #[inline(always)]
+    fn draw_relative(&self, _: &mut (), _s: f64) {}
+
+    #[inline(always)]
+    fn apply_relative(&self, _: &mut [Vector<D>], _: &[f64], _: &[()]) {}
 
     fn is_exact(&self) -> bool {
         true
@@ -90,8 +115,45 @@ fn splitmix64(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+impl GaussianNoise {
+    /// One relative measurement of `truth` (`s = |truth|²`) with the draws `w`.
+    #[inline(always)]
+    fn apply_one<const D: usize>(&self, truth: Vector<D>, s: f64, w: (f64, f64)) -> Vector<D> {
+        let mut v = truth;
+        if self.distance > 0.0 {
+            v = self.scale_one(v, s, w.0);
+        }
+        if self.bearing > 0.0 && D >= 2 {
+            v = turn(v, self.bearing * w.1);
+        }
+        v
+    }
+
+    /// `v · max(0, d + σ_d n) / d` with `d = √s`, or `v` if `d` is not positive.
+    #[inline(always)]
+    fn scale_one<const D: usize>(&self, v: Vector<D>, s: f64, n: f64) -> Vector<D> {
+        let d = s.sqrt();
+        if d > 0.0 {
+            v * ((d + self.distance * n).max(0.0) / d)
+        } else {
+            v
+        }
+    }
+}
+
+/// `v` turned by `angle` (rad) in the plane of its first two axes.
+#[inline(always)]
+fn turn<const D: usize>(mut v: Vector<D>, angle: f64) -> Vector<D> {
+    let (s, c) = angle.sin_cos();
+    let (x, y) = (v[0], v[1]);
+    v[0] = c * x - s * y;
+    v[1] = s * x + c * y;
+    v
+}
+
 impl<const D: usize> MeasurementModel<D> for GaussianNoise {
     type Stream = Pcg64Mcg;
+    type Draw = (f64, f64);
 
     fn stream(&self, agent: usize) -> Pcg64Mcg {
         let hi = splitmix64(self.seed ^ splitmix64(agent as u64));
@@ -101,22 +163,71 @@ impl<const D: usize> MeasurementModel<D> for GaussianNoise {
 
     #[inline]
     fn relative(&self, stream: &mut Pcg64Mcg, truth: Vector<D>) -> Vector<D> {
-        let mut v = truth;
+        let s = truth.norm_squared();
+        let w = MeasurementModel::<D>::draw_relative(self, stream, s);
+        self.apply_one(truth, s, w)
+    }
+
+    /// The distance draw (0 when none is taken) and the bearing draw.
+    #[inline(always)]
+    fn draw_relative(&self, stream: &mut Pcg64Mcg, s: f64) -> (f64, f64) {
+        // `d > 0` for `d = √s` exactly when `s > 0` (NaN included).
+        let n = if self.distance > 0.0 && s > 0.0 {
+            stream.sample(StandardNormal)
+        } else {
+            0.0
+        };
+        let b = if self.bearing > 0.0 && D >= 2 {
+            stream.sample(StandardNormal)
+        } else {
+            0.0
+        };
+        (n, b)
+    }
+
+    /// The distance factors `max(0, d + σ_d n) / d` four at a time in
+    /// vector lanes (square root and division are correctly rounded in
+    /// both, so the same bits as [`Self::relative`]); the bearings' turns
+    /// one at a time.
+    #[inline(always)]
+    fn apply_relative(&self, offsets: &mut [Vector<D>], squares: &[f64], draws: &[(f64, f64)]) {
+        use wide::f64x4;
+        let n = offsets.len().min(squares.len()).min(draws.len());
+        let (offsets, squares, draws) = (&mut offsets[..n], &squares[..n], &draws[..n]);
         if self.distance > 0.0 {
-            let d = v.norm();
-            if d > 0.0 {
-                let n: f64 = stream.sample(StandardNormal);
-                v *= (d + self.distance * n).max(0.0) / d;
+            let sigma = f64x4::splat(self.distance);
+            let mut x = offsets.chunks_exact_mut(4);
+            let mut s = squares.chunks_exact(4);
+            let mut w = draws.chunks_exact(4);
+            for ((x, s), w) in (&mut x).zip(&mut s).zip(&mut w) {
+                let d = f64x4::new(s.try_into().expect("4 lanes")).sqrt();
+                let z = f64x4::new([w[0].0, w[1].0, w[2].0, w[3].0]);
+                // Where d is 0 or NaN the scalar code keeps the offset:
+                // a factor of 1 does too.
+                let f = wide::Select::select(
+                    d.simd_gt(f64x4::ZERO),
+                    (d + sigma * z).max(f64x4::ZERO) / d,
+                    f64x4::ONE,
+                )
+                .to_array();
+                for (x, f) in x.iter_mut().zip(f) {
+                    *x *= f;
+                }
+            }
+            for ((x, &s), w) in x
+                .into_remainder()
+                .iter_mut()
+                .zip(s.remainder())
+                .zip(w.remainder())
+            {
+                *x = self.scale_one(*x, s, w.0);
             }
         }
         if self.bearing > 0.0 && D >= 2 {
-            let n: f64 = stream.sample(StandardNormal);
-            let (s, c) = (self.bearing * n).sin_cos();
-            let (x, y) = (v[0], v[1]);
-            v[0] = c * x - s * y;
-            v[1] = s * x + c * y;
+            for (x, w) in offsets.iter_mut().zip(draws) {
+                *x = turn(*x, self.bearing * w.1);
+            }
         }
-        v
     }
 
     #[inline]
@@ -194,6 +305,50 @@ mod tests {
         let mv = model();
         let mut s2 = MeasurementModel::<2>::stream(&mv, 1);
         assert_ne!(mv.target_velocity(&mut s2, v), v);
+    }
+
+    /// Offsets of every kind: ordinary, zero, tiny, huge, infinite, NaN.
+    fn offset() -> impl proptest::strategy::Strategy<Value = Vec2> {
+        use proptest::prelude::*;
+        let c = prop_oneof![
+            6 => -50.0f64..50.0,
+            1 => Just(0.0),
+            1 => Just(-0.0),
+            1 => Just(1e-300),
+            1 => Just(1e300),
+            1 => Just(f64::INFINITY),
+            1 => Just(f64::NAN),
+        ];
+        (c.clone(), c).prop_map(|(x, y)| Vec2::new(x, y))
+    }
+
+    proptest::proptest! {
+        /// Drawing first and applying many side by side (in vector lanes
+        /// and the scalar remainder) gives each measurement `relative`
+        /// gives, bit for bit, and leaves the stream where it leaves it.
+        #[test]
+        fn draws_applied_in_lanes_equal_each_relative_measurement_bit_for_bit(
+            truths in proptest::collection::vec(offset(), 0..23),
+            distance in proptest::prop_oneof![proptest::strategy::Just(0.0), 1e-3f64..2.0],
+            bearing in proptest::prop_oneof![proptest::strategy::Just(0.0), 1e-3f64..0.5],
+            agent in 0usize..1000,
+        ) {
+            let m = GaussianNoise { seed: 11, distance, bearing, target_velocity: 0.1 };
+            let mut one = MeasurementModel::<2>::stream(&m, agent);
+            let each: Vec<Vec2> = truths.iter().map(|&x| m.relative(&mut one, x)).collect();
+            let mut batch = MeasurementModel::<2>::stream(&m, agent);
+            let squares: Vec<f64> = truths.iter().map(|x| x.norm_squared()).collect();
+            let draws: Vec<(f64, f64)> = squares
+                .iter()
+                .map(|&s| MeasurementModel::<2>::draw_relative(&m, &mut batch, s))
+                .collect();
+            let mut applied = truths.clone();
+            m.apply_relative(&mut applied, &squares, &draws);
+            let bits = |v: &[Vec2]| v.iter().flat_map(|x| [x[0].to_bits(), x[1].to_bits()]).collect::<Vec<_>>();
+            proptest::prop_assert_eq!(bits(&applied), bits(&each));
+            let next = |s: &mut Pcg64Mcg| -> f64 { s.sample(StandardNormal) };
+            proptest::prop_assert_eq!(next(&mut batch).to_bits(), next(&mut one).to_bits());
+        }
     }
 
     #[test]

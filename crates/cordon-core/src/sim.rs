@@ -35,7 +35,11 @@
 //! edge-once passes of [`crate::edge_once`] (each edge's term once, the
 //! edge metrics from the same squared distances, and at instants no
 //! recorder sees, the advance in the same pass as the commands): the same
-//! bits as the loop above.
+//! bits as the loop above. With noisy measurements, a pairwise law and no
+//! filter or obstacles, chunks of at least 64 agents decide in tiles: each
+//! agent's draws in its own order first, then every measurement and
+//! barrier term of the tile side by side in vector lanes (`decide_tiles`),
+//! again with the same bits.
 
 // Agent index k addresses several parallel arrays at once.
 #![allow(clippy::needless_range_loop)]
@@ -47,12 +51,12 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use crate::dynamics::{AgentDynamics, SingleIntegrator};
-use crate::edge_once::{edge_terms, EdgeObserver, EdgeOnce, PairwiseTable, TILE};
+use crate::edge_once::{barrier_tile, edge_terms, EdgeObserver, EdgeOnce, PairwiseTable, Tile, TILE};
 use crate::filter::{MeasurementFilter, TargetTrack, Track};
 use crate::formation::{EdgeBounds, Formation};
 use crate::geometry::Vector;
 use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
-use crate::law::{combine, Law, NeighbourObservation, Observation};
+use crate::law::{combine, EdgeTerm, Law, NeighbourObservation, Observation};
 use crate::lyapunov::Lyapunov;
 use crate::metrics::{triangle_pass, Frame, Measured, Metrics, Passes};
 use crate::obstacle::{ObstacleObservation, ObstacleSite};
@@ -436,6 +440,180 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
     dynamics.saturate(law.command(&obs))
 }
 
+/// Agents per tile of [`decide_tiles`]; chunks of fewer agents (small
+/// formations) decide agent by agent instead.
+const TILE_AGENTS: usize = 64;
+/// Half-edges per tile of [`decide_tiles`] (a multiple of [`crate::edge_once::LANES`]).
+const TILE_HALF: usize = 256;
+const _: () = assert!(TILE_HALF % crate::edge_once::LANES == 0);
+
+/// A tile's measurements: per half-edge the true offset (replaced by the
+/// measured one), its squared length and its draws, with the barrier's
+/// inputs and results; per agent the same for the target, the measured
+/// target velocity and the command.
+struct MeasuredTile<const D: usize, W> {
+    x: [Vector<D>; TILE_HALF],
+    s: [f64; TILE_HALF],
+    w: [W; TILE_HALF],
+    g: Tile<TILE_HALF>,
+    to_target: [Vector<D>; TILE_AGENTS],
+    st: [f64; TILE_AGENTS],
+    wt: [W; TILE_AGENTS],
+    velocity: [Vector<D>; TILE_AGENTS],
+    u: [Vector<D>; TILE_AGENTS],
+}
+
+/// The saturated commands `cmds` of the agents `k0..k0 + cmds.len()` under
+/// a pairwise law, without a filter or obstacles, a tile of up to
+/// [`TILE_AGENTS`] agents and [`TILE_HALF`] half-edges at a time:
+///
+/// ```text
+/// draws:     each agent in turn takes its draws from its own stream, in the
+///            order decide_agent takes them (target, target velocity,
+///            neighbours)
+/// measure:   every offset of the tile becomes its measurement, in lanes
+/// barrier:   g(|x̃_kj|²) for every half-edge of the tile, in lanes
+/// sum:       u_k = sat(ṽ_T - (K_T (|x̃_kT|² - R_k²) x̃_kT + K Σ_j g x̃_kj))
+/// ```
+///
+/// The same operations on each value as [`decide_agent`], so the same bits;
+/// only their order across agents changes. An agent with more than
+/// [`TILE_HALF`] neighbours decides alone, through [`decide_agent`].
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynamics<D>>(
+    formation: &Formation,
+    law: &L,
+    pw: &PairwiseTable,
+    sensing: &M,
+    dynamics: &Y,
+    positions: &[Vector<D>],
+    k0: usize,
+    (xt, vt): (Vector<D>, Vector<D>),
+    cmds: &mut [Vector<D>],
+    streams: &mut [M::Stream],
+    chatter: &mut [f64],
+    accumulate: bool,
+    scratch: &mut [NeighbourObservation<D>],
+    table: &[EdgeBounds],
+) {
+    let offsets = formation.offsets();
+    let standoffs = formation.standoffs();
+    let (kt, kf) = (pw.form.target_gain, pw.form.formation_gain);
+    let mut t = MeasuredTile::<D, M::Draw> {
+        x: [Vector::zeros(); TILE_HALF],
+        s: [0.0; TILE_HALF],
+        w: [M::Draw::default(); TILE_HALF],
+        g: Tile::new(),
+        to_target: [Vector::zeros(); TILE_AGENTS],
+        st: [0.0; TILE_AGENTS],
+        wt: [M::Draw::default(); TILE_AGENTS],
+        velocity: [Vector::zeros(); TILE_AGENTS],
+        u: [Vector::zeros(); TILE_AGENTS],
+    };
+    let n = cmds.len().min(streams.len()).min(chatter.len());
+    let mut i = 0;
+    while i < n {
+        let h0 = offsets[k0 + i];
+        let mut e = i;
+        while e < n && e - i < TILE_AGENTS && offsets[k0 + e + 1] - h0 <= TILE_HALF {
+            e += 1;
+        }
+        if e == i {
+            let k = k0 + i;
+            let old = cmds[i];
+            cmds[i] = decide_agent(
+                formation,
+                law,
+                Some(pw),
+                sensing,
+                dynamics,
+                positions,
+                k,
+                xt,
+                vt,
+                &mut streams[i],
+                scratch,
+                None,
+                &[],
+                &mut [],
+                table,
+            );
+            if accumulate {
+                chatter[i] += (cmds[i] - old).norm_squared();
+            }
+            i += 1;
+            continue;
+        }
+        let (na, m) = (e - i, offsets[k0 + e] - h0);
+        // The true offsets first, then the draws: the draws' loop holds
+        // nothing but each stream's chain.
+        let (ids, hx, hs) = (
+            formation.neighbour_ids_from(k0 + i, k0 + e),
+            &mut t.x[..m],
+            &mut t.s[..m],
+        );
+        for (a, ((tx, ts), p)) in t.to_target[..na]
+            .iter_mut()
+            .zip(&mut t.st[..na])
+            .zip(&positions[k0 + i..k0 + e])
+            .enumerate()
+        {
+            let x = p - xt;
+            *tx = x;
+            *ts = x.norm_squared();
+            let k = k0 + i + a;
+            let r = offsets[k] - h0..offsets[k + 1] - h0;
+            for ((x, s), &j) in hx[r.clone()].iter_mut().zip(&mut hs[r.clone()]).zip(&ids[r]) {
+                *x = p - positions[j as usize];
+                *s = x.norm_squared();
+            }
+        }
+        for (a, stream) in streams[i..e].iter_mut().enumerate() {
+            let k = k0 + i + a;
+            t.wt[a] = sensing.draw_relative(stream, t.st[a]);
+            t.velocity[a] = sensing.target_velocity(stream, vt);
+            let r = offsets[k] - h0..offsets[k + 1] - h0;
+            for (w, &s) in t.w[r.clone()].iter_mut().zip(&t.s[r]) {
+                *w = sensing.draw_relative(stream, s);
+            }
+        }
+        sensing.apply_relative(&mut t.to_target[..na], &t.st[..na], &t.wt[..na]);
+        sensing.apply_relative(&mut t.x[..m], &t.s[..m], &t.w[..m]);
+        for a in 0..na {
+            let k = k0 + i + a;
+            let hb = offsets[k] - h0;
+            for (h, &b) in formation.neighbour_bound_ids(k).iter().enumerate() {
+                t.g.set(hb + h, t.x[hb + h].norm_squared(), &pw.constants[b as usize]);
+            }
+        }
+        match pw.form.term {
+            EdgeTerm::Barrier { .. } => barrier_tile(&mut t.g, m),
+            EdgeTerm::Quadratic => {
+                for h in 0..m {
+                    t.g.s[h] -= t.g.r2[h];
+                }
+            }
+        }
+        for a in 0..na {
+            let k = k0 + i + a;
+            let mut f = Vector::<D>::zeros();
+            for h in offsets[k] - h0..offsets[k + 1] - h0 {
+                f += t.x[h] * t.g.s[h];
+            }
+            t.u[a] = combine(&t.to_target[a], standoffs[k], &t.velocity[a], &f, kt, kf);
+        }
+        dynamics.saturate_all(&mut t.u[..na]);
+        for ((c, z), u) in cmds[i..e].iter_mut().zip(&mut chatter[i..e]).zip(&t.u[..na]) {
+            if accumulate {
+                *z += (*u - *c).norm_squared();
+            }
+            *c = *u;
+        }
+        i = e;
+    }
+}
+
 impl<'a, const D: usize, T, L, M, Y> Simulator<'a, D, T, L, M, Y>
 where
     T: TargetMotion<D>,
@@ -718,6 +896,26 @@ where
              filter: Option<(&MeasurementFilter, &mut [TargetTrack<D>], &mut [Track<D>])>| {
                 let k0 = c * CHUNK;
                 let base = offsets[k0];
+                if let Some(pw) = pairwise.filter(|_| filter.is_none() && obstacles.is_empty()) {
+                    if cmds.len() >= TILE_AGENTS {
+                        return decide_tiles(
+                            sys.formation,
+                            sys.law,
+                            pw,
+                            sys.sensing,
+                            sys.dynamics,
+                            positions,
+                            k0,
+                            (xt, vt),
+                            cmds,
+                            streams,
+                            chatter,
+                            accumulate,
+                            scratch,
+                            table,
+                        );
+                    }
+                }
                 let mut filter = filter;
                 for (i, (u, stream)) in cmds.iter_mut().zip(streams.iter_mut()).enumerate() {
                     let k = k0 + i;

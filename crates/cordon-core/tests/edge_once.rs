@@ -171,6 +171,68 @@ proptest! {
     }
 }
 
+/// `random(n, ..)` with agent 0 also linked to every agent from 1 up to
+/// `hub` (bounds around the initial distance), so that with `hub` above
+/// the simulator's tile of half-edges one agent decides alone.
+fn with_hub(n: usize, seed: u64, side: f64, hub: usize) -> (Formation, Vec<Vec2>) {
+    let (f, x0) = random(n, seed, side);
+    let mut edges: Vec<Edge> = f
+        .edges()
+        .iter()
+        .filter(|e| e.a != 0 && e.b != 0)
+        .cloned()
+        .collect();
+    for b in 1..=hub.min(n - 1) {
+        let d = (x0[0] - x0[b]).norm().max(1e-3);
+        edges.push(Edge {
+            a: if b % 2 == 0 { 0 } else { b },
+            b: if b % 2 == 0 { b } else { 0 },
+            bounds: EdgeBounds::new(d, 0.5 * d, 1.5 * d).unwrap(),
+        });
+    }
+    (Formation::new(vec![side * 0.3; n], edges).unwrap(), x0)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    /// Formations large enough to decide in tiles (draws first, the
+    /// measurements and barriers in lanes) give every agent's own law on
+    /// its own observation, bit for bit, for both laws, each kind of
+    /// noise, serial and parallel, with an agent of more neighbours than a
+    /// tile holds among them.
+    #[test]
+    fn noisy_commands_decided_in_tiles_equal_each_agents_own_law_bit_for_bit(
+        n in 64usize..1400, seed in any::<u64>(), side in 1.0f64..30.0,
+        hub in prop_oneof![Just(0usize), 200usize..400], kind in 0usize..4,
+    ) {
+        let (f, x0) = with_hub(n, seed, side, hub);
+        let (distance, bearing, velocity) = [(0.05, 0.0, 0.0), (0.0, 0.02, 0.0), (0.0, 0.0, 0.1), (0.05, 0.02, 0.1)][kind];
+        let noise = GaussianNoise { seed, distance, bearing, target_velocity: velocity };
+        let target = Target::Straight { position: Vec2::new(1.0, -2.0), velocity: Vec2::new(0.3, 0.1) };
+        let t = 0.7;
+        let state = (Vec2::new(1.0 + 0.3 * t, -2.0 + 0.1 * t), Vec2::new(0.3, 0.1));
+        let dynamics = SingleIntegrator { max_speed: 2.0 };
+        let bits = |u: &[Vec2]| u.iter().flat_map(|u| [u[0].to_bits(), u[1].to_bits()]).collect::<Vec<_>>();
+        let blf = Blf { target_gain: 0.03, formation_gain: 0.05, clamp: 1e-3 };
+        let qlf = Qlf { target_gain: 0.03, formation_gain: 0.05 };
+        let expected_blf: Vec<Vec2> = (0..n).map(|k| law_command(&f, &x0, &blf, &noise, k, state)).collect();
+        let expected_qlf: Vec<Vec2> = (0..n).map(|k| law_command(&f, &x0, &qlf, &noise, k, state)).collect();
+        for parallel in [false, true] {
+            let sys = System { formation: &f, target: &target, law: &blf, sensing: &noise, dynamics: &dynamics };
+            let mut s = Simulator::new(sys, &x0).unwrap();
+            s.set_parallel(parallel);
+            s.decide(t);
+            prop_assert_eq!(bits(s.commands()), bits(&expected_blf), "BLF, parallel {}", parallel);
+            let sys = System { formation: &f, target: &target, law: &qlf, sensing: &noise, dynamics: &dynamics };
+            let mut s = Simulator::new(sys, &x0).unwrap();
+            s.set_parallel(parallel);
+            s.decide(t);
+            prop_assert_eq!(bits(s.commands()), bits(&expected_qlf), "QLF, parallel {}", parallel);
+        }
+    }
+}
+
 /// Records every instant's positions and commands.
 #[derive(Default)]
 struct Trace(Vec<u64>);
