@@ -180,16 +180,13 @@ pub fn stepping(scenario: &Scenario) -> Stepping {
             sensing,
             dynamics: &dynamics,
         };
-        Simulator::new(sys, &sc.initial)
-            .map(|mut s| {
-                s.set_filter(sc.filter);
-                s.set_obstacles(&sc.obstacles);
-                if let Some(r) = &sc.reshape {
-                    s.set_reshape(r, 0.0);
-                }
-                (s.memory_bytes(), s.edge_once())
-            })
-            .unwrap_or((0, false))
+        let p = Simulator::plan(
+            &sys,
+            sc.filter.is_some(),
+            sc.obstacles.len(),
+            sc.reshape.is_some(),
+        );
+        (p.bytes, p.edge_once)
     }
     let law = scenario.extended(scenario.blf());
     let (state, edge_once) = match &scenario.noise {
@@ -198,7 +195,7 @@ pub fn stepping(scenario: &Scenario) -> Stepping {
     };
     Stepping {
         bytes: scenario.formation.memory_bytes()
-            + cordon_core::metrics::Metrics::new(&scenario.formation).memory_bytes()
+            + cordon_core::metrics::Metrics::planned_bytes(&scenario.formation)
             + state,
         edge_once: edge_once && matches!(scenario.timing, Timing::Sampled { .. }),
         parallel: scenario.formation.len() >= cordon_core::sim::PARALLEL_MIN_AGENTS

@@ -1839,13 +1839,26 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
         .map(|a| agent_alone(a, vehicle_on))
         .collect();
     let bad = checked.iter().position(Option::is_none);
-    let mut index: rustc_hash::FxHashMap<&str, usize> =
-        rustc_hash::FxHashMap::with_capacity_and_hasher(raw.agents.len(), Default::default());
-    for (i, a) in raw.agents[..bad.unwrap_or(raw.agents.len())].iter().enumerate() {
-        if let Some(first) = index.insert(a.id.as_str(), i) {
-            return Err(duplicate_id(ctx, i, a, first));
-        }
-    }
+    // The edges file is read while the ids are indexed.
+    let (index, edges_file) = rayon::join(
+        || {
+            let mut index: rustc_hash::FxHashMap<&str, usize> =
+                rustc_hash::FxHashMap::with_capacity_and_hasher(raw.agents.len(), Default::default());
+            for (i, a) in raw.agents[..bad.unwrap_or(raw.agents.len())].iter().enumerate() {
+                if let Some(first) = index.insert(a.id.as_str(), i) {
+                    return Err(duplicate_id(ctx, i, a, first));
+                }
+            }
+            Ok(index)
+        },
+        || {
+            ctx.edges_path
+                .as_deref()
+                .filter(|_| bad.is_none())
+                .map(csv_files::open_edges)
+        },
+    );
+    let index = index?;
     if let Some(i) = bad {
         return Err(agent_entry(ctx, &index, i, &raw.agents[i], vehicle_on)
             .expect_err("an entry that fails alone fails in full"));
@@ -1857,8 +1870,18 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
     match &ctx.edges_path {
         // Rows from a file go straight into edges, validated as they come.
         Some(path) => {
-            let (read, from) = csv_files::edges(path, |i, between, values| {
-                edge_entry(ctx, &index, i, between, values)
+            let file = match edges_file {
+                Some(file) => file?,
+                None => csv_files::open_edges(path)?,
+            };
+            let (read, from) = csv_files::edges(file, |near: &mut Near, i, between, values| {
+                edge_entry(
+                    ctx,
+                    |end, id| near.find(&ids, &index, end, id),
+                    i,
+                    between,
+                    values,
+                )
             })?;
             edges = read;
             let _ = ctx.edges_from.set(from);
@@ -1871,7 +1894,13 @@ fn explicit(ctx: &Ctx, raw: &RawScenario) -> Result<Parts, ScenarioError> {
                         format!("expected 2 agent ids, got {}", e.between.len()),
                     ));
                 };
-                edges.push(edge_entry(ctx, &index, i, [a, b], [e.desired, e.lower, e.upper])?);
+                edges.push(edge_entry(
+                    ctx,
+                    |_, id| index.get(id).copied(),
+                    i,
+                    [a, b],
+                    [e.desired, e.lower, e.upper],
+                )?);
             }
         }
     }
@@ -1960,18 +1989,50 @@ fn agent_entry(
     Ok((p, r))
 }
 
+/// Where the agents of the last edge row were found: rows of a data file
+/// often name the agents after the last row's (a ring's, a file sorted by
+/// its first column). Those are checked first, in the id list in index
+/// order, before the map of every id. (Ids are unique, so the index found
+/// is the map's.)
+#[derive(Default)]
+struct Near {
+    last: [Option<usize>; 2],
+}
+
+impl Near {
+    /// The index of the agent named `id` at end `end` (0 or 1) of a row;
+    /// `ids` in index order, `index` the map of every id.
+    fn find(
+        &mut self,
+        ids: &[String],
+        index: &rustc_hash::FxHashMap<&str, usize>,
+        end: usize,
+        id: &str,
+    ) -> Option<usize> {
+        let found = self.last[end]
+            .and_then(|l| {
+                [l + 1, l]
+                    .into_iter()
+                    .find(|&k| ids.get(k).is_some_and(|s| s == id))
+            })
+            .or_else(|| index.get(id).copied());
+        self.last[end] = found;
+        found
+    }
+}
+
 /// Edge `i` between the agents named `between`, with `[desired, lower,
-/// upper]` (m), validated against the agents' `index`.
+/// upper]` (m), validated against the agents `find` resolves.
 fn edge_entry(
     ctx: &Ctx,
-    index: &rustc_hash::FxHashMap<&str, usize>,
+    mut find: impl FnMut(usize, &str) -> Option<usize>,
     i: usize,
     between: [&str; 2],
     [desired, lower, upper]: [f64; 3],
 ) -> Result<Edge, ScenarioError> {
     let mut ends = [0usize; 2];
     for (j, id) in between.iter().enumerate() {
-        ends[j] = *index.get(id).ok_or_else(|| {
+        ends[j] = find(j, id).ok_or_else(|| {
             ctx.err(
                 format!("edges[{i}].between"),
                 format!("names unknown agent \"{id}\""),

@@ -47,7 +47,12 @@ pub(crate) struct PairwiseTable {
 impl PairwiseTable {
     /// Bytes this table holds.
     pub(crate) fn memory_bytes(&self) -> usize {
-        self.constants.len() * std::mem::size_of::<EdgeConstants>()
+        Self::planned_bytes(self.constants.len())
+    }
+
+    /// Bytes the table of a formation with `bounds` distinct bounds holds.
+    pub(crate) fn planned_bytes(bounds: usize) -> usize {
+        bounds * std::mem::size_of::<EdgeConstants>()
     }
 
     pub(crate) fn new(formation: &Formation, form: Pairwise) -> Self {
@@ -77,7 +82,7 @@ impl<const D: usize> EdgeOnce<D> {
     /// than a signed index can address.
     pub(crate) fn new(formation: &Formation) -> Option<Self> {
         let edges = formation.endpoints();
-        if edges.len() >= SIGN as usize {
+        if !Self::fits(formation) {
             return None;
         }
         let half = (0..formation.len())
@@ -94,9 +99,23 @@ impl<const D: usize> EdgeOnce<D> {
         })
     }
 
+    /// Whether a signed index addresses every edge of `formation`.
+    pub(crate) fn fits(formation: &Formation) -> bool {
+        formation.edges().len() < SIGN as usize
+    }
+
     /// Bytes this state holds.
     pub(crate) fn memory_bytes(&self) -> usize {
-        self.half.len() * 4 + self.terms.len() * std::mem::size_of::<Vector<D>>()
+        Self::bytes(self.half.len(), self.terms.len())
+    }
+
+    /// Bytes the state of `formation` holds, without building it.
+    pub(crate) fn planned_bytes(formation: &Formation) -> usize {
+        Self::bytes(formation.half_edges().len(), formation.edges().len())
+    }
+
+    fn bytes(half: usize, edges: usize) -> usize {
+        half * 4 + edges * std::mem::size_of::<Vector<D>>()
     }
 
     /// The terms, for the edge pass to fill.

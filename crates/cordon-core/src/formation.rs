@@ -193,6 +193,80 @@ pub struct Formation {
     components: usize,
 }
 
+/// The distinct bounds of `edges` (exact bit patterns), in the order of
+/// the first edge that has each, and each edge's entry among them.
+///
+/// Up to 2^16 edges one map finds them. Past that the edges are dealt by
+/// a hash of their bounds into 64 shards whose maps (each small enough to
+/// stay in cache) find each edge's first edge with the same bounds in
+/// parallel; the entries are then numbered in edge order. Either way the
+/// result is that of one map filled in edge order.
+fn bound_ids(edges: &[Edge]) -> (Vec<EdgeBounds>, Vec<u32>) {
+    use rayon::prelude::*;
+    type Key = (u64, u64, u64);
+    let key = |e: &Edge| -> Key {
+        (
+            e.bounds.desired.to_bits(),
+            e.bounds.lower.to_bits(),
+            e.bounds.upper.to_bits(),
+        )
+    };
+    let m = edges.len();
+    // first[e]: the first edge with e's bounds (e itself for that one).
+    let mut first: Vec<u32> = (0..m as u32).collect();
+    if m < 1 << 16 {
+        let mut seen = rustc_hash::FxHashMap::default();
+        for (e, x) in edges.iter().enumerate() {
+            first[e] = *seen.entry(key(x)).or_insert(e as u32);
+        }
+    } else {
+        const SHARD_BITS: u32 = 6;
+        // A mix of its own, not the maps' hash: the maps see keys whose
+        // shard bits agree, so those bits must not be theirs.
+        let shard = |k: Key| {
+            let h = (k.0 ^ k.1.rotate_left(21) ^ k.2.rotate_left(42)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            (h >> (64 - SHARD_BITS)) as usize
+        };
+        let of: Vec<u8> = edges.par_iter().map(|e| shard(key(e)) as u8).collect();
+        let mut lists: Vec<Vec<u32>> = (0..1 << SHARD_BITS)
+            .map(|_| Vec::with_capacity(m >> SHARD_BITS))
+            .collect();
+        for (e, &s) in of.iter().enumerate() {
+            lists[s as usize].push(e as u32);
+        }
+        drop(of);
+        let repeats: Vec<Vec<(u32, u32)>> = lists
+            .par_iter()
+            .map(|list| {
+                let mut seen =
+                    rustc_hash::FxHashMap::with_capacity_and_hasher(list.len(), Default::default());
+                let mut out = Vec::new();
+                for &e in list {
+                    let f = *seen.entry(key(&edges[e as usize])).or_insert(e);
+                    if f != e {
+                        out.push((e, f));
+                    }
+                }
+                out
+            })
+            .collect();
+        drop(lists);
+        for (e, f) in repeats.into_iter().flatten() {
+            first[e as usize] = f;
+        }
+    }
+    let mut table = Vec::new();
+    let mut entry = vec![0u32; m];
+    for (e, x) in edges.iter().enumerate() {
+        if first[e] as usize == e {
+            entry[e] = table.len() as u32;
+            table.push(x.bounds);
+        }
+    }
+    let ids = first.par_iter().map(|&f| entry[f as usize]).collect();
+    (table, ids)
+}
+
 impl Formation {
     /// Builds and validates a formation from standoff radii `R_k` (m) and
     /// edges. Cost O(N + E) plus the triangle enumeration, O(E^1.5).
@@ -267,22 +341,7 @@ impl Formation {
         }
         // Deduplicate bounds (exact bit patterns): generated formations share a
         // handful, so the step loop reads a small table that stays in cache.
-        let mut bound_table: Vec<EdgeBounds> = Vec::new();
-        let mut seen = rustc_hash::FxHashMap::default();
-        let edge_bound: Vec<u32> = edges
-            .iter()
-            .map(|e| {
-                let key = (
-                    e.bounds.desired.to_bits(),
-                    e.bounds.lower.to_bits(),
-                    e.bounds.upper.to_bits(),
-                );
-                *seen.entry(key).or_insert_with(|| {
-                    bound_table.push(e.bounds);
-                    (bound_table.len() - 1) as u32
-                })
-            })
-            .collect();
+        let (bound_table, edge_bound) = bound_ids(&edges);
         let half_neighbour = half_edges.iter().map(|h| h.neighbour).collect();
         let half_bound = half_edges.iter().map(|h| edge_bound[h.edge as usize]).collect();
         let endpoints = edges.iter().map(|e| [e.a as u32, e.b as u32]).collect();
@@ -351,7 +410,8 @@ impl Formation {
         &self.half_bound[self.offsets[k]..self.offsets[k + 1]]
     }
 
-    /// The distinct edge bounds of the formation.
+    /// The distinct edge bounds of the formation, in the order of the first
+    /// edge that has each.
     #[inline]
     pub fn bound_table(&self) -> &[EdgeBounds] {
         &self.bound_table
@@ -438,9 +498,50 @@ impl Formation {
             .min_by(|a, b| a.total_cmp(b))
     }
 
+    /// Every triangle, in the order of its least agent, then the others;
+    /// `None` past [`MAX_TRIANGLES`]. Blocks of agents are searched in
+    /// parallel and joined in order.
     fn find_triangles(&self) -> Option<Vec<[u32; 3]>> {
+        use rayon::prelude::*;
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        const BLOCK: usize = 1 << 14;
+        // Triangles of the blocks done so far: a block stops once its own
+        // and theirs pass the limit, so no more than one limit's worth per
+        // thread is ever held.
+        let found = AtomicUsize::new(0);
+        let blocks: Vec<Option<Vec<[u32; 3]>>> = (0..self.len().div_ceil(BLOCK))
+            .into_par_iter()
+            .map(|b| {
+                let t = self.triangles_from(b * BLOCK..((b + 1) * BLOCK).min(self.len()), &found);
+                if let Some(t) = &t {
+                    found.fetch_add(t.len(), Ordering::Relaxed);
+                }
+                t
+            })
+            .collect();
+        let mut total = 0usize;
+        for b in &blocks {
+            total += b.as_ref()?.len();
+            if total > MAX_TRIANGLES {
+                return None;
+            }
+        }
+        let mut out = Vec::with_capacity(total);
+        for b in blocks {
+            out.extend(b.expect("every block was checked"));
+        }
+        Some(out)
+    }
+
+    /// The triangles whose least agent is in `agents`, in order; `None`
+    /// once they and the `found` elsewhere pass [`MAX_TRIANGLES`].
+    fn triangles_from(
+        &self,
+        agents: std::ops::Range<usize>,
+        found: &std::sync::atomic::AtomicUsize,
+    ) -> Option<Vec<[u32; 3]>> {
         let mut out = Vec::new();
-        for i in 0..self.len() {
+        for i in agents {
             let ni = self.neighbours(i);
             for h in ni.iter().filter(|h| h.neighbour as usize > i) {
                 let j = h.neighbour as usize;
@@ -455,7 +556,7 @@ impl Formation {
                         q += 1;
                     } else {
                         if a as usize > j {
-                            if out.len() >= MAX_TRIANGLES {
+                            if out.len() + found.load(std::sync::atomic::Ordering::Relaxed) >= MAX_TRIANGLES {
                                 return None;
                             }
                             out.push([i as u32, j as u32, a]);
@@ -531,6 +632,74 @@ mod tests {
         ));
         let ok = EdgeBounds::new(2.0, 1.8, 2.3).unwrap();
         assert!((ok.margin() - 0.2).abs() < 1e-12);
+    }
+
+    /// The bound table is each distinct bounds once, in the order of its
+    /// first edge, and every edge reads its own bounds: the result of one
+    /// map filled in edge order, on the one-map path and the sharded one
+    /// (past 2^16 edges), with repeats near and far apart.
+    #[test]
+    fn bounds_are_shared_in_first_edge_order_on_both_paths() {
+        for (n, kinds) in [(500, 37), (200_000, 70_000), (200_000, 3)] {
+            let mut rng = 0x1234_5678_u64;
+            let mut next = || {
+                rng = rng
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (rng >> 33) as usize
+            };
+            let bounds = |i: usize| EdgeBounds::new(1.0 + i as f64 * 1e-7, 0.5, 3.0).unwrap();
+            let edges: Vec<Edge> = (0..n)
+                .map(|i| Edge {
+                    a: i,
+                    b: i + 1,
+                    bounds: bounds(next() % kinds),
+                })
+                .collect();
+            let mut seen = std::collections::HashMap::new();
+            let mut table = Vec::new();
+            let expected: Vec<u32> = edges
+                .iter()
+                .map(|e| {
+                    let k = (
+                        e.bounds.desired.to_bits(),
+                        e.bounds.lower.to_bits(),
+                        e.bounds.upper.to_bits(),
+                    );
+                    *seen.entry(k).or_insert_with(|| {
+                        table.push(e.bounds);
+                        table.len() as u32 - 1
+                    })
+                })
+                .collect();
+            let f = Formation::new(vec![1.0; n + 1], edges).unwrap();
+            assert_eq!(f.edge_bound_ids(), &expected[..], "{n} edges");
+            assert_eq!(f.bound_table(), &table[..], "{n} edges");
+            for (e, &id) in f.edges().iter().zip(f.edge_bound_ids()) {
+                assert_eq!(f.bound_table()[id as usize], e.bounds);
+            }
+        }
+    }
+
+    /// A ring of 40,000 agents (three blocks of the parallel search), each
+    /// linked to the next two: its triangles are the runs of three, each
+    /// once, in lexicographic order.
+    #[test]
+    fn triangles_of_a_large_ring_come_once_each_in_order() {
+        let n = 40_000;
+        let edges: Vec<Edge> = (0..n)
+            .flat_map(|i| [e(i, (i + 1) % n), e(i, (i + 2) % n)])
+            .collect();
+        let f = Formation::new(vec![1.0; n], edges).unwrap();
+        let mut expected: Vec<[u32; 3]> = (0..n)
+            .map(|i| {
+                let mut t = [i, (i + 1) % n, (i + 2) % n].map(|k| k as u32);
+                t.sort_unstable();
+                t
+            })
+            .collect();
+        expected.sort_unstable();
+        assert_eq!(f.triangles(), &expected[..]);
     }
 
     #[test]

@@ -880,11 +880,34 @@ impl Metrics {
 
     /// Bytes of memory held.
     pub fn memory_bytes(&self) -> usize {
+        Self::bytes(
+            self.edges.len(),
+            self.max_command2.len(),
+            self.bound2.len(),
+            self.triangle_sign.len(),
+        ) + self.proximity.memory_bytes()
+    }
+
+    /// The bytes [`Metrics::new`] of `formation` allocates, without
+    /// building it: [`Self::memory_bytes`] before the first instant.
+    pub fn planned_bytes(formation: &Formation) -> usize {
+        Self::bytes(
+            formation.edges().len(),
+            formation.len(),
+            formation.bound_table().len(),
+            formation.triangles().len(),
+        )
+    }
+
+    /// Per edge its statistics, its bound id and its last distance; per
+    /// agent its command and standoff statistics and last position; per
+    /// distinct bounds the bounds and their squares; per triangle a sign.
+    fn bytes(edges: usize, agents: usize, bounds: usize, triangles: usize) -> usize {
         use std::mem::size_of;
-        self.edges.len() * (size_of::<EdgeAcc>() + size_of::<Outside>() + size_of::<u32>() + size_of::<f64>())
-            + self.max_command2.len() * (2 * size_of::<f64>() + size_of::<[f64; 3]>())
-            + self.triangle_sign.len()
-            + self.proximity.memory_bytes()
+        edges * (size_of::<EdgeAcc>() + size_of::<Outside>() + size_of::<u32>() + size_of::<f64>())
+            + agents * (2 * size_of::<f64>() + size_of::<[f64; 3]>())
+            + bounds * (size_of::<EdgeBounds>() + size_of::<[f64; 2]>())
+            + triangles
     }
 
     /// Number of instants observed.

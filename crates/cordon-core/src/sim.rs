@@ -277,6 +277,15 @@ pub const EDGE_ONCE_MIN_EDGES: usize = 32;
 /// Agents per parallel task.
 const CHUNK: usize = 1024;
 
+/// What a simulator would hold and how it would step ([`Simulator::plan`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Plan {
+    /// Its [`Simulator::memory_bytes`] (B).
+    pub bytes: usize,
+    /// Its [`Simulator::edge_once`].
+    pub edge_once: bool,
+}
+
 /// The mutable state of a run.
 ///
 /// Stepping is per agent: agent k's command depends only on the positions
@@ -818,17 +827,26 @@ where
     }
 
     /// Bytes of memory this run's state holds, beyond the formation and the
-    /// metrics: positions, extra dynamics state, commands, random streams,
-    /// scratch and the recording buffers.
+    /// metrics: per agent its position, command, extra dynamics state,
+    /// random stream, target distance and chatter; per edge its distance;
+    /// the scratch lists; the edge-once terms and half-edge indices; the
+    /// law's edge constants; the filter's tracks and the moving bounds'
+    /// table if on. (The buffers of measured distances, allocated when a
+    /// recorder asks for them, are not counted.)
     pub fn memory_bytes(&self) -> usize {
         use std::mem::size_of;
         self.positions.len()
-            * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + size_of::<M::Stream>() + 8)
+            * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + size_of::<M::Stream>() + 16)
             + self.edge_distances.len() * 8
             + self
                 .scratch
                 .iter()
                 .map(|s| s.len() * size_of::<NeighbourObservation<D>>())
+                .sum::<usize>()
+            + self
+                .obstacle_scratch
+                .iter()
+                .map(|s| s.len() * size_of::<ObstacleObservation<'a, D>>())
                 .sum::<usize>()
             + self.edge_once.as_ref().map_or(0, |e| e.memory_bytes())
             + self.pairwise.as_ref().map_or(0, |p| p.memory_bytes())
@@ -836,6 +854,54 @@ where
                 f.targets.len() * size_of::<TargetTrack<D>>()
                     + f.tracks.iter().map(|t| t.len()).sum::<usize>() * size_of::<Track<D>>()
             })
+            + self
+                .reshape
+                .as_ref()
+                .map_or(0, |r| r.table.len() * size_of::<EdgeBounds>())
+    }
+
+    /// What a simulator of `sys` would hold and how it would step after
+    /// [`Self::new`], [`Self::set_filter`] (with a filter if `filter`),
+    /// [`Self::set_obstacles`] with `obstacles` sites and
+    /// [`Self::set_reshape`] (if `reshape`): its [`Self::memory_bytes`] and
+    /// [`Self::edge_once`], from the formation's sizes alone, without
+    /// allocating any of it.
+    pub fn plan(sys: &System<'a, D, T, L, M, Y>, filter: bool, obstacles: usize, reshape: bool) -> Plan {
+        use std::mem::size_of;
+        let f = sys.formation;
+        let (n, e) = (f.len(), f.edges().len());
+        let chunks = n.div_ceil(CHUNK).max(1);
+        let max_degree = f.offsets().windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
+        let pairwise = sys.law.pairwise().is_some();
+        let edge_once = sys.sensing.is_exact() && pairwise && EdgeOnce::<D>::fits(f);
+        let bytes = n * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + size_of::<M::Stream>() + 16)
+            + e * 8
+            + chunks * max_degree * size_of::<NeighbourObservation<D>>()
+            + chunks * obstacles * size_of::<ObstacleObservation<'a, D>>()
+            + if edge_once {
+                EdgeOnce::<D>::planned_bytes(f)
+            } else {
+                0
+            }
+            + if pairwise {
+                PairwiseTable::planned_bytes(f.bound_table().len())
+            } else {
+                0
+            }
+            + if filter {
+                n * size_of::<TargetTrack<D>>() + f.half_edges().len() * size_of::<Track<D>>()
+            } else {
+                0
+            }
+            + if reshape {
+                std::mem::size_of_val(f.bound_table())
+            } else {
+                0
+            };
+        Plan {
+            bytes,
+            edge_once: edge_once && e >= EDGE_ONCE_MIN_EDGES && !filter && obstacles == 0 && !reshape,
+        }
     }
 
     /// The commands of the last [`Self::decide`] (m/s).

@@ -7,8 +7,12 @@ mod common;
 use common::report_bits;
 use cordon_core::dynamics::saturate;
 use cordon_core::dynamics::SingleIntegrator;
+use cordon_core::filter::MeasurementFilter;
 use cordon_core::formation::{Edge, EdgeBounds, Formation};
 use cordon_core::law::{Blf, Law, NeighbourObservation, Observation, Qlf};
+use cordon_core::metrics::Metrics;
+use cordon_core::obstacle::{Obstacle, ObstacleSite};
+use cordon_core::reshape::{Change, Reshape};
 use cordon_core::sensing::{GaussianNoise, MeasurementModel, Perfect};
 use cordon_core::sim::{NoRecorder, Recorder, Simulator, System, EDGE_ONCE_MIN_EDGES, PARALLEL_MIN_AGENTS};
 use cordon_core::target::Target;
@@ -230,6 +234,92 @@ proptest! {
             s.decide(t);
             prop_assert_eq!(bits(s.commands()), bits(&expected_qlf), "QLF, parallel {}", parallel);
         }
+    }
+}
+
+fn plan_matches<L: Law<2>, M: MeasurementModel<2>>(
+    f: &Formation,
+    x0: &[Vec2],
+    law: &L,
+    sensing: &M,
+    reshape: &Reshape,
+) where
+    M::Stream: Send,
+{
+    let target = Target::Straight {
+        position: Vec2::new(0.0, 0.0),
+        velocity: Vec2::new(0.1, 0.0),
+    };
+    let dynamics = SingleIntegrator { max_speed: 2.0 };
+    let sites = [Vec2::new(3.0, 3.0), Vec2::new(-5.0, 1.0)].map(|center| ObstacleSite {
+        center,
+        obstacle: Obstacle {
+            keep_out: 0.5,
+            influence: 2.0,
+            gain: 0.1,
+        },
+    });
+    for (filter, obstacles, moving) in
+        (0..8).map(|i| (i & 1 == 1, if i & 2 == 2 { 2 } else { 0 }, i & 4 == 4))
+    {
+        let sys = System {
+            formation: f,
+            target: &target,
+            law,
+            sensing,
+            dynamics: &dynamics,
+        };
+        let plan = Simulator::plan(&sys, filter, obstacles, moving);
+        let mut s = Simulator::new(sys, x0).unwrap();
+        s.set_filter(filter.then(|| MeasurementFilter::new(0.4, 0.2).unwrap()));
+        s.set_obstacles(&sites[..obstacles]);
+        if moving {
+            s.set_reshape(reshape, 0.01);
+        }
+        let what = format!(
+            "{} agents, filter {filter}, {obstacles} obstacles, reshape {moving}",
+            f.len()
+        );
+        assert_eq!(plan.bytes, s.memory_bytes(), "{what}");
+        assert_eq!(plan.edge_once, s.edge_once(), "{what}");
+    }
+    assert_eq!(Metrics::planned_bytes(f), Metrics::new(f).memory_bytes());
+}
+
+/// `cordon check` reports a run's memory from `Simulator::plan` and
+/// `Metrics::planned_bytes`, which allocate nothing: they give what a
+/// simulator and metrics built for the run hold, and whether it steps
+/// edge-once, for every law, measurement model and option.
+#[test]
+fn planned_memory_and_path_equal_a_built_simulators() {
+    for n in [3, 20, 1500, 5000] {
+        let (f, x0) = random(n, n as u64, 20.0);
+        let change = Change {
+            start: 0.0,
+            duration: 1.0,
+            edges: Vec::new(),
+            desired: None,
+            lower: None,
+            upper: Some(1e6),
+        };
+        let (f, reshape) = Reshape::new(f, &[change], f64::INFINITY).unwrap();
+        let noise = GaussianNoise {
+            seed: 1,
+            distance: 0.02,
+            bearing: 0.0,
+            target_velocity: 0.01,
+        };
+        let (blf, qlf) = (
+            Blf::new(0.03, 0.05),
+            Qlf {
+                target_gain: 0.03,
+                formation_gain: 0.05,
+            },
+        );
+        plan_matches(&f, &x0, &blf, &Perfect, &reshape);
+        plan_matches(&f, &x0, &qlf, &Perfect, &reshape);
+        plan_matches(&f, &x0, &blf, &noise, &reshape);
+        plan_matches(&f, &x0, &qlf, &noise, &reshape);
     }
 }
 

@@ -164,8 +164,10 @@ impl Row<'_> {
 /// Bytes per piece of a file read in parallel.
 const PIECE: usize = 1 << 20;
 
-/// The data rows of `t` through `row`, which gets each row and its index
-/// among the rows, an index to name in an error only (a piece is read
+/// The data rows of `t` through `row`, which gets a state of its own per
+/// piece (`S::default()` at the piece's start, for hints only: the
+/// entries must not depend on it), each row and its index among the rows,
+/// an index to name in an error only (a piece is read
 /// first with its rows indexed from 0, and again with their true indices if
 /// it fails); a malformed row is refused naming its line. Returns the
 /// entries and each one's line, in file order.
@@ -177,11 +179,11 @@ const PIECE: usize = 1 << 20;
 /// piece. The result, and the error of a bad file, are those of reading it
 /// in one piece: the first piece that fails is read again with its rows'
 /// true indices, so its error is the one a serial read gives.
-fn rows<T: Send>(
+fn rows<T: Send, S: Default>(
     t: &Table,
     key: &'static str,
     piece: usize,
-    row: impl Fn(&Row<'_>, usize) -> Result<T, ScenarioError> + Sync,
+    row: impl Fn(&mut S, &Row<'_>, usize) -> Result<T, ScenarioError> + Sync,
 ) -> Result<(Vec<T>, Vec<u64>), ScenarioError> {
     use rayon::prelude::*;
     let data = &t.bytes[t.start.min(t.bytes.len())..];
@@ -243,14 +245,15 @@ fn rows<T: Send>(
 
 /// The rows of one piece of `t`'s data, whose first line is `first` and
 /// which holds at most `rows` rows, the rows indexed from `base`.
-fn piece_rows<T>(
+fn piece_rows<T, S: Default>(
     t: &Table,
     key: &'static str,
     bytes: &[u8],
     (first, rows): (u64, usize),
     base: usize,
-    row: &impl Fn(&Row<'_>, usize) -> Result<T, ScenarioError>,
+    row: &impl Fn(&mut S, &Row<'_>, usize) -> Result<T, ScenarioError>,
 ) -> Result<(Vec<T>, Vec<u64>), ScenarioError> {
+    let mut state = S::default();
     let mut rd = reader(false).from_reader(bytes);
     let (mut out, mut lines) = (Vec::with_capacity(rows), Vec::with_capacity(rows));
     let mut rec = csv::ByteRecord::new();
@@ -268,6 +271,7 @@ fn piece_rows<T>(
                     ));
                 }
                 out.push(row(
+                    &mut state,
                     &Row {
                         rec: &rec,
                         name: &t.name,
@@ -317,7 +321,7 @@ fn agents_in_pieces(path: &Path, piece: usize) -> Result<(Vec<RawAgent>, Origin)
     let t = open(path, key, &AGENT_COLUMNS, &["id", "x", "y", "standoff"])?;
     let [id, x, y, z, standoff] = [t.at[0], t.at[1], t.at[2], t.at[3], t.at[4]];
     let (id, x, y, standoff) = (id.unwrap(), x.unwrap(), y.unwrap(), standoff.unwrap());
-    let (agents, lines) = rows(&t, key, piece, |r, _| {
+    let (agents, lines) = rows(&t, key, piece, |_: &mut (), r, _| {
         let mut position = vec![r.number(x, "x")?, r.number(y, "y")?];
         if let Some(z) = z {
             position.push(r.number(z, "z")?);
@@ -331,33 +335,51 @@ fn agents_in_pieces(path: &Path, piece: usize) -> Result<(Vec<RawAgent>, Origin)
     Ok((agents, Origin { name: t.name, lines }))
 }
 
-/// The edges of `path`, row by row: `entry` gets each row's index, its
-/// agent ids and `[desired, lower, upper]`, and validates it as an
-/// `[[edges]]` entry; an error it returns is given the row's file and line.
-/// Returns the entries, in file order, and where the rows came from.
-pub(super) fn edges<T: Send>(
-    path: &Path,
-    entry: impl Fn(usize, [&str; 2], [f64; 3]) -> Result<T, ScenarioError> + Sync,
+/// The edges of `path`, row by row: `entry` gets a hint state of its own
+/// per piece of the file (see [`rows`]), each row's index, its agent ids
+/// and `[desired, lower, upper]`, and validates it as an `[[edges]]`
+/// entry; an error it returns is given the row's file and line. Returns
+/// the entries, in file order, and where the rows came from.
+pub(super) fn edges<T: Send, S: Default>(
+    file: EdgesFile,
+    entry: impl Fn(&mut S, usize, [&str; 2], [f64; 3]) -> Result<T, ScenarioError> + Sync,
 ) -> Result<(Vec<T>, Origin), ScenarioError> {
-    edges_in_pieces(path, PIECE, entry)
+    edges_of(file.0, PIECE, entry)
 }
 
-fn edges_in_pieces<T: Send>(
+/// An edges file read whole, its header checked (see [`edges`]).
+pub(super) struct EdgesFile(Table);
+
+/// Reads the edges file `path` and checks its header, so that its rows can
+/// be read once the agents are known.
+pub(super) fn open_edges(path: &Path) -> Result<EdgesFile, ScenarioError> {
+    open(path, "edges_file", &EDGE_COLUMNS, &EDGE_COLUMNS).map(EdgesFile)
+}
+
+#[cfg(test)]
+fn edges_in_pieces<T: Send, S: Default>(
     path: &Path,
     piece: usize,
-    entry: impl Fn(usize, [&str; 2], [f64; 3]) -> Result<T, ScenarioError> + Sync,
+    entry: impl Fn(&mut S, usize, [&str; 2], [f64; 3]) -> Result<T, ScenarioError> + Sync,
+) -> Result<(Vec<T>, Origin), ScenarioError> {
+    edges_of(open_edges(path)?.0, piece, entry)
+}
+
+fn edges_of<T: Send, S: Default>(
+    t: Table,
+    piece: usize,
+    entry: impl Fn(&mut S, usize, [&str; 2], [f64; 3]) -> Result<T, ScenarioError> + Sync,
 ) -> Result<(Vec<T>, Origin), ScenarioError> {
     let key = "edges_file";
-    let t = open(path, key, &EDGE_COLUMNS, &EDGE_COLUMNS)?;
     let [a, b, desired, lower, upper] = [t.at[0], t.at[1], t.at[2], t.at[3], t.at[4]].map(Option::unwrap);
-    let (out, lines) = rows(&t, key, piece, |r, i| {
+    let (out, lines) = rows(&t, key, piece, |state: &mut S, r, i| {
         let between = [r.text(a, "a")?, r.text(b, "b")?];
         let values = [
             r.number(desired, "desired")?,
             r.number(lower, "lower")?,
             r.number(upper, "upper")?,
         ];
-        entry(i, between, values).map_err(|mut e| {
+        entry(state, i, between, values).map_err(|mut e| {
             e.source_name = t.name.clone();
             e.line = Some(r.line as usize);
             e.column = None;
@@ -378,7 +400,12 @@ mod tests {
     }
 
     /// Each row's ends and values, refusing the end "BAD".
-    fn entry(i: usize, [a, b]: [&str; 2], v: [f64; 3]) -> Result<(String, String, [f64; 3]), ScenarioError> {
+    fn entry(
+        _: &mut (),
+        i: usize,
+        [a, b]: [&str; 2],
+        v: [f64; 3],
+    ) -> Result<(String, String, [f64; 3]), ScenarioError> {
         if b == "BAD" {
             return Err(error("", None, "edges_file", format!("edges[{i}] names BAD")));
         }
