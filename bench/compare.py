@@ -33,6 +33,9 @@ JAX (bench/requirements.txt) in bench/.venv if there is none, then times:
 * loading: `cordon check` of a ring of 10^5 (and 10^6) agents, k = 2, with
   every edge its own row in CSV files (`agents_file`, `edges_file`), its
   wall time and peak memory, beside the same 10^5 ring written in TOML;
+* the ring of 10^5 agents again with distance and target-velocity noise
+  (every agent deciding from its own measurements), alternating with the
+  exact ring, and the ratio of their medians;
 * the order and collision checks (`ring_checks`, an example of cordon-core):
   400 steps of a ring of 10^5 agents with the `ring-large` preset's gains,
   with every per-step metric and again without the proximity pass (closest
@@ -54,6 +57,7 @@ import json
 import os
 import platform
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -139,6 +143,10 @@ plots = false
 summary_lists = false
 """
 
+
+# The same ring with distance and target-velocity noise: every agent
+# decides from its own noisy measurements (the per-agent path).
+RING_NOISY = RING + "[noise]\ndistance = 0.02\ntarget_velocity = 0.02\nseed = 7\n"
 
 # The ring's other tables when its agents and edges are CSV rows.
 RING_EXPLICIT = RING.split("[formation]")[0] + "[output]" + RING.split("[output]")[1]
@@ -349,6 +357,15 @@ def main() -> int:
                                   jax_agent_steps_per_s=jv["agent_steps_per_second"],
                                   jax_metrics_agent_steps_per_s=jm["agent_steps_per_second"],
                                   jax_devices=jv["devices"]))
+        print("the ring of 100,000 agents with noise, alternating with the exact one ...", file=sys.stderr)
+        exact_s, noisy_s = [], []
+        for _ in range(3 if a.quick else 5):
+            exact_s.append(cordon_run(RING.format(n=100_000), 1, tmp)["wall_seconds"])
+            noisy_s.append(cordon_run(RING_NOISY.format(n=100_000), 1, tmp)["wall_seconds"])
+        ns = 1e9 / (100_000 * 100)
+        noisy = dict(agents=100_000, steps=100, exact_ns=sorted(x * ns for x in exact_s),
+                     noisy_ns=sorted(x * ns for x in noisy_s))
+        noisy["ratio_median"] = statistics.median(noisy["noisy_ns"]) / statistics.median(noisy["exact_ns"])
         print("order and collision checks on a ring of 100,000 agents ...", file=sys.stderr)
         checks = json.loads(sh([str(CHECKS), "100000", "--steps", "400", "--repeat", "3" if a.quick else "5"]))
         vehicle_rows = []
@@ -437,6 +454,12 @@ def main() -> int:
     print(f"| what the checks cost | {100 * (checks['ratio'] - 1):+.0f} % "
           f"({100 * (checks['ratio_median'] - 1):+.0f} %), {checks['threads']} threads, "
           f"{checks['builds']} list builds, {checks['checks']} displacement checks |")
+    print("\n| ring of 10^5 agents, k = 2, 100 steps, every metric | fastest | median | slowest (ns per agent-step) |")
+    print("|---|---|---|---|")
+    for name, key in [("exact measurements", "exact_ns"), ("distance and target-velocity noise", "noisy_ns")]:
+        v = noisy[key]
+        print(f"| {name} | {v[0]:.1f} | {statistics.median(v):.1f} | {v[-1]:.1f} |")
+    print(f"| noisy against exact, medians (asked: at most 2) | | {noisy['ratio_median']:.2f}x | |")
     print("\n| vehicle run (500 Hz physics) | simulated, take-off included (s) | computing (s) | times real time |")
     print("|---|---|---|---|")
     for r in vehicle_rows:
@@ -450,7 +473,7 @@ def main() -> int:
             print(f"| the same in TOML | {r['toml_bytes'] / 1e6:.0f} | {r['toml_check_s']:.2f} "
                   f"| {r['toml_peak_mb']:.0f} |")
     res = dict(machine=machine(), numpy=nl["numpy"], jax=js["jax"], python=nl["python"], runs=rows,
-               jax_sweep=jax_sweep, rings=ring_rows,
+               jax_sweep=jax_sweep, rings=ring_rows, noisy_ring=noisy,
                checks=checks, vehicles=vehicle_rows, loading=load_rows)
     (BENCH / "out").mkdir(exist_ok=True)
     (BENCH / "out" / "results.json").write_text(json.dumps(res, indent=2) + "\n")
