@@ -1030,12 +1030,20 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
         s.push_str(&crate::vehicle::describe(v));
     }
     let st = runner::stepping(&sc);
+    let edges = sc.formation.edges().len();
     let _ = writeln!(
         s,
-        "  memory while stepping: {:.3} MB for {} agents and {} edges",
+        "  memory while stepping: {:.3} MB for {} agents and {} edges: {:.0} B per agent, {}{} kB other",
         st.bytes as f64 / 1e6,
         n,
-        sc.formation.edges().len()
+        edges,
+        st.footprint.agents as f64 / n as f64,
+        if edges > 0 {
+            format!("{:.0} B per edge, ", st.footprint.edges as f64 / edges as f64)
+        } else {
+            String::new()
+        },
+        (st.footprint.other + if edges == 0 { st.footprint.edges } else { 0 }).div_ceil(1000)
     );
     let peak = crate::limits::bytes_needed(
         n as f64,

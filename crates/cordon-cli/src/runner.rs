@@ -2,6 +2,7 @@
 //! timing, so the step loop is monomorphised for each combination.
 
 use cordon_core::dynamics::SingleIntegrator;
+use cordon_core::formation::Footprint;
 use cordon_core::law::Law;
 use cordon_core::sensing::{MeasurementModel, Perfect};
 use cordon_core::sim::{run_continuous, Recorder, Report, SimError, Simulator, System, Timing};
@@ -155,8 +156,10 @@ fn sampled<T: TargetMotion<2>, L: Law<2>, M: MeasurementModel<2>>(
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Stepping {
     /// Bytes the run holds while stepping: formation, metrics and simulator
-    /// state (allocated here, O(N + E), then dropped).
+    /// state (planned from the formation's sizes, nothing allocated).
     pub bytes: usize,
+    /// The same by what it grows with.
+    pub footprint: Footprint,
     /// Whether each edge's term is evaluated once for both ends (exact
     /// measurements, a pairwise law, enough edges).
     pub edge_once: bool,
@@ -166,7 +169,7 @@ pub struct Stepping {
 
 /// How the run of `scenario` steps (see [`Stepping`]).
 pub fn stepping(scenario: &Scenario) -> Stepping {
-    fn sim<L: Law<2>, M: MeasurementModel<2>>(sc: &Scenario, law: &L, sensing: &M) -> (usize, bool)
+    fn sim<L: Law<2>, M: MeasurementModel<2>>(sc: &Scenario, law: &L, sensing: &M) -> (Footprint, bool)
     where
         M::Stream: Send,
     {
@@ -186,17 +189,19 @@ pub fn stepping(scenario: &Scenario) -> Stepping {
             sc.obstacles.len(),
             sc.reshape.is_some(),
         );
-        (p.bytes, p.edge_once)
+        (p.footprint, p.edge_once)
     }
     let law = scenario.extended(scenario.blf());
     let (state, edge_once) = match &scenario.noise {
         Some(n) => sim(scenario, &law, n),
         None => sim(scenario, &law, &Perfect),
     };
+    let footprint = scenario.formation.footprint()
+        + cordon_core::metrics::Metrics::planned_footprint(&scenario.formation)
+        + state;
     Stepping {
-        bytes: scenario.formation.memory_bytes()
-            + cordon_core::metrics::Metrics::planned_bytes(&scenario.formation)
-            + state,
+        bytes: footprint.total(),
+        footprint,
         edge_once: edge_once && matches!(scenario.timing, Timing::Sampled { .. }),
         parallel: scenario.formation.len() >= cordon_core::sim::PARALLEL_MIN_AGENTS
             && matches!(scenario.timing, Timing::Sampled { .. }),

@@ -358,6 +358,33 @@ fn check_says_how_the_run_steps() {
     );
 }
 
+/// `cordon check` splits the memory while stepping into bytes per agent,
+/// per edge and the rest, and they add up to the total it prints.
+#[test]
+fn check_reports_memory_per_agent_and_per_edge_adding_up_to_the_total() {
+    for preset in ["ring-large", "paper-circle-noisy"] {
+        let out = run_ok(&["check", preset]);
+        let line = out
+            .lines()
+            .find(|l| l.contains("memory while stepping"))
+            .unwrap_or_else(|| panic!("{out}"));
+        let num = |after: &str| -> f64 {
+            let at = line.find(after).unwrap_or_else(|| panic!("{after:?} in {line}"));
+            line[..at].split_whitespace().last().unwrap().parse().unwrap()
+        };
+        let (total, agents, edges) = (num(" MB for"), num(" agents and"), num(" edges:"));
+        let (per_agent, per_edge, other) = (num(" B per agent"), num(" B per edge"), num(" kB other"));
+        assert!(per_agent > 16.0 && per_edge > 16.0, "{line}");
+        let sum = agents * per_agent + edges * per_edge + other * 1e3;
+        // Each share is rounded to a byte, the rest up to a kB.
+        let slack = 0.5 * (agents + edges) + 1e3;
+        assert!(
+            (sum - total * 1e6).abs() <= slack + 500.0,
+            "{line}: {sum} B against {total} MB"
+        );
+    }
+}
+
 #[test]
 fn continuous_mode_runs_and_reports_solver_steps() {
     let dir = scratch("continuous");

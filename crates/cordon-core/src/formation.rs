@@ -267,6 +267,38 @@ fn bound_ids(edges: &[Edge]) -> (Vec<EdgeBounds>, Vec<u32>) {
     (table, ids)
 }
 
+/// Bytes of a run's state by what they grow with (see `BENCHMARKS.md` for
+/// what each byte is).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Footprint {
+    /// Arrays with an entry per agent.
+    pub agents: usize,
+    /// Arrays with an entry per edge or per half-edge, and the tables of
+    /// distinct bounds and of triangles (at most one entry per edge for
+    /// the first, and for the second one per edge in a ring).
+    pub edges: usize,
+    /// The rest: scratch sized by the chunks of agents and the largest degree.
+    pub other: usize,
+}
+
+impl Footprint {
+    /// All of it (B).
+    pub fn total(&self) -> usize {
+        self.agents + self.edges + self.other
+    }
+}
+
+impl std::ops::Add for Footprint {
+    type Output = Self;
+    fn add(self, o: Self) -> Self {
+        Self {
+            agents: self.agents + o.agents,
+            edges: self.edges + o.edges,
+            other: self.other + o.other,
+        }
+    }
+}
+
 impl Formation {
     /// Builds and validates a formation from standoff radii `R_k` (m) and
     /// edges. Cost O(N + E) plus the triangle enumeration, O(E^1.5).
@@ -454,13 +486,24 @@ impl Formation {
 
     /// Bytes of memory held (agents, edges, adjacency, triangles).
     pub fn memory_bytes(&self) -> usize {
+        self.footprint().total()
+    }
+
+    /// [`Self::memory_bytes`] by what it grows with: per agent its standoff
+    /// and CSR offset; per edge the edge as given (ends and bounds), its
+    /// ends as `u32`, its bound id, and its two half-edges (neighbour and
+    /// edge, and again the neighbour and the bound id apart for the step
+    /// loop); the distinct bounds; the triangles.
+    pub fn footprint(&self) -> Footprint {
         use std::mem::size_of;
-        self.standoff.len() * size_of::<f64>()
-            + self.edges.len() * (size_of::<Edge>() + size_of::<[u32; 2]>() + size_of::<u32>())
-            + self.offsets.len() * size_of::<usize>()
-            + self.half_edges.len() * (size_of::<HalfEdge>() + 2 * size_of::<u32>())
-            + self.bound_table.len() * size_of::<EdgeBounds>()
-            + self.triangles.len() * size_of::<[u32; 3]>()
+        Footprint {
+            agents: self.standoff.len() * size_of::<f64>() + self.offsets.len() * size_of::<usize>(),
+            edges: self.edges.len() * (size_of::<Edge>() + size_of::<[u32; 2]>() + size_of::<u32>())
+                + self.half_edges.len() * (size_of::<HalfEdge>() + 2 * size_of::<u32>())
+                + self.bound_table.len() * size_of::<EdgeBounds>()
+                + self.triangles.len() * size_of::<[u32; 3]>(),
+            other: 0,
+        }
     }
 
     /// CSR offsets, N + 1 entries.

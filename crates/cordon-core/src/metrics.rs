@@ -9,7 +9,7 @@
 
 use rayon::prelude::*;
 
-use crate::formation::{EdgeBounds, Formation};
+use crate::formation::{EdgeBounds, Footprint, Formation};
 use crate::geometry::{orientation_sign, signed_area2, Vector};
 use crate::proximity::{Found, Nearest, Proximity};
 
@@ -885,12 +885,19 @@ impl Metrics {
             self.max_command2.len(),
             self.bound2.len(),
             self.triangle_sign.len(),
-        ) + self.proximity.memory_bytes()
+        )
+        .total()
+            + self.proximity.memory_bytes()
     }
 
     /// The bytes [`Metrics::new`] of `formation` allocates, without
     /// building it: [`Self::memory_bytes`] before the first instant.
     pub fn planned_bytes(formation: &Formation) -> usize {
+        Self::planned_footprint(formation).total()
+    }
+
+    /// [`Self::planned_bytes`] by what it grows with.
+    pub fn planned_footprint(formation: &Formation) -> Footprint {
         Self::bytes(
             formation.edges().len(),
             formation.len(),
@@ -899,15 +906,21 @@ impl Metrics {
         )
     }
 
-    /// Per edge its statistics, its bound id and its last distance; per
-    /// agent its command and standoff statistics and last position; per
-    /// distinct bounds the bounds and their squares; per triangle a sign.
-    fn bytes(edges: usize, agents: usize, bounds: usize, triangles: usize) -> usize {
+    /// Per edge its statistics (least and largest squared distance, time
+    /// outside and first exit), its bound id and its last distance; per
+    /// agent its largest command, its standoff error and its last
+    /// position; per distinct bounds the bounds and their squares; per
+    /// triangle a sign.
+    fn bytes(edges: usize, agents: usize, bounds: usize, triangles: usize) -> Footprint {
         use std::mem::size_of;
-        edges * (size_of::<EdgeAcc>() + size_of::<Outside>() + size_of::<u32>() + size_of::<f64>())
-            + agents * (2 * size_of::<f64>() + size_of::<[f64; 3]>())
-            + bounds * (size_of::<EdgeBounds>() + size_of::<[f64; 2]>())
-            + triangles
+        Footprint {
+            agents: agents * (2 * size_of::<f64>() + size_of::<[f64; 3]>()),
+            edges: edges
+                * (size_of::<EdgeAcc>() + size_of::<Outside>() + size_of::<u32>() + size_of::<f64>())
+                + bounds * (size_of::<EdgeBounds>() + size_of::<[f64; 2]>())
+                + triangles,
+            other: 0,
+        }
     }
 
     /// Number of instants observed.

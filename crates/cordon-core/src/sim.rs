@@ -53,7 +53,7 @@ use thiserror::Error;
 use crate::dynamics::{AgentDynamics, SingleIntegrator};
 use crate::edge_once::{barrier_tile, edge_terms, EdgeObserver, EdgeOnce, PairwiseTable, Tile, TILE};
 use crate::filter::{MeasurementFilter, TargetTrack, Track};
-use crate::formation::{EdgeBounds, Formation};
+use crate::formation::{EdgeBounds, Footprint, Formation};
 use crate::geometry::Vector;
 use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
 use crate::law::{combine, EdgeTerm, Law, NeighbourObservation, Observation};
@@ -282,6 +282,8 @@ const CHUNK: usize = 1024;
 pub struct Plan {
     /// Its [`Simulator::memory_bytes`] (B).
     pub bytes: usize,
+    /// The same by what it grows with.
+    pub footprint: Footprint,
     /// Its [`Simulator::edge_once`].
     pub edge_once: bool,
 }
@@ -874,32 +876,41 @@ where
         let max_degree = f.offsets().windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
         let pairwise = sys.law.pairwise().is_some();
         let edge_once = sys.sensing.is_exact() && pairwise && EdgeOnce::<D>::fits(f);
-        let bytes = n * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + size_of::<M::Stream>() + 16)
-            + e * 8
-            + chunks * max_degree * size_of::<NeighbourObservation<D>>()
-            + chunks * obstacles * size_of::<ObstacleObservation<'a, D>>()
-            + if edge_once {
-                EdgeOnce::<D>::planned_bytes(f)
-            } else {
-                0
-            }
-            + if pairwise {
-                PairwiseTable::planned_bytes(f.bound_table().len())
-            } else {
-                0
-            }
-            + if filter {
-                n * size_of::<TargetTrack<D>>() + f.half_edges().len() * size_of::<Track<D>>()
-            } else {
-                0
-            }
-            + if reshape {
-                std::mem::size_of_val(f.bound_table())
-            } else {
-                0
-            };
+        let footprint = Footprint {
+            agents: n * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + size_of::<M::Stream>() + 16)
+                + if filter {
+                    n * size_of::<TargetTrack<D>>()
+                } else {
+                    0
+                },
+            edges: e * 8
+                + if edge_once {
+                    EdgeOnce::<D>::planned_bytes(f)
+                } else {
+                    0
+                }
+                + if pairwise {
+                    PairwiseTable::planned_bytes(f.bound_table().len())
+                } else {
+                    0
+                }
+                + if filter {
+                    f.half_edges().len() * size_of::<Track<D>>()
+                } else {
+                    0
+                }
+                + if reshape {
+                    std::mem::size_of_val(f.bound_table())
+                } else {
+                    0
+                },
+            other: chunks * max_degree * size_of::<NeighbourObservation<D>>()
+                + chunks * obstacles * size_of::<ObstacleObservation<'a, D>>(),
+        };
+        let bytes = footprint.total();
         Plan {
             bytes,
+            footprint,
             edge_once: edge_once && e >= EDGE_ONCE_MIN_EDGES && !filter && obstacles == 0 && !reshape,
         }
     }
