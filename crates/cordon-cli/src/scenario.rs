@@ -2162,6 +2162,46 @@ mod tests {
         assert_eq!(field_at(t, 6).as_deref(), Some("agents[1]"));
     }
 
+    /// Looking for each row's agents next to the last row's finds what the
+    /// map finds, whatever the rows' order: a ring's, its reverse, random
+    /// rows, repeats and unknown ids.
+    #[test]
+    fn rows_agents_found_next_to_the_last_rows_are_the_maps() {
+        let ids: Vec<String> = (0..50).map(|k| format!("A{k}")).collect();
+        let index: rustc_hash::FxHashMap<&str, usize> =
+            ids.iter().enumerate().map(|(i, s)| (s.as_str(), i)).collect();
+        let mut rows: Vec<[String; 2]> = (0..50)
+            .map(|k| [format!("A{k}"), format!("A{}", (k + 1) % 50)])
+            .collect();
+        rows.extend(
+            (0..50)
+                .rev()
+                .map(|k| [format!("A{k}"), format!("A{}", (k * 7) % 50)]),
+        );
+        let mut z = 17u64;
+        rows.extend((0..200).map(|_| {
+            z = z.wrapping_mul(6364136223846793005).wrapping_add(1);
+            let pick = |v: u64| {
+                if v % 13 == 0 {
+                    "B9".to_string()
+                } else {
+                    format!("A{}", v % 50)
+                }
+            };
+            [pick(z >> 40), pick(z >> 20)]
+        }));
+        let mut near = Near::default();
+        for row in &rows {
+            for (end, id) in row.iter().enumerate() {
+                assert_eq!(
+                    near.find(&ids, &index, end, id),
+                    index.get(id.as_str()).copied(),
+                    "{row:?}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn line_and_column_count_from_one() {
         assert_eq!(line_col("ab\ncd", 0), (1, 1));

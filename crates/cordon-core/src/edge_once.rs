@@ -230,14 +230,7 @@ fn tiled<const D: usize, const T: usize>(
             v[i] = x;
             tile.set(i, s, k);
         }
-        match term {
-            EdgeTerm::Barrier { .. } => barrier_tile(&mut tile, m),
-            EdgeTerm::Quadratic => {
-                for i in 0..m {
-                    tile.s[i] -= tile.r2[i];
-                }
-            }
-        }
+        scale_tile(term, &mut tile, m);
         for ((o, x), g) in out.iter_mut().zip(&v).zip(&tile.s) {
             *o = x * *g;
         }
@@ -257,7 +250,7 @@ pub(crate) struct Tile<const T: usize> {
     pub(crate) s: [f64; T],
     lo2: [f64; T],
     hi2: [f64; T],
-    pub(crate) r2: [f64; T],
+    r2: [f64; T],
     s_min: [f64; T],
     s_max: [f64; T],
 }
@@ -288,12 +281,26 @@ impl<const T: usize> Tile<T> {
     }
 }
 
+/// `g(s)` of `term` ([`EdgeTerm::scale`]) over the first `m` entries of
+/// the tile, in place, with the same bits.
+#[inline(always)]
+pub(crate) fn scale_tile<const T: usize>(term: EdgeTerm, t: &mut Tile<T>, m: usize) {
+    match term {
+        EdgeTerm::Barrier { .. } => barrier_tile(t, m),
+        EdgeTerm::Quadratic => {
+            for i in 0..m {
+                t.s[i] -= t.r2[i];
+            }
+        }
+    }
+}
+
 /// [`crate::law::barrier_scale_clamped`] over the first `m` entries of the
 /// tile, [`LANES`] at a time: the same operations in the same order (fused
 /// multiply-adds where the scalar code fuses), so the same bits.
 #[cfg(target_feature = "fma")]
 #[inline(always)]
-pub(crate) fn barrier_tile<const T: usize>(t: &mut Tile<T>, m: usize) {
+fn barrier_tile<const T: usize>(t: &mut Tile<T>, m: usize) {
     use wide::f64x8;
     let lane = |a: &[f64; T], i: usize| f64x8::new(a[i..i + LANES].try_into().expect("8 lanes"));
     for i in (0..m.div_ceil(LANES) * LANES).step_by(LANES) {
@@ -314,7 +321,7 @@ pub(crate) fn barrier_tile<const T: usize>(t: &mut Tile<T>, m: usize) {
 /// Without hardware fused multiply-add, one at a time.
 #[cfg(not(target_feature = "fma"))]
 #[inline(always)]
-pub(crate) fn barrier_tile<const T: usize>(t: &mut Tile<T>, m: usize) {
+fn barrier_tile<const T: usize>(t: &mut Tile<T>, m: usize) {
     for i in 0..m {
         t.s[i] = crate::law::barrier_scale_clamped(
             t.s[i],

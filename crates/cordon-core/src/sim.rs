@@ -51,12 +51,12 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use crate::dynamics::{AgentDynamics, SingleIntegrator};
-use crate::edge_once::{barrier_tile, edge_terms, EdgeObserver, EdgeOnce, PairwiseTable, Tile, TILE};
+use crate::edge_once::{edge_terms, scale_tile, EdgeObserver, EdgeOnce, PairwiseTable, Tile, TILE};
 use crate::filter::{MeasurementFilter, TargetTrack, Track};
 use crate::formation::{EdgeBounds, Footprint, Formation};
 use crate::geometry::Vector;
 use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
-use crate::law::{combine, EdgeTerm, Law, NeighbourObservation, Observation};
+use crate::law::{combine, Law, NeighbourObservation, Observation};
 use crate::lyapunov::Lyapunov;
 use crate::metrics::{triangle_pass, Frame, Measured, Metrics, Passes};
 use crate::obstacle::{ObstacleObservation, ObstacleSite};
@@ -598,14 +598,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
                 t.g.set(hb + h, t.x[hb + h].norm_squared(), &pw.constants[b as usize]);
             }
         }
-        match pw.form.term {
-            EdgeTerm::Barrier { .. } => barrier_tile(&mut t.g, m),
-            EdgeTerm::Quadratic => {
-                for h in 0..m {
-                    t.g.s[h] -= t.g.r2[h];
-                }
-            }
-        }
+        scale_tile(pw.form.term, &mut t.g, m);
         for a in 0..na {
             let k = k0 + i + a;
             let mut f = Vector::<D>::zeros();
