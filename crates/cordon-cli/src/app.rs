@@ -160,6 +160,45 @@ pub fn sampling_warning(sc: &Scenario) -> Option<String> {
     })
 }
 
+/// The safe mode's guarantee (assumption (vi) of `cordon_core::safe`) asks
+/// that every agent can follow its estimate of the target and still close
+/// an edge at its margin: `|v_T| + m_v + ρ + β ≤ u_max`, with
+/// `ρ = e_v + m_v + 2 sin(m_b / 2) (u_max + |v_T| + m_v)` and
+/// `β = T (u_max + e_v)² / r_lo` for the smallest lower bound. The warning
+/// gives the sum when it exceeds u_max.
+pub fn safe_speed_warning(sc: &Scenario) -> Option<String> {
+    let safe = sc.control.safe?;
+    let Timing::Sampled { rate } = sc.timing else {
+        return None;
+    };
+    let lower = sc
+        .formation
+        .bound_table()
+        .iter()
+        .map(|b| b.lower)
+        .fold(f64::INFINITY, f64::min);
+    if !lower.is_finite() {
+        return None;
+    }
+    let (u, m) = (sc.control.max_speed, safe.margins);
+    let target = sc.target.max_speed();
+    let estimate = target + m.target_velocity;
+    let rho = m.velocity_error + m.target_velocity + 2.0 * (m.bearing / 2.0).sin() * (u + estimate);
+    let beta = (u + m.velocity_error).powi(2) / (rate * lower);
+    let need = estimate + rho + beta;
+    (need > u).then(|| {
+        format!(
+            "the safe mode keeps its guarantee while |v_T| + m_v + rho + beta <= u_max, here {} + {} + {:.4} + {:.4} = {:.4} m/s against u_max = {} m/s: an agent at an edge's margin may find no command inside its interval; a slower target, smaller margins or a larger u_max restore it",
+            num(target),
+            num(m.target_velocity),
+            rho,
+            beta,
+            need,
+            num(u)
+        )
+    })
+}
+
 /// Under sampled-data control, the target term alone moves an agent's
 /// distance to the target by `δ' = −2 K_T R² δ` about its standoff R (to
 /// first order in the error δ). Held for 1/rate, that update overshoots
@@ -1007,6 +1046,7 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
     }
     for w in [
         sampling_warning(&sc),
+        safe_speed_warning(&sc),
         target_term_warning(&sc),
         clamp_warning(&sc),
     ]

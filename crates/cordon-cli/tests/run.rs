@@ -358,6 +358,33 @@ fn check_says_how_the_run_steps() {
     );
 }
 
+/// `cordon check` warns when the safe mode's speed assumption fails: a
+/// target at 2.9 m/s leaves no room under u_max = 3 m/s for the margins;
+/// the preset's 1 m/s does.
+#[test]
+fn check_warns_when_the_target_is_too_fast_for_the_safe_modes_margins() {
+    let dir = scratch("safe-speed");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = include_str!("../../../scenarios/paper-circle-noisy.toml")
+        .replace("rate = 100.0", "rate = 100.0\nsafe = true");
+    let slow = dir.join("slow.toml");
+    std::fs::write(&slow, &text).unwrap();
+    let out = run_ok(&["check", slow.to_str().unwrap()]);
+    assert!(out.contains("safe mode on"), "{out}");
+    assert!(!out.contains("keeps its guarantee while"), "{out}");
+    let fast = dir.join("fast.toml");
+    std::fs::write(&fast, text.replace("speed = 1.0", "speed = 2.9")).unwrap();
+    let out = run_ok(&["check", fast.to_str().unwrap()]);
+    let line = out
+        .lines()
+        .find(|l| l.contains("keeps its guarantee while"))
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(
+        line.contains("here 2.9 + ") && line.contains("against u_max = 3 m/s"),
+        "{line}"
+    );
+}
+
 /// `cordon check` splits the memory while stepping into bytes per agent,
 /// per edge and the rest, and they add up to the total it prints.
 #[test]

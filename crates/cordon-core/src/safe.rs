@@ -60,7 +60,14 @@
 //! `e_v` of its command (`e_v = 0` for the paper's single integrator: the
 //! command is the velocity); (iv) the edge starts inside its bounds; and
 //! (v) `4 T² V² < κ (r_lo² + r_hi²)`: two agents move less in a period
-//! than the size of their bounds (6 cm against 2 m in the paper).
+//! than the size of their bounds (6 cm against 2 m in the paper); and
+//! (vi) `|v_T| + m_v + ρ + β ≤ u_max`: each agent can follow its estimate
+//! of the target and still close an edge at its margin at `ρ + β` relative
+//! to it (`u = v̂_T - (ρ + β) n̂` meets its interval and the speed limit).
+//! Where (vi) fails an agent may not be able to meet its interval at all;
+//! the filter then returns its least-violating command and the guarantee
+//! is lost (a target at 2.14 m/s with `m_v` = 0.5 m/s and `u_max` = 3 m/s
+//! takes an edge at its margin past its upper bound, tested).
 //! Let `d₀` be the true distance at a sample, `n` the true unit vector and
 //! `w = v_k - v_j = (v_k - v_T) - (v_j - v_T)`. By (ii) and (iii) each
 //! agent's true opening speed relative to the target, `n·(v - v_T)`, lies
@@ -552,8 +559,10 @@ mod tests {
         #[test]
         fn filtered_agents_tracking_a_moving_target_keep_their_bounds_with_velocity_errors_inside_the_margin(
             th in -3.2f64..3.2, d0 in 1.8001f64..2.1999,
+            // Target speeds up to √1.25 · 1.7 = 1.90 m/s: with ρ = 0.5 and
+            // β = 0.05 m/s, assumption (vi) holds (1.90 + 0.5 + 0.55 ≤ 3).
             cmds in proptest::collection::vec((-4.0f64..4.0, -4.0f64..4.0, -4.0f64..4.0, -4.0f64..4.0,
-                -1.0f64..1.0, -1.0f64..1.0, -2.0f64..2.0, -3.2f64..3.2, -3.2f64..3.2), 1..200),
+                -1.0f64..1.0, -1.0f64..1.0, -1.7f64..1.7, -3.2f64..3.2, -3.2f64..3.2), 1..200),
         ) {
             let margins = Margins { distance: 0.02, target_velocity: 0.5, ..Margins::default() };
             let s = Safe::new(Blf::new(0.03, 0.01), 0.01, 3.0, margins);
@@ -578,6 +587,40 @@ mod tests {
                 xj += uj * s.period;
             }
         }
+    }
+
+    /// Assumption (vi) is needed: a target too fast for the margins
+    /// (2.14 m/s, so 2.14 + 0.5 + 0.55 > 3) leaves the agent that must
+    /// outrun it no command that meets its interval, and an edge 1.5 cm
+    /// inside its upper bound leaves it within a period. With the same
+    /// geometry and a target slow enough for (vi), it does not.
+    #[test]
+    fn a_target_too_fast_for_the_margins_can_take_an_edge_past_its_bound() {
+        let margins = Margins {
+            distance: 0.02,
+            target_velocity: 0.5,
+            ..Margins::default()
+        };
+        let s = Safe::new(Blf::new(0.03, 0.01), 0.01, 3.0, margins);
+        let th: f64 = 0.131_433_098_818_280_33;
+        let xk = Vec2::new(2.185_212_469_270_48 * th.cos(), 2.185_212_469_270_48 * th.sin());
+        let xj = Vec2::zeros();
+        let distance_after = |speed: f64| {
+            let v_t = Vec2::new(speed, 0.5 * speed);
+            let est = v_t + Vec2::new(0.5, 0.0);
+            let (uk, uj) = step_pair_moving(
+                &s,
+                [xk, xj],
+                [Vec2::new(1.608_547_671_297_532_4, 0.0), Vec2::zeros()],
+                [0.0, 0.0],
+                [est, est],
+            );
+            ((xk + uk * s.period) - (xj + uj * s.period)).norm()
+        };
+        let fast = distance_after(1.917_986_074_335_101_6);
+        assert!(fast > 2.2, "the fast target's edge stays at {fast}");
+        let slow = distance_after(1.7);
+        assert!(slow < 2.2, "the slow target's edge reaches {slow}");
     }
 
     #[test]
