@@ -1074,7 +1074,7 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
     let _ = writeln!(
         s,
         "  memory while stepping: {:.3} MB for {} agents and {} edges: {:.0} B per agent, {}{} kB other",
-        st.bytes as f64 / 1e6,
+        st.footprint.total() as f64 / 1e6,
         n,
         edges,
         st.footprint.agents as f64 / n as f64,

@@ -155,10 +155,10 @@ fn sampled<T: TargetMotion<2>, L: Law<2>, M: MeasurementModel<2>>(
 /// How the run of `scenario` steps.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Stepping {
-    /// Bytes the run holds while stepping: formation, metrics and simulator
-    /// state (planned from the formation's sizes, nothing allocated).
-    pub bytes: usize,
-    /// The same by what it grows with.
+    /// Bytes the run holds while stepping, by what they grow with:
+    /// formation, metrics and simulator state (planned from the
+    /// formation's sizes, nothing allocated; the sum is
+    /// [`Footprint::total`]).
     pub footprint: Footprint,
     /// Whether each edge's term is evaluated once for both ends (exact
     /// measurements, a pairwise law, enough edges).
@@ -200,7 +200,6 @@ pub fn stepping(scenario: &Scenario) -> Stepping {
         + cordon_core::metrics::Metrics::planned_footprint(&scenario.formation)
         + state;
     Stepping {
-        bytes: footprint.total(),
         footprint,
         edge_once: edge_once && matches!(scenario.timing, Timing::Sampled { .. }),
         parallel: scenario.formation.len() >= cordon_core::sim::PARALLEL_MIN_AGENTS

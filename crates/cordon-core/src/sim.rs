@@ -280,9 +280,8 @@ const CHUNK: usize = 1024;
 /// What a simulator would hold and how it would step ([`Simulator::plan`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Plan {
-    /// Its [`Simulator::memory_bytes`] (B).
-    pub bytes: usize,
-    /// The same by what it grows with.
+    /// Its [`Simulator::memory_bytes`] by what it grows with (B; the sum
+    /// is [`Footprint::total`]).
     pub footprint: Footprint,
     /// Its [`Simulator::edge_once`].
     pub edge_once: bool,
@@ -900,9 +899,7 @@ where
             other: chunks * max_degree * size_of::<NeighbourObservation<D>>()
                 + chunks * obstacles * size_of::<ObstacleObservation<'a, D>>(),
         };
-        let bytes = footprint.total();
         Plan {
-            bytes,
             footprint,
             edge_once: edge_once && e >= EDGE_ONCE_MIN_EDGES && !filter && obstacles == 0 && !reshape,
         }

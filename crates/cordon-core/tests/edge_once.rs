@@ -280,7 +280,7 @@ fn plan_matches<L: Law<2>, M: MeasurementModel<2>>(
             "{} agents, filter {filter}, {obstacles} obstacles, reshape {moving}",
             f.len()
         );
-        assert_eq!(plan.bytes, s.memory_bytes(), "{what}");
+        assert_eq!(plan.footprint.total(), s.memory_bytes(), "{what}");
         assert_eq!(plan.edge_once, s.edge_once(), "{what}");
     }
     assert_eq!(Metrics::planned_bytes(f), Metrics::new(f).memory_bytes());
