@@ -77,6 +77,33 @@ pub mod scenario;
 pub mod show;
 pub mod staging;
 pub mod sweep;
+#[cfg(test)]
+#[path = "../tests/common/scratch.rs"]
+pub(crate) mod test_scratch;
+#[cfg(test)]
+mod test_scratch_tests {
+    use crate::test_scratch::Scratch;
+
+    #[test]
+    fn a_scratch_directory_goes_when_its_test_passes_and_stays_when_it_fails() {
+        let passed = Scratch::new("scratch", "passed", true);
+        let path = passed.to_path_buf();
+        std::fs::write(path.join("f"), "x").unwrap();
+        drop(passed);
+        assert!(!path.exists(), "{} left behind", path.display());
+
+        let failed = std::thread::spawn(|| {
+            let d = Scratch::new("scratch", "failed", true);
+            let path = d.to_path_buf();
+            std::panic::panic_any(path);
+        })
+        .join()
+        .expect_err("the thread panics");
+        let path = failed.downcast::<std::path::PathBuf>().expect("the path");
+        assert!(path.is_dir(), "{} removed on a failure", path.display());
+        std::fs::remove_dir_all(*path).unwrap();
+    }
+}
 pub mod tune;
 pub mod vehicle;
 #[cfg(all(feature = "zenoh", feature = "mavlink"))]

@@ -359,11 +359,8 @@ fn same_file(_: &File, path: &Path) -> bool {
 mod tests {
     use super::*;
 
-    fn scratch(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("cordon-staging-{}-{name}", std::process::id()));
-        let _ = fs::remove_dir_all(&d);
-        fs::create_dir_all(&d).unwrap();
-        d
+    fn scratch(name: &str) -> crate::test_scratch::Scratch {
+        crate::test_scratch::Scratch::new("staging", name, true)
     }
 
     #[test]
@@ -403,7 +400,8 @@ mod tests {
 
     #[test]
     fn a_second_staging_of_a_locked_directory_fails() {
-        let out = scratch("lock").join("out");
+        let dir = scratch("lock");
+        let out = dir.join("out");
         let first = Staging::new(&out, SWEEP_FILES).unwrap();
         let second = Staging::new(&out, SWEEP_FILES);
         let e = second.err().expect("the directory is locked").to_string();

@@ -34,7 +34,7 @@ fn fleet(args: &[&str]) -> std::process::Output {
 
 #[test]
 fn a_fleet_of_table1_case4_keeps_its_bounds_and_writes_summary_log_world_and_fleet_files() {
-    let out = fleet_t1c4("fleet-t1c4", 30.0, &["--speed", "4"]);
+    let (_dir, out) = fleet_t1c4("fleet-t1c4", 30.0, &["--speed", "4"]);
     let s = json(&out.join("summary.json"));
     assert_eq!(s["bounds_violated"], false, "{s}");
     let e = &s["edges"][0];
@@ -76,7 +76,7 @@ fn a_fleet_of_table1_case4_keeps_its_bounds_and_writes_summary_log_world_and_fle
 /// latency, and the pair stays inside its bounds.
 #[test]
 fn a_fleet_with_20_percent_loss_and_200_ms_delay_on_every_link_keeps_its_bounds() {
-    let out = fleet_t1c4(
+    let (_dir, out) = fleet_t1c4(
         "fleet-faults",
         30.0,
         &["--speed", "2", "--loss", "0.2", "--delay", "200"],
@@ -133,8 +133,9 @@ fn a_fleet_refuses_unknown_agents_and_bad_times_and_writes_nothing() {
 }
 
 /// Runs `cordon fleet` of Table 1 case 4 (`duration` s of law) with
-/// `extra` flags; panics with every process's log unless it succeeds.
-fn fleet_t1c4(name: &str, duration: f64, extra: &[&str]) -> std::path::PathBuf {
+/// `extra` flags; panics with every process's log unless it succeeds. Returns the
+/// scratch directory (removed when dropped) and the run's output in it.
+fn fleet_t1c4(name: &str, duration: f64, extra: &[&str]) -> (common::Scratch, std::path::PathBuf) {
     let dir = scratch(name);
     let sc = t1c4_file(&dir, duration);
     let out = dir.join("out");
@@ -151,12 +152,12 @@ fn fleet_t1c4(name: &str, duration: f64, extra: &[&str]) -> std::path::PathBuf {
         logs("agent-A2.log"),
         logs("agent-A2.restart.log")
     );
-    out
+    (dir, out)
 }
 
 #[test]
 fn a_killed_agents_vehicle_holds_through_the_offboard_loss_failsafe_and_its_restarted_agent_rejoins() {
-    let out = fleet_t1c4("fleet-kill", 30.0, &["--kill", "A2@22", "--restart", "A2@28"]);
+    let (_dir, out) = fleet_t1c4("fleet-kill", 30.0, &["--kill", "A2@22", "--restart", "A2@28"]);
     let f = json(&out.join("fleet.json"));
     let a2 = &f["agents"][1];
     let ev = a2["events"].as_array().unwrap();

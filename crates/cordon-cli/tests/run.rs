@@ -1,6 +1,9 @@
 //! `cordon run`, `compare` and `check` end to end: the files the contract
 //! promises, their contents, and reproducibility.
 
+#[path = "common/scratch.rs"]
+mod scratch;
+use scratch::Scratch;
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -8,10 +11,8 @@ fn cordon() -> Command {
     Command::new(env!("CARGO_BIN_EXE_cordon"))
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cordon-run-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn scratch(name: &str) -> Scratch {
+    Scratch::new("run", name, false)
 }
 
 fn run_ok(args: &[&str]) -> String {

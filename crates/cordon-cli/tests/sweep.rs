@@ -1,6 +1,9 @@
 //! `cordon sweep`: the contract's files, the grid, determinism across thread
 //! counts, validation before running, and Ctrl-C keeping finished rows.
 
+#[path = "common/scratch.rs"]
+mod scratch;
+use scratch::Scratch;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
@@ -8,10 +11,8 @@ fn cordon() -> Command {
     Command::new(env!("CARGO_BIN_EXE_cordon"))
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cordon-sweep-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn scratch(name: &str) -> Scratch {
+    Scratch::new("sweep", name, false)
 }
 
 /// A short noisy circle so debug-build sweeps stay quick.

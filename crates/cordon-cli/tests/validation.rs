@@ -1,7 +1,10 @@
 //! Every rule of the contract's validation list: exit status 2, one clear
 //! message naming the field, and nothing written.
 
-use std::path::{Path, PathBuf};
+#[path = "common/scratch.rs"]
+mod scratch;
+use scratch::Scratch;
+use std::path::Path;
 use std::process::Command;
 
 const STRAIGHT: &str = include_str!("../../../scenarios/paper-straight.toml");
@@ -10,11 +13,8 @@ fn cordon() -> Command {
     Command::new(env!("CARGO_BIN_EXE_cordon"))
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cordon-validation-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn scratch(name: &str) -> Scratch {
+    Scratch::new("validation", name, true)
 }
 
 /// Runs `cordon run` on `text`; asserts exit 2, no output dir, and that

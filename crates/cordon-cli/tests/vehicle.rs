@@ -1,6 +1,9 @@
 //! Vehicle runs end to end: the Tables 1-3 presets, `cordon vehicle step`,
 //! `cordon reproduce tables`, and the version-2 sections' validation.
 
+#[path = "common/scratch.rs"]
+mod scratch;
+use scratch::Scratch;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -8,10 +11,8 @@ fn cordon() -> Command {
     Command::new(env!("CARGO_BIN_EXE_cordon"))
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cordon-vehicle-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn scratch(name: &str) -> Scratch {
+    Scratch::new("vehicle", name, false)
 }
 
 fn run(args: &[&str]) -> Output {

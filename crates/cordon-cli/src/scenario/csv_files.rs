@@ -393,10 +393,12 @@ fn edges_of<T: Send, S: Default>(
 mod tests {
     use super::*;
 
-    fn file(name: &str, text: &str) -> PathBuf {
-        let p = std::env::temp_dir().join(format!("cordon-csv-{}-{name}", std::process::id()));
+    /// `text` as the file `name` in a scratch directory of its own.
+    fn file(name: &str, text: &str) -> (crate::test_scratch::Scratch, PathBuf) {
+        let d = crate::test_scratch::Scratch::new("csv", name, true);
+        let p = d.join(name);
         std::fs::write(&p, text).unwrap();
-        p
+        (d, p)
     }
 
     /// Each row's ends and values, refusing the end "BAD".
@@ -425,7 +427,7 @@ mod tests {
 
     #[test]
     fn a_file_read_in_many_pieces_gives_the_rows_and_lines_of_one_piece() {
-        let p = file("pieces.csv", &edges_text(300));
+        let (_d, p) = file("pieces.csv", &edges_text(300));
         let (one, from_one) = edges_in_pieces(&p, 1 << 30, entry).unwrap();
         let (many, from_many) = edges_in_pieces(&p, 64, entry).unwrap();
         assert_eq!(one.len(), 300);
@@ -448,7 +450,7 @@ mod tests {
     #[test]
     fn a_bad_row_read_in_pieces_is_refused_with_its_true_index_and_line() {
         let text = edges_text(300);
-        let (one, _) = edges_in_pieces(&file("ok.csv", &text), 1 << 30, entry).unwrap();
+        let (one, _) = edges_in_pieces(&file("ok.csv", &text).1, 1 << 30, entry).unwrap();
         let (i, a) = (250, "A250");
         let line_of = |text: &str| {
             text.lines()
@@ -471,7 +473,7 @@ mod tests {
                 text.replacen(&format!("{a},A251,252.5"), &format!("{a},A251,x"), 1),
             ),
         ] {
-            let p = file("bad.csv", &bad);
+            let (_d, p) = file("bad.csv", &bad);
             let e1 = edges_in_pieces(&p, 1 << 30, entry).unwrap_err();
             let e2 = edges_in_pieces(&p, 64, entry).unwrap_err();
             assert_eq!(e1.to_string(), e2.to_string(), "{what}");
@@ -489,7 +491,7 @@ mod tests {
         for k in 1..200 {
             text.push_str(&format!("A{k},{k},0,1\n"));
         }
-        let (agents, from) = agents_in_pieces(&file("quoted.csv", &text), 16).unwrap();
+        let (agents, from) = agents_in_pieces(&file("quoted.csv", &text).1, 16).unwrap();
         assert_eq!(agents.len(), 200);
         assert_eq!(agents[0].id, "A\n0");
         assert_eq!(agents[1].id, "A1");

@@ -3,9 +3,11 @@
 //! line by line.
 #![allow(dead_code)]
 
+mod scratch;
+pub use scratch::Scratch;
+
 use std::io::{BufRead, BufReader};
 use std::net::UdpSocket;
-use std::path::PathBuf;
 use std::process::{Child, Command};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
@@ -38,11 +40,8 @@ pub fn cordon() -> Command {
     Command::new(env!("CARGO_BIN_EXE_cordon"))
 }
 
-pub fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cordon-proc-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+pub fn scratch(name: &str) -> Scratch {
+    Scratch::new("proc", name, true)
 }
 
 /// A UDP port free on loopback now.
