@@ -22,6 +22,13 @@
 //!
 //! Memory: one term vector per edge (8·D B), a signed edge index per
 //! half-edge (4 B) and one [`EdgeConstants`] (40 B) per distinct bounds.
+//! When the distinct bounds are many (a table past [`STREAM_TABLE_BYTES`]
+//! with more than one entry per [`STREAM_EDGES_PER_ENTRY`] edges, as in a
+//! formation whose edges each carry their own bounds), each edge also
+//! keeps its squared bounds `(r_lo², r_hi², r²)` in edge order (24 B), and
+//! the edge pass reads them as a stream and derives the clamp window from
+//! them instead of looking each edge's bounds up in the table: the same
+//! bits, without a cache miss per edge.
 
 use crate::formation::Formation;
 use crate::geometry::Vector;
@@ -29,12 +36,25 @@ use crate::law::{combine, EdgeConstants, EdgeTerm, Pairwise};
 use crate::metrics::{edge_update, nearest_edge, EdgeAcc, Outside};
 use crate::proximity::Nearest;
 
+/// Whether the edge pass reads `formation`'s bounds as a per-edge stream
+/// (see [`STREAM_TABLE_BYTES`]) rather than through its table.
+pub fn streams_bounds(formation: &Formation) -> bool {
+    let entries = formation.bound_table().len();
+    entries * std::mem::size_of::<EdgeConstants>() > STREAM_TABLE_BYTES
+        && entries * STREAM_EDGES_PER_ENTRY > formation.edges().len()
+}
+
 /// Edges per vector block of the edge pass.
 pub const LANES: usize = 8;
 // The vector code uses `wide::f64x8`; tiles hold whole lanes.
 const _: () = assert!(LANES == 8 && TILE % LANES == 0);
 /// Marks a half-edge whose owner is the edge's `b` end.
 const SIGN: u32 = 1 << 31;
+/// Bound tables larger than this (B) are read as a per-edge stream when
+/// they also have more than one entry per [`STREAM_EDGES_PER_ENTRY`] edges.
+pub const STREAM_TABLE_BYTES: usize = 1 << 20;
+/// See [`STREAM_TABLE_BYTES`].
+pub const STREAM_EDGES_PER_ENTRY: usize = 8;
 
 /// A pairwise law's form with its [`EdgeConstants`] per bound-table entry
 /// (40 B per distinct bounds).
@@ -75,6 +95,8 @@ pub(crate) struct EdgeOnce<const D: usize> {
     half: Vec<u32>,
     /// Per edge: `φ(x_a - x_b)`.
     terms: Vec<Vector<D>>,
+    /// Per edge, when the bounds stream: `(r_lo², r_hi², r²)` (m²); else empty.
+    squares: Vec<(f64, f64, f64)>,
 }
 
 impl<const D: usize> EdgeOnce<D> {
@@ -93,9 +115,20 @@ impl<const D: usize> EdgeOnce<D> {
                 })
             })
             .collect();
+        let squares = if Self::streams(formation) {
+            let table = formation.bound_table();
+            formation
+                .edge_bound_ids()
+                .iter()
+                .map(|&id| crate::lyapunov::squares(&table[id as usize]))
+                .collect()
+        } else {
+            Vec::new()
+        };
         Some(Self {
             half,
             terms: vec![Vector::zeros(); edges.len()],
+            squares,
         })
     }
 
@@ -104,23 +137,33 @@ impl<const D: usize> EdgeOnce<D> {
         formation.edges().len() < SIGN as usize
     }
 
+    fn streams(formation: &Formation) -> bool {
+        streams_bounds(formation)
+    }
+
     /// Bytes this state holds.
     pub(crate) fn memory_bytes(&self) -> usize {
-        Self::bytes(self.half.len(), self.terms.len())
+        Self::bytes(self.half.len(), self.terms.len(), self.squares.len())
     }
 
     /// Bytes the state of `formation` holds, without building it.
     pub(crate) fn planned_bytes(formation: &Formation) -> usize {
-        Self::bytes(formation.half_edges().len(), formation.edges().len())
+        let e = formation.edges().len();
+        Self::bytes(
+            formation.half_edges().len(),
+            e,
+            if Self::streams(formation) { e } else { 0 },
+        )
     }
 
-    fn bytes(half: usize, edges: usize) -> usize {
-        half * 4 + edges * std::mem::size_of::<Vector<D>>()
+    fn bytes(half: usize, edges: usize, streamed: usize) -> usize {
+        half * 4 + edges * std::mem::size_of::<Vector<D>>() + streamed * 24
     }
 
-    /// The terms, for the edge pass to fill.
-    pub(crate) fn terms_mut(&mut self) -> &mut [Vector<D>] {
-        &mut self.terms
+    /// The terms, for the edge pass to fill, and the per-edge squared
+    /// bounds when they stream (else empty).
+    pub(crate) fn terms_and_squares_mut(&mut self) -> (&mut [Vector<D>], &[(f64, f64, f64)]) {
+        (&mut self.terms, &self.squares)
     }
 
     /// Agent k's unsaturated command from the filled terms, its position
@@ -169,20 +212,50 @@ pub(crate) struct EdgeObserver<'a> {
     pub near: Nearest,
 }
 
-/// Fills `out[i] = φ(x_a - x_b)` for the edges `ends[i]` with bound ids
-/// `ids[i]`, and updates `observer`'s edge metrics with the same squared
-/// distances; returns whether they were all finite.
+/// Where the edge pass finds the constants of the `i`-th edge of a block.
+pub(crate) trait ConstantsAt {
+    fn at(&self, i: usize) -> EdgeConstants;
+}
+
+/// Through the bound table: `constants[ids[i]]`.
+pub(crate) struct ByTable<'a> {
+    pub constants: &'a [EdgeConstants],
+    pub ids: &'a [u32],
+}
+
+impl ConstantsAt for ByTable<'_> {
+    #[inline(always)]
+    fn at(&self, i: usize) -> EdgeConstants {
+        self.constants[self.ids[i] as usize]
+    }
+}
+
+/// From each edge's own squared bounds, in edge order.
+pub(crate) struct ByStream<'a> {
+    pub term: EdgeTerm,
+    pub squares: &'a [(f64, f64, f64)],
+}
+
+impl ConstantsAt for ByStream<'_> {
+    #[inline(always)]
+    fn at(&self, i: usize) -> EdgeConstants {
+        self.term.constants_of_squares(self.squares[i])
+    }
+}
+
+/// Fills `out[i] = φ(x_a - x_b)` for the edges `ends[i]` with constants
+/// `constants.at(i)`, and updates `observer`'s edge metrics with the same
+/// squared distances; returns whether they were all finite.
 ///
 /// The edges go in tiles of [`TILE`]: one loop gathers offsets, squared
 /// distances and constants into contiguous arrays, one computes `g` over
 /// them in vector lanes, one writes the terms. (Vector loads of values just
 /// stored one by one would stall on store forwarding.)
 #[inline(always)]
-pub(crate) fn edge_terms<const D: usize>(
+pub(crate) fn edge_terms<const D: usize, K: ConstantsAt>(
     term: EdgeTerm,
-    constants: &[EdgeConstants],
+    constants: &K,
     ends: &[[u32; 2]],
-    ids: &[u32],
     positions: &[Vector<D>],
     out: &mut [Vector<D>],
     observer: Option<EdgeObserver<'_>>,
@@ -190,18 +263,17 @@ pub(crate) fn edge_terms<const D: usize>(
     // Small formations take small tiles: a tile's arrays are initialised
     // once per call.
     if out.len() >= TILE {
-        tiled::<D, TILE>(term, constants, ends, ids, positions, out, observer)
+        tiled::<D, TILE, K>(term, constants, ends, positions, out, observer)
     } else {
-        tiled::<D, LANES>(term, constants, ends, ids, positions, out, observer)
+        tiled::<D, LANES, K>(term, constants, ends, positions, out, observer)
     }
 }
 
 #[inline(always)]
-fn tiled<const D: usize, const T: usize>(
+fn tiled<const D: usize, const T: usize, K: ConstantsAt>(
     term: EdgeTerm,
-    constants: &[EdgeConstants],
+    constants: &K,
     ends: &[[u32; 2]],
-    ids: &[u32],
     positions: &[Vector<D>],
     out: &mut [Vector<D>],
     mut observer: Option<EdgeObserver<'_>>,
@@ -209,26 +281,22 @@ fn tiled<const D: usize, const T: usize>(
     let mut finite = true;
     let mut v = [Vector::<D>::zeros(); T];
     let mut tile = Tile::<T>::new();
-    let n = out.len().min(ends.len()).min(ids.len());
+    let n = out.len().min(ends.len());
     let mut start = 0;
     while start < n {
         let m = T.min(n - start);
-        let (ends, ids, out) = (
-            &ends[start..start + m],
-            &ids[start..start + m],
-            &mut out[start..start + m],
-        );
-        for (i, (&[a, b], &id)) in ends.iter().zip(ids).enumerate() {
+        let (ends, out) = (&ends[start..start + m], &mut out[start..start + m]);
+        for (i, &[a, b]) in ends.iter().enumerate() {
             let x = positions[a as usize] - positions[b as usize];
             let s = x.norm_squared();
-            let k = &constants[id as usize];
+            let k = constants.at(start + i);
             if let Some(ob) = observer.as_mut() {
                 let e = start + i;
                 finite &= edge_update(&mut ob.acc[e], &mut ob.outside[e], s, k.lo2, k.hi2, ob.t, ob.dt);
                 nearest_edge(&mut ob.near, s, ob.base + e as u32);
             }
             v[i] = x;
-            tile.set(i, s, k);
+            tile.set(i, s, &k);
         }
         scale_tile(term, &mut tile, m);
         for ((o, x), g) in out.iter_mut().zip(&v).zip(&tile.s) {

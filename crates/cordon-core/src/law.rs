@@ -166,7 +166,13 @@ impl EdgeTerm {
     /// The constants `g` needs for an edge with these bounds.
     #[inline(always)]
     pub fn constants(&self, bounds: &EdgeBounds) -> EdgeConstants {
-        let (lo2, hi2, r2) = squares(bounds);
+        self.constants_of_squares(squares(bounds))
+    }
+
+    /// [`Self::constants`] from the squared bounds `(r_lo², r_hi², r²)`
+    /// (m²): the same bits.
+    #[inline(always)]
+    pub fn constants_of_squares(&self, (lo2, hi2, r2): (f64, f64, f64)) -> EdgeConstants {
         let eps = match *self {
             // ε is a fraction of the smaller margin in squared distance, so
             // the window always contains r² and the term's sign is never

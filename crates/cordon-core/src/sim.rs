@@ -51,12 +51,14 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use crate::dynamics::{AgentDynamics, SingleIntegrator};
-use crate::edge_once::{edge_terms, scale_tile, EdgeObserver, EdgeOnce, PairwiseTable, Tile, TILE};
+use crate::edge_once::{
+    edge_terms, scale_tile, ByStream, ByTable, ConstantsAt, EdgeObserver, EdgeOnce, PairwiseTable, Tile, TILE,
+};
 use crate::filter::{MeasurementFilter, TargetTrack, Track};
 use crate::formation::{EdgeBounds, Footprint, Formation};
 use crate::geometry::Vector;
 use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
-use crate::law::{combine, Law, NeighbourObservation, Observation};
+use crate::law::{combine, EdgeTerm, Law, NeighbourObservation, Observation};
 use crate::lyapunov::Lyapunov;
 use crate::metrics::{triangle_pass, Frame, Measured, Metrics, Passes};
 use crate::obstacle::{ObstacleObservation, ObstacleSite};
@@ -1395,36 +1397,67 @@ fn edge_pass<const D: usize>(
     parallel: bool,
     observer: Option<EdgeObserver<'_>>,
 ) -> (bool, Nearest) {
-    let (terms, constants, term) = (eo.terms_mut(), &pw.constants[..], pw.form.term);
+    let (constants, term) = (&pw.constants[..], pw.form.term);
     let (ends, ids) = (f.endpoints(), f.edge_bound_ids());
-    if !parallel {
-        return edge_terms(term, constants, ends, ids, positions, terms, observer);
+    let (terms, squares) = eo.terms_and_squares_mut();
+    if squares.is_empty() {
+        let at = |lo: usize, hi: usize| ByTable {
+            constants,
+            ids: &ids[lo..hi],
+        };
+        edge_pass_with(ends, positions, terms, term, parallel, observer, at)
+    } else {
+        let at = |lo: usize, hi: usize| ByStream {
+            term,
+            squares: &squares[lo..hi],
+        };
+        edge_pass_with(ends, positions, terms, term, parallel, observer, at)
     }
-    let chunk = block_len(terms.len());
+}
+
+/// [`edge_pass`] with the constants of edges `lo..hi` from `at(lo, hi)`.
+fn edge_pass_with<const D: usize, K: ConstantsAt, A: Fn(usize, usize) -> K + Sync>(
+    ends: &[[u32; 2]],
+    positions: &[Vector<D>],
+    terms: &mut [Vector<D>],
+    term: EdgeTerm,
+    parallel: bool,
+    observer: Option<EdgeObserver<'_>>,
+    at: A,
+) -> (bool, Nearest) {
+    let n = terms.len();
+    if !parallel {
+        return edge_terms(term, &at(0, n), ends, positions, terms, observer);
+    }
+    let chunk = block_len(n);
     let parts = terms
         .par_chunks_mut(chunk)
         .zip(ends.par_chunks(chunk))
-        .zip(ids.par_chunks(chunk));
+        .enumerate();
     let none = Nearest::above(f64::INFINITY);
     let join = |a: (bool, Nearest), b: (bool, Nearest)| (a.0 && b.0, a.1.nearer(b.1));
+    let range = |c: usize, len: usize| (c * chunk, c * chunk + len);
     match observer {
         None => parts
-            .map(|((out, ends), ids)| edge_terms(term, constants, ends, ids, positions, out, None))
+            .map(|(c, (out, ends))| {
+                let (lo, hi) = range(c, out.len());
+                edge_terms(term, &at(lo, hi), ends, positions, out, None)
+            })
             .reduce(|| (true, none), join),
         Some(ob) => parts
             .zip(ob.acc.par_chunks_mut(chunk))
             .zip(ob.outside.par_chunks_mut(chunk))
-            .enumerate()
-            .map(|(c, ((((out, ends), ids), acc), outside))| {
+            .map(|(((c, (out, ends)), acc), outside)| {
+                let (lo, hi) = range(c, out.len());
                 let ob = EdgeObserver {
                     acc,
                     outside,
                     t: ob.t,
                     dt: ob.dt,
-                    base: ob.base + (c * chunk) as u32,
+                    base: ob.base + lo as u32,
                     near: ob.near,
                 };
-                edge_terms(term, constants, ends, ids, positions, out, Some(ob))
+                edge_terms(term, &at(lo, hi), ends, positions, out, Some(ob))
             })
             .reduce(|| (true, none), join),
     }

@@ -7,6 +7,7 @@ mod common;
 use common::report_bits;
 use cordon_core::dynamics::saturate;
 use cordon_core::dynamics::SingleIntegrator;
+use cordon_core::edge_once::streams_bounds;
 use cordon_core::filter::MeasurementFilter;
 use cordon_core::formation::{Edge, EdgeBounds, Formation};
 use cordon_core::law::{Blf, Law, NeighbourObservation, Observation, Qlf};
@@ -347,14 +348,26 @@ fn run<L: Law<2>>(
     parallel: bool,
     every: usize,
 ) -> (Vec<u64>, Vec<u64>) {
+    run_at(f, x0, law, (edge_once, parallel), every, 50.0)
+}
+
+/// [`run`], 1 s at `rate` (Hz).
+fn run_at<L: Law<2>>(
+    f: &Formation,
+    x0: &[Vec2],
+    law: &L,
+    (edge_once, parallel): (bool, bool),
+    every: usize,
+    rate: f64,
+) -> (Vec<u64>, Vec<u64>) {
     let motion = (Vec2::new(0.0, 0.0), Vec2::new(0.2, 0.1), 1.5);
     with_exact_simulator((f, x0, law), motion, edge_once, |s| {
         s.set_parallel(parallel);
         let mut trace = Trace::default();
         let r = if every == 0 {
-            s.run_sampled(50.0, 1.0, 1, &mut NoRecorder).unwrap()
+            s.run_sampled(rate, 1.0, 1, &mut NoRecorder).unwrap()
         } else {
-            s.run_sampled(50.0, 1.0, every, &mut trace).unwrap()
+            s.run_sampled(rate, 1.0, every, &mut trace).unwrap()
         };
         let mut bits = report_bits(&r);
         bits.push(r.metrics.lyapunov_max_increase().to_bits());
@@ -434,6 +447,61 @@ fn parallel_edge_once_runs_equal_serial_per_agent_runs() {
         run(&f, &x0, &qlf, false, false, 0),
         "QLF"
     );
+}
+
+/// Edges that each carry their own bounds, more of them than the bound
+/// table is looked up past, are read as a stream of squared bounds in edge
+/// order, and the runs are the same bits as every agent's own law's,
+/// serial and parallel, both laws; a formation with few distinct bounds
+/// keeps the table. The planned memory counts the stream.
+#[test]
+fn edges_with_bounds_of_their_own_stream_them_with_the_same_runs() {
+    // A ring of 15,000 agents 1 m apart, k = 2, each edge's bounds its own.
+    let n = 15_000;
+    let radius = n as f64 / std::f64::consts::TAU;
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+    let x0: Vec<Vec2> = (0..n)
+        .map(|k| {
+            let a = std::f64::consts::TAU * k as f64 / n as f64;
+            Vec2::new(radius * a.cos(), radius * a.sin()) * rng.random_range(0.999..1.001)
+        })
+        .collect();
+    let edges = (1..=2)
+        .flat_map(|j| (0..n).map(move |a| (a, (a + j) % n)))
+        .map(|(a, b)| {
+            let r = (x0[a] - x0[b]).norm() * rng.random_range(0.95..1.05);
+            Edge {
+                a,
+                b,
+                bounds: EdgeBounds::new(r, 0.8 * r, 1.2 * r).unwrap(),
+            }
+        })
+        .collect();
+    let f = Formation::new(vec![radius; n], edges).unwrap();
+    assert_eq!(f.bound_table().len(), 2 * n);
+    assert!(streams_bounds(&f));
+    assert!(!streams_bounds(&random(300, 11, 12.0).0));
+    let blf = Blf::new(0.03, 0.05);
+    let reference = run_at(&f, &x0, &blf, (false, false), 2, 10.0);
+    assert_eq!(
+        run_at(&f, &x0, &blf, (true, false), 2, 10.0),
+        reference,
+        "BLF, serial"
+    );
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let parallel = pool.install(|| run_at(&f, &x0, &blf, (true, true), 2, 10.0));
+    assert_eq!(parallel, reference, "BLF, 2 threads");
+    let qlf = Qlf {
+        target_gain: 0.03,
+        formation_gain: 0.05,
+    };
+    assert_eq!(
+        command_bits(&f, &x0, &qlf, true),
+        command_bits(&f, &x0, &qlf, false),
+        "QLF"
+    );
+    let (f, reshape) = Reshape::new(f, &[], f64::INFINITY).unwrap();
+    plan_matches(&f, &x0, &blf, &Perfect, &reshape);
 }
 
 #[test]
