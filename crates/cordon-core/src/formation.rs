@@ -13,11 +13,7 @@ use thiserror::Error;
 ///
 /// The paper writes them `r_ij`, `underline r_ij` and `overline r_ij`; the
 /// bounds may be asymmetric about the desired distance.
-///
-/// Aligned to 32 bytes so that copying it into an observation is one store
-/// the law's loads forward from (a split copy stalls store forwarding).
 #[derive(Clone, Copy, Debug, PartialEq)]
-#[repr(C, align(32))]
 pub struct EdgeBounds {
     /// Desired distance r (m).
     pub desired: f64,
