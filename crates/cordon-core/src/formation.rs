@@ -438,6 +438,13 @@ impl Formation {
         &self.half_bound[self.offsets[k]..self.offsets[k + 1]]
     }
 
+    /// Indices into [`Self::bound_table`] of every half-edge, agent after
+    /// agent (CSR order).
+    #[inline]
+    pub fn half_edge_bound_ids(&self) -> &[u32] {
+        &self.half_bound
+    }
+
     /// The distinct edge bounds of the formation, in the order of the first
     /// edge that has each.
     #[inline]

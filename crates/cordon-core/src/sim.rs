@@ -312,6 +312,10 @@ pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentD
     parallel: bool,
     /// A pairwise law's form and edge constants (any measurements).
     pairwise: Option<PairwiseTable>,
+    /// Noisy measurements, a pairwise law and bounds that stream
+    /// ([`crate::edge_once::streams_bounds`]): per half-edge, in CSR order,
+    /// its squared bounds `(r_lo², r_hi², r²)` (m²) for the tiles; else empty.
+    half_squares: Vec<(f64, f64, f64)>,
     /// Exact measurements and a pairwise law: each edge's term once.
     edge_once: Option<EdgeOnce<D>>,
     use_edge_once: bool,
@@ -508,6 +512,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
     accumulate: bool,
     scratch: &mut [NeighbourObservation<D>],
     table: &[EdgeBounds],
+    half_squares: &[(f64, f64, f64)],
 ) {
     let offsets = formation.offsets();
     let standoffs = formation.standoffs();
@@ -592,11 +597,19 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
         }
         sensing.apply_relative(&mut t.to_target[..na], &t.st[..na], &t.wt[..na]);
         sensing.apply_relative(&mut t.x[..m], &t.s[..m], &t.w[..m]);
-        for a in 0..na {
-            let k = k0 + i + a;
-            let hb = offsets[k] - h0;
-            for (h, &b) in formation.neighbour_bound_ids(k).iter().enumerate() {
-                t.g.set(hb + h, t.x[hb + h].norm_squared(), &pw.constants[b as usize]);
+        if half_squares.is_empty() {
+            for a in 0..na {
+                let k = k0 + i + a;
+                let hb = offsets[k] - h0;
+                for (h, &b) in formation.neighbour_bound_ids(k).iter().enumerate() {
+                    t.g.set(hb + h, t.x[hb + h].norm_squared(), &pw.constants[b as usize]);
+                }
+            }
+        } else {
+            // The tile's half-edges in CSR order, their bounds a stream.
+            for (h, &sq) in half_squares[h0..h0 + m].iter().enumerate() {
+                let k = pw.form.term.constants_of_squares(sq);
+                t.g.set(h, t.x[h].norm_squared(), &k);
             }
         }
         scale_tile(pw.form.term, &mut t.g, m);
@@ -654,6 +667,15 @@ where
         } else {
             None
         };
+        let half_squares = if Self::streams_half_edges(&sys) {
+            let table = sys.formation.bound_table();
+            let ids = sys.formation.half_edge_bound_ids();
+            ids.iter()
+                .map(|&b| crate::lyapunov::squares(&table[b as usize]))
+                .collect()
+        } else {
+            Vec::new()
+        };
         Ok(Self {
             extra: initial.iter().map(|&p| sys.dynamics.at_rest(p)).collect(),
             positions: initial.to_vec(),
@@ -667,6 +689,7 @@ where
             lyapunov: sys.law.lyapunov(),
             parallel: n >= PARALLEL_MIN_AGENTS,
             pairwise,
+            half_squares,
             edge_once,
             use_edge_once: sys.formation.edges().len() >= EDGE_ONCE_MIN_EDGES,
             proximity: true,
@@ -829,6 +852,15 @@ where
     /// law's edge constants; the filter's tracks and the moving bounds'
     /// table if on. (The buffers of measured distances, allocated when a
     /// recorder asks for them, are not counted.)
+    /// Whether noisy tiles read each half-edge's squared bounds as a
+    /// stream: noisy measurements, a pairwise law, and bounds that stream
+    /// ([`crate::edge_once::streams_bounds`]).
+    fn streams_half_edges(sys: &System<'a, D, T, L, M, Y>) -> bool {
+        !sys.sensing.is_exact()
+            && sys.law.pairwise().is_some()
+            && crate::edge_once::streams_bounds(sys.formation)
+    }
+
     pub fn memory_bytes(&self) -> usize {
         use std::mem::size_of;
         self.positions.len()
@@ -845,6 +877,7 @@ where
                 .map(|s| s.len() * size_of::<ObstacleObservation<'a, D>>())
                 .sum::<usize>()
             + self.edge_once.as_ref().map_or(0, |e| e.memory_bytes())
+            + self.half_squares.len() * size_of::<(f64, f64, f64)>()
             + self.pairwise.as_ref().map_or(0, |p| p.memory_bytes())
             + self.filter.as_ref().map_or(0, |f| {
                 f.targets.len() * size_of::<TargetTrack<D>>()
@@ -885,6 +918,11 @@ where
                 }
                 + if pairwise {
                     PairwiseTable::planned_bytes(f.bound_table().len())
+                } else {
+                    0
+                }
+                + if Self::streams_half_edges(sys) {
+                    f.half_edges().len() * size_of::<(f64, f64, f64)>()
                 } else {
                     0
                 }
@@ -956,6 +994,12 @@ where
             .map_or(sys.formation.bound_table(), |r| &r.table[..]);
         let offsets = sys.formation.offsets();
         let obstacles = self.obstacles;
+        // Moving bounds update the table's constants, not the stream.
+        let half_squares = if self.reshape.is_none() {
+            &self.half_squares[..]
+        } else {
+            &[]
+        };
         let chunk =
             |c: usize,
              cmds: &mut [Vector<D>],
@@ -982,6 +1026,7 @@ where
                             accumulate,
                             scratch,
                             table,
+                            half_squares,
                         );
                     }
                 }

@@ -451,9 +451,10 @@ fn parallel_edge_once_runs_equal_serial_per_agent_runs() {
 
 /// Edges that each carry their own bounds, more of them than the bound
 /// table is looked up past, are read as a stream of squared bounds in edge
-/// order, and the runs are the same bits as every agent's own law's,
-/// serial and parallel, both laws; a formation with few distinct bounds
-/// keeps the table. The planned memory counts the stream.
+/// order (and, by noisy tiles, in half-edge order), and the runs are the
+/// same bits as every agent's own law's, serial and parallel, both laws,
+/// exact and noisy; a formation with few distinct bounds keeps the table.
+/// The planned memory counts the streams.
 #[test]
 fn edges_with_bounds_of_their_own_stream_them_with_the_same_runs() {
     // A ring of 15,000 agents 1 m apart, k = 2, each edge's bounds its own.
@@ -500,8 +501,44 @@ fn edges_with_bounds_of_their_own_stream_them_with_the_same_runs() {
         command_bits(&f, &x0, &qlf, false),
         "QLF"
     );
+    // Noisy tiles read each half-edge's squared bounds as a stream too.
+    let noise = GaussianNoise {
+        seed: 3,
+        distance: 0.05,
+        bearing: 0.01,
+        target_velocity: 0.02,
+    };
+    let target = Target::Straight {
+        position: Vec2::new(1.0, -2.0),
+        velocity: Vec2::new(0.3, 0.1),
+    };
+    let t = 0.7;
+    let state = (Vec2::new(1.0 + 0.3 * t, -2.0 + 0.1 * t), Vec2::new(0.3, 0.1));
+    let dynamics = SingleIntegrator { max_speed: 2.0 };
+    let bits = |u: &[Vec2]| {
+        u.iter()
+            .flat_map(|u| [u[0].to_bits(), u[1].to_bits()])
+            .collect::<Vec<_>>()
+    };
+    let expected: Vec<Vec2> = (0..n)
+        .map(|k| law_command(&f, &x0, &blf, &noise, k, state))
+        .collect();
+    for parallel in [false, true] {
+        let sys = System {
+            formation: &f,
+            target: &target,
+            law: &blf,
+            sensing: &noise,
+            dynamics: &dynamics,
+        };
+        let mut s = Simulator::new(sys, &x0).unwrap();
+        s.set_parallel(parallel);
+        pool.install(|| s.decide(t));
+        assert_eq!(bits(s.commands()), bits(&expected), "noisy, parallel {parallel}");
+    }
     let (f, reshape) = Reshape::new(f, &[], f64::INFINITY).unwrap();
     plan_matches(&f, &x0, &blf, &Perfect, &reshape);
+    plan_matches(&f, &x0, &blf, &noise, &reshape);
 }
 
 #[test]
