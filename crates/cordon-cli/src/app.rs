@@ -1113,6 +1113,17 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             "one core"
         }
     );
+    let _ = writeln!(
+        s,
+        "  edge bounds: {} distinct for {} edges, {}",
+        sc.formation.bound_table().len(),
+        sc.formation.edges().len(),
+        if st.bounds_stream {
+            "each edge's read as a stream (too many for a table in cache)"
+        } else {
+            "looked up in a table"
+        }
+    );
     let inside = sc
         .formation
         .edges()

@@ -5,7 +5,7 @@ use cordon_core::dynamics::SingleIntegrator;
 use cordon_core::formation::Footprint;
 use cordon_core::law::Law;
 use cordon_core::sensing::{MeasurementModel, Perfect};
-use cordon_core::sim::{run_continuous, Recorder, Report, SimError, Simulator, System, Timing};
+use cordon_core::sim::{run_continuous, Plan, Recorder, Report, SimError, Simulator, System, Timing};
 use cordon_core::target::TargetMotion;
 
 use crate::scenario::{LawKind, Scenario};
@@ -165,11 +165,14 @@ pub struct Stepping {
     pub edge_once: bool,
     /// Whether the agents are split over the cores.
     pub parallel: bool,
+    /// Whether the decides read the edges' bounds as a stream
+    /// (`cordon_core::sim::Plan::bounds_stream`).
+    pub bounds_stream: bool,
 }
 
 /// How the run of `scenario` steps (see [`Stepping`]).
 pub fn stepping(scenario: &Scenario) -> Stepping {
-    fn sim<L: Law<2>, M: MeasurementModel<2>>(sc: &Scenario, law: &L, sensing: &M) -> (Footprint, bool)
+    fn sim<L: Law<2>, M: MeasurementModel<2>>(sc: &Scenario, law: &L, sensing: &M) -> Plan
     where
         M::Stream: Send,
     {
@@ -183,25 +186,26 @@ pub fn stepping(scenario: &Scenario) -> Stepping {
             sensing,
             dynamics: &dynamics,
         };
-        let p = Simulator::plan(
+        Simulator::plan(
             &sys,
             sc.filter.is_some(),
             sc.obstacles.len(),
             sc.reshape.is_some(),
-        );
-        (p.footprint, p.edge_once)
+        )
     }
     let law = scenario.extended(scenario.blf());
-    let (state, edge_once) = match &scenario.noise {
+    let plan = match &scenario.noise {
         Some(n) => sim(scenario, &law, n),
         None => sim(scenario, &law, &Perfect),
     };
     let footprint = scenario.formation.footprint()
         + cordon_core::metrics::Metrics::planned_footprint(&scenario.formation)
-        + state;
+        + plan.footprint;
+    let sampled = matches!(scenario.timing, Timing::Sampled { .. });
     Stepping {
         footprint,
-        edge_once: edge_once && matches!(scenario.timing, Timing::Sampled { .. }),
+        edge_once: plan.edge_once && sampled,
+        bounds_stream: plan.bounds_stream && sampled,
         parallel: scenario.formation.len() >= cordon_core::sim::PARALLEL_MIN_AGENTS
             && matches!(scenario.timing, Timing::Sampled { .. }),
     }

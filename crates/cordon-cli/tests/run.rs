@@ -413,6 +413,53 @@ fn check_reports_memory_per_agent_and_per_edge_adding_up_to_the_total() {
     }
 }
 
+/// `cordon check` says how the decides read the edges' bounds: through a
+/// table when few edges differ (a generated ring), as a stream when every
+/// edge of a large formation has bounds of its own, exact or noisy.
+#[test]
+fn check_says_whether_the_bounds_stream() {
+    let out = run_ok(&["check", "ring-large"]);
+    assert!(
+        out.contains("edge bounds: 2 distinct for 20000 edges, looked up in a table"),
+        "{out}"
+    );
+    let dir = scratch("bounds-stream");
+    std::fs::create_dir_all(&dir).unwrap();
+    // A ring of 30,000 agents 1 m apart whose edges' desired distances
+    // differ edge to edge.
+    let n = 30_000;
+    let radius = n as f64 / std::f64::consts::TAU;
+    let mut agents = String::from("id,x,y,standoff\n");
+    let mut edges = String::from("a,b,desired,lower,upper\n");
+    for k in 0..n {
+        let a = std::f64::consts::TAU * k as f64 / n as f64;
+        agents.push_str(&format!(
+            "A{k},{},{},{radius}\n",
+            radius * a.cos(),
+            radius * a.sin()
+        ));
+        let r = 1.0 + 1e-6 * k as f64;
+        edges.push_str(&format!("A{k},A{},{r},{},{}\n", (k + 1) % n, 0.8 * r, 1.2 * r));
+    }
+    std::fs::write(dir.join("agents.csv"), agents).unwrap();
+    std::fs::write(dir.join("edges.csv"), edges).unwrap();
+    let head =
+        "agents_file = \"agents.csv\"\nedges_file = \"edges.csv\"\nname = \"own-bounds\"\nduration = 1.0\n\
+                [control]\ntarget_gain = 1e-9\nformation_gain = 0.01\nmax_speed = 1.0\nrate = 100.0\n\
+                [target]\nmotion = \"stationary\"\nposition = [0.0, 0.0]\n";
+    for (name, extra) in [("exact", ""), ("noisy", "[noise]\nseed = 1\ndistance = 0.01\n")] {
+        let f = dir.join(format!("{name}.toml"));
+        std::fs::write(&f, format!("{head}{extra}")).unwrap();
+        let out = run_ok(&["check", f.to_str().unwrap()]);
+        assert!(
+            out.contains(&format!(
+                "edge bounds: {n} distinct for {n} edges, each edge's read as a stream"
+            )),
+            "{name}: {out}"
+        );
+    }
+}
+
 #[test]
 fn continuous_mode_runs_and_reports_solver_steps() {
     let dir = scratch("continuous");

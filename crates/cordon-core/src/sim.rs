@@ -287,6 +287,10 @@ pub struct Plan {
     pub footprint: Footprint,
     /// Its [`Simulator::edge_once`].
     pub edge_once: bool,
+    /// Whether its decides read the edges' bounds as a stream in edge or
+    /// half-edge order ([`crate::edge_once::streams_bounds`]) rather than
+    /// through the bound table.
+    pub bounds_stream: bool,
 }
 
 /// The mutable state of a run.
@@ -939,9 +943,13 @@ where
             other: chunks * max_degree * size_of::<NeighbourObservation<D>>()
                 + chunks * obstacles * size_of::<ObstacleObservation<'a, D>>(),
         };
+        let edge_once = edge_once && e >= EDGE_ONCE_MIN_EDGES && !filter && obstacles == 0 && !reshape;
+        let tiles = !sys.sensing.is_exact() && !filter && obstacles == 0 && !reshape;
         Plan {
             footprint,
-            edge_once: edge_once && e >= EDGE_ONCE_MIN_EDGES && !filter && obstacles == 0 && !reshape,
+            edge_once,
+            bounds_stream: (edge_once && crate::edge_once::streams_bounds(f))
+                || (tiles && Self::streams_half_edges(sys)),
         }
     }
 
