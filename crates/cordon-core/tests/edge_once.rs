@@ -140,6 +140,65 @@ fn law_command<L: Law<2>, M: MeasurementModel<2>>(
     saturate(law.command(&obs), 2.0)
 }
 
+/// The instant (s) the one-decide tests decide at, the target they
+/// track, and its position and velocity then (m, m/s).
+const DECIDE_AT: f64 = 0.7;
+
+fn decide_target() -> (Target<2>, (Vec2, Vec2)) {
+    let target = Target::Straight {
+        position: Vec2::new(1.0, -2.0),
+        velocity: Vec2::new(0.3, 0.1),
+    };
+    let state = (
+        Vec2::new(1.0 + 0.3 * DECIDE_AT, -2.0 + 0.1 * DECIDE_AT),
+        Vec2::new(0.3, 0.1),
+    );
+    (target, state)
+}
+
+fn bits(u: &[Vec2]) -> Vec<u64> {
+    u.iter().flat_map(|u| [u[0].to_bits(), u[1].to_bits()]).collect()
+}
+
+/// A fresh simulator's commands after one decide at [`DECIDE_AT`], serial
+/// or split over the current pool's threads, as bits.
+fn decided_bits<L: Law<2>, M: MeasurementModel<2>>(
+    (f, x0): (&Formation, &[Vec2]),
+    law: &L,
+    sensing: &M,
+    parallel: bool,
+) -> Vec<u64>
+where
+    M::Stream: Send,
+{
+    let (target, _) = decide_target();
+    let dynamics = SingleIntegrator { max_speed: 2.0 };
+    let sys = System {
+        formation: f,
+        target: &target,
+        law,
+        sensing,
+        dynamics: &dynamics,
+    };
+    let mut s = Simulator::new(sys, x0).unwrap();
+    s.set_parallel(parallel);
+    s.decide(DECIDE_AT);
+    bits(s.commands())
+}
+
+/// Every agent's own law's command at [`DECIDE_AT`], as bits.
+fn law_bits<L: Law<2>, M: MeasurementModel<2>>(
+    (f, x0): (&Formation, &[Vec2]),
+    law: &L,
+    sensing: &M,
+) -> Vec<u64> {
+    let (_, state) = decide_target();
+    let u: Vec<Vec2> = (0..f.len())
+        .map(|k| law_command(f, x0, law, sensing, k, state))
+        .collect();
+    bits(&u)
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(32))]
 
@@ -150,29 +209,19 @@ proptest! {
         n in 2usize..300, seed in any::<u64>(), side in 1.0f64..30.0
     ) {
         let (f, x0) = random(n, seed, side);
-        let target = Target::Straight {
-            position: Vec2::new(1.0, -2.0),
-            velocity: Vec2::new(0.3, 0.1),
-        };
-        let t = 0.7;
-        let state = (Vec2::new(1.0 + 0.3 * t, -2.0 + 0.1 * t), Vec2::new(0.3, 0.1));
+        let (target, _) = decide_target();
         let dynamics = SingleIntegrator { max_speed: 2.0 };
         let blf = Blf::new(0.03, 0.05);
         let noise = GaussianNoise { seed, distance: 0.05, bearing: 0.01, target_velocity: 0.02 };
-        let bits = |u: &[Vec2]| u.iter().flat_map(|u| [u[0].to_bits(), u[1].to_bits()]).collect::<Vec<_>>();
-        let exact: Vec<Vec2> = (0..n).map(|k| law_command(&f, &x0, &blf, &Perfect, k, state)).collect();
-        let noisy: Vec<Vec2> = (0..n).map(|k| law_command(&f, &x0, &blf, &noise, k, state)).collect();
+        let exact = law_bits((&f, &x0), &blf, &Perfect);
         for edge_once in [true, false] {
             let sys = System { formation: &f, target: &target, law: &blf, sensing: &Perfect, dynamics: &dynamics };
             let mut s = Simulator::new(sys, &x0).unwrap();
             s.set_edge_once(edge_once);
-            s.decide(t);
-            prop_assert_eq!(bits(s.commands()), bits(&exact), "exact, edge-once {}", edge_once);
+            s.decide(DECIDE_AT);
+            prop_assert_eq!(bits(s.commands()), exact.clone(), "exact, edge-once {}", edge_once);
         }
-        let sys = System { formation: &f, target: &target, law: &blf, sensing: &noise, dynamics: &dynamics };
-        let mut s = Simulator::new(sys, &x0).unwrap();
-        s.decide(t);
-        prop_assert_eq!(bits(s.commands()), bits(&noisy), "noisy");
+        prop_assert_eq!(decided_bits((&f, &x0), &blf, &noise, false), law_bits((&f, &x0), &blf, &noise), "noisy");
     }
 }
 
@@ -214,26 +263,12 @@ proptest! {
         let (f, x0) = with_hub(n, seed, side, hub);
         let (distance, bearing, velocity) = [(0.05, 0.0, 0.0), (0.0, 0.02, 0.0), (0.0, 0.0, 0.1), (0.05, 0.02, 0.1)][kind];
         let noise = GaussianNoise { seed, distance, bearing, target_velocity: velocity };
-        let target = Target::Straight { position: Vec2::new(1.0, -2.0), velocity: Vec2::new(0.3, 0.1) };
-        let t = 0.7;
-        let state = (Vec2::new(1.0 + 0.3 * t, -2.0 + 0.1 * t), Vec2::new(0.3, 0.1));
-        let dynamics = SingleIntegrator { max_speed: 2.0 };
-        let bits = |u: &[Vec2]| u.iter().flat_map(|u| [u[0].to_bits(), u[1].to_bits()]).collect::<Vec<_>>();
         let blf = Blf { target_gain: 0.03, formation_gain: 0.05, clamp: 1e-3 };
         let qlf = Qlf { target_gain: 0.03, formation_gain: 0.05 };
-        let expected_blf: Vec<Vec2> = (0..n).map(|k| law_command(&f, &x0, &blf, &noise, k, state)).collect();
-        let expected_qlf: Vec<Vec2> = (0..n).map(|k| law_command(&f, &x0, &qlf, &noise, k, state)).collect();
+        let (expected_blf, expected_qlf) = (law_bits((&f, &x0), &blf, &noise), law_bits((&f, &x0), &qlf, &noise));
         for parallel in [false, true] {
-            let sys = System { formation: &f, target: &target, law: &blf, sensing: &noise, dynamics: &dynamics };
-            let mut s = Simulator::new(sys, &x0).unwrap();
-            s.set_parallel(parallel);
-            s.decide(t);
-            prop_assert_eq!(bits(s.commands()), bits(&expected_blf), "BLF, parallel {}", parallel);
-            let sys = System { formation: &f, target: &target, law: &qlf, sensing: &noise, dynamics: &dynamics };
-            let mut s = Simulator::new(sys, &x0).unwrap();
-            s.set_parallel(parallel);
-            s.decide(t);
-            prop_assert_eq!(bits(s.commands()), bits(&expected_qlf), "QLF, parallel {}", parallel);
+            prop_assert_eq!(decided_bits((&f, &x0), &blf, &noise, parallel), expected_blf.clone(), "BLF, parallel {}", parallel);
+            prop_assert_eq!(decided_bits((&f, &x0), &qlf, &noise, parallel), expected_qlf.clone(), "QLF, parallel {}", parallel);
         }
     }
 }
@@ -508,33 +543,10 @@ fn edges_with_bounds_of_their_own_stream_them_with_the_same_runs() {
         bearing: 0.01,
         target_velocity: 0.02,
     };
-    let target = Target::Straight {
-        position: Vec2::new(1.0, -2.0),
-        velocity: Vec2::new(0.3, 0.1),
-    };
-    let t = 0.7;
-    let state = (Vec2::new(1.0 + 0.3 * t, -2.0 + 0.1 * t), Vec2::new(0.3, 0.1));
-    let dynamics = SingleIntegrator { max_speed: 2.0 };
-    let bits = |u: &[Vec2]| {
-        u.iter()
-            .flat_map(|u| [u[0].to_bits(), u[1].to_bits()])
-            .collect::<Vec<_>>()
-    };
-    let expected: Vec<Vec2> = (0..n)
-        .map(|k| law_command(&f, &x0, &blf, &noise, k, state))
-        .collect();
+    let expected = law_bits((&f, &x0), &blf, &noise);
     for parallel in [false, true] {
-        let sys = System {
-            formation: &f,
-            target: &target,
-            law: &blf,
-            sensing: &noise,
-            dynamics: &dynamics,
-        };
-        let mut s = Simulator::new(sys, &x0).unwrap();
-        s.set_parallel(parallel);
-        pool.install(|| s.decide(t));
-        assert_eq!(bits(s.commands()), bits(&expected), "noisy, parallel {parallel}");
+        let got = pool.install(|| decided_bits((&f, &x0), &blf, &noise, parallel));
+        assert_eq!(got, expected, "noisy, parallel {parallel}");
     }
     let (f, reshape) = Reshape::new(f, &[], f64::INFINITY).unwrap();
     plan_matches(&f, &x0, &blf, &Perfect, &reshape);
