@@ -77,6 +77,13 @@ pub mod scenario;
 pub mod show;
 pub mod staging;
 pub mod sweep;
+pub mod tune;
+pub mod vehicle;
+#[cfg(all(feature = "zenoh", feature = "mavlink"))]
+pub mod world_bus;
+#[cfg(feature = "zenoh")]
+pub mod zbus;
+
 #[cfg(test)]
 #[path = "../tests/common/scratch.rs"]
 pub(crate) mod test_scratch;
@@ -104,9 +111,3 @@ mod test_scratch_tests {
         std::fs::remove_dir_all(*path).unwrap();
     }
 }
-pub mod tune;
-pub mod vehicle;
-#[cfg(all(feature = "zenoh", feature = "mavlink"))]
-pub mod world_bus;
-#[cfg(feature = "zenoh")]
-pub mod zbus;

@@ -206,7 +206,6 @@ pub fn stepping(scenario: &Scenario) -> Stepping {
         footprint,
         edge_once: plan.edge_once && sampled,
         bounds_stream: plan.bounds_stream && sampled,
-        parallel: scenario.formation.len() >= cordon_core::sim::PARALLEL_MIN_AGENTS
-            && matches!(scenario.timing, Timing::Sampled { .. }),
+        parallel: scenario.formation.len() >= cordon_core::sim::PARALLEL_MIN_AGENTS && sampled,
     }
 }

@@ -44,6 +44,16 @@ pub fn streams_bounds(formation: &Formation) -> bool {
         && entries * STREAM_EDGES_PER_ENTRY > formation.edges().len()
 }
 
+/// The squared bounds `(r_lo², r_hi², r²)` (m²) of `formation`'s
+/// bound-table entries `ids`, in their order: the stream
+/// [`streams_bounds`] speaks of.
+pub(crate) fn bound_squares(formation: &Formation, ids: &[u32]) -> Vec<(f64, f64, f64)> {
+    let table = formation.bound_table();
+    ids.iter()
+        .map(|&id| crate::lyapunov::squares(&table[id as usize]))
+        .collect()
+}
+
 /// Edges per vector block of the edge pass.
 pub const LANES: usize = 8;
 // The vector code uses `wide::f64x8`; tiles hold whole lanes.
@@ -115,13 +125,8 @@ impl<const D: usize> EdgeOnce<D> {
                 })
             })
             .collect();
-        let squares = if Self::streams(formation) {
-            let table = formation.bound_table();
-            formation
-                .edge_bound_ids()
-                .iter()
-                .map(|&id| crate::lyapunov::squares(&table[id as usize]))
-                .collect()
+        let squares = if streams_bounds(formation) {
+            bound_squares(formation, formation.edge_bound_ids())
         } else {
             Vec::new()
         };
@@ -137,10 +142,6 @@ impl<const D: usize> EdgeOnce<D> {
         formation.edges().len() < SIGN as usize
     }
 
-    fn streams(formation: &Formation) -> bool {
-        streams_bounds(formation)
-    }
-
     /// Bytes this state holds.
     pub(crate) fn memory_bytes(&self) -> usize {
         Self::bytes(self.half.len(), self.terms.len(), self.squares.len())
@@ -152,12 +153,14 @@ impl<const D: usize> EdgeOnce<D> {
         Self::bytes(
             formation.half_edges().len(),
             e,
-            if Self::streams(formation) { e } else { 0 },
+            if streams_bounds(formation) { e } else { 0 },
         )
     }
 
     fn bytes(half: usize, edges: usize, streamed: usize) -> usize {
-        half * 4 + edges * std::mem::size_of::<Vector<D>>() + streamed * 24
+        half * 4
+            + edges * std::mem::size_of::<Vector<D>>()
+            + streamed * std::mem::size_of::<(f64, f64, f64)>()
     }
 
     /// The terms, for the edge pass to fill, and the per-edge squared

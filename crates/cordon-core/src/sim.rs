@@ -52,7 +52,8 @@ use thiserror::Error;
 
 use crate::dynamics::{AgentDynamics, SingleIntegrator};
 use crate::edge_once::{
-    edge_terms, scale_tile, ByStream, ByTable, ConstantsAt, EdgeObserver, EdgeOnce, PairwiseTable, Tile, TILE,
+    bound_squares, edge_terms, scale_tile, ByStream, ByTable, ConstantsAt, EdgeObserver, EdgeOnce,
+    PairwiseTable, Tile, TILE,
 };
 use crate::filter::{MeasurementFilter, TargetTrack, Track};
 use crate::formation::{EdgeBounds, Footprint, Formation};
@@ -672,11 +673,7 @@ where
             None
         };
         let half_squares = if Self::streams_half_edges(&sys) {
-            let table = sys.formation.bound_table();
-            let ids = sys.formation.half_edge_bound_ids();
-            ids.iter()
-                .map(|&b| crate::lyapunov::squares(&table[b as usize]))
-                .collect()
+            bound_squares(sys.formation, sys.formation.half_edge_bound_ids())
         } else {
             Vec::new()
         };
@@ -849,13 +846,6 @@ where
         &self.positions
     }
 
-    /// Bytes of memory this run's state holds, beyond the formation and the
-    /// metrics: per agent its position, command, extra dynamics state,
-    /// random stream, target distance and chatter; per edge its distance;
-    /// the scratch lists; the edge-once terms and half-edge indices; the
-    /// law's edge constants; the filter's tracks and the moving bounds'
-    /// table if on. (The buffers of measured distances, allocated when a
-    /// recorder asks for them, are not counted.)
     /// Whether noisy tiles read each half-edge's squared bounds as a
     /// stream: noisy measurements, a pairwise law, and bounds that stream
     /// ([`crate::edge_once::streams_bounds`]).
@@ -865,6 +855,14 @@ where
             && crate::edge_once::streams_bounds(sys.formation)
     }
 
+    /// Bytes of memory this run's state holds, beyond the formation and the
+    /// metrics: per agent its position, command, extra dynamics state,
+    /// random stream, target distance and chatter; per edge its distance;
+    /// the scratch lists; the edge-once terms and half-edge indices; the
+    /// streamed squared bounds (per edge or per half-edge) if any; the
+    /// law's edge constants; the filter's tracks and the moving bounds'
+    /// table if on. (The buffers of measured distances, allocated when a
+    /// recorder asks for them, are not counted.)
     pub fn memory_bytes(&self) -> usize {
         use std::mem::size_of;
         self.positions.len()
