@@ -568,7 +568,7 @@ pub(crate) fn edge_table(sc: &Scenario, report: &Report<2>) -> String {
     let edges = sc.formation.edges();
     let show = edges.len().min(12);
     for (i, (e, st)) in edges.iter().zip(report.metrics.edges()).enumerate().take(show) {
-        let [a, b] = sc.edge_ids(e);
+        let [a, b] = sc.edge_ids(&e);
         // With formation changes: the bounds at the start, then at the end.
         let bounds = match &sc.reshape {
             Some(r) => {
@@ -706,7 +706,7 @@ pub fn compare_table(runs: &[(&Scenario, &Report<2>)]) -> String {
         },
     );
     for (i, e) in sc0.formation.edges().iter().enumerate().take(PLOT_TABLE_EDGES) {
-        let [a, b] = sc0.edge_ids(e);
+        let [a, b] = sc0.edge_ids(&e);
         row(
             &mut s,
             &format!(
@@ -715,7 +715,7 @@ pub fn compare_table(runs: &[(&Scenario, &Report<2>)]) -> String {
                 num(e.bounds.upper)
             ),
             &|_, r| {
-                let st = &r.metrics.edges()[i];
+                let st = r.metrics.edge(i);
                 let mark = if st.violated { " (violated)" } else { "" };
                 format!("{:.4} / {:.4}{mark}", st.min, st.max)
             },
@@ -902,7 +902,7 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
                     .edges
                     .iter()
                     .take(6)
-                    .map(|&e| sc.edge_ids(&sc.formation.edges()[e]).join("-"))
+                    .map(|&e| sc.edge_ids(&sc.formation.edge(e)).join("-"))
                     .collect();
                 let more = c.edges.len().saturating_sub(6);
                 format!(
@@ -1008,7 +1008,7 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
         let _ = writeln!(s, "    ... {} more agents", n - 12);
     }
     for e in sc.formation.edges().iter().take(12) {
-        let [a, b] = sc.edge_ids(e);
+        let [a, b] = sc.edge_ids(&e);
         let d = (sc.initial[e.a] - sc.initial[e.b]).norm();
         let _ = writeln!(
             s,

@@ -709,7 +709,7 @@ pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
         .zip(m.edges())
         .enumerate()
         .map(|(i, (e, s))| EdgeSummary {
-            between: scenario.edge_ids(e),
+            between: scenario.edge_ids(&e),
             desired: e.bounds.desired,
             lower: e.bounds.lower,
             upper: e.bounds.upper,
@@ -782,7 +782,7 @@ pub fn summary_json(scenario: &Scenario, report: &Report<2>) -> String {
                 edges: (!c.edges.is_empty()).then(|| {
                     c.edges
                         .iter()
-                        .map(|&e| scenario.edge_ids(&scenario.formation.edges()[e]))
+                        .map(|&e| scenario.edge_ids(&scenario.formation.edge(e)))
                         .collect()
                 }),
                 desired: c.desired,

@@ -403,7 +403,7 @@ pub fn draw_distances<DB: DrawingBackend>(area: &Area<DB>, i: usize, runs: &[Run
     )?;
     for (i, e) in edges.iter().enumerate() {
         let c = colour(i);
-        let [a, b] = sc.edge_ids(e);
+        let [a, b] = sc.edge_ids(&e);
         if tr
             .points
             .iter()
@@ -454,7 +454,7 @@ pub fn draw_distances<DB: DrawingBackend>(area: &Area<DB>, i: usize, runs: &[Run
 fn bounds_at(sc: &Scenario, i: usize, t: f64) -> cordon_core::formation::EdgeBounds {
     match &sc.reshape {
         Some(r) => r.entry_at(sc.formation.edge_bound_ids()[i] as usize, t),
-        None => sc.formation.edges()[i].bounds,
+        None => sc.formation.edge(i).bounds,
     }
 }
 
@@ -1446,7 +1446,7 @@ fn draw_moving<DB: DrawingBackend>(
     // few rows (a frame holds the rectangle that changed).
     let top = pyr.start + 34;
     for (row, &(i, d, c)) in listed.iter().take(rows).enumerate() {
-        let e = &sc.formation.edges()[i];
+        let e = &sc.formation.edge(i);
         let [a, b] = sc.edge_ids(e);
         let bounds = bounds_at(sc, i, p.t);
         let text = format!(

@@ -399,7 +399,7 @@ fn run_one(
         .enumerate()
         .min_by(|a, b| a.1.min_margin.total_cmp(&b.1.min_margin))
     {
-        row.closest_edge = sc.edge_ids(&sc.formation.edges()[k]).join("-");
+        row.closest_edge = sc.edge_ids(&sc.formation.edge(k)).join("-");
         row.min_margin_edge = Some(k);
     }
     row.wall_seconds = report.wall_seconds;

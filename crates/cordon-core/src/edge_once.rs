@@ -59,7 +59,7 @@ pub const LANES: usize = 8;
 // The vector code uses `wide::f64x8`; tiles hold whole lanes.
 const _: () = assert!(LANES == 8 && TILE % LANES == 0);
 /// Marks a half-edge whose owner is the edge's `b` end.
-const SIGN: u32 = 1 << 31;
+use crate::formation::AT_B as SIGN;
 /// Bound tables larger than this (B) are read as a per-edge stream when
 /// they also have more than one entry per [`STREAM_EDGES_PER_ENTRY`] edges.
 pub const STREAM_TABLE_BYTES: usize = 1 << 20;
@@ -97,12 +97,11 @@ impl PairwiseTable {
     }
 }
 
-/// The edge-once state of one run: the edge terms and the signed half-edge
-/// indices (the law and its constants come from a [`PairwiseTable`]).
+/// The edge-once state of one run: the edge terms (the agent pass sums
+/// them through the formation's signed half-edge indices; the law and its
+/// constants come from a [`PairwiseTable`]).
 #[derive(Clone, Debug)]
 pub(crate) struct EdgeOnce<const D: usize> {
-    /// Per half-edge, in CSR order: the edge index, `| SIGN` at the `b` end.
-    half: Vec<u32>,
     /// Per edge: `φ(x_a - x_b)`.
     terms: Vec<Vector<D>>,
     /// Per edge, when the bounds stream: `(r_lo², r_hi², r²)` (m²); else empty.
@@ -113,26 +112,16 @@ impl<const D: usize> EdgeOnce<D> {
     /// The state for `formation`; `None` if the formation has more edges
     /// than a signed index can address.
     pub(crate) fn new(formation: &Formation) -> Option<Self> {
-        let edges = formation.endpoints();
         if !Self::fits(formation) {
             return None;
         }
-        let half = (0..formation.len())
-            .flat_map(|k| {
-                formation.neighbours(k).iter().map(move |h| {
-                    let at_b = edges[h.edge as usize][1] as usize == k;
-                    h.edge | if at_b { SIGN } else { 0 }
-                })
-            })
-            .collect();
         let squares = if streams_bounds(formation) {
             bound_squares(formation, formation.edge_bound_ids())
         } else {
             Vec::new()
         };
         Some(Self {
-            half,
-            terms: vec![Vector::zeros(); edges.len()],
+            terms: vec![Vector::zeros(); formation.edges().len()],
             squares,
         })
     }
@@ -144,23 +133,17 @@ impl<const D: usize> EdgeOnce<D> {
 
     /// Bytes this state holds.
     pub(crate) fn memory_bytes(&self) -> usize {
-        Self::bytes(self.half.len(), self.terms.len(), self.squares.len())
+        Self::bytes(self.terms.len(), self.squares.len())
     }
 
     /// Bytes the state of `formation` holds, without building it.
     pub(crate) fn planned_bytes(formation: &Formation) -> usize {
         let e = formation.edges().len();
-        Self::bytes(
-            formation.half_edges().len(),
-            e,
-            if streams_bounds(formation) { e } else { 0 },
-        )
+        Self::bytes(e, if streams_bounds(formation) { e } else { 0 })
     }
 
-    fn bytes(half: usize, edges: usize, streamed: usize) -> usize {
-        half * 4
-            + edges * std::mem::size_of::<Vector<D>>()
-            + streamed * std::mem::size_of::<(f64, f64, f64)>()
+    fn bytes(edges: usize, streamed: usize) -> usize {
+        edges * std::mem::size_of::<Vector<D>>() + streamed * std::mem::size_of::<(f64, f64, f64)>()
     }
 
     /// The terms, for the edge pass to fill, and the per-edge squared
@@ -183,7 +166,7 @@ impl<const D: usize> EdgeOnce<D> {
     ) -> Vector<D> {
         let offsets = formation.offsets();
         let mut f = Vector::<D>::zeros();
-        for &h in &self.half[offsets[k]..offsets[k + 1]] {
+        for &h in &formation.signed_half_edges()[offsets[k]..offsets[k + 1]] {
             let t = self.terms[(h & !SIGN) as usize];
             if h & SIGN == 0 {
                 f += t;

@@ -3,9 +3,11 @@
 //!
 //! A [`Formation`] is immutable once built and validated. Each agent's
 //! neighbours are stored as a compressed adjacency list (CSR): the half-edges
-//! of agent `k` are `half_edges()[offsets[k]..offsets[k + 1]]`, so visiting
-//! every agent's neighbourhood costs O(N + E).
+//! of agent `k` are entries `offsets[k]..offsets[k + 1]` of the half-edge
+//! arrays (`neighbours(k)`), so visiting every agent's neighbourhood costs
+//! O(N + E).
 
+use std::sync::Arc;
 use thiserror::Error;
 
 /// Desired distance and bounds of one edge (all in m), with
@@ -113,6 +115,152 @@ pub struct HalfEdge {
     pub edge: u32,
 }
 
+/// The edges of a [`Formation`] in the order given, as [`Formation::edges`]
+/// returns them: each [`Edge`] is rebuilt on the way out from the edge's
+/// ends (`u32`) and its entry in the table of distinct bounds, so the
+/// formation holds 12 B per edge for them instead of 40.
+#[derive(Clone, Copy, Debug)]
+pub struct Edges<'a> {
+    endpoints: &'a [[u32; 2]],
+    ids: &'a [u32],
+    table: &'a [EdgeBounds],
+}
+
+impl<'a> Edges<'a> {
+    /// Number of edges E.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.endpoints.len()
+    }
+
+    /// Whether there are no edges.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.endpoints.is_empty()
+    }
+
+    /// Edge `e`, or `None` past the last.
+    #[inline]
+    pub fn get(&self, e: usize) -> Option<Edge> {
+        let [a, b] = *self.endpoints.get(e)?;
+        Some(Edge {
+            a: a as usize,
+            b: b as usize,
+            bounds: self.table[self.ids[e] as usize],
+        })
+    }
+
+    /// Edge `e`; panics past the last.
+    #[inline]
+    pub fn at(&self, e: usize) -> Edge {
+        self.get(e)
+            .unwrap_or_else(|| panic!("edge {e} out of range: the formation has {} edges", self.len()))
+    }
+
+    /// The edges one after another.
+    #[inline]
+    pub fn iter(&self) -> EdgeIter<'a> {
+        EdgeIter {
+            endpoints: self.endpoints.iter(),
+            ids: self.ids.iter(),
+            table: self.table,
+        }
+    }
+}
+
+impl<'a> IntoIterator for Edges<'a> {
+    type Item = Edge;
+    type IntoIter = EdgeIter<'a>;
+    fn into_iter(self) -> EdgeIter<'a> {
+        self.iter()
+    }
+}
+
+/// Iterator over [`Edges`], in edge order.
+#[derive(Clone, Debug)]
+pub struct EdgeIter<'a> {
+    endpoints: std::slice::Iter<'a, [u32; 2]>,
+    ids: std::slice::Iter<'a, u32>,
+    table: &'a [EdgeBounds],
+}
+
+impl EdgeIter<'_> {
+    #[inline]
+    fn edge(&self, [a, b]: [u32; 2], id: u32) -> Edge {
+        Edge {
+            a: a as usize,
+            b: b as usize,
+            bounds: self.table[id as usize],
+        }
+    }
+}
+
+impl Iterator for EdgeIter<'_> {
+    type Item = Edge;
+    #[inline]
+    fn next(&mut self) -> Option<Edge> {
+        let ends = *self.endpoints.next()?;
+        let id = *self.ids.next()?;
+        Some(self.edge(ends, id))
+    }
+    #[inline]
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        self.endpoints.size_hint()
+    }
+}
+
+impl ExactSizeIterator for EdgeIter<'_> {}
+
+impl DoubleEndedIterator for EdgeIter<'_> {
+    #[inline]
+    fn next_back(&mut self) -> Option<Edge> {
+        let ends = *self.endpoints.next_back()?;
+        let id = *self.ids.next_back()?;
+        Some(self.edge(ends, id))
+    }
+}
+
+/// The bit of a signed half-edge index ([`Formation::signed_half_edges`])
+/// that says its owner is the edge's `b` end; the other 31 bits are the
+/// edge's index.
+pub const AT_B: u32 = 1 << 31;
+
+/// Half-edges in CSR order, as [`Formation::neighbours`] and
+/// [`Formation::half_edges`] return them: each [`HalfEdge`] is rebuilt on
+/// the way out from the neighbour and edge arrays the step loop reads.
+#[derive(Clone, Debug)]
+pub struct HalfEdges<'a> {
+    neighbour: std::slice::Iter<'a, u32>,
+    edge: std::slice::Iter<'a, u32>,
+}
+
+impl Iterator for HalfEdges<'_> {
+    type Item = HalfEdge;
+    #[inline]
+    fn next(&mut self) -> Option<HalfEdge> {
+        Some(HalfEdge {
+            neighbour: *self.neighbour.next()?,
+            edge: *self.edge.next()? & !AT_B,
+        })
+    }
+    #[inline]
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        self.neighbour.size_hint()
+    }
+}
+
+impl ExactSizeIterator for HalfEdges<'_> {}
+
+impl DoubleEndedIterator for HalfEdges<'_> {
+    #[inline]
+    fn next_back(&mut self) -> Option<HalfEdge> {
+        Some(HalfEdge {
+            neighbour: *self.neighbour.next_back()?,
+            edge: *self.edge.next_back()? & !AT_B,
+        })
+    }
+}
+
 /// Why a formation is invalid. Indices refer to the order agents and edges
 /// were given in.
 #[derive(Clone, Debug, Error, PartialEq)]
@@ -154,8 +302,10 @@ pub enum FormationError {
         /// Edge index of the first occurrence.
         first: usize,
     },
-    /// More agents or edges than the `u32` indices of the adjacency list hold.
-    #[error("too many agents or edges (at most {} each)", u32::MAX)]
+    /// More agents or edges than the `u32` indices of the adjacency list
+    /// hold (edges take 31 bits: the top bit of a half-edge's edge index
+    /// says which end owns it).
+    #[error("too many agents or edges (at most {} agents and {} edges)", u32::MAX, AT_B - 1)]
     TooLarge,
     /// The graph is so dense that its triangles would not fit in memory.
     #[error("the graph has more than {limit} triangles; it is too dense to check the cyclic order")]
@@ -172,17 +322,20 @@ pub const MAX_TRIANGLES: usize = 100_000_000;
 #[derive(Clone, Debug)]
 pub struct Formation {
     standoff: Vec<f64>,
-    edges: Vec<Edge>,
     offsets: Vec<usize>,
-    half_edges: Vec<HalfEdge>,
-    /// Neighbour index of each half-edge (the hot loop's copy of `half_edges`).
+    /// Neighbour index of each half-edge, agent after agent (CSR order).
     half_neighbour: Vec<u32>,
+    /// Edge index of each half-edge, aligned with `half_neighbour`, with
+    /// [`AT_B`] set when the owner is the edge's `b` end.
+    half_edge: Vec<u32>,
     /// Index into `bound_table` of each half-edge.
     half_bound: Vec<u32>,
     /// Index into `bound_table` of each edge.
-    edge_bound: Vec<u32>,
+    /// (Shared with the metrics of the formation's runs.)
+    edge_bound: Arc<Vec<u32>>,
     /// The distinct bounds of the formation.
-    bound_table: Vec<EdgeBounds>,
+    /// (Shared with the metrics of the formation's runs.)
+    bound_table: Arc<Vec<EdgeBounds>>,
     /// Endpoints of each edge, compact.
     endpoints: Vec<[u32; 2]>,
     triangles: Vec<[u32; 3]>,
@@ -303,7 +456,7 @@ impl Formation {
         if n == 0 {
             return Err(FormationError::NoAgents);
         }
-        if n > u32::MAX as usize || edges.len() > u32::MAX as usize {
+        if n > u32::MAX as usize || edges.len() >= AT_B as usize {
             return Err(FormationError::TooLarge);
         }
         for (agent, &r) in standoff.iter().enumerate() {
@@ -372,16 +525,25 @@ impl Formation {
         let (bound_table, edge_bound) = bound_ids(&edges);
         let half_neighbour = half_edges.iter().map(|h| h.neighbour).collect();
         let half_bound = half_edges.iter().map(|h| edge_bound[h.edge as usize]).collect();
+        let half_edge = (0..n)
+            .flat_map(|k| {
+                let edges = &edges;
+                half_edges[offsets[k]..offsets[k + 1]]
+                    .iter()
+                    .map(move |h| h.edge | if edges[h.edge as usize].b == k { AT_B } else { 0 })
+            })
+            .collect();
+        drop(half_edges);
         let endpoints = edges.iter().map(|e| [e.a as u32, e.b as u32]).collect();
+        drop(edges);
         let mut f = Self {
             standoff,
-            edges,
             offsets,
-            half_edges,
+            half_edge,
             half_neighbour,
             half_bound,
-            edge_bound,
-            bound_table,
+            edge_bound: Arc::new(edge_bound),
+            bound_table: Arc::new(bound_table),
             endpoints,
             triangles: Vec::new(),
             components: 0,
@@ -408,15 +570,39 @@ impl Formation {
         &self.standoff
     }
 
-    /// The edges in the order given.
-    pub fn edges(&self) -> &[Edge] {
-        &self.edges
+    /// The edges in the order given, each rebuilt from its ends and its
+    /// entry in [`Self::bound_table`] (the formation keeps no other copy).
+    #[inline]
+    pub fn edges(&self) -> Edges<'_> {
+        Edges {
+            endpoints: &self.endpoints,
+            ids: &self.edge_bound,
+            table: &self.bound_table,
+        }
+    }
+
+    /// Edge `e` as given; panics past the last edge.
+    #[inline]
+    pub fn edge(&self, e: usize) -> Edge {
+        self.edges().at(e)
     }
 
     /// Agent `k`'s half-edges, sorted by neighbour index.
     #[inline]
-    pub fn neighbours(&self, k: usize) -> &[HalfEdge] {
-        &self.half_edges[self.offsets[k]..self.offsets[k + 1]]
+    pub fn neighbours(&self, k: usize) -> HalfEdges<'_> {
+        let r = self.offsets[k]..self.offsets[k + 1];
+        HalfEdges {
+            neighbour: self.half_neighbour[r.clone()].iter(),
+            edge: self.half_edge[r].iter(),
+        }
+    }
+
+    /// Every half-edge's edge index, agent after agent (CSR order), with
+    /// [`AT_B`] set when the agent is the edge's `b` end, where the edge's
+    /// term `φ(x_a - x_b)` enters with a minus sign.
+    #[inline]
+    pub fn signed_half_edges(&self) -> &[u32] {
+        &self.half_edge
     }
 
     /// Agent `k`'s neighbour indices, aligned with [`Self::neighbours`].
@@ -466,12 +652,17 @@ impl Formation {
             n
         ];
         for (e, &g) in group.iter().enumerate() {
-            debug_assert!(table[g as usize].desired.is_nan() || table[g as usize] == self.edges[e].bounds);
-            table[g as usize] = self.edges[e].bounds;
+            let bounds = self.bound_table[self.edge_bound[e] as usize];
+            debug_assert!(table[g as usize].desired.is_nan() || table[g as usize] == bounds);
+            table[g as usize] = bounds;
         }
-        self.half_bound = self.half_edges.iter().map(|h| group[h.edge as usize]).collect();
-        self.edge_bound = group.to_vec();
-        self.bound_table = table;
+        self.half_bound = self
+            .half_edge
+            .iter()
+            .map(|&e| group[(e & !AT_B) as usize])
+            .collect();
+        self.edge_bound = Arc::new(group.to_vec());
+        self.bound_table = Arc::new(table);
         self
     }
 
@@ -479,6 +670,12 @@ impl Formation {
     #[inline]
     pub fn edge_bound_ids(&self) -> &[u32] {
         &self.edge_bound
+    }
+
+    /// [`Self::edge_bound_ids`] and [`Self::bound_table`] as shared
+    /// handles (a run's metrics read them without a copy of their own).
+    pub(crate) fn shared_bounds(&self) -> (Arc<Vec<u32>>, Arc<Vec<EdgeBounds>>) {
+        (Arc::clone(&self.edge_bound), Arc::clone(&self.bound_table))
     }
 
     /// Endpoints of every edge, in edge order.
@@ -493,16 +690,16 @@ impl Formation {
     }
 
     /// [`Self::memory_bytes`] by what it grows with: per agent its standoff
-    /// and CSR offset; per edge the edge as given (ends and bounds), its
-    /// ends as `u32`, its bound id, and its two half-edges (neighbour and
+    /// and CSR offset; per edge its ends as `u32`, its bound id, and its
+    /// two half-edges (neighbour and
     /// edge, and again the neighbour and the bound id apart for the step
     /// loop); the distinct bounds; the triangles.
     pub fn footprint(&self) -> Footprint {
         use std::mem::size_of;
         Footprint {
             agents: self.standoff.len() * size_of::<f64>() + self.offsets.len() * size_of::<usize>(),
-            edges: self.edges.len() * (size_of::<Edge>() + size_of::<[u32; 2]>() + size_of::<u32>())
-                + self.half_edges.len() * (size_of::<HalfEdge>() + 2 * size_of::<u32>())
+            edges: self.endpoints.len() * (size_of::<[u32; 2]>() + size_of::<u32>())
+                + self.half_neighbour.len() * 3 * size_of::<u32>()
                 + self.bound_table.len() * size_of::<EdgeBounds>()
                 + self.triangles.len() * size_of::<[u32; 3]>(),
             other: 0,
@@ -515,8 +712,11 @@ impl Formation {
     }
 
     /// All half-edges, 2E entries, grouped by owning agent.
-    pub fn half_edges(&self) -> &[HalfEdge] {
-        &self.half_edges
+    pub fn half_edges(&self) -> HalfEdges<'_> {
+        HalfEdges {
+            neighbour: self.half_neighbour.iter(),
+            edge: self.half_edge.iter(),
+        }
     }
 
     /// Every triangle of the graph (three agents pairwise joined), as agent
@@ -538,7 +738,7 @@ impl Formation {
     /// The least operating margin over all edges, `min_(i,j) min(r - r_lo,
     /// r_hi - r)` (m); `None` without edges.
     pub fn least_margin(&self) -> Option<f64> {
-        self.edges
+        self.edges()
             .iter()
             .map(|e| e.bounds.margin())
             .min_by(|a, b| a.total_cmp(b))
@@ -588,14 +788,14 @@ impl Formation {
     ) -> Option<Vec<[u32; 3]>> {
         let mut out = Vec::new();
         for i in agents {
-            let ni = self.neighbours(i);
-            for h in ni.iter().filter(|h| h.neighbour as usize > i) {
-                let j = h.neighbour as usize;
-                let nj = self.neighbours(j);
+            let ni = self.neighbour_ids(i);
+            for &j in ni.iter().filter(|&&j| j as usize > i) {
+                let j = j as usize;
+                let nj = self.neighbour_ids(j);
                 // Merge the two sorted lists for common neighbours k > j.
                 let (mut p, mut q) = (0, 0);
                 while p < ni.len() && q < nj.len() {
-                    let (a, b) = (ni[p].neighbour, nj[q].neighbour);
+                    let (a, b) = (ni[p], nj[q]);
                     if a < b {
                         p += 1;
                     } else if b < a {
@@ -629,8 +829,8 @@ impl Formation {
             seen[s] = true;
             stack.push(s);
             while let Some(k) = stack.pop() {
-                for h in self.neighbours(k) {
-                    let j = h.neighbour as usize;
+                for &j in self.neighbour_ids(k) {
+                    let j = j as usize;
                     if !seen[j] {
                         seen[j] = true;
                         stack.push(j);
@@ -727,6 +927,77 @@ mod tests {
         }
     }
 
+    /// The formation keeps no copy of the edges as given, yet hands them
+    /// back as given: ends, bounds and order, forwards, backwards and one
+    /// by one, and each agent's half-edges name its own edges.
+    #[test]
+    fn edges_and_half_edges_come_back_as_given() {
+        let b = |d: f64| EdgeBounds::new(d, 0.5 * d, 2.0 * d).unwrap();
+        let given = vec![
+            Edge {
+                a: 3,
+                b: 0,
+                bounds: b(1.0),
+            },
+            Edge {
+                a: 1,
+                b: 2,
+                bounds: b(2.5),
+            },
+            Edge {
+                a: 0,
+                b: 2,
+                bounds: b(1.0),
+            },
+            Edge {
+                a: 4,
+                b: 1,
+                bounds: b(3.0),
+            },
+            Edge {
+                a: 2,
+                b: 4,
+                bounds: b(2.5),
+            },
+        ];
+        let f = Formation::new(vec![1.0; 5], given.clone()).unwrap();
+        assert_eq!(f.bound_table().len(), 3);
+        assert_eq!(f.edges().len(), given.len());
+        assert_eq!(f.edges().iter().collect::<Vec<_>>(), given);
+        assert_eq!(
+            f.edges().iter().rev().collect::<Vec<_>>(),
+            given.iter().rev().copied().collect::<Vec<_>>()
+        );
+        for (i, e) in given.iter().enumerate() {
+            assert_eq!(f.edge(i), *e);
+            assert_eq!(f.edges().get(i), Some(*e));
+        }
+        assert_eq!(f.edges().get(given.len()), None);
+        assert_eq!(f.half_edges().len(), 2 * given.len());
+        for k in 0..f.len() {
+            let halves: Vec<HalfEdge> = f.neighbours(k).collect();
+            assert_eq!(
+                halves.iter().map(|h| h.neighbour).collect::<Vec<_>>(),
+                f.neighbour_ids(k)
+            );
+            for h in &halves {
+                let e = given[h.edge as usize];
+                let ends = [e.a, e.b];
+                assert!(
+                    ends.contains(&k) && ends.contains(&(h.neighbour as usize)),
+                    "agent {k}: {h:?}"
+                );
+            }
+            let degree = given.iter().filter(|e| e.a == k || e.b == k).count();
+            assert_eq!(halves.len(), degree, "agent {k}");
+            let signed = &f.signed_half_edges()[f.offsets()[k]..f.offsets()[k + 1]];
+            for (h, &s) in halves.iter().zip(signed) {
+                assert_eq!(s & !AT_B, h.edge);
+                assert_eq!(s & AT_B != 0, given[h.edge as usize].b == k, "agent {k}: {h:?}");
+            }
+        }
+    }
+
     /// A ring of 40,000 agents (three blocks of the parallel search), each
     /// linked to the next two: its triangles are the runs of three, each
     /// once, in lexicographic order.
@@ -752,9 +1023,9 @@ mod tests {
     fn csr_lists_each_edge_from_both_ends() {
         let f = Formation::new(vec![1.0; 4], vec![e(0, 1), e(1, 2), e(2, 0), e(2, 3)]).unwrap();
         assert_eq!(f.half_edges().len(), 8);
-        let n2: Vec<u32> = f.neighbours(2).iter().map(|h| h.neighbour).collect();
+        let n2: Vec<u32> = f.neighbours(2).map(|h| h.neighbour).collect();
         assert_eq!(n2, vec![0, 1, 3]);
-        assert_eq!(f.neighbours(3)[0].edge, 3);
+        assert_eq!(f.neighbours(3).next().unwrap().edge, 3);
         assert_eq!(f.triangles(), &[[0, 1, 2]]);
         // All four edges share one bound: the table has one entry.
         assert_eq!(f.bound_table().len(), 1);

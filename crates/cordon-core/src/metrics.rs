@@ -9,6 +9,8 @@
 
 use rayon::prelude::*;
 
+use std::sync::Arc;
+
 use crate::formation::{EdgeBounds, Footprint, Formation};
 use crate::geometry::{orientation_sign, signed_area2, Vector};
 use crate::proximity::{Found, Nearest, Proximity};
@@ -199,10 +201,13 @@ pub struct OrderChange {
 pub struct Metrics {
     edges: Vec<EdgeAcc>,
     outside: Vec<Outside>,
-    bound_table: Vec<EdgeBounds>,
+    /// The formation's table of distinct bounds, shared with it until
+    /// moving bounds ([`Self::track_bounds`]) give the metrics their own.
+    bound_table: Arc<Vec<EdgeBounds>>,
     /// (r_lo², r_hi²) of each entry of `bound_table`.
     bound2: Vec<[f64; 2]>,
-    bound_ids: Vec<u32>,
+    /// The formation's bound id of each edge (shared with it).
+    bound_ids: Arc<Vec<u32>>,
     final_distance: Vec<f64>,
     max_command2: Vec<f64>,
     final_standoff_error: Vec<f64>,
@@ -445,6 +450,7 @@ impl Metrics {
     pub fn new(formation: &Formation) -> Self {
         let n = formation.len();
         let e = formation.edges().len();
+        let (bound_ids, bound_table) = formation.shared_bounds();
         Self {
             edges: vec![
                 EdgeAcc {
@@ -460,13 +466,13 @@ impl Metrics {
                 };
                 e
             ],
-            bound_table: formation.bound_table().to_vec(),
+            bound_table,
             bound2: formation
                 .bound_table()
                 .iter()
                 .map(|b| [b.lower * b.lower, b.upper * b.upper])
                 .collect(),
-            bound_ids: formation.edge_bound_ids().to_vec(),
+            bound_ids,
             final_distance: vec![f64::NAN; e],
             max_command2: vec![0.0; n],
             final_standoff_error: vec![f64::NAN; n],
@@ -508,8 +514,8 @@ impl Metrics {
             return;
         }
         self.bounds_at = Some(t);
-        reshape.bounds_at(t, &mut self.bound_table);
-        for (b2, b) in self.bound2.iter_mut().zip(&self.bound_table) {
+        reshape.bounds_at(t, &mut Arc::make_mut(&mut self.bound_table)[..]);
+        for (b2, b) in self.bound2.iter_mut().zip(self.bound_table.iter()) {
             *b2 = [b.lower * b.lower, b.upper * b.upper];
         }
         if self.moving_margins.is_none() {
@@ -523,7 +529,7 @@ impl Metrics {
         let Some(margins) = self.moving_margins.as_mut() else {
             return;
         };
-        for ((m, &[i, j]), &b) in margins.iter_mut().zip(ends).zip(&self.bound_ids) {
+        for ((m, &[i, j]), &b) in margins.iter_mut().zip(ends).zip(self.bound_ids.iter()) {
             let d = (positions[i as usize] - positions[j as usize]).norm();
             *m = m.min(self.bound_table[b as usize].margin_at(d));
         }
@@ -716,33 +722,31 @@ impl Metrics {
 
     /// Per-edge results, in edge order.
     pub fn edges(&self) -> Vec<EdgeStats> {
-        self.edges
-            .iter()
-            .zip(&self.outside)
-            .zip(self.bound_ids.iter().map(|&i| &self.bound_table[i as usize]))
-            .zip(&self.final_distance)
-            .enumerate()
-            .map(|(e, (((a, o), b), &f))| {
-                let (min, max) = (a.min2.sqrt(), a.max2.sqrt());
-                let first_violation = (!o.first.is_nan()).then_some(o.first);
-                let (min_margin, violated) = match &self.moving_margins {
-                    Some(m) => (m[e], m[e] <= 0.0 || first_violation.is_some()),
-                    None => (
-                        (min - b.lower).min(b.upper - max),
-                        min <= b.lower || max >= b.upper,
-                    ),
-                };
-                EdgeStats {
-                    min,
-                    max,
-                    final_distance: f,
-                    time_outside: o.time,
-                    first_violation,
-                    min_margin,
-                    violated,
-                }
-            })
-            .collect()
+        (0..self.edges.len()).map(|e| self.edge(e)).collect()
+    }
+
+    /// Edge `e`'s results; panics past the last edge.
+    pub fn edge(&self, e: usize) -> EdgeStats {
+        let (a, o) = (&self.edges[e], &self.outside[e]);
+        let b = &self.bound_table[self.bound_ids[e] as usize];
+        let (min, max) = (a.min2.sqrt(), a.max2.sqrt());
+        let first_violation = (!o.first.is_nan()).then_some(o.first);
+        let (min_margin, violated) = match &self.moving_margins {
+            Some(m) => (m[e], m[e] <= 0.0 || first_violation.is_some()),
+            None => (
+                (min - b.lower).min(b.upper - max),
+                min <= b.lower || max >= b.upper,
+            ),
+        };
+        EdgeStats {
+            min,
+            max,
+            final_distance: self.final_distance[e],
+            time_outside: o.time,
+            first_violation,
+            min_margin,
+            violated,
+        }
     }
 
     /// Per-agent results, in agent order.
@@ -761,7 +765,7 @@ impl Metrics {
         if let Some(m) = &self.moving_margins {
             return m.iter().any(|&m| m <= 0.0) || self.outside.iter().any(|o| !o.first.is_nan());
         }
-        self.edges.iter().zip(&self.bound_ids).any(|(a, &i)| {
+        self.edges.iter().zip(self.bound_ids.iter()).any(|(a, &i)| {
             let b = &self.bound_table[i as usize];
             a.min2.sqrt() <= b.lower || a.max2.sqrt() >= b.upper
         })
@@ -878,8 +882,12 @@ impl Metrics {
         self.lyapunov_max_increase
     }
 
-    /// Bytes of memory held.
+    /// Bytes of memory held. The bound ids and the table of bounds are
+    /// the formation's, not counted here, until moving bounds give the
+    /// metrics a table of their own (counted then, with each edge's
+    /// margin against the moving bounds).
     pub fn memory_bytes(&self) -> usize {
+        use std::mem::size_of;
         Self::bytes(
             self.edges.len(),
             self.max_command2.len(),
@@ -888,6 +896,9 @@ impl Metrics {
         )
         .total()
             + self.proximity.memory_bytes()
+            + self.moving_margins.as_ref().map_or(0, |m| {
+                m.len() * size_of::<f64>() + self.bound_table.len() * size_of::<EdgeBounds>()
+            })
     }
 
     /// The bytes [`Metrics::new`] of `formation` allocates, without
@@ -907,17 +918,16 @@ impl Metrics {
     }
 
     /// Per edge its statistics (least and largest squared distance, time
-    /// outside and first exit), its bound id and its last distance; per
-    /// agent its largest command, its standoff error and its last
-    /// position; per distinct bounds the bounds and their squares; per
-    /// triangle a sign.
+    /// outside and first exit) and its last distance; per agent its
+    /// largest command, its standoff error and its last position; per
+    /// distinct bounds their squares; per triangle a sign. (The bound ids
+    /// and the bounds are the formation's.)
     fn bytes(edges: usize, agents: usize, bounds: usize, triangles: usize) -> Footprint {
         use std::mem::size_of;
         Footprint {
             agents: agents * (2 * size_of::<f64>() + size_of::<[f64; 3]>()),
-            edges: edges
-                * (size_of::<EdgeAcc>() + size_of::<Outside>() + size_of::<u32>() + size_of::<f64>())
-                + bounds * (size_of::<EdgeBounds>() + size_of::<[f64; 2]>())
+            edges: edges * (size_of::<EdgeAcc>() + size_of::<Outside>() + size_of::<f64>())
+                + bounds * size_of::<[f64; 2]>()
                 + triangles,
             other: 0,
         }

@@ -858,9 +858,8 @@ where
     /// Bytes of memory this run's state holds, beyond the formation and the
     /// metrics: per agent its position, command, extra dynamics state,
     /// random stream, target distance and chatter; per edge its distance;
-    /// the scratch lists; the edge-once terms and half-edge indices; the
-    /// streamed squared bounds (per edge or per half-edge) if any; the
-    /// law's edge constants; the filter's tracks and the moving bounds'
+    /// the scratch lists; the edge-once terms; the streamed squared bounds
+    /// (per edge or per half-edge) if any; the law's edge constants; the filter's tracks and the moving bounds'
     /// table if on. (The buffers of measured distances, allocated when a
     /// recorder asks for them, are not counted.)
     pub fn memory_bytes(&self) -> usize {
@@ -1694,19 +1693,20 @@ fn evaluate_into<const D: usize>(
     target_distances: &mut [f64],
     parallel: bool,
 ) -> Option<f64> {
-    let edges = formation.edges();
+    let ends = formation.endpoints();
+    let distance = |&[a, b]: &[u32; 2]| (positions[a as usize] - positions[b as usize]).norm();
     if parallel {
         edge_distances
             .par_chunks_mut(CHUNK * 2)
-            .zip(edges.par_chunks(CHUNK * 2))
+            .zip(ends.par_chunks(CHUNK * 2))
             .for_each(|(d, e)| {
                 for (d, e) in d.iter_mut().zip(e) {
-                    *d = (positions[e.a] - positions[e.b]).norm();
+                    *d = distance(e);
                 }
             });
     } else {
-        for (d, e) in edge_distances.iter_mut().zip(edges) {
-            *d = (positions[e.a] - positions[e.b]).norm();
+        for (d, e) in edge_distances.iter_mut().zip(ends) {
+            *d = distance(e);
         }
     }
     for (d, p) in target_distances.iter_mut().zip(positions) {

@@ -230,12 +230,7 @@ proptest! {
 /// the simulator's tile of half-edges one agent decides alone.
 fn with_hub(n: usize, seed: u64, side: f64, hub: usize) -> (Formation, Vec<Vec2>) {
     let (f, x0) = random(n, seed, side);
-    let mut edges: Vec<Edge> = f
-        .edges()
-        .iter()
-        .filter(|e| e.a != 0 && e.b != 0)
-        .cloned()
-        .collect();
+    let mut edges: Vec<Edge> = f.edges().iter().filter(|e| e.a != 0 && e.b != 0).collect();
     for b in 1..=hub.min(n - 1) {
         let d = (x0[0] - x0[b]).norm().max(1e-3);
         edges.push(Edge {

@@ -464,10 +464,9 @@ fn measured_distances_are_the_ones_the_agents_decide_on() {
         let target_velocity = noise.target_velocity(&mut s, vt);
         let neighbours: Vec<NeighbourObservation<2>> = f
             .neighbours(k)
-            .iter()
             .map(|h| NeighbourObservation {
                 offset: noise.relative(&mut s, x0[k] - x0[h.neighbour as usize]),
-                bounds: f.edges()[h.edge as usize].bounds,
+                bounds: f.edge(h.edge as usize).bounds,
             })
             .collect();
         let obs = Observation {

@@ -174,7 +174,7 @@ fn check(
         .edges()
         .iter()
         .map(|e| {
-            let [a, b] = sc.edge_ids(e);
+            let [a, b] = sc.edge_ids(&e);
             (a.to_string(), b.to_string())
         })
         .collect();
