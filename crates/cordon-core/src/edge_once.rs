@@ -86,14 +86,39 @@ impl PairwiseTable {
     }
 
     pub(crate) fn new(formation: &Formation, form: Pairwise) -> Self {
+        let mut table = Self::empty(form);
+        table.ensure(formation);
+        table
+    }
+
+    /// The law's form without constants yet: for a run whose edge pass
+    /// reads every edge's bounds as a stream, until a path that looks
+    /// them up needs them ([`Self::ensure`]).
+    pub(crate) fn empty(form: Pairwise) -> Self {
         Self {
             form,
-            constants: formation
+            constants: Vec::new(),
+        }
+    }
+
+    /// Fills the constants of `formation`'s table of bounds if they are
+    /// not there yet. O(distinct bounds) the first time, O(1) after.
+    #[inline]
+    pub(crate) fn ensure(&mut self, formation: &Formation) {
+        if !self.has_constants(formation) {
+            let term = self.form.term;
+            self.constants = formation
                 .bound_table()
                 .iter()
-                .map(|b| form.term.constants(b))
-                .collect(),
+                .map(|b| term.constants(b))
+                .collect();
         }
+    }
+
+    /// Whether the constants of `formation`'s table are there (see
+    /// [`Self::empty`]).
+    pub(crate) fn has_constants(&self, formation: &Formation) -> bool {
+        self.constants.len() == formation.bound_table().len()
     }
 }
 
@@ -124,6 +149,11 @@ impl<const D: usize> EdgeOnce<D> {
             terms: vec![Vector::zeros(); formation.edges().len()],
             squares,
         })
+    }
+
+    /// Whether the edge pass reads the bounds as a stream.
+    pub(crate) fn streams(&self) -> bool {
+        !self.squares.is_empty()
     }
 
     /// Whether a signed index addresses every edge of `formation`.

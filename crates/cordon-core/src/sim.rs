@@ -407,6 +407,7 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
     obstacles: &'a [ObstacleSite<D>],
     obstacle_scratch: &mut [ObstacleObservation<'a, D>],
     table: &[EdgeBounds],
+    squares: &[(f64, f64, f64)],
 ) -> Vector<D> {
     let p = positions[k];
     let mut to_target = sensing.relative(stream, p - xt);
@@ -436,8 +437,16 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
     if let Some(pw) = pairwise.filter(|_| obstacles.is_empty()) {
         let term = pw.form.term;
         let mut f = Vector::<D>::zeros();
-        for (n, &b) in scratch.iter().zip(bound_ids) {
-            f += n.offset * term.scale(n.offset.norm_squared(), &pw.constants[b as usize]);
+        if squares.is_empty() {
+            for (n, &b) in scratch.iter().zip(bound_ids) {
+                f += n.offset * term.scale(n.offset.norm_squared(), &pw.constants[b as usize]);
+            }
+        } else {
+            // The agent's half-edges' squared bounds, streamed: the same
+            // constants as the table's.
+            for (n, &sq) in scratch.iter().zip(squares) {
+                f += n.offset * term.scale(n.offset.norm_squared(), &term.constants_of_squares(sq));
+            }
         }
         return dynamics.saturate(combine(
             &to_target,
@@ -459,6 +468,21 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
         obstacles: &obstacle_scratch[..obstacles.len()],
     };
     dynamics.saturate(law.command(&obs))
+}
+
+/// Agent k's entries of the per-half-edge squared bounds, or none when
+/// they do not stream.
+#[inline(always)]
+fn agent_squares<'s>(
+    half_squares: &'s [(f64, f64, f64)],
+    offsets: &[usize],
+    k: usize,
+) -> &'s [(f64, f64, f64)] {
+    if half_squares.is_empty() {
+        &[]
+    } else {
+        &half_squares[offsets[k]..offsets[k + 1]]
+    }
 }
 
 /// Agents per tile of [`decide_tiles`]; chunks of fewer agents (small
@@ -560,6 +584,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
                 &[],
                 &mut [],
                 table,
+                agent_squares(half_squares, offsets, k),
             );
             if accumulate {
                 chatter[i] += (cmds[i] - old).norm_squared();
@@ -663,21 +688,21 @@ where
             offset: Vector::zeros(),
             bounds: BLANK_BOUNDS,
         };
-        let pairwise = sys
-            .law
-            .pairwise()
-            .map(|form| PairwiseTable::new(sys.formation, form));
-        let edge_once = if sys.sensing.is_exact() && pairwise.is_some() {
+        let form = sys.law.pairwise();
+        let edge_once = if sys.sensing.is_exact() && form.is_some() {
             EdgeOnce::new(sys.formation)
         } else {
             None
         };
+        // The law's constants per distinct bounds: built below
+        // (`constants_for_the_path`) unless every read streams the bounds.
+        let pairwise = form.map(PairwiseTable::empty);
         let half_squares = if Self::streams_half_edges(&sys) {
             bound_squares(sys.formation, sys.formation.half_edge_bound_ids())
         } else {
             Vec::new()
         };
-        Ok(Self {
+        let mut s = Self {
             extra: initial.iter().map(|&p| sys.dynamics.at_rest(p)).collect(),
             positions: initial.to_vec(),
             commands: vec![Vector::zeros(); n],
@@ -702,7 +727,9 @@ where
             obstacle_scratch: vec![Vec::new(); n.div_ceil(CHUNK).max(1)],
             reshape: None,
             sys,
-        })
+        };
+        s.constants_for_the_path();
+        Ok(s)
     }
 
     /// Formation changes on the fly ([`crate::reshape`]): from the next
@@ -728,6 +755,25 @@ where
             lead,
             at: None,
         });
+        self.constants_for_the_path();
+    }
+
+    /// Builds the table of the law's edge constants unless the path the
+    /// run takes reads every edge's or half-edge's bounds as a stream
+    /// (see [`PairwiseTable::empty`]): the edge-once path of a formation
+    /// whose bounds stream, or a noisy run with its half-edges' squared
+    /// bounds and no moving bounds. Called whenever the path may change.
+    fn constants_for_the_path(&mut self) {
+        let streamed = if self.edge_once() {
+            self.edge_once.as_ref().is_some_and(|eo| eo.streams())
+        } else {
+            !self.half_squares.is_empty() && self.reshape.is_none()
+        };
+        if !streamed {
+            if let Some(pw) = self.pairwise.as_mut() {
+                pw.ensure(self.sys.formation);
+            }
+        }
     }
 
     /// Brings the bounds the agents steer by to decide time `t` (s), and
@@ -775,6 +821,7 @@ where
                 tracks,
             }
         });
+        self.constants_for_the_path();
     }
 
     /// Static obstacles ([`crate::obstacle`]): every agent measures its
@@ -790,6 +837,7 @@ where
         for s in &mut self.obstacle_scratch {
             *s = sites.iter().map(blank).collect();
         }
+        self.constants_for_the_path();
     }
 
     /// The smallest distance of any agent from any obstacle's keep-out
@@ -823,6 +871,7 @@ where
     /// [`Law::command`] on it); the results are the same bits either way.
     pub fn set_edge_once(&mut self, on: bool) {
         self.use_edge_once = on;
+        self.constants_for_the_path();
     }
 
     /// Turns the metrics' proximity pass (closest approach of two agents,
@@ -904,6 +953,9 @@ where
         let max_degree = f.offsets().windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
         let pairwise = sys.law.pairwise().is_some();
         let edge_once = sys.sensing.is_exact() && pairwise && EdgeOnce::<D>::fits(f);
+        // Whether the run steps edge-once (and then reads no table of the
+        // law's constants if the bounds stream).
+        let edge_once_only = edge_once && e >= EDGE_ONCE_MIN_EDGES && !filter && obstacles == 0 && !reshape;
         let footprint = Footprint {
             agents: n * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + size_of::<M::Stream>() + 16)
                 + if filter {
@@ -917,7 +969,13 @@ where
                 } else {
                     0
                 }
-                + if pairwise {
+                + if pairwise
+                    && !if edge_once_only {
+                        crate::edge_once::streams_bounds(f)
+                    } else {
+                        Self::streams_half_edges(sys) && !reshape
+                    }
+                {
                     PairwiseTable::planned_bytes(f.bound_table().len())
                 } else {
                     0
@@ -940,7 +998,7 @@ where
             other: chunks * max_degree * size_of::<NeighbourObservation<D>>()
                 + chunks * obstacles * size_of::<ObstacleObservation<'a, D>>(),
         };
-        let edge_once = edge_once && e >= EDGE_ONCE_MIN_EDGES && !filter && obstacles == 0 && !reshape;
+        let edge_once = edge_once_only;
         let tiles = !sys.sensing.is_exact() && !filter && obstacles == 0 && !reshape;
         Plan {
             footprint,
@@ -989,6 +1047,11 @@ where
         if self.edge_once() {
             return self.decide_edge_once(xt, vt, accumulate);
         }
+        debug_assert!(self
+            .pairwise
+            .as_ref()
+            .is_none_or(|pw| pw.has_constants(self.sys.formation)
+                || (!self.half_squares.is_empty() && self.reshape.is_none())));
         self.move_bounds(t);
         let sys = self.sys;
         let positions = &self.positions;
@@ -1067,6 +1130,7 @@ where
                         obstacles,
                         oscratch,
                         table,
+                        agent_squares(half_squares, offsets, k),
                     );
                     if accumulate {
                         chatter[i] += (*u - old).norm_squared();
@@ -1800,6 +1864,7 @@ impl<const D: usize, T: TargetMotion<D>, L: Law<D>> OdeSystem for ClosedLoop<'_,
                 &[],
                 &mut [],
                 self.formation.bound_table(),
+                &[],
             );
             dy[k * D..(k + 1) * D].copy_from_slice(u.as_slice());
         }

@@ -531,6 +531,17 @@ fn edges_with_bounds_of_their_own_stream_them_with_the_same_runs() {
         command_bits(&f, &x0, &qlf, false),
         "QLF"
     );
+    // The edge-once run reads no table of the law's constants (40 B per
+    // distinct bounds); leaving the path builds it, then decides the same.
+    let motion = (Vec2::new(1.0, -2.0), Vec2::new(0.3, 0.1), 2.0);
+    let (on, off, decided) = with_exact_simulator((&f, &x0, &blf), motion, true, |s| {
+        let on = s.memory_bytes();
+        s.set_edge_once(false);
+        s.decide(0.7);
+        (on, s.memory_bytes(), bits(s.commands()))
+    });
+    assert_eq!(off - on, 40 * f.bound_table().len());
+    assert_eq!(decided, command_bits(&f, &x0, &blf, true));
     // Noisy tiles read each half-edge's squared bounds as a stream too.
     let noise = GaussianNoise {
         seed: 3,
@@ -546,6 +557,34 @@ fn edges_with_bounds_of_their_own_stream_them_with_the_same_runs() {
     let (f, reshape) = Reshape::new(f, &[], f64::INFINITY).unwrap();
     plan_matches(&f, &x0, &blf, &Perfect, &reshape);
     plan_matches(&f, &x0, &blf, &noise, &reshape);
+    // A filtered noisy run decides agent by agent: from the stream of its
+    // half-edges' squared bounds, or, with (unchanging) moving bounds, from
+    // the table of the law's constants; the same bits either way.
+    let (target, _) = decide_target();
+    let dynamics = SingleIntegrator { max_speed: 2.0 };
+    let filtered = |moving: bool| {
+        let sys = System {
+            formation: &f,
+            target: &target,
+            law: &blf,
+            sensing: &noise,
+            dynamics: &dynamics,
+        };
+        let mut s = Simulator::new(sys, &x0).unwrap();
+        s.set_filter(Some(MeasurementFilter::new(0.4, 0.2).unwrap()));
+        if moving {
+            s.set_reshape(&reshape, 0.01);
+        }
+        s.decide(DECIDE_AT);
+        bits(s.commands())
+    };
+    let (streamed, looked_up) = (filtered(false), filtered(true));
+    assert_eq!(streamed.len(), 2 * n);
+    let differ = streamed.iter().zip(&looked_up).filter(|(a, b)| a != b).count();
+    assert_eq!(
+        differ, 0,
+        "filtered: components that differ, streamed against the table"
+    );
 }
 
 #[test]
