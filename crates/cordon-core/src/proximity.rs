@@ -466,6 +466,27 @@ fn segment_distance(p1: &P2, p2: &P2, p3: &P2, p4: &P2) -> f64 {
         .sqrt()
 }
 
+/// Scratch of a build (the grid's points and cells, each block's finds)
+/// holding more than this (B) is given back once the lists are built:
+/// kept, it would more than double the memory of the lists between
+/// builds, which are rare next to the steps (a build costs O(N + E) and
+/// its allocations little beside that). Smaller scratch is kept, and a
+/// rebuild of a small formation allocates nothing.
+const KEEP_SCRATCH_BYTES: usize = 1 << 20;
+
+/// Frees `scratch` (holding `held` bytes) if it passes [`KEEP_SCRATCH_BYTES`].
+fn release_if_large<T>(scratch: &mut Vec<T>, held: usize) {
+    if held > KEEP_SCRATCH_BYTES {
+        *scratch = Vec::new();
+    }
+}
+
+/// [`release_if_large`] of an array of plain entries.
+fn release_array_if_large<T>(scratch: &mut Vec<T>) {
+    let held = scratch.capacity() * std::mem::size_of::<T>();
+    release_if_large(scratch, held);
+}
+
 fn linked(f: &Formation, i: u32, j: u32) -> bool {
     f.neighbour_ids(i as usize).contains(&j)
 }
@@ -839,6 +860,8 @@ impl Proximity {
             for b in &self.pair_blocks {
                 self.pairs.extend_from_slice(b);
             }
+            let held = self.pair_blocks.iter().map(|b| b.capacity() * 8).sum();
+            release_if_large(&mut self.pair_blocks, held);
         }
         if watch {
             if D >= 2 && ends.len() >= 2 {
@@ -848,6 +871,10 @@ impl Proximity {
                 self.edges_built = true;
             }
         }
+        // The grid's points and cells are refilled at every build.
+        release_array_if_large(&mut self.points);
+        release_array_if_large(&mut self.midpoints);
+        release_array_if_large(&mut self.grid.entries);
     }
 
     /// The edge-pair list (and at the `first` instant, the pairs that
@@ -928,6 +955,7 @@ impl Proximity {
         if !complete {
             // Edges much longer than their spacing: Θ(E²) near pairs.
             self.crossings_off = true;
+            self.edge_blocks = Vec::new();
             return;
         }
         for b in &self.edge_blocks {
@@ -958,6 +986,12 @@ impl Proximity {
             self.initial_with
                 .extend(packed.iter().map(|&k| (k & u64::from(u32::MAX)) as u32));
         }
+        let held = self
+            .edge_blocks
+            .iter()
+            .map(|b| b.0.capacity() * 16 + b.1.capacity() * 8)
+            .sum();
+        release_if_large(&mut self.edge_blocks, held);
         self.edges_built = true;
     }
 
@@ -1077,6 +1111,45 @@ mod tests {
             for p in brute(&points, h) {
                 assert!(sorted.binary_search(&p).is_ok(), "pair {p:?} missed at h = {h}");
             }
+        }
+    }
+
+    /// A build of a large formation gives its grid's and blocks' scratch
+    /// back and keeps its lists; a small one keeps its scratch. Either
+    /// way the next build finds the same lists.
+    #[test]
+    fn builds_give_back_large_scratch_and_keep_small_scratch() {
+        use crate::formation::{Edge, EdgeBounds};
+        for (n, kept) in [(200, true), (60_000, false)] {
+            let (x0, pairs) = crate::generate::ring(n, 2, 1.0).unwrap();
+            let edges = pairs
+                .iter()
+                .map(|&(a, b)| {
+                    let d = (x0[a] - x0[b]).norm();
+                    Edge {
+                        a,
+                        b,
+                        bounds: EdgeBounds::new(d, 0.5 * d, 1.5 * d).unwrap(),
+                    }
+                })
+                .collect();
+            let f = Formation::new(vec![1.0; n], edges).unwrap();
+            let mut p = Proximity::default();
+            p.build(&f, &x0, 1.0, true, true, false);
+            assert!(p.edges_built && !p.crossings_off, "{n} agents");
+            assert!(!p.edge_pairs.is_empty(), "{n} agents");
+            let lists = (p.pairs.clone(), p.edge_pairs.clone(), p.initial_with.clone());
+            for (what, held) in [
+                ("points", p.points.capacity()),
+                ("midpoints", p.midpoints.capacity()),
+                ("cells", p.grid.entries.capacity()),
+                ("edge blocks", p.edge_blocks.len()),
+            ] {
+                assert_eq!(held > 0, kept, "{n} agents: {what}");
+            }
+            p.build(&f, &x0, 1.0, true, false, false);
+            assert_eq!((p.pairs.clone(), p.edge_pairs.clone()), (lists.0, lists.1), "{n} agents");
+            assert_eq!(p.initial_with, lists.2, "{n} agents");
         }
     }
 
