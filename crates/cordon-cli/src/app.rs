@@ -1073,7 +1073,7 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
     let edges = sc.formation.edges().len();
     let _ = writeln!(
         s,
-        "  memory while stepping: {:.3} MB for {} agents and {} edges: {:.0} B per agent, {}{} kB other",
+        "  memory while stepping: {:.3} MB for {} agents and {} edges: {:.0} B per agent, {}{} kB other (the order check's proximity lists, which depend on the positions, come on top)",
         st.footprint.total() as f64 / 1e6,
         n,
         edges,
