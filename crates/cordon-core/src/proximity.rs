@@ -1148,7 +1148,11 @@ mod tests {
                 assert_eq!(held > 0, kept, "{n} agents: {what}");
             }
             p.build(&f, &x0, 1.0, true, false, false);
-            assert_eq!((p.pairs.clone(), p.edge_pairs.clone()), (lists.0, lists.1), "{n} agents");
+            assert_eq!(
+                (p.pairs.clone(), p.edge_pairs.clone()),
+                (lists.0, lists.1),
+                "{n} agents"
+            );
             assert_eq!(p.initial_with, lists.2, "{n} agents");
         }
     }
