@@ -635,7 +635,7 @@ impl VehicleRecorder for RunLogger<'_> {
         };
         let boxed = |e: AppError| RecordError(Box::new(std::io::Error::other(e.to_string())));
         for k in 0..self.ids.len() {
-            let he = self.formation.offsets()[k];
+            let he = self.formation.offset(k);
             let m = AgentMsg {
                 t: f.time,
                 phase: AgentPhase::Law,

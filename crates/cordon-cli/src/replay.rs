@@ -300,7 +300,7 @@ pub fn summarise<R: Recorder<2>>(log: &Log, recorder: &mut R) -> Result<Replayed
             let latest = cursor[k].checked_sub(1).map(|c| &msgs[c]);
             commands[k] = latest.map_or(Vec3::zeros(), |a| a.setpoint.into());
             believed[k] = latest.and_then(|a| a.target_distance).unwrap_or(f64::NAN);
-            for (slot, he) in (offsets[k]..offsets[k + 1]).enumerate() {
+            for (slot, he) in (offsets[k] as usize..offsets[k + 1] as usize).enumerate() {
                 let j = formation.neighbour_ids(k)[slot] as usize;
                 let est = latest
                     .and_then(|a| a.estimates.iter().find(|e| e.neighbour == ids[j]))

@@ -196,7 +196,7 @@ impl<const D: usize> EdgeOnce<D> {
     ) -> Vector<D> {
         let offsets = formation.offsets();
         let mut f = Vector::<D>::zeros();
-        for &h in &formation.signed_half_edges()[offsets[k]..offsets[k + 1]] {
+        for &h in &formation.signed_half_edges()[offsets[k] as usize..offsets[k + 1] as usize] {
             let t = self.terms[(h & !SIGN) as usize];
             if h & SIGN == 0 {
                 f += t;

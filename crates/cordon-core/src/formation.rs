@@ -322,7 +322,8 @@ pub const MAX_TRIANGLES: usize = 100_000_000;
 #[derive(Clone, Debug)]
 pub struct Formation {
     standoff: Vec<f64>,
-    offsets: Vec<usize>,
+    /// CSR offsets, N + 1 of them (half-edges number at most 2^32 − 2).
+    offsets: Vec<u32>,
     /// Neighbour index of each half-edge, agent after agent (CSR order).
     half_neighbour: Vec<u32>,
     /// Edge index of each half-edge, aligned with `half_neighbour`, with
@@ -337,7 +338,8 @@ pub struct Formation {
     /// (Shared with the metrics of the formation's runs.)
     bound_table: Arc<Vec<EdgeBounds>>,
     /// Endpoints of each edge, compact.
-    endpoints: Vec<[u32; 2]>,
+    /// (Shared with the metrics of the formation's runs.)
+    endpoints: Arc<Vec<[u32; 2]>>,
     triangles: Vec<[u32; 3]>,
     components: usize,
 }
@@ -534,11 +536,11 @@ impl Formation {
             })
             .collect();
         drop(half_edges);
-        let endpoints = edges.iter().map(|e| [e.a as u32, e.b as u32]).collect();
+        let endpoints = Arc::new(edges.iter().map(|e| [e.a as u32, e.b as u32]).collect());
         drop(edges);
         let mut f = Self {
             standoff,
-            offsets,
+            offsets: offsets.iter().map(|&o| o as u32).collect(),
             half_edge,
             half_neighbour,
             half_bound,
@@ -590,7 +592,7 @@ impl Formation {
     /// Agent `k`'s half-edges, sorted by neighbour index.
     #[inline]
     pub fn neighbours(&self, k: usize) -> HalfEdges<'_> {
-        let r = self.offsets[k]..self.offsets[k + 1];
+        let r = self.span(k, k + 1);
         HalfEdges {
             neighbour: self.half_neighbour[r.clone()].iter(),
             edge: self.half_edge[r].iter(),
@@ -608,20 +610,20 @@ impl Formation {
     /// Agent `k`'s neighbour indices, aligned with [`Self::neighbours`].
     #[inline]
     pub fn neighbour_ids(&self, k: usize) -> &[u32] {
-        &self.half_neighbour[self.offsets[k]..self.offsets[k + 1]]
+        &self.half_neighbour[self.span(k, k + 1)]
     }
 
     /// The neighbours of agents `a..b` (`a <= b <= len`), one list after another.
     #[inline]
     pub fn neighbour_ids_from(&self, a: usize, b: usize) -> &[u32] {
-        &self.half_neighbour[self.offsets[a]..self.offsets[b]]
+        &self.half_neighbour[self.span(a, b)]
     }
 
     /// Indices into [`Self::bound_table`] of agent `k`'s half-edges,
     /// aligned with [`Self::neighbours`].
     #[inline]
     pub fn neighbour_bound_ids(&self, k: usize) -> &[u32] {
-        &self.half_bound[self.offsets[k]..self.offsets[k + 1]]
+        &self.half_bound[self.span(k, k + 1)]
     }
 
     /// Indices into [`Self::bound_table`] of every half-edge, agent after
@@ -684,6 +686,11 @@ impl Formation {
         &self.endpoints
     }
 
+    /// [`Self::endpoints`] as a shared handle.
+    pub(crate) fn shared_endpoints(&self) -> Arc<Vec<[u32; 2]>> {
+        Arc::clone(&self.endpoints)
+    }
+
     /// Bytes of memory held (agents, edges, adjacency, triangles).
     pub fn memory_bytes(&self) -> usize {
         self.footprint().total()
@@ -697,7 +704,7 @@ impl Formation {
     pub fn footprint(&self) -> Footprint {
         use std::mem::size_of;
         Footprint {
-            agents: self.standoff.len() * size_of::<f64>() + self.offsets.len() * size_of::<usize>(),
+            agents: self.standoff.len() * size_of::<f64>() + self.offsets.len() * size_of::<u32>(),
             edges: self.endpoints.len() * (size_of::<[u32; 2]>() + size_of::<u32>())
                 + self.half_neighbour.len() * 3 * size_of::<u32>()
                 + self.bound_table.len() * size_of::<EdgeBounds>()
@@ -706,9 +713,23 @@ impl Formation {
         }
     }
 
-    /// CSR offsets, N + 1 entries.
-    pub fn offsets(&self) -> &[usize] {
+    /// CSR offsets, N + 1 entries: agent `k`'s half-edges are entries
+    /// `offsets[k]..offsets[k + 1]` of the half-edge arrays.
+    pub fn offsets(&self) -> &[u32] {
         &self.offsets
+    }
+
+    /// The half-edges of agents `a..b` (`a <= b <= len`), as a range of
+    /// indices into the half-edge arrays.
+    #[inline(always)]
+    pub fn span(&self, a: usize, b: usize) -> std::ops::Range<usize> {
+        self.offsets[a] as usize..self.offsets[b] as usize
+    }
+
+    /// The first half-edge of agent `k` (`k <= len`; `len` gives 2E).
+    #[inline(always)]
+    pub fn offset(&self, k: usize) -> usize {
+        self.offsets[k] as usize
     }
 
     /// All half-edges, 2E entries, grouped by owning agent.
@@ -990,7 +1011,7 @@ mod tests {
             }
             let degree = given.iter().filter(|e| e.a == k || e.b == k).count();
             assert_eq!(halves.len(), degree, "agent {k}");
-            let signed = &f.signed_half_edges()[f.offsets()[k]..f.offsets()[k + 1]];
+            let signed = &f.signed_half_edges()[f.span(k, k + 1)];
             for (h, &s) in halves.iter().zip(signed) {
                 assert_eq!(s & !AT_B, h.edge);
                 assert_eq!(s & AT_B != 0, given[h.edge as usize].b == k, "agent {k}: {h:?}");

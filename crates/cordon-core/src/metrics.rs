@@ -208,10 +208,11 @@ pub struct Metrics {
     bound2: Vec<[f64; 2]>,
     /// The formation's bound id of each edge (shared with it).
     bound_ids: Arc<Vec<u32>>,
-    final_distance: Vec<f64>,
+    /// The formation's edge ends (shared with it), for the final distances.
+    ends: Arc<Vec<[u32; 2]>>,
     max_command2: Vec<f64>,
-    final_standoff_error: Vec<f64>,
-    final_position: Vec<[f64; 3]>,
+    /// What the last instant leaves, allocated there (empty before it).
+    last: Last,
     triangle_sign: Vec<i8>,
     order_changed_at: Option<f64>,
     order_change: Option<(OrderChangeKind, [u32; 4])>,
@@ -235,6 +236,48 @@ pub struct Metrics {
     moving_margins: Option<Vec<f64>>,
     /// The time `bound_table` holds with moving bounds (s).
     bounds_at: Option<f64>,
+}
+
+/// What the last instant of a run leaves: its positions, from which each
+/// edge's final distance is taken when asked for, and each agent's
+/// standoff error. Allocated at that instant, so the stepping state holds
+/// none of it.
+#[derive(Clone, Debug)]
+struct Last {
+    /// Positions, `dim` coordinates per agent (m).
+    positions: Vec<f64>,
+    dim: usize,
+    /// The distance of two agents' positions, `dim` coordinates each: the
+    /// norm of the difference of the step loop's vectors, so the same bits
+    /// as the distance the run saw.
+    distance: fn(&[f64], &[f64]) -> f64,
+    /// Distance to the target minus the standoff R_k, per agent (m).
+    standoff_errors: Vec<f64>,
+}
+
+/// The norm of the difference of two `D`-vectors given as slices.
+fn distance_of<const D: usize>(a: &[f64], b: &[f64]) -> f64 {
+    (Vector::<D>::from_column_slice(a) - Vector::<D>::from_column_slice(b)).norm()
+}
+
+impl Last {
+    fn empty() -> Self {
+        Self {
+            positions: Vec::new(),
+            dim: 0,
+            distance: |_, _| f64::NAN,
+            standoff_errors: Vec::new(),
+        }
+    }
+
+    /// Agent `k`'s position, or `None` before the last instant.
+    fn position(&self, k: usize) -> Option<&[f64]> {
+        self.positions.get(k * self.dim..(k + 1) * self.dim)
+    }
+
+    fn bytes(&self) -> usize {
+        (self.positions.capacity() + self.standoff_errors.capacity()) * std::mem::size_of::<f64>()
+    }
 }
 
 /// What the edge pass reads at one instant.
@@ -473,10 +516,9 @@ impl Metrics {
                 .map(|b| [b.lower * b.lower, b.upper * b.upper])
                 .collect(),
             bound_ids,
-            final_distance: vec![f64::NAN; e],
+            ends: formation.shared_endpoints(),
             max_command2: vec![0.0; n],
-            final_standoff_error: vec![f64::NAN; n],
-            final_position: vec![[f64::NAN; 3]; n],
+            last: Last::empty(),
             triangle_sign: vec![0; formation.triangles().len()],
             order_changed_at: None,
             order_change: None,
@@ -695,16 +737,21 @@ impl Metrics {
         }
         self.last_max_command2 = passes.step_max_command2;
         if !applied {
-            // The last instant: final distances, positions and standoff errors.
-            for (d, &[i, j]) in self.final_distance.iter_mut().zip(ends) {
-                *d = (positions[i as usize] - positions[j as usize]).norm();
-            }
-            for (k, p) in positions.iter().enumerate() {
-                for (i, v) in self.final_position[k].iter_mut().enumerate().take(D.min(3)) {
-                    *v = p[i];
-                }
-                self.final_standoff_error[k] = frame.target_distances[k] - formation.standoffs()[k];
-            }
+            // The last instant: positions and standoff errors.
+            let last = &mut self.last;
+            last.positions.clear();
+            last.positions.reserve_exact(positions.len() * D);
+            last.positions
+                .extend(positions.iter().flat_map(|p| p.iter().copied()));
+            last.dim = D;
+            last.distance = distance_of::<D>;
+            last.standoff_errors.clear();
+            last.standoff_errors.extend(
+                frame.target_distances[..positions.len()]
+                    .iter()
+                    .zip(formation.standoffs())
+                    .map(|(d, r)| d - r),
+            );
         }
         if frame.full {
             if self.instants == 0 {
@@ -738,10 +785,15 @@ impl Metrics {
                 min <= b.lower || max >= b.upper,
             ),
         };
+        let [i, j] = self.ends[e];
+        let final_distance = match (self.last.position(i as usize), self.last.position(j as usize)) {
+            (Some(a), Some(b)) => (self.last.distance)(a, b),
+            _ => f64::NAN,
+        };
         EdgeStats {
             min,
             max,
-            final_distance: self.final_distance[e],
+            final_distance,
             time_outside: o.time,
             first_violation,
             min_margin,
@@ -752,10 +804,18 @@ impl Metrics {
     /// Per-agent results, in agent order.
     pub fn agents(&self) -> Vec<AgentStats> {
         (0..self.max_command2.len())
-            .map(|k| AgentStats {
-                max_command_norm: self.max_command2[k].sqrt(),
-                final_standoff_error: self.final_standoff_error[k],
-                final_position: self.final_position[k],
+            .map(|k| {
+                let mut final_position = [f64::NAN; 3];
+                if let Some(p) = self.last.position(k) {
+                    for (v, &x) in final_position.iter_mut().zip(p) {
+                        *v = x;
+                    }
+                }
+                AgentStats {
+                    max_command_norm: self.max_command2[k].sqrt(),
+                    final_standoff_error: self.last.standoff_errors.get(k).copied().unwrap_or(f64::NAN),
+                    final_position,
+                }
             })
             .collect()
     }
@@ -860,7 +920,8 @@ impl Metrics {
 
     /// Largest |final standoff error| over all agents (m).
     pub fn max_final_standoff_error(&self) -> f64 {
-        self.final_standoff_error
+        self.last
+            .standoff_errors
             .iter()
             .map(|e| e.abs())
             .fold(0.0, f64::max)
@@ -896,6 +957,7 @@ impl Metrics {
         )
         .total()
             + self.proximity.memory_bytes()
+            + self.last.bytes()
             + self.moving_margins.as_ref().map_or(0, |m| {
                 m.len() * size_of::<f64>() + self.bound_table.len() * size_of::<EdgeBounds>()
             })
@@ -918,15 +980,15 @@ impl Metrics {
     }
 
     /// Per edge its statistics (least and largest squared distance, time
-    /// outside and first exit) and its last distance; per agent its
-    /// largest command, its standoff error and its last position; per
-    /// distinct bounds their squares; per triangle a sign. (The bound ids
-    /// and the bounds are the formation's.)
+    /// outside and first exit); per agent its largest command; per
+    /// distinct bounds their squares; per triangle a sign. (The bound ids,
+    /// the bounds and the edge ends are the formation's; what the last
+    /// instant leaves, D + 1 numbers per agent, is allocated there.)
     fn bytes(edges: usize, agents: usize, bounds: usize, triangles: usize) -> Footprint {
         use std::mem::size_of;
         Footprint {
-            agents: agents * (2 * size_of::<f64>() + size_of::<[f64; 3]>()),
-            edges: edges * (size_of::<EdgeAcc>() + size_of::<Outside>() + size_of::<f64>())
+            agents: agents * size_of::<f64>(),
+            edges: edges * (size_of::<EdgeAcc>() + size_of::<Outside>())
                 + bounds * size_of::<[f64; 2]>()
                 + triangles,
             other: 0,
@@ -936,5 +998,109 @@ impl Metrics {
     /// Number of instants observed.
     pub fn instants(&self) -> usize {
         self.instants
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::formation::Edge;
+
+    /// Runs a 5-agent ring through three instants in `D` dimensions and
+    /// returns the metrics after the second and after the third (the
+    /// last), with the last positions, the target there and the standoffs.
+    #[allow(clippy::type_complexity)]
+    fn three_instants<const D: usize>() -> (Formation, Metrics, Metrics, Vec<Vector<D>>, Vector<D>) {
+        let n = 5;
+        let bounds = EdgeBounds::new(1.0, 0.2, 3.0).unwrap();
+        let edges = (0..n)
+            .map(|k| Edge {
+                a: k,
+                b: (k + 1) % n,
+                bounds,
+            })
+            .collect();
+        let standoffs: Vec<f64> = (0..n).map(|k| 1.0 + 0.1 * k as f64).collect();
+        let f = Formation::new(standoffs, edges).unwrap();
+        let at = |i: usize| -> Vec<Vector<D>> {
+            (0..n)
+                .map(|k| {
+                    let a = std::f64::consts::TAU * k as f64 / n as f64 + 0.3 * i as f64;
+                    Vector::<D>::from_fn(|c, _| match c {
+                        0 => 1.3 * a.cos() + 0.01 * i as f64,
+                        1 => 1.1 * a.sin() - 0.02 * k as f64,
+                        _ => 0.1 * (k + c + i) as f64,
+                    })
+                })
+                .collect()
+        };
+        let xt = Vector::<D>::from_fn(|c, _| 0.05 * (c + 1) as f64);
+        let commands = vec![Vector::<D>::zeros(); n];
+        let edge_d = vec![0.0; n];
+        let mut m = Metrics::new(&f);
+        let mut before = None;
+        let mut last = Vec::new();
+        for i in 0..3 {
+            let p = at(i);
+            let target_d: Vec<f64> = p.iter().map(|p| (p - xt).norm()).collect();
+            let frame = Frame {
+                t: 0.1 * i as f64,
+                positions: &p,
+                commands: &commands,
+                target_position: xt,
+                target_velocity: Vector::<D>::zeros(),
+                edge_distances: &edge_d,
+                target_distances: &target_d,
+                lyapunov: None,
+                full: true,
+                applied: i < 2,
+                measured: None,
+            };
+            m.observe(&f, &frame);
+            if i == 1 {
+                before = Some(m.clone());
+            }
+            last = p;
+        }
+        (f, before.unwrap(), m, last, xt)
+    }
+
+    fn final_state_comes_from_the_last_instant_only<const D: usize>() {
+        let (f, before, after, p, xt) = three_instants::<D>();
+        assert_eq!(
+            before.last.bytes(),
+            0,
+            "nothing of the end is held while stepping"
+        );
+        assert!(before.edges().iter().all(|e| e.final_distance.is_nan()));
+        assert!(before.agents().iter().all(|a| a.final_standoff_error.is_nan()));
+        assert_eq!(before.max_final_standoff_error(), 0.0);
+        assert_eq!(after.last.bytes(), f.len() * (D + 1) * 8);
+        for (e, s) in after.edges().iter().enumerate() {
+            let [a, b] = f.endpoints()[e];
+            let d = (p[a as usize] - p[b as usize]).norm();
+            assert_eq!(s.final_distance.to_bits(), d.to_bits(), "edge {e}");
+        }
+        let mut largest: f64 = 0.0;
+        for (k, s) in after.agents().iter().enumerate() {
+            let err = (p[k] - xt).norm() - f.standoffs()[k];
+            assert_eq!(s.final_standoff_error.to_bits(), err.to_bits(), "agent {k}");
+            largest = largest.max(err.abs());
+            for (c, got) in s.final_position.iter().enumerate() {
+                let want = if c < D { p[k][c] } else { f64::NAN };
+                assert_eq!(got.to_bits(), want.to_bits(), "agent {k} axis {c}");
+            }
+        }
+        assert_eq!(after.max_final_standoff_error(), largest);
+    }
+
+    #[test]
+    fn final_distances_positions_and_standoff_errors_come_from_the_last_instant_in_2d() {
+        final_state_comes_from_the_last_instant_only::<2>();
+    }
+
+    #[test]
+    fn final_distances_positions_and_standoff_errors_come_from_the_last_instant_in_3d() {
+        final_state_comes_from_the_last_instant_only::<3>();
     }
 }

@@ -475,13 +475,13 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
 #[inline(always)]
 fn agent_squares<'s>(
     half_squares: &'s [(f64, f64, f64)],
-    offsets: &[usize],
+    offsets: &[u32],
     k: usize,
 ) -> &'s [(f64, f64, f64)] {
     if half_squares.is_empty() {
         &[]
     } else {
-        &half_squares[offsets[k]..offsets[k + 1]]
+        &half_squares[offsets[k] as usize..offsets[k + 1] as usize]
     }
 }
 
@@ -560,9 +560,9 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
     let n = cmds.len().min(streams.len()).min(chatter.len());
     let mut i = 0;
     while i < n {
-        let h0 = offsets[k0 + i];
+        let h0 = offsets[k0 + i] as usize;
         let mut e = i;
-        while e < n && e - i < TILE_AGENTS && offsets[k0 + e + 1] - h0 <= TILE_HALF {
+        while e < n && e - i < TILE_AGENTS && (offsets[k0 + e + 1] as usize) - h0 <= TILE_HALF {
             e += 1;
         }
         if e == i {
@@ -592,7 +592,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
             i += 1;
             continue;
         }
-        let (na, m) = (e - i, offsets[k0 + e] - h0);
+        let (na, m) = (e - i, (offsets[k0 + e] as usize) - h0);
         // The true offsets first, then the draws: the draws' loop holds
         // nothing but each stream's chain.
         let (ids, hx, hs) = (
@@ -610,7 +610,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
             *tx = x;
             *ts = x.norm_squared();
             let k = k0 + i + a;
-            let r = offsets[k] - h0..offsets[k + 1] - h0;
+            let r = (offsets[k] as usize) - h0..offsets[k + 1] as usize - h0;
             for ((x, s), &j) in hx[r.clone()].iter_mut().zip(&mut hs[r.clone()]).zip(&ids[r]) {
                 *x = p - positions[j as usize];
                 *s = x.norm_squared();
@@ -620,7 +620,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
             let k = k0 + i + a;
             t.wt[a] = sensing.draw_relative(stream, t.st[a]);
             t.velocity[a] = sensing.target_velocity(stream, vt);
-            let r = offsets[k] - h0..offsets[k + 1] - h0;
+            let r = (offsets[k] as usize) - h0..offsets[k + 1] as usize - h0;
             for (w, &s) in t.w[r.clone()].iter_mut().zip(&t.s[r]) {
                 *w = sensing.draw_relative(stream, s);
             }
@@ -630,7 +630,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
         if half_squares.is_empty() {
             for a in 0..na {
                 let k = k0 + i + a;
-                let hb = offsets[k] - h0;
+                let hb = (offsets[k] as usize) - h0;
                 for (h, &b) in formation.neighbour_bound_ids(k).iter().enumerate() {
                     t.g.set(hb + h, t.x[hb + h].norm_squared(), &pw.constants[b as usize]);
                 }
@@ -646,7 +646,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
         for a in 0..na {
             let k = k0 + i + a;
             let mut f = Vector::<D>::zeros();
-            for h in offsets[k] - h0..offsets[k + 1] - h0 {
+            for h in (offsets[k] as usize) - h0..offsets[k + 1] as usize - h0 {
                 f += t.x[h] * t.g.s[h];
             }
             t.u[a] = combine(&t.to_target[a], standoffs[k], &t.velocity[a], &f, kt, kf);
@@ -812,7 +812,7 @@ where
             let tracks = (0..n.div_ceil(CHUNK).max(1))
                 .map(|c| {
                     let (a, b) = ((c * CHUNK).min(n), ((c + 1) * CHUNK).min(n));
-                    vec![Track::default(); offsets[b] - offsets[a]]
+                    vec![Track::default(); (offsets[b] as usize) - (offsets[a] as usize)]
                 })
                 .collect();
             FilterState {
@@ -950,7 +950,12 @@ where
         let f = sys.formation;
         let (n, e) = (f.len(), f.edges().len());
         let chunks = n.div_ceil(CHUNK).max(1);
-        let max_degree = f.offsets().windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
+        let max_degree = f
+            .offsets()
+            .windows(2)
+            .map(|w| (w[1] - w[0]) as usize)
+            .max()
+            .unwrap_or(0);
         let pairwise = sys.law.pairwise().is_some();
         let edge_once = sys.sensing.is_exact() && pairwise && EdgeOnce::<D>::fits(f);
         // Whether the run steps edge-once (and then reads no table of the
@@ -1076,7 +1081,7 @@ where
              chatter: &mut [f64],
              filter: Option<(&MeasurementFilter, &mut [TargetTrack<D>], &mut [Track<D>])>| {
                 let k0 = c * CHUNK;
-                let base = offsets[k0];
+                let base = offsets[k0] as usize;
                 if let Some(pw) = pairwise.filter(|_| filter.is_none() && obstacles.is_empty()) {
                     if cmds.len() >= TILE_AGENTS {
                         return decide_tiles(
@@ -1107,7 +1112,8 @@ where
                             AgentFilter {
                                 filter: f,
                                 target: &mut targets[i],
-                                tracks: &mut tracks[offsets[k] - base..offsets[k + 1] - base],
+                                tracks: &mut tracks
+                                    [(offsets[k] as usize) - base..offsets[k + 1] as usize - base],
                                 dt,
                                 first,
                             },
@@ -1347,13 +1353,13 @@ where
                 }
                 None => to_target.norm(),
             };
-            let out = &mut self.measured_neighbours[offsets[k]..offsets[k + 1]];
-            let base = offsets[(k / CHUNK) * CHUNK];
+            let out = &mut self.measured_neighbours[offsets[k] as usize..offsets[k + 1] as usize];
+            let base = offsets[(k / CHUNK) * CHUNK] as usize;
             for (i, (m, &j)) in out.iter_mut().zip(f.neighbour_ids(k)).enumerate() {
                 let z = sensing.relative(&mut stream, p - self.positions[j as usize]);
                 *m = match &self.filter {
                     Some(fs) => {
-                        let mut track = fs.tracks[k / CHUNK][offsets[k] - base + i];
+                        let mut track = fs.tracks[k / CHUNK][(offsets[k] as usize) - base + i];
                         fs.filter.neighbour(&mut track, z, own, dt, first).norm()
                     }
                     None => z.norm(),

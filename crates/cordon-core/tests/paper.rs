@@ -480,7 +480,7 @@ fn measured_distances_are_the_ones_the_agents_decide_on() {
         assert_eq!(m.target[0][k], to_target.norm());
         assert_ne!(m.target[0][k], (x0[k] - xt).norm());
         for (i, n) in neighbours.iter().enumerate() {
-            assert_eq!(m.neighbours[0][f.offsets()[k] + i], n.offset.norm());
+            assert_eq!(m.neighbours[0][f.offset(k) + i], n.offset.norm());
         }
     }
 }

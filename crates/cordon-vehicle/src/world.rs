@@ -600,7 +600,7 @@ fn run_here<T: TargetMotion<3>, L: Law<2>>(
             }
             for (k, l) in lanes.iter().enumerate() {
                 believed_target[k] = l.agent.target_distance(t);
-                for (slot, he) in (offsets[k]..offsets[k + 1]).enumerate() {
+                for (slot, he) in (offsets[k] as usize..offsets[k + 1] as usize).enumerate() {
                     let j = formation.neighbour_ids(k)[slot] as usize;
                     let est = l.agent.estimated_distance(slot);
                     estimated[he] = est;
