@@ -256,7 +256,6 @@ pub fn summarise<R: Recorder<2>>(log: &Log, recorder: &mut R) -> Result<Replayed
     let mut lost = vec![false; n];
     let mut flown = vec![false; n];
     let (mut est_max, mut est_sq, mut est_count) = (0.0f64, 0.0f64, 0usize);
-    let offsets = formation.offsets().to_vec();
     for (i, m) in window.iter().enumerate() {
         for (k, id) in ids.iter().enumerate() {
             let v = m.vehicles.iter().find(|v| v.id == *id).ok_or_else(|| {
@@ -300,7 +299,7 @@ pub fn summarise<R: Recorder<2>>(log: &Log, recorder: &mut R) -> Result<Replayed
             let latest = cursor[k].checked_sub(1).map(|c| &msgs[c]);
             commands[k] = latest.map_or(Vec3::zeros(), |a| a.setpoint.into());
             believed[k] = latest.and_then(|a| a.target_distance).unwrap_or(f64::NAN);
-            for (slot, he) in (offsets[k] as usize..offsets[k + 1] as usize).enumerate() {
+            for (slot, he) in formation.span(k, k + 1).enumerate() {
                 let j = formation.neighbour_ids(k)[slot] as usize;
                 let est = latest
                     .and_then(|a| a.estimates.iter().find(|e| e.neighbour == ids[j]))

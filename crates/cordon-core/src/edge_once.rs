@@ -194,9 +194,8 @@ impl<const D: usize> EdgeOnce<D> {
         xt: Vector<D>,
         vt: Vector<D>,
     ) -> Vector<D> {
-        let offsets = formation.offsets();
         let mut f = Vector::<D>::zeros();
-        for &h in &formation.signed_half_edges()[offsets[k] as usize..offsets[k + 1] as usize] {
+        for &h in &formation.signed_half_edges()[formation.span(k, k + 1)] {
             let t = self.terms[(h & !SIGN) as usize];
             if h & SIGN == 0 {
                 f += t;

@@ -475,13 +475,13 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
 #[inline(always)]
 fn agent_squares<'s>(
     half_squares: &'s [(f64, f64, f64)],
-    offsets: &[u32],
+    formation: &Formation,
     k: usize,
 ) -> &'s [(f64, f64, f64)] {
     if half_squares.is_empty() {
         &[]
     } else {
-        &half_squares[offsets[k] as usize..offsets[k + 1] as usize]
+        &half_squares[formation.span(k, k + 1)]
     }
 }
 
@@ -543,7 +543,6 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
     table: &[EdgeBounds],
     half_squares: &[(f64, f64, f64)],
 ) {
-    let offsets = formation.offsets();
     let standoffs = formation.standoffs();
     let (kt, kf) = (pw.form.target_gain, pw.form.formation_gain);
     let mut t = MeasuredTile::<D, M::Draw> {
@@ -560,9 +559,9 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
     let n = cmds.len().min(streams.len()).min(chatter.len());
     let mut i = 0;
     while i < n {
-        let h0 = offsets[k0 + i] as usize;
+        let h0 = formation.offset(k0 + i);
         let mut e = i;
-        while e < n && e - i < TILE_AGENTS && (offsets[k0 + e + 1] as usize) - h0 <= TILE_HALF {
+        while e < n && e - i < TILE_AGENTS && formation.offset(k0 + e + 1) - h0 <= TILE_HALF {
             e += 1;
         }
         if e == i {
@@ -584,7 +583,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
                 &[],
                 &mut [],
                 table,
-                agent_squares(half_squares, offsets, k),
+                agent_squares(half_squares, formation, k),
             );
             if accumulate {
                 chatter[i] += (cmds[i] - old).norm_squared();
@@ -592,7 +591,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
             i += 1;
             continue;
         }
-        let (na, m) = (e - i, (offsets[k0 + e] as usize) - h0);
+        let (na, m) = (e - i, formation.offset(k0 + e) - h0);
         // The true offsets first, then the draws: the draws' loop holds
         // nothing but each stream's chain.
         let (ids, hx, hs) = (
@@ -610,7 +609,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
             *tx = x;
             *ts = x.norm_squared();
             let k = k0 + i + a;
-            let r = (offsets[k] as usize) - h0..offsets[k + 1] as usize - h0;
+            let r = formation.offset(k) - h0..formation.offset(k + 1) - h0;
             for ((x, s), &j) in hx[r.clone()].iter_mut().zip(&mut hs[r.clone()]).zip(&ids[r]) {
                 *x = p - positions[j as usize];
                 *s = x.norm_squared();
@@ -620,7 +619,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
             let k = k0 + i + a;
             t.wt[a] = sensing.draw_relative(stream, t.st[a]);
             t.velocity[a] = sensing.target_velocity(stream, vt);
-            let r = (offsets[k] as usize) - h0..offsets[k + 1] as usize - h0;
+            let r = formation.offset(k) - h0..formation.offset(k + 1) - h0;
             for (w, &s) in t.w[r.clone()].iter_mut().zip(&t.s[r]) {
                 *w = sensing.draw_relative(stream, s);
             }
@@ -630,7 +629,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
         if half_squares.is_empty() {
             for a in 0..na {
                 let k = k0 + i + a;
-                let hb = (offsets[k] as usize) - h0;
+                let hb = formation.offset(k) - h0;
                 for (h, &b) in formation.neighbour_bound_ids(k).iter().enumerate() {
                     t.g.set(hb + h, t.x[hb + h].norm_squared(), &pw.constants[b as usize]);
                 }
@@ -646,7 +645,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
         for a in 0..na {
             let k = k0 + i + a;
             let mut f = Vector::<D>::zeros();
-            for h in (offsets[k] as usize) - h0..offsets[k + 1] as usize - h0 {
+            for h in formation.offset(k) - h0..formation.offset(k + 1) - h0 {
                 f += t.x[h] * t.g.s[h];
             }
             t.u[a] = combine(&t.to_target[a], standoffs[k], &t.velocity[a], &f, kt, kf);
@@ -808,11 +807,10 @@ where
         self.filter = filter.map(|filter| {
             let f = self.sys.formation;
             let n = f.len();
-            let offsets = f.offsets();
             let tracks = (0..n.div_ceil(CHUNK).max(1))
                 .map(|c| {
                     let (a, b) = ((c * CHUNK).min(n), ((c + 1) * CHUNK).min(n));
-                    vec![Track::default(); (offsets[b] as usize) - (offsets[a] as usize)]
+                    vec![Track::default(); f.span(a, b).len()]
                 })
                 .collect();
             FilterState {
@@ -1065,7 +1063,7 @@ where
             .reshape
             .as_ref()
             .map_or(sys.formation.bound_table(), |r| &r.table[..]);
-        let offsets = sys.formation.offsets();
+        let formation = sys.formation;
         let obstacles = self.obstacles;
         // Moving bounds update the table's constants, not the stream.
         let half_squares = if self.reshape.is_none() {
@@ -1081,7 +1079,7 @@ where
              chatter: &mut [f64],
              filter: Option<(&MeasurementFilter, &mut [TargetTrack<D>], &mut [Track<D>])>| {
                 let k0 = c * CHUNK;
-                let base = offsets[k0] as usize;
+                let base = formation.offset(k0);
                 if let Some(pw) = pairwise.filter(|_| filter.is_none() && obstacles.is_empty()) {
                     if cmds.len() >= TILE_AGENTS {
                         return decide_tiles(
@@ -1113,7 +1111,7 @@ where
                                 filter: f,
                                 target: &mut targets[i],
                                 tracks: &mut tracks
-                                    [(offsets[k] as usize) - base..offsets[k + 1] as usize - base],
+                                    [formation.offset(k) - base..formation.offset(k + 1) - base],
                                 dt,
                                 first,
                             },
@@ -1136,7 +1134,7 @@ where
                         obstacles,
                         oscratch,
                         table,
-                        agent_squares(half_squares, offsets, k),
+                        agent_squares(half_squares, formation, k),
                     );
                     if accumulate {
                         chatter[i] += (*u - old).norm_squared();
@@ -1335,7 +1333,6 @@ where
     fn measure_into(&mut self, t: f64, xt: Vector<D>, vt: Vector<D>) {
         let f = self.sys.formation;
         let sensing = self.sys.sensing;
-        let offsets = f.offsets();
         let (dt, first) = self.filter_clock(t);
         for k in 0..self.positions.len() {
             let mut stream = self.streams[k].clone();
@@ -1353,13 +1350,13 @@ where
                 }
                 None => to_target.norm(),
             };
-            let out = &mut self.measured_neighbours[offsets[k] as usize..offsets[k + 1] as usize];
-            let base = offsets[(k / CHUNK) * CHUNK] as usize;
+            let out = &mut self.measured_neighbours[f.span(k, k + 1)];
+            let base = f.offset((k / CHUNK) * CHUNK);
             for (i, (m, &j)) in out.iter_mut().zip(f.neighbour_ids(k)).enumerate() {
                 let z = sensing.relative(&mut stream, p - self.positions[j as usize]);
                 *m = match &self.filter {
                     Some(fs) => {
-                        let mut track = fs.tracks[k / CHUNK][(offsets[k] as usize) - base + i];
+                        let mut track = fs.tracks[k / CHUNK][f.offset(k) - base + i];
                         fs.filter.neighbour(&mut track, z, own, dt, first).norm()
                     }
                     None => z.norm(),

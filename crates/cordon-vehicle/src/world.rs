@@ -409,7 +409,6 @@ fn run_here<T: TargetMotion<3>, L: Law<2>>(
     let mut target_d = vec![0.0; n];
     let mut estimated = vec![f64::NAN; formation.half_edges().len()];
     let mut believed_target = vec![f64::NAN; n];
-    let offsets = formation.offsets().to_vec();
     let mut winds = [Vec3::zeros(); MAX_CHUNK];
     let mut law_start: Option<f64> = None;
     let mut steps = 0usize;
@@ -600,7 +599,7 @@ fn run_here<T: TargetMotion<3>, L: Law<2>>(
             }
             for (k, l) in lanes.iter().enumerate() {
                 believed_target[k] = l.agent.target_distance(t);
-                for (slot, he) in (offsets[k] as usize..offsets[k + 1] as usize).enumerate() {
+                for (slot, he) in formation.span(k, k + 1).enumerate() {
                     let j = formation.neighbour_ids(k)[slot] as usize;
                     let est = l.agent.estimated_distance(slot);
                     estimated[he] = est;
