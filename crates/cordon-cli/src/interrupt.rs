@@ -94,8 +94,13 @@ pub fn hold() -> MutexGuard<'static, Vec<(u64, Pending)>> {
 
 /// Registers `p`, returning its key.
 pub fn register(p: Pending) -> u64 {
+    register_in(&mut hold(), p)
+}
+
+/// Registers `p` in `list` (the guard of [`hold`]), returning its key.
+pub fn register_in(list: &mut Vec<(u64, Pending)>, p: Pending) -> u64 {
     let key = NEXT.fetch_add(1, Ordering::Relaxed);
-    hold().push((key, p));
+    list.push((key, p));
     key
 }
 

@@ -126,16 +126,24 @@ impl McapLog {
             .ok_or_else(|| AppError::Input(format!("{}: not a file name", path.display())))?;
         let partial = path.with_file_name(format!(".{}.partial", name.to_string_lossy()));
         // A signal before `finish` removes the partial file (named as the
-        // file to remove, like a lock file).
-        let pending = crate::interrupt::register(crate::interrupt::Pending {
-            lock: Some(partial.clone()),
-            ..Default::default()
-        });
-        let unregister = || crate::interrupt::unregister(&mut crate::interrupt::hold(), pending);
+        // file to remove, like a lock file). It is registered and created
+        // under one guard of the pending list, so a signal's handler finds
+        // it either not begun or there to remove.
+        let mut list = crate::interrupt::hold();
+        let pending = crate::interrupt::register_in(
+            &mut list,
+            crate::interrupt::Pending {
+                lock: Some(partial.clone()),
+                ..Default::default()
+            },
+        );
         let file = File::create(&partial).map_err(|e| {
-            unregister();
+            crate::interrupt::unregister(&mut list, pending);
             failed(path, e)
-        })?;
+        });
+        drop(list);
+        let file = file?;
+        let unregister = || crate::interrupt::unregister(&mut crate::interrupt::hold(), pending);
         let opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .profile(PROFILE)

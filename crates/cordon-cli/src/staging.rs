@@ -152,16 +152,21 @@ impl Staging {
             created,
             ..Pending::default()
         };
-        let key = interrupt::register(pending.clone());
+        // Every directory and file made here is made under the guard of
+        // the pending list, so a signal's handler, which holds the same
+        // guard from its first removal to the exit, removes either all of
+        // it or finds none of it begun.
+        let mut list = interrupt::hold();
+        let key = interrupt::register_in(&mut list, pending.clone());
         // Until `Self` exists, failures clean up here.
-        let fail = |pending: &Pending, e: anyhow::Error| -> anyhow::Error {
-            let mut list = interrupt::hold();
+        let fail = |list: &mut Vec<(u64, Pending)>, pending: &Pending, e: anyhow::Error| -> anyhow::Error {
             pending.remove();
-            interrupt::unregister(&mut list, key);
+            interrupt::unregister(list, key);
             e
         };
         if let Err(e) = fs::create_dir_all(dir) {
             return Err(fail(
+                &mut list,
                 &pending,
                 anyhow::anyhow!("cannot create output directory {}: {e}", dir.display()),
             ));
@@ -169,7 +174,7 @@ impl Staging {
         let lock_path = dir.join(LOCK_FILE);
         let lock = match lock_dir(&lock_path) {
             Ok(l) => l,
-            Err(e) => return Err(fail(&pending, e)),
+            Err(e) => return Err(fail(&mut list, &pending, e)),
         };
         pending.lock = Some(lock_path);
         // The lock is ours: staging directories left by killed commands
@@ -183,13 +188,15 @@ impl Staging {
         }
         let stage = dir.join(format!("{STAGE_PREFIX}{}", std::process::id()));
         pending.stage = Some(stage.clone());
-        interrupt::update(&mut interrupt::hold(), key, pending.clone());
+        interrupt::update(&mut list, key, pending.clone());
         if let Err(e) = fs::create_dir(&stage) {
             return Err(fail(
+                &mut list,
                 &pending,
                 anyhow::anyhow!("cannot write in {}: {e}", dir.display()),
             ));
         }
+        drop(list);
         Ok(Self {
             dir: dir.to_path_buf(),
             stage,
@@ -209,7 +216,19 @@ impl Staging {
 
     /// The staged path of the final file `name` (relative, `/`-separated),
     /// creating its directory in the stage.
+    ///
+    /// The directory is made under the guard of the pending list, so a
+    /// signal's handler cannot remove the stage between the two and leave
+    /// a stage made again after it (the handler holds the guard until the
+    /// process exits). A file the caller then creates in a removed stage
+    /// fails, which the exit overtakes.
     pub fn path(&mut self, name: &str) -> PathBuf {
+        let _list = interrupt::hold();
+        self.path_held(name)
+    }
+
+    /// [`Self::path`] for a caller holding the guard.
+    fn path_held(&mut self, name: &str) -> PathBuf {
         let p = self.stage.join(name);
         if let Some(parent) = p.parent() {
             let _ = fs::create_dir_all(parent);
@@ -220,11 +239,14 @@ impl Staging {
         p
     }
 
-    /// Creates the staged file for `name`.
+    /// Creates the staged file for `name`, its directory and the file
+    /// both under the guard of the pending list (see [`Self::path`]).
     pub fn create(&mut self, name: &str) -> Result<BufWriter<File>> {
-        let p = self.path(name);
+        let list = interrupt::hold();
+        let p = self.path_held(name);
         let f =
             File::create(&p).with_context(|| format!("cannot write {}", self.dir.join(name).display()))?;
+        drop(list);
         Ok(BufWriter::with_capacity(1 << 16, f))
     }
 
@@ -358,6 +380,7 @@ fn same_file(_: &File, path: &Path) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::time::Duration;
 
     fn scratch(name: &str) -> crate::test_scratch::Scratch {
         crate::test_scratch::Scratch::new("staging", name, true)
@@ -373,6 +396,37 @@ mod tests {
             assert!(out.join(LOCK_FILE).exists());
         }
         assert_eq!(fs::read_dir(&root).unwrap().count(), 0, "a/b/c stayed");
+    }
+
+    #[test]
+    fn a_signal_handler_removing_the_stage_sees_no_file_made_after_it() {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let root = scratch("race");
+        let out = root.join("out");
+        let mut s = Staging::new(&out, RUN_FILES).unwrap();
+        let stage = s.stage.clone();
+        let pending = s.pending.clone();
+        let stop = AtomicBool::new(false);
+        std::thread::scope(|scope| {
+            let writer = scope.spawn(|| {
+                let mut i = 0u32;
+                while !stop.load(Ordering::SeqCst) {
+                    let _ = s.create(&format!("sub/f{}", i % 64));
+                    i += 1;
+                }
+            });
+            std::thread::sleep(Duration::from_millis(20));
+            // What the handler does: hold the guard, remove, and (here)
+            // wait instead of exiting.
+            let list = interrupt::hold();
+            pending.remove();
+            std::thread::sleep(Duration::from_millis(150));
+            let left = stage.exists();
+            stop.store(true, Ordering::SeqCst);
+            drop(list);
+            writer.join().unwrap();
+            assert!(!left, "the stage was made again after the handler removed it");
+        });
     }
 
     #[test]
