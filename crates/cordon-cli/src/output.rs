@@ -275,12 +275,12 @@ impl<S: SeriesSink> Recorder<2> for SeriesRecorder<S> {
                 sink.num(u[0])?;
                 sink.num(u[1])?;
                 sink.flag(u.norm_squared() >= max_speed2)?;
-                sink.num(f.target_distances[k])?;
+                sink.num(f.target_distance(k))?;
                 if noisy {
                     sink.num(f.measured.map_or(f64::NAN, |m| m.target_distances[k]))?;
                 }
             }
-            for (i, &d) in f.edge_distances.iter().enumerate() {
+            for (i, d) in f.edge_distances().enumerate() {
                 sink.num(d)?;
                 sink.num(bounds[i].margin_at(d))?;
                 if let Some([ab, ba]) = slots.as_ref().map(|s| s[i]) {
@@ -452,29 +452,18 @@ impl Recorder<2> for PlotTrace {
             m.refresh(f.t, &mut self.bounds);
         }
         let na = f.positions.len().min(PLOT_AGENTS);
-        let ne = f.edge_distances.len().min(PLOT_EDGES);
+        let ne = f.edge_count().min(PLOT_EDGES);
         let min_margin = f
-            .edge_distances
-            .iter()
+            .edge_distances()
             .zip(&self.bounds)
-            .map(|(&d, b)| b.margin_at(d))
+            .map(|(d, b)| b.margin_at(d))
             .fold(f64::INFINITY, f64::min);
         let s = &mut self.scratch;
         s.clear();
-        s.extend(
-            f.edge_distances
-                .iter()
-                .zip(&self.bounds)
-                .map(|(&d, b)| b.margin_at(d)),
-        );
+        s.extend(f.edge_distances().zip(&self.bounds).map(|(d, b)| b.margin_at(d)));
         let margin = spread(s);
         s.clear();
-        s.extend(
-            f.target_distances
-                .iter()
-                .zip(&self.standoffs)
-                .map(|(&d, &r)| d - r),
-        );
+        s.extend(f.target_distances().zip(&self.standoffs).map(|(d, &r)| d - r));
         let standoff_error = spread(s);
         s.clear();
         s.extend(f.commands.iter().map(|u| u.norm()));
@@ -490,8 +479,8 @@ impl Recorder<2> for PlotTrace {
             target_velocity: f.target_velocity,
             positions: f.positions[..na].to_vec(),
             commands: f.commands[..na].to_vec(),
-            target_distances: f.target_distances[..na].to_vec(),
-            edge_distances: f.edge_distances[..ne].to_vec(),
+            target_distances: f.target_distances().take(na).collect(),
+            edge_distances: f.edge_distances().take(ne).collect(),
             measured_edges: match &f.measured {
                 Some(m) => self.edge_half[..ne]
                     .iter()

@@ -21,7 +21,7 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use cordon_core::law::Law as _;
-use cordon_core::metrics::{Frame, Measured, Metrics};
+use cordon_core::metrics::{EdgeDistances, Frame, Measured, Metrics, TargetDistances};
 use cordon_core::sim::{Recorder, Report};
 use cordon_vehicle::autopilot::Mode;
 use cordon_vehicle::frames::Vec3;
@@ -325,8 +325,8 @@ pub fn summarise<R: Recorder<2>>(log: &Log, recorder: &mut R) -> Result<Replayed
             commands: &commands,
             target_position: xt,
             target_velocity: vt,
-            edge_distances: &edge_d,
-            target_distances: &target_d,
+            edge_distances: EdgeDistances::Given(&edge_d),
+            target_distances: TargetDistances::Given(&target_d),
             lyapunov: w,
             full: true,
             applied: !last,

@@ -581,6 +581,8 @@ impl<R: Recorder<2>> VehicleRecorder for Planar<'_, R> {
             commands: &self.commands,
             target_position: fr.target_position.xy(),
             target_velocity: fr.target_velocity.xy(),
+            // The vehicle model gives its distances (in 3D); computed from
+            // these planar positions they would differ.
             edge_distances: fr.edge_distances,
             target_distances: fr.target_distances,
             lyapunov: fr.lyapunov,

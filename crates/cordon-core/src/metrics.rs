@@ -34,15 +34,18 @@ pub struct Frame<'a, const D: usize> {
     pub target_position: Vector<D>,
     /// True target velocity (m/s).
     pub target_velocity: Vector<D>,
-    /// True distance of every edge, in edge order (m).
-    pub edge_distances: &'a [f64],
-    /// True distance of every agent to the target (m); valid when `full`.
-    pub target_distances: &'a [f64],
+    /// True distance of every edge, in edge order (m): read it through
+    /// [`Frame::edge_distance`] and [`Frame::edge_distances`].
+    pub edge_distances: EdgeDistances<'a>,
+    /// True distance of every agent to the target (m): read it through
+    /// [`Frame::target_distance`] and [`Frame::target_distances`]; given
+    /// ones are valid when `full`.
+    pub target_distances: TargetDistances<'a>,
     /// W of the law that runs, from true states; `None` if undefined (or
     /// not evaluated: see `full`).
     pub lyapunov: Option<f64>,
-    /// Whether `target_distances` and `lyapunov` were evaluated at this
-    /// instant (always true for the instants handed to recorders).
+    /// Whether given `target_distances` and `lyapunov` were evaluated at
+    /// this instant (always true for the instants handed to recorders).
     pub full: bool,
     /// Whether `commands` are applied after this instant (false at the end).
     pub applied: bool,
@@ -50,6 +53,77 @@ pub struct Frame<'a, const D: usize> {
     /// noisy and a recorder asked for them ([`crate::sim::Recorder::wants_measurements`]);
     /// `None` otherwise (exact measurements are the true values).
     pub measured: Option<Measured<'a>>,
+}
+
+/// A frame's true edge distances (m).
+///
+/// The simulator keeps no array of them: it names the edges' ends and a
+/// reader computes `|p_a − p_b|` from the frame's positions, with the
+/// operations the step loop uses, so the same bits as a given array of
+/// them. A model whose distances are not those of the frame's positions
+/// (the vehicle model's are in 3D, its frames' positions in the plane)
+/// gives them.
+#[derive(Clone, Copy, Debug)]
+pub enum EdgeDistances<'a> {
+    /// One per edge, in edge order (m).
+    Given(&'a [f64]),
+    /// Each edge's ends (agent indices, in edge order): its distance is
+    /// that of the frame's positions there.
+    OfEnds(&'a [[u32; 2]]),
+}
+
+/// A frame's true distances of the agents to the target (m): given, or
+/// `|p_k − x_T|` of the frame's positions and target position, computed
+/// when read (see [`EdgeDistances`]).
+#[derive(Clone, Copy, Debug)]
+pub enum TargetDistances<'a> {
+    /// One per agent (m).
+    Given(&'a [f64]),
+    /// Those of the frame's positions and target position.
+    OfPositions,
+}
+
+impl<const D: usize> Frame<'_, D> {
+    /// The number of edges whose distance the frame carries.
+    pub fn edge_count(&self) -> usize {
+        match self.edge_distances {
+            EdgeDistances::Given(d) => d.len(),
+            EdgeDistances::OfEnds(e) => e.len(),
+        }
+    }
+
+    /// Edge `e`'s true distance (m). Panics if `e` is not an edge of the
+    /// frame.
+    #[inline]
+    pub fn edge_distance(&self, e: usize) -> f64 {
+        match self.edge_distances {
+            EdgeDistances::Given(d) => d[e],
+            EdgeDistances::OfEnds(ends) => {
+                let [a, b] = ends[e];
+                (self.positions[a as usize] - self.positions[b as usize]).norm()
+            }
+        }
+    }
+
+    /// Every edge's true distance, in edge order (m).
+    pub fn edge_distances(&self) -> impl ExactSizeIterator<Item = f64> + '_ {
+        (0..self.edge_count()).map(|e| self.edge_distance(e))
+    }
+
+    /// Agent `k`'s true distance to the target (m). Panics if `k` is not
+    /// an agent of the frame.
+    #[inline]
+    pub fn target_distance(&self, k: usize) -> f64 {
+        match self.target_distances {
+            TargetDistances::Given(d) => d[k],
+            TargetDistances::OfPositions => (self.positions[k] - self.target_position).norm(),
+        }
+    }
+
+    /// Every agent's true distance to the target (m).
+    pub fn target_distances(&self) -> impl ExactSizeIterator<Item = f64> + '_ {
+        (0..self.positions.len()).map(|k| self.target_distance(k))
+    }
 }
 
 /// The distances the agents measured at one instant, the values their laws
@@ -747,8 +821,8 @@ impl Metrics {
             last.distance = distance_of::<D>;
             last.standoff_errors.clear();
             last.standoff_errors.extend(
-                frame.target_distances[..positions.len()]
-                    .iter()
+                frame
+                    .target_distances()
                     .zip(formation.standoffs())
                     .map(|(d, r)| d - r),
             );
@@ -1049,8 +1123,8 @@ mod tests {
                 commands: &commands,
                 target_position: xt,
                 target_velocity: Vector::<D>::zeros(),
-                edge_distances: &edge_d,
-                target_distances: &target_d,
+                edge_distances: EdgeDistances::Given(&edge_d),
+                target_distances: TargetDistances::Given(&target_d),
                 lyapunov: None,
                 full: true,
                 applied: i < 2,

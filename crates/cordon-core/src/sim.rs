@@ -61,7 +61,7 @@ use crate::geometry::Vector;
 use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
 use crate::law::{combine, EdgeTerm, Law, NeighbourObservation, Observation};
 use crate::lyapunov::Lyapunov;
-use crate::metrics::{triangle_pass, Frame, Measured, Metrics, Passes};
+use crate::metrics::{triangle_pass, EdgeDistances, Frame, Measured, Metrics, Passes, TargetDistances};
 use crate::obstacle::{ObstacleObservation, ObstacleSite};
 use crate::proximity::Nearest;
 use crate::reshape::Reshape;
@@ -307,8 +307,6 @@ pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentD
     streams: Vec<M::Stream>,
     /// One scratch list per chunk of agents, each as long as the largest degree.
     scratch: Vec<Vec<NeighbourObservation<D>>>,
-    edge_distances: Vec<f64>,
-    target_distances: Vec<f64>,
     /// Measured distances at recorded instants (to the target, per agent;
     /// to each neighbour, per half-edge), allocated when a recorder asks.
     measured_target: Vec<f64>,
@@ -707,8 +705,6 @@ where
             commands: vec![Vector::zeros(); n],
             streams: (0..n).map(|k| sys.sensing.stream(k)).collect(),
             scratch: vec![vec![blank; max_degree]; n.div_ceil(CHUNK).max(1)],
-            edge_distances: vec![0.0; sys.formation.edges().len()],
-            target_distances: vec![0.0; n],
             measured_target: Vec::new(),
             measured_neighbours: Vec::new(),
             lyapunov: sys.law.lyapunov(),
@@ -904,16 +900,14 @@ where
 
     /// Bytes of memory this run's state holds, beyond the formation and the
     /// metrics: per agent its position, command, extra dynamics state,
-    /// random stream, target distance and chatter; per edge its distance;
-    /// the scratch lists; the edge-once terms; the streamed squared bounds
+    /// random stream and chatter; the scratch lists; the edge-once terms; the streamed squared bounds
     /// (per edge or per half-edge) if any; the law's edge constants; the filter's tracks and the moving bounds'
     /// table if on. (The buffers of measured distances, allocated when a
     /// recorder asks for them, are not counted.)
     pub fn memory_bytes(&self) -> usize {
         use std::mem::size_of;
         self.positions.len()
-            * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + size_of::<M::Stream>() + 16)
-            + self.edge_distances.len() * 8
+            * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + size_of::<M::Stream>() + 8)
             + self
                 .scratch
                 .iter()
@@ -960,44 +954,38 @@ where
         // law's constants if the bounds stream).
         let edge_once_only = edge_once && e >= EDGE_ONCE_MIN_EDGES && !filter && obstacles == 0 && !reshape;
         let footprint = Footprint {
-            agents: n * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + size_of::<M::Stream>() + 16)
+            agents: n * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + size_of::<M::Stream>() + 8)
                 + if filter {
                     n * size_of::<TargetTrack<D>>()
                 } else {
                     0
                 },
-            edges: e * 8
-                + if edge_once {
-                    EdgeOnce::<D>::planned_bytes(f)
+            edges: if edge_once {
+                EdgeOnce::<D>::planned_bytes(f)
+            } else {
+                0
+            } + if pairwise
+                && !if edge_once_only {
+                    crate::edge_once::streams_bounds(f)
                 } else {
-                    0
-                }
-                + if pairwise
-                    && !if edge_once_only {
-                        crate::edge_once::streams_bounds(f)
-                    } else {
-                        Self::streams_half_edges(sys) && !reshape
-                    }
-                {
-                    PairwiseTable::planned_bytes(f.bound_table().len())
-                } else {
-                    0
-                }
-                + if Self::streams_half_edges(sys) {
-                    f.half_edges().len() * size_of::<(f64, f64, f64)>()
-                } else {
-                    0
-                }
-                + if filter {
-                    f.half_edges().len() * size_of::<Track<D>>()
-                } else {
-                    0
-                }
-                + if reshape {
-                    std::mem::size_of_val(f.bound_table())
-                } else {
-                    0
-                },
+                    Self::streams_half_edges(sys) && !reshape
+                } {
+                PairwiseTable::planned_bytes(f.bound_table().len())
+            } else {
+                0
+            } + if Self::streams_half_edges(sys) {
+                f.half_edges().len() * size_of::<(f64, f64, f64)>()
+            } else {
+                0
+            } + if filter {
+                f.half_edges().len() * size_of::<Track<D>>()
+            } else {
+                0
+            } + if reshape {
+                std::mem::size_of_val(f.bound_table())
+            } else {
+                0
+            },
             other: chunks * max_degree * size_of::<NeighbourObservation<D>>()
                 + chunks * obstacles * size_of::<ObstacleObservation<'a, D>>(),
         };
@@ -1429,18 +1417,12 @@ where
                 self.decide_with(t, xt, vt);
                 None
             };
-            // Metrics compute edge distances themselves; recorders get them
-            // (and target distances and W) at recorded instants only.
+            // Metrics compute edge distances themselves, and recorders from
+            // the positions when they read them; W at recorded instants only.
             let w = if record {
-                evaluate_into(
-                    self.sys.formation,
-                    self.lyapunov.as_ref(),
-                    xt,
-                    &self.positions,
-                    &mut self.edge_distances,
-                    &mut self.target_distances,
-                    self.parallel,
-                )
+                self.lyapunov
+                    .as_ref()
+                    .and_then(|l| l.value(self.sys.formation, &self.positions, &xt))
             } else {
                 None
             };
@@ -1450,8 +1432,8 @@ where
                 commands: &self.commands,
                 target_position: xt,
                 target_velocity: vt,
-                edge_distances: &self.edge_distances,
-                target_distances: &self.target_distances,
+                edge_distances: EdgeDistances::OfEnds(self.sys.formation.endpoints()),
+                target_distances: TargetDistances::OfPositions,
                 lyapunov: w,
                 full: record,
                 applied,
@@ -1749,39 +1731,6 @@ fn agent_block<const D: usize, Y: AgentDynamics<D>>(
     }
 }
 
-/// True edge distances (always), target distances and W (when asked).
-#[inline]
-fn evaluate_into<const D: usize>(
-    formation: &Formation,
-    lyapunov: Option<&Lyapunov>,
-    xt: Vector<D>,
-    positions: &[Vector<D>],
-    edge_distances: &mut [f64],
-    target_distances: &mut [f64],
-    parallel: bool,
-) -> Option<f64> {
-    let ends = formation.endpoints();
-    let distance = |&[a, b]: &[u32; 2]| (positions[a as usize] - positions[b as usize]).norm();
-    if parallel {
-        edge_distances
-            .par_chunks_mut(CHUNK * 2)
-            .zip(ends.par_chunks(CHUNK * 2))
-            .for_each(|(d, e)| {
-                for (d, e) in d.iter_mut().zip(e) {
-                    *d = distance(e);
-                }
-            });
-    } else {
-        for (d, e) in edge_distances.iter_mut().zip(ends) {
-            *d = distance(e);
-        }
-    }
-    for (d, p) in target_distances.iter_mut().zip(positions) {
-        *d = (p - xt).norm();
-    }
-    lyapunov.and_then(|l| l.value(formation, positions, &xt))
-}
-
 /// The noise-free closed loop `dx_k/dt = sat(law(obs_k(t, x)), u_max)` of
 /// single integrators, as an ODE on the flat positions `[x_0, x_1, ...]`.
 pub struct ClosedLoop<'a, const D: usize, T, L> {
@@ -1903,8 +1852,6 @@ pub fn run_continuous<const D: usize, T: TargetMotion<D>, L: Law<D>>(
     let mut metrics = Metrics::new(formation);
     let mut positions = vec![Vector::<D>::zeros(); n];
     let mut commands = vec![Vector::<D>::zeros(); n];
-    let mut edge_d = vec![0.0; formation.edges().len()];
-    let mut target_d = vec![0.0; n];
     let every = record_every.max(1);
     let mut count = 0usize;
     let mut record_error = None;
@@ -1919,15 +1866,9 @@ pub fn run_continuous<const D: usize, T: TargetMotion<D>, L: Law<D>>(
         unflatten(y, &mut positions);
         unflatten(dy, &mut commands);
         let (xt, vt) = target.state(t);
-        let w = evaluate_into(
-            formation,
-            lyapunov.as_ref(),
-            xt,
-            &positions,
-            &mut edge_d,
-            &mut target_d,
-            false,
-        );
+        let w = lyapunov
+            .as_ref()
+            .and_then(|l| l.value(formation, &positions, &xt));
         let last = t >= duration;
         let frame = Frame {
             t,
@@ -1935,8 +1876,8 @@ pub fn run_continuous<const D: usize, T: TargetMotion<D>, L: Law<D>>(
             commands: &commands,
             target_position: xt,
             target_velocity: vt,
-            edge_distances: &edge_d,
-            target_distances: &target_d,
+            edge_distances: EdgeDistances::OfEnds(formation.endpoints()),
+            target_distances: TargetDistances::OfPositions,
             lyapunov: w,
             full: true,
             applied: !last,

@@ -737,3 +737,73 @@ fn edge_once_is_used_only_with_exact_measurements() {
     };
     assert!(Simulator::new(exact, &y0).unwrap().edge_once());
 }
+
+/// Each recorded frame's edge and target distances, as bits.
+#[derive(Default)]
+struct Distances {
+    edges: Vec<Vec<u64>>,
+    targets: Vec<Vec<u64>>,
+    last_positions: Vec<Vec2>,
+    last_target: Option<Vec2>,
+}
+
+impl Recorder<2> for Distances {
+    fn record(
+        &mut self,
+        frame: &cordon_core::metrics::Frame<'_, 2>,
+    ) -> Result<(), cordon_core::sim::RecordError> {
+        assert_eq!(frame.edge_distances().len(), frame.edge_count());
+        self.edges
+            .push(frame.edge_distances().map(f64::to_bits).collect());
+        self.targets
+            .push(frame.target_distances().map(f64::to_bits).collect());
+        self.last_positions = frame.positions.to_vec();
+        self.last_target = Some(frame.target_position);
+        Ok(())
+    }
+}
+
+/// The simulator keeps no array of distances for recorders (8 B per agent
+/// and per edge): a recorded frame computes each from its positions when
+/// read, and they are the distances of the formation's edges between
+/// those positions, bit for bit the metrics' final ones.
+#[test]
+fn recorders_read_distances_from_the_frames_positions_and_the_state_keeps_none() {
+    let (f, x0) = random(1500, 5, 20.0);
+    let blf = Blf::new(0.03, 0.05);
+    let motion = (Vec2::new(0.0, 0.0), Vec2::new(0.2, 0.1), 1.5);
+    let target = Target::Straight {
+        position: motion.0,
+        velocity: motion.1,
+    };
+    let dynamics = SingleIntegrator { max_speed: motion.2 };
+    let sys = System {
+        formation: &f,
+        target: &target,
+        law: &blf,
+        sensing: &Perfect,
+        dynamics: &dynamics,
+    };
+    // Per agent: position and command (2 × 16 B) and the chatter sum (8 B).
+    let plan = Simulator::plan(&sys, false, 0, false);
+    assert_eq!(plan.footprint.agents, f.len() * 40);
+    let mut s = Simulator::new(sys, &x0).unwrap();
+    let mut rec = Distances::default();
+    let r = s.run_sampled(50.0, 1.0, 7, &mut rec).unwrap();
+    assert!(rec.edges.len() >= 8, "{} frames", rec.edges.len());
+    let (p, xt) = (&rec.last_positions, rec.last_target.unwrap());
+    let want: Vec<u64> = f
+        .edges()
+        .iter()
+        .map(|e| (p[e.a] - p[e.b]).norm().to_bits())
+        .collect();
+    assert_eq!(rec.edges.last().unwrap(), &want);
+    let finals: Vec<u64> = (0..f.edges().len())
+        .map(|e| r.metrics.edge(e).final_distance.to_bits())
+        .collect();
+    assert_eq!(rec.edges.last().unwrap(), &finals);
+    let want: Vec<u64> = p.iter().map(|q| (q - xt).norm().to_bits()).collect();
+    assert_eq!(rec.targets.last().unwrap(), &want);
+    // The frames moved: the first and last distances differ.
+    assert_ne!(rec.edges.first(), rec.edges.last());
+}

@@ -3,7 +3,7 @@
 
 use cordon_core::formation::{Edge, EdgeBounds, Formation};
 use cordon_core::geometry::{orientation_sign, signed_area2};
-use cordon_core::metrics::{Frame, Metrics, OrderChangeKind};
+use cordon_core::metrics::{EdgeDistances, Frame, Metrics, OrderChangeKind, TargetDistances};
 use cordon_core::Vec2;
 
 /// A small deterministic generator in [0, 1).
@@ -51,8 +51,8 @@ fn observe(f: &Formation, frames: &[Vec<Vec2>], target: &[Vec2], dt: f64, bounde
             commands: &commands,
             target_position: target[i],
             target_velocity: Vec2::zeros(),
-            edge_distances: &edge_d,
-            target_distances: &target_d,
+            edge_distances: EdgeDistances::Given(&edge_d),
+            target_distances: TargetDistances::Given(&target_d),
             lyapunov: None,
             full: i + 1 == frames.len(),
             applied: i + 1 < frames.len(),

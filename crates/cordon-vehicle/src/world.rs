@@ -48,7 +48,7 @@ use std::time::Instant;
 use cordon_core::formation::Formation;
 use cordon_core::law::Law;
 use cordon_core::lyapunov::Lyapunov;
-use cordon_core::metrics::{Frame, Measured, Metrics};
+use cordon_core::metrics::{EdgeDistances, Frame, Measured, Metrics, TargetDistances};
 use cordon_core::sim::{RecordError, SimError};
 use cordon_core::target::TargetMotion;
 use rand::{RngExt, SeedableRng};
@@ -621,8 +621,8 @@ fn run_here<T: TargetMotion<3>, L: Law<2>>(
                 commands: &commands,
                 target_position: xt,
                 target_velocity: vt,
-                edge_distances: &edge_d,
-                target_distances: &target_d,
+                edge_distances: EdgeDistances::Given(&edge_d),
+                target_distances: TargetDistances::Given(&target_d),
                 lyapunov: w,
                 full: true,
                 applied: !last,
