@@ -47,10 +47,13 @@ pub fn streams_bounds(formation: &Formation) -> bool {
 /// The squared bounds `(r_lo², r_hi², r²)` (m²) of `formation`'s
 /// bound-table entries `ids`, in their order: the stream
 /// [`streams_bounds`] speaks of.
-pub(crate) fn bound_squares(formation: &Formation, ids: &[u32]) -> Vec<(f64, f64, f64)> {
+pub(crate) fn bound_squares(
+    formation: &Formation,
+    ids: impl IntoIterator<Item = u32>,
+) -> Vec<(f64, f64, f64)> {
     let table = formation.bound_table();
-    ids.iter()
-        .map(|&id| crate::lyapunov::squares(&table[id as usize]))
+    ids.into_iter()
+        .map(|id| crate::lyapunov::squares(&table[id as usize]))
         .collect()
 }
 
@@ -141,7 +144,7 @@ impl<const D: usize> EdgeOnce<D> {
             return None;
         }
         let squares = if streams_bounds(formation) {
-            bound_squares(formation, formation.edge_bound_ids())
+            bound_squares(formation, formation.edge_bound_ids().iter().copied())
         } else {
             Vec::new()
         };

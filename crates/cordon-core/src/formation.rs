@@ -225,6 +225,31 @@ impl DoubleEndedIterator for EdgeIter<'_> {
 /// edge's index.
 pub const AT_B: u32 = 1 << 31;
 
+/// The bound ids of a run of half-edges ([`Formation::neighbour_bound_ids`],
+/// [`Formation::half_edge_bound_ids`]): each half-edge's edge's entry of
+/// [`Formation::edge_bound_ids`].
+#[derive(Clone, Debug)]
+pub struct BoundIds<'a> {
+    edges: std::slice::Iter<'a, u32>,
+    edge_bound: &'a [u32],
+}
+
+impl Iterator for BoundIds<'_> {
+    type Item = u32;
+
+    #[inline]
+    fn next(&mut self) -> Option<u32> {
+        self.edges.next().map(|&e| self.edge_bound[(e & !AT_B) as usize])
+    }
+
+    #[inline]
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        self.edges.size_hint()
+    }
+}
+
+impl ExactSizeIterator for BoundIds<'_> {}
+
 /// Half-edges in CSR order, as [`Formation::neighbours`] and
 /// [`Formation::half_edges`] return them: each [`HalfEdge`] is rebuilt on
 /// the way out from the neighbour and edge arrays the step loop reads.
@@ -329,8 +354,6 @@ pub struct Formation {
     /// Edge index of each half-edge, aligned with `half_neighbour`, with
     /// [`AT_B`] set when the owner is the edge's `b` end.
     half_edge: Vec<u32>,
-    /// Index into `bound_table` of each half-edge.
-    half_bound: Vec<u32>,
     /// Index into `bound_table` of each edge.
     /// (Shared with the metrics of the formation's runs.)
     edge_bound: Arc<Vec<u32>>,
@@ -526,7 +549,6 @@ impl Formation {
         // handful, so the step loop reads a small table that stays in cache.
         let (bound_table, edge_bound) = bound_ids(&edges);
         let half_neighbour = half_edges.iter().map(|h| h.neighbour).collect();
-        let half_bound = half_edges.iter().map(|h| edge_bound[h.edge as usize]).collect();
         let half_edge = (0..n)
             .flat_map(|k| {
                 let edges = &edges;
@@ -543,7 +565,6 @@ impl Formation {
             offsets: offsets.iter().map(|&o| o as u32).collect(),
             half_edge,
             half_neighbour,
-            half_bound,
             edge_bound: Arc::new(edge_bound),
             bound_table: Arc::new(bound_table),
             endpoints,
@@ -620,17 +641,24 @@ impl Formation {
     }
 
     /// Indices into [`Self::bound_table`] of agent `k`'s half-edges,
-    /// aligned with [`Self::neighbours`].
+    /// aligned with [`Self::neighbours`]: each its edge's
+    /// ([`Self::edge_bound_ids`]), read through the half-edge's edge index.
     #[inline]
-    pub fn neighbour_bound_ids(&self, k: usize) -> &[u32] {
-        &self.half_bound[self.span(k, k + 1)]
+    pub fn neighbour_bound_ids(&self, k: usize) -> BoundIds<'_> {
+        BoundIds {
+            edges: self.half_edge[self.span(k, k + 1)].iter(),
+            edge_bound: &self.edge_bound,
+        }
     }
 
     /// Indices into [`Self::bound_table`] of every half-edge, agent after
-    /// agent (CSR order).
+    /// agent (CSR order), as [`Self::neighbour_bound_ids`].
     #[inline]
-    pub fn half_edge_bound_ids(&self) -> &[u32] {
-        &self.half_bound
+    pub fn half_edge_bound_ids(&self) -> BoundIds<'_> {
+        BoundIds {
+            edges: self.half_edge.iter(),
+            edge_bound: &self.edge_bound,
+        }
     }
 
     /// The distinct edge bounds of the formation, in the order of the first
@@ -658,11 +686,6 @@ impl Formation {
             debug_assert!(table[g as usize].desired.is_nan() || table[g as usize] == bounds);
             table[g as usize] = bounds;
         }
-        self.half_bound = self
-            .half_edge
-            .iter()
-            .map(|&e| group[(e & !AT_B) as usize])
-            .collect();
         self.edge_bound = Arc::new(group.to_vec());
         self.bound_table = Arc::new(table);
         self
@@ -698,15 +721,14 @@ impl Formation {
 
     /// [`Self::memory_bytes`] by what it grows with: per agent its standoff
     /// and CSR offset; per edge its ends as `u32`, its bound id, and its
-    /// two half-edges (neighbour and
-    /// edge, and again the neighbour and the bound id apart for the step
-    /// loop); the distinct bounds; the triangles.
+    /// two half-edges (each its neighbour and its signed edge index); the
+    /// distinct bounds; the triangles.
     pub fn footprint(&self) -> Footprint {
         use std::mem::size_of;
         Footprint {
             agents: self.standoff.len() * size_of::<f64>() + self.offsets.len() * size_of::<u32>(),
             edges: self.endpoints.len() * (size_of::<[u32; 2]>() + size_of::<u32>())
-                + self.half_neighbour.len() * 3 * size_of::<u32>()
+                + self.half_neighbour.len() * 2 * size_of::<u32>()
                 + self.bound_table.len() * size_of::<EdgeBounds>()
                 + self.triangles.len() * size_of::<[u32; 3]>(),
             other: 0,
@@ -1016,6 +1038,20 @@ mod tests {
                 assert_eq!(s & !AT_B, h.edge);
                 assert_eq!(s & AT_B != 0, given[h.edge as usize].b == k, "agent {k}: {h:?}");
             }
+            // Each half-edge's bounds, through its bound id, are its edge's.
+            let ids: Vec<u32> = f.neighbour_bound_ids(k).collect();
+            assert_eq!(ids.len(), halves.len());
+            for (h, &b) in halves.iter().zip(&ids) {
+                assert_eq!(
+                    f.bound_table()[b as usize],
+                    given[h.edge as usize].bounds,
+                    "agent {k}: {h:?}"
+                );
+            }
+            assert_eq!(
+                &f.half_edge_bound_ids().collect::<Vec<_>>()[f.span(k, k + 1)],
+                &ids[..]
+            );
         }
     }
 
@@ -1051,7 +1087,7 @@ mod tests {
         // All four edges share one bound: the table has one entry.
         assert_eq!(f.bound_table().len(), 1);
         assert_eq!(f.neighbour_ids(2), &[0, 1, 3]);
-        assert!(f.neighbour_bound_ids(2).iter().all(|&b| b == 0));
+        assert!(f.neighbour_bound_ids(2).all(|b| b == 0));
         assert_eq!(f.endpoints()[3], [2, 3]);
         assert!(f.is_connected());
     }

@@ -487,7 +487,7 @@ mod tests {
         assert_eq!(r.entry_at(ids[0] as usize, 50.0).upper, 2.0);
         assert_eq!(r.entry_at(ids[1] as usize, 50.0).upper, 1.3);
         // The half-edges read the split table too.
-        assert_eq!(f.neighbour_bound_ids(1), &[ids[0], ids[1]]);
+        assert_eq!(f.neighbour_bound_ids(1).collect::<Vec<_>>(), [ids[0], ids[1]]);
     }
 
     #[test]

@@ -436,7 +436,7 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
         let term = pw.form.term;
         let mut f = Vector::<D>::zeros();
         if squares.is_empty() {
-            for (n, &b) in scratch.iter().zip(bound_ids) {
+            for (n, b) in scratch.iter().zip(bound_ids) {
                 f += n.offset * term.scale(n.offset.norm_squared(), &pw.constants[b as usize]);
             }
         } else {
@@ -455,7 +455,7 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
             pw.form.formation_gain,
         ));
     }
-    for (slot, &b) in scratch.iter_mut().zip(bound_ids) {
+    for (slot, b) in scratch.iter_mut().zip(bound_ids) {
         slot.bounds = table[b as usize];
     }
     let obs = Observation {
@@ -628,7 +628,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
             for a in 0..na {
                 let k = k0 + i + a;
                 let hb = formation.offset(k) - h0;
-                for (h, &b) in formation.neighbour_bound_ids(k).iter().enumerate() {
+                for (h, b) in formation.neighbour_bound_ids(k).enumerate() {
                     t.g.set(hb + h, t.x[hb + h].norm_squared(), &pw.constants[b as usize]);
                 }
             }

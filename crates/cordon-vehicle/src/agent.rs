@@ -139,8 +139,7 @@ impl<'a, L: Law<2>> Agent<'a, L> {
                 let table = formation.bound_table();
                 formation
                     .neighbour_bound_ids(index)
-                    .iter()
-                    .map(|&b| table[b as usize].upper - table[b as usize].lower)
+                    .map(|b| table[b as usize].upper - table[b as usize].lower)
                     .fold(f64::INFINITY, f64::min)
             },
         }
@@ -343,7 +342,7 @@ impl<'a, L: Law<2>> Agent<'a, L> {
         let own = self.own.ok_or(NotReady::OwnState)?;
         let target = self.target.ok_or(NotReady::Target)?;
         let ids = self.formation.neighbour_ids(self.index);
-        let bound_ids = self.formation.neighbour_bound_ids(self.index);
+        let mut bound_ids = self.formation.neighbour_bound_ids(self.index);
         let table = self.formation.bound_table();
         let lead = lead.max(0.0);
         let at = t + lead;
@@ -363,7 +362,7 @@ impl<'a, L: Law<2>> Agent<'a, L> {
             }
             f.predict(&self.cfg.estimator, t);
             let offset = here - f.position_at(&self.cfg.estimator, at);
-            let b = &table[bound_ids[slot] as usize];
+            let b = &table[bound_ids.next().expect("one bound per neighbour") as usize];
             let d = offset.xy().norm();
             margin = margin.min(d - b.lower).min(b.upper - d);
             self.scratch[slot] = NeighbourObservation {
