@@ -992,7 +992,7 @@ impl AgentBus {
             .formation
             .neighbour_ids(index)
             .iter()
-            .map(|&j| j as usize)
+            .map(|j| j as usize)
             .collect();
         let camera = sc.vehicle.as_ref().is_some_and(|v| v.world.camera.is_some());
         let inbox = Inbox::new(faults, seed ^ (0xB0_0000 + index as u64));
@@ -1084,7 +1084,7 @@ impl AgentBus {
             }
             _ => {}
         }
-        for (f, &j) in agent.filters().iter().zip(agent.neighbours()) {
+        for (f, j) in agent.filters().iter().zip(agent.neighbours()) {
             if f.started() && t - f.last_update > STALE_NEIGHBOUR {
                 return Some(format!(
                     "neighbour {} not measured for {:.2} s (stale after {STALE_NEIGHBOUR} s)",
@@ -1123,7 +1123,7 @@ impl AgentBus {
                 .neighbours()
                 .iter()
                 .enumerate()
-                .map(|(slot, &j)| Estimate {
+                .map(|(slot, j)| Estimate {
                     neighbour: self.ids[j as usize].clone(),
                     distance: Some(agent.estimated_distance(slot)).filter(|d| d.is_finite()),
                 })

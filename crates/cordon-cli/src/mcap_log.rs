@@ -658,7 +658,7 @@ impl VehicleRecorder for RunLogger<'_> {
                     .neighbour_ids(k)
                     .iter()
                     .enumerate()
-                    .map(|(s, &j)| Estimate {
+                    .map(|(s, j)| Estimate {
                         neighbour: self.ids[j as usize].clone(),
                         distance: finite(f.estimated[he + s]),
                     })

@@ -223,7 +223,7 @@ impl<S: SeriesSink> SeriesRecorder<S> {
         let f = &scenario.formation;
         let slot = |k: usize, j: usize| -> usize {
             let ids = f.neighbour_ids(k);
-            f.offset(k) + ids.iter().position(|&n| n as usize == j).unwrap_or(0)
+            f.offset(k) + ids.iter().position(|n| n as usize == j).unwrap_or(0)
         };
         let slots = measured_columns(scenario).then(|| {
             f.edges()
@@ -424,7 +424,7 @@ impl PlotTrace {
                     .iter()
                     .take(PLOT_EDGES)
                     .map(|e| {
-                        let slot = f.neighbour_ids(e.a).iter().position(|&j| j as usize == e.b);
+                        let slot = f.neighbour_ids(e.a).iter().position(|j| j as usize == e.b);
                         f.offset(e.a) + slot.expect("an edge's second agent is a neighbour of its first")
                     })
                     .collect()

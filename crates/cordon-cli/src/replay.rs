@@ -300,7 +300,7 @@ pub fn summarise<R: Recorder<2>>(log: &Log, recorder: &mut R) -> Result<Replayed
             commands[k] = latest.map_or(Vec3::zeros(), |a| a.setpoint.into());
             believed[k] = latest.and_then(|a| a.target_distance).unwrap_or(f64::NAN);
             for (slot, he) in formation.span(k, k + 1).enumerate() {
-                let j = formation.neighbour_ids(k)[slot] as usize;
+                let j = formation.neighbour_ids(k).get(slot) as usize;
                 let est = latest
                     .and_then(|a| a.estimates.iter().find(|e| e.neighbour == ids[j]))
                     .and_then(|e| e.distance)

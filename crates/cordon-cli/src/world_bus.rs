@@ -182,7 +182,7 @@ impl WorldBus {
                     let detections = formation
                         .neighbour_ids(k)
                         .iter()
-                        .filter_map(|&j| {
+                        .filter_map(|j| {
                             camera_detect(c, &cfg.shape, poses, k, &v.gimbal, j as usize, &mut v.rng, t)
                         })
                         .map(|d| Detection::of(&d, &self.ids))

@@ -225,6 +225,103 @@ impl DoubleEndedIterator for EdgeIter<'_> {
 /// edge's index.
 pub const AT_B: u32 = 1 << 31;
 
+/// The neighbours of a run of half-edges ([`Formation::neighbour_ids`],
+/// [`Formation::neighbour_ids_from`]), in CSR order: each half-edge's
+/// edge's other end. The formation keeps no array of them.
+#[derive(Clone, Copy, Debug)]
+pub struct NeighbourIds<'a> {
+    signed: &'a [u32],
+    ends: &'a [[u32; 2]],
+}
+
+impl<'a> NeighbourIds<'a> {
+    /// How many half-edges.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.signed.len()
+    }
+
+    /// Whether there are none.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.signed.is_empty()
+    }
+
+    /// The neighbour of half-edge `slot` of the run; panics past its end.
+    #[inline]
+    pub fn get(&self, slot: usize) -> u32 {
+        neighbour_of(self.ends, self.signed[slot])
+    }
+
+    /// The half-edges `r` of the run (indices within it).
+    #[inline]
+    pub fn slice(&self, r: std::ops::Range<usize>) -> NeighbourIds<'a> {
+        NeighbourIds {
+            signed: &self.signed[r],
+            ends: self.ends,
+        }
+    }
+
+    /// The neighbours in order.
+    #[inline]
+    pub fn iter(&self) -> NeighbourIter<'a> {
+        NeighbourIter {
+            signed: self.signed.iter(),
+            ends: self.ends,
+        }
+    }
+
+    /// Whether agent `j` is among them.
+    pub fn contains(&self, j: u32) -> bool {
+        self.iter().any(|n| n == j)
+    }
+
+    /// The neighbours as a vector.
+    pub fn to_vec(&self) -> Vec<u32> {
+        self.iter().collect()
+    }
+}
+
+impl<'a> IntoIterator for NeighbourIds<'a> {
+    type Item = u32;
+    type IntoIter = NeighbourIter<'a>;
+
+    #[inline]
+    fn into_iter(self) -> NeighbourIter<'a> {
+        self.iter()
+    }
+}
+
+/// The iterator of [`NeighbourIds`].
+#[derive(Clone, Debug)]
+pub struct NeighbourIter<'a> {
+    signed: std::slice::Iter<'a, u32>,
+    ends: &'a [[u32; 2]],
+}
+
+impl Iterator for NeighbourIter<'_> {
+    type Item = u32;
+
+    #[inline]
+    fn next(&mut self) -> Option<u32> {
+        self.signed.next().map(|&s| neighbour_of(self.ends, s))
+    }
+
+    #[inline]
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        self.signed.size_hint()
+    }
+}
+
+impl ExactSizeIterator for NeighbourIter<'_> {}
+
+impl DoubleEndedIterator for NeighbourIter<'_> {
+    #[inline]
+    fn next_back(&mut self) -> Option<u32> {
+        self.signed.next_back().map(|&s| neighbour_of(self.ends, s))
+    }
+}
+
 /// The bound ids of a run of half-edges ([`Formation::neighbour_bound_ids`],
 /// [`Formation::half_edge_bound_ids`]): each half-edge's edge's entry of
 /// [`Formation::edge_bound_ids`].
@@ -255,22 +352,30 @@ impl ExactSizeIterator for BoundIds<'_> {}
 /// the way out from the neighbour and edge arrays the step loop reads.
 #[derive(Clone, Debug)]
 pub struct HalfEdges<'a> {
-    neighbour: std::slice::Iter<'a, u32>,
     edge: std::slice::Iter<'a, u32>,
+    ends: &'a [[u32; 2]],
+}
+
+/// The agent a half-edge with signed edge index `s` leads to: the other
+/// end of its edge (its `a` end when [`AT_B`] is set, else its `b` end).
+#[inline(always)]
+fn neighbour_of(ends: &[[u32; 2]], s: u32) -> u32 {
+    ends[(s & !AT_B) as usize][(s >> 31) as usize ^ 1]
 }
 
 impl Iterator for HalfEdges<'_> {
     type Item = HalfEdge;
     #[inline]
     fn next(&mut self) -> Option<HalfEdge> {
+        let s = *self.edge.next()?;
         Some(HalfEdge {
-            neighbour: *self.neighbour.next()?,
-            edge: *self.edge.next()? & !AT_B,
+            neighbour: neighbour_of(self.ends, s),
+            edge: s & !AT_B,
         })
     }
     #[inline]
     fn size_hint(&self) -> (usize, Option<usize>) {
-        self.neighbour.size_hint()
+        self.edge.size_hint()
     }
 }
 
@@ -279,9 +384,10 @@ impl ExactSizeIterator for HalfEdges<'_> {}
 impl DoubleEndedIterator for HalfEdges<'_> {
     #[inline]
     fn next_back(&mut self) -> Option<HalfEdge> {
+        let s = *self.edge.next_back()?;
         Some(HalfEdge {
-            neighbour: *self.neighbour.next_back()?,
-            edge: *self.edge.next_back()? & !AT_B,
+            neighbour: neighbour_of(self.ends, s),
+            edge: s & !AT_B,
         })
     }
 }
@@ -349,8 +455,6 @@ pub struct Formation {
     standoff: Vec<f64>,
     /// CSR offsets, N + 1 of them (half-edges number at most 2^32 − 2).
     offsets: Vec<u32>,
-    /// Neighbour index of each half-edge, agent after agent (CSR order).
-    half_neighbour: Vec<u32>,
     /// Edge index of each half-edge, aligned with `half_neighbour`, with
     /// [`AT_B`] set when the owner is the edge's `b` end.
     half_edge: Vec<u32>,
@@ -548,7 +652,6 @@ impl Formation {
         // Deduplicate bounds (exact bit patterns): generated formations share a
         // handful, so the step loop reads a small table that stays in cache.
         let (bound_table, edge_bound) = bound_ids(&edges);
-        let half_neighbour = half_edges.iter().map(|h| h.neighbour).collect();
         let half_edge = (0..n)
             .flat_map(|k| {
                 let edges = &edges;
@@ -564,7 +667,6 @@ impl Formation {
             standoff,
             offsets: offsets.iter().map(|&o| o as u32).collect(),
             half_edge,
-            half_neighbour,
             edge_bound: Arc::new(edge_bound),
             bound_table: Arc::new(bound_table),
             endpoints,
@@ -615,8 +717,8 @@ impl Formation {
     pub fn neighbours(&self, k: usize) -> HalfEdges<'_> {
         let r = self.span(k, k + 1);
         HalfEdges {
-            neighbour: self.half_neighbour[r.clone()].iter(),
             edge: self.half_edge[r].iter(),
+            ends: &self.endpoints,
         }
     }
 
@@ -628,16 +730,21 @@ impl Formation {
         &self.half_edge
     }
 
-    /// Agent `k`'s neighbour indices, aligned with [`Self::neighbours`].
+    /// Agent `k`'s neighbour indices, aligned with [`Self::neighbours`]
+    /// (each half-edge's edge's other end, read through its signed edge
+    /// index).
     #[inline]
-    pub fn neighbour_ids(&self, k: usize) -> &[u32] {
-        &self.half_neighbour[self.span(k, k + 1)]
+    pub fn neighbour_ids(&self, k: usize) -> NeighbourIds<'_> {
+        self.neighbour_ids_from(k, k + 1)
     }
 
     /// The neighbours of agents `a..b` (`a <= b <= len`), one list after another.
     #[inline]
-    pub fn neighbour_ids_from(&self, a: usize, b: usize) -> &[u32] {
-        &self.half_neighbour[self.span(a, b)]
+    pub fn neighbour_ids_from(&self, a: usize, b: usize) -> NeighbourIds<'_> {
+        NeighbourIds {
+            signed: &self.half_edge[self.span(a, b)],
+            ends: &self.endpoints,
+        }
     }
 
     /// Indices into [`Self::bound_table`] of agent `k`'s half-edges,
@@ -721,14 +828,15 @@ impl Formation {
 
     /// [`Self::memory_bytes`] by what it grows with: per agent its standoff
     /// and CSR offset; per edge its ends as `u32`, its bound id, and its
-    /// two half-edges (each its neighbour and its signed edge index); the
-    /// distinct bounds; the triangles.
+    /// two half-edges (each its signed edge index, which gives its
+    /// neighbour and its bound id through the edge); the distinct bounds;
+    /// the triangles.
     pub fn footprint(&self) -> Footprint {
         use std::mem::size_of;
         Footprint {
             agents: self.standoff.len() * size_of::<f64>() + self.offsets.len() * size_of::<u32>(),
             edges: self.endpoints.len() * (size_of::<[u32; 2]>() + size_of::<u32>())
-                + self.half_neighbour.len() * 2 * size_of::<u32>()
+                + self.half_edge.len() * size_of::<u32>()
                 + self.bound_table.len() * size_of::<EdgeBounds>()
                 + self.triangles.len() * size_of::<[u32; 3]>(),
             other: 0,
@@ -757,8 +865,8 @@ impl Formation {
     /// All half-edges, 2E entries, grouped by owning agent.
     pub fn half_edges(&self) -> HalfEdges<'_> {
         HalfEdges {
-            neighbour: self.half_neighbour.iter(),
             edge: self.half_edge.iter(),
+            ends: &self.endpoints,
         }
     }
 
@@ -832,13 +940,13 @@ impl Formation {
         let mut out = Vec::new();
         for i in agents {
             let ni = self.neighbour_ids(i);
-            for &j in ni.iter().filter(|&&j| j as usize > i) {
+            for j in ni.iter().filter(|&j| j as usize > i) {
                 let j = j as usize;
                 let nj = self.neighbour_ids(j);
                 // Merge the two sorted lists for common neighbours k > j.
                 let (mut p, mut q) = (0, 0);
                 while p < ni.len() && q < nj.len() {
-                    let (a, b) = (ni[p], nj[q]);
+                    let (a, b) = (ni.get(p), nj.get(q));
                     if a < b {
                         p += 1;
                     } else if b < a {
@@ -872,7 +980,7 @@ impl Formation {
             seen[s] = true;
             stack.push(s);
             while let Some(k) = stack.pop() {
-                for &j in self.neighbour_ids(k) {
+                for j in self.neighbour_ids(k) {
                     let j = j as usize;
                     if !seen[j] {
                         seen[j] = true;
@@ -1021,8 +1129,17 @@ mod tests {
             let halves: Vec<HalfEdge> = f.neighbours(k).collect();
             assert_eq!(
                 halves.iter().map(|h| h.neighbour).collect::<Vec<_>>(),
-                f.neighbour_ids(k)
+                f.neighbour_ids(k).to_vec()
             );
+            // Sorted by neighbour index, each once, and each the other end
+            // of its own edge as given.
+            let ids = f.neighbour_ids(k).to_vec();
+            assert!(ids.windows(2).all(|w| w[0] < w[1]), "agent {k}: {ids:?}");
+            for (slot, h) in halves.iter().enumerate() {
+                let e = given[h.edge as usize];
+                let other = if e.a == k { e.b } else { e.a };
+                assert_eq!(f.neighbour_ids(k).get(slot) as usize, other, "agent {k}: {h:?}");
+            }
             for h in &halves {
                 let e = given[h.edge as usize];
                 let ends = [e.a, e.b];
@@ -1086,7 +1203,7 @@ mod tests {
         assert_eq!(f.triangles(), &[[0, 1, 2]]);
         // All four edges share one bound: the table has one entry.
         assert_eq!(f.bound_table().len(), 1);
-        assert_eq!(f.neighbour_ids(2), &[0, 1, 3]);
+        assert_eq!(f.neighbour_ids(2).to_vec(), [0, 1, 3]);
         assert!(f.neighbour_bound_ids(2).all(|b| b == 0));
         assert_eq!(f.endpoints()[3], [2, 3]);
         assert!(f.is_connected());

@@ -488,7 +488,7 @@ fn release_array_if_large<T>(scratch: &mut Vec<T>) {
 }
 
 fn linked(f: &Formation, i: u32, j: u32) -> bool {
-    f.neighbour_ids(i as usize).contains(&j)
+    f.neighbour_ids(i as usize).contains(j)
 }
 
 /// The two largest of `a` and `b`'s pairs, largest first.

@@ -415,7 +415,7 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
     // All measurements first, then the law: its divisions do not wait on
     // the random draws. (The pairwise path reads the bounds' constants,
     // the others the bounds, filled in below.)
-    for (slot, &j) in scratch.iter_mut().zip(nbrs) {
+    for (slot, j) in scratch.iter_mut().zip(nbrs) {
         slot.offset = sensing.relative(stream, p - positions[j as usize]);
     }
     for (slot, site) in obstacle_scratch.iter_mut().zip(obstacles) {
@@ -608,7 +608,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
             *ts = x.norm_squared();
             let k = k0 + i + a;
             let r = formation.offset(k) - h0..formation.offset(k + 1) - h0;
-            for ((x, s), &j) in hx[r.clone()].iter_mut().zip(&mut hs[r.clone()]).zip(&ids[r]) {
+            for ((x, s), j) in hx[r.clone()].iter_mut().zip(&mut hs[r.clone()]).zip(ids.slice(r)) {
                 *x = p - positions[j as usize];
                 *s = x.norm_squared();
             }
@@ -1340,7 +1340,7 @@ where
             };
             let out = &mut self.measured_neighbours[f.span(k, k + 1)];
             let base = f.offset((k / CHUNK) * CHUNK);
-            for (i, (m, &j)) in out.iter_mut().zip(f.neighbour_ids(k)).enumerate() {
+            for (i, (m, j)) in out.iter_mut().zip(f.neighbour_ids(k)).enumerate() {
                 let z = sensing.relative(&mut stream, p - self.positions[j as usize]);
                 *m = match &self.filter {
                     Some(fs) => {

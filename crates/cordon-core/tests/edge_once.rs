@@ -125,7 +125,7 @@ fn law_command<L: Law<2>, M: MeasurementModel<2>>(
         .neighbour_ids(k)
         .iter()
         .zip(f.neighbour_bound_ids(k))
-        .map(|(&j, b)| NeighbourObservation {
+        .map(|(j, b)| NeighbourObservation {
             offset: sensing.relative(&mut stream, x[k] - x[j as usize]),
             bounds: table[b as usize],
         })

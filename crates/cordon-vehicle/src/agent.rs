@@ -13,7 +13,7 @@
 //! on a vehicle (fed by messages): nothing here reads global state.
 
 use cordon_core::dynamics::saturate;
-use cordon_core::formation::{EdgeBounds, Formation};
+use cordon_core::formation::{EdgeBounds, Formation, NeighbourIds};
 use cordon_core::law::{Law, NeighbourObservation, Observation};
 use cordon_core::Vec2;
 use nalgebra::UnitQuaternion;
@@ -156,7 +156,7 @@ impl<'a, L: Law<2>> Agent<'a, L> {
     }
 
     /// The neighbours' indices, in the order of [`Self::filters`].
-    pub fn neighbours(&self) -> &[u32] {
+    pub fn neighbours(&self) -> NeighbourIds<'_> {
         self.formation.neighbour_ids(self.index)
     }
 
@@ -258,7 +258,7 @@ impl<'a, L: Law<2>> Agent<'a, L> {
         let Some(own) = self.own_at(det.t) else {
             return;
         };
-        let Some(slot) = self.neighbours().iter().position(|&j| j as usize == det.marker) else {
+        let Some(slot) = self.neighbours().iter().position(|j| j as usize == det.marker) else {
             return;
         };
         let rel = detection_to_local(
@@ -358,7 +358,7 @@ impl<'a, L: Law<2>> Agent<'a, L> {
         let mut margin = f64::INFINITY;
         for (slot, f) in self.filters.iter_mut().enumerate() {
             if !f.started() {
-                return Err(NotReady::Neighbour(ids[slot] as usize));
+                return Err(NotReady::Neighbour(ids.get(slot) as usize));
             }
             f.predict(&self.cfg.estimator, t);
             let offset = here - f.position_at(&self.cfg.estimator, at);
@@ -417,7 +417,7 @@ impl<L: Law<2>> Agent<'_, L> {
     /// A neighbour's position known exactly (ENU, m) at `t` (s): for runs
     /// without a camera.
     pub fn on_exact_fix(&mut self, t: f64, neighbour: usize, position: Vec3) {
-        if let Some(slot) = self.neighbours().iter().position(|&j| j as usize == neighbour) {
+        if let Some(slot) = self.neighbours().iter().position(|j| j as usize == neighbour) {
             self.filters[slot].set_exact(t, position);
         }
     }

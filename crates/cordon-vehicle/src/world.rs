@@ -501,7 +501,7 @@ fn run_here<T: TargetMotion<3>, L: Law<2>>(
                 }
                 match &cfg.camera {
                     Some(c) if camera_due => {
-                        for &j in formation.neighbour_ids(k) {
+                        for j in formation.neighbour_ids(k) {
                             if let Some(det) =
                                 camera_detect(c, &cfg.shape, poses, k, gimbal, j as usize, rng, t)
                             {
@@ -511,7 +511,7 @@ fn run_here<T: TargetMotion<3>, L: Law<2>>(
                     }
                     None if law_due => {
                         // No camera: the true neighbour positions, as if measured exactly.
-                        for &j in formation.neighbour_ids(k) {
+                        for j in formation.neighbour_ids(k) {
                             agent.on_exact_fix(t, j as usize, poses[j as usize].position);
                         }
                     }
@@ -600,7 +600,7 @@ fn run_here<T: TargetMotion<3>, L: Law<2>>(
             for (k, l) in lanes.iter().enumerate() {
                 believed_target[k] = l.agent.target_distance(t);
                 for (slot, he) in formation.span(k, k + 1).enumerate() {
-                    let j = formation.neighbour_ids(k)[slot] as usize;
+                    let j = formation.neighbour_ids(k).get(slot) as usize;
                     let est = l.agent.estimated_distance(slot);
                     estimated[he] = est;
                     if est.is_finite() {
