@@ -349,7 +349,7 @@ impl ExactSizeIterator for BoundIds<'_> {}
 
 /// Half-edges in CSR order, as [`Formation::neighbours`] and
 /// [`Formation::half_edges`] return them: each [`HalfEdge`] is rebuilt on
-/// the way out from the neighbour and edge arrays the step loop reads.
+/// the way out from the signed edge indices and the edges' ends.
 #[derive(Clone, Debug)]
 pub struct HalfEdges<'a> {
     edge: std::slice::Iter<'a, u32>,
@@ -455,7 +455,7 @@ pub struct Formation {
     standoff: Vec<f64>,
     /// CSR offsets, N + 1 of them (half-edges number at most 2^32 − 2).
     offsets: Vec<u32>,
-    /// Edge index of each half-edge, aligned with `half_neighbour`, with
+    /// Edge index of each half-edge, agent after agent (CSR order), with
     /// [`AT_B`] set when the owner is the edge's `b` end.
     half_edge: Vec<u32>,
     /// Index into `bound_table` of each edge.
