@@ -92,13 +92,10 @@ pub fn hold() -> MutexGuard<'static, Vec<(u64, Pending)>> {
     PENDING.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// Registers `p`, returning its key.
-pub fn register(p: Pending) -> u64 {
-    register_in(&mut hold(), p)
-}
-
 /// Registers `p` in `list` (the guard of [`hold`]), returning its key.
-pub fn register_in(list: &mut Vec<(u64, Pending)>, p: Pending) -> u64 {
+/// The caller makes what `p` names under the same guard, so a signal's
+/// handler finds it either not begun or there to remove.
+pub fn register(list: &mut Vec<(u64, Pending)>, p: Pending) -> u64 {
     let key = NEXT.fetch_add(1, Ordering::Relaxed);
     list.push((key, p));
     key

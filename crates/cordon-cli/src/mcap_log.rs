@@ -130,7 +130,7 @@ impl McapLog {
         // under one guard of the pending list, so a signal's handler finds
         // it either not begun or there to remove.
         let mut list = crate::interrupt::hold();
-        let pending = crate::interrupt::register_in(
+        let pending = crate::interrupt::register(
             &mut list,
             crate::interrupt::Pending {
                 lock: Some(partial.clone()),

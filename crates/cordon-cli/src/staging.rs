@@ -157,7 +157,7 @@ impl Staging {
         // guard from its first removal to the exit, removes either all of
         // it or finds none of it begun.
         let mut list = interrupt::hold();
-        let key = interrupt::register_in(&mut list, pending.clone());
+        let key = interrupt::register(&mut list, pending.clone());
         // Until `Self` exists, failures clean up here.
         let fail = |list: &mut Vec<(u64, Pending)>, pending: &Pending, e: anyhow::Error| -> anyhow::Error {
             pending.remove();

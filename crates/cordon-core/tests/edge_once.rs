@@ -313,6 +313,15 @@ fn plan_matches<L: Law<2>, M: MeasurementModel<2>>(
         );
         assert_eq!(plan.footprint.total(), s.memory_bytes(), "{what}");
         assert_eq!(plan.edge_once, s.edge_once(), "{what}");
+        if !filter {
+            // Per agent: position and command (2 × 16 B), the chatter sum
+            // (8 B) and the random stream; no distances kept for recorders.
+            assert_eq!(
+                plan.footprint.agents,
+                f.len() * (40 + std::mem::size_of::<M::Stream>()),
+                "{what}"
+            );
+        }
     }
     assert_eq!(Metrics::planned_bytes(f), Metrics::new(f).memory_bytes());
 }
@@ -766,30 +775,17 @@ impl Recorder<2> for Distances {
 /// The simulator keeps no array of distances for recorders (8 B per agent
 /// and per edge): a recorded frame computes each from its positions when
 /// read, and they are the distances of the formation's edges between
-/// those positions, bit for bit the metrics' final ones.
+/// those positions, bit for bit the metrics' final ones (the per-agent
+/// state is checked in `plan_matches`).
 #[test]
-fn recorders_read_distances_from_the_frames_positions_and_the_state_keeps_none() {
+fn recorders_read_distances_from_the_frames_positions() {
     let (f, x0) = random(1500, 5, 20.0);
     let blf = Blf::new(0.03, 0.05);
     let motion = (Vec2::new(0.0, 0.0), Vec2::new(0.2, 0.1), 1.5);
-    let target = Target::Straight {
-        position: motion.0,
-        velocity: motion.1,
-    };
-    let dynamics = SingleIntegrator { max_speed: motion.2 };
-    let sys = System {
-        formation: &f,
-        target: &target,
-        law: &blf,
-        sensing: &Perfect,
-        dynamics: &dynamics,
-    };
-    // Per agent: position and command (2 × 16 B) and the chatter sum (8 B).
-    let plan = Simulator::plan(&sys, false, 0, false);
-    assert_eq!(plan.footprint.agents, f.len() * 40);
-    let mut s = Simulator::new(sys, &x0).unwrap();
     let mut rec = Distances::default();
-    let r = s.run_sampled(50.0, 1.0, 7, &mut rec).unwrap();
+    let r = with_exact_simulator((&f, &x0, &blf), motion, true, |s| {
+        s.run_sampled(50.0, 1.0, 7, &mut rec).unwrap()
+    });
     assert!(rec.edges.len() >= 8, "{} frames", rec.edges.len());
     let (p, xt) = (&rec.last_positions, rec.last_target.unwrap());
     let want: Vec<u64> = f
