@@ -1073,7 +1073,7 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
     let edges = sc.formation.edges().len();
     let _ = writeln!(
         s,
-        "  memory while stepping: {:.3} MB for {} agents and {} edges: {:.0} B per agent, {}{} kB other (the order check's proximity lists, which depend on the positions, come on top)",
+        "  memory while stepping: {:.3} MB for {} agents and {} edges: {:.0} B per agent, {}{} kB other (the order check's proximity lists, which depend on the positions, and {} B per edge found outside its bounds come on top)",
         st.footprint.total() as f64 / 1e6,
         n,
         edges,
@@ -1083,7 +1083,8 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
         } else {
             String::new()
         },
-        (st.footprint.other + if edges == 0 { st.footprint.edges } else { 0 }).div_ceil(1000)
+        (st.footprint.other + if edges == 0 { st.footprint.edges } else { 0 }).div_ceil(1000),
+        cordon_core::metrics::VIOLATION_RECORD_BYTES
     );
     let peak = crate::limits::bytes_needed(
         n as f64,

@@ -33,7 +33,7 @@
 use crate::formation::Formation;
 use crate::geometry::Vector;
 use crate::law::{combine, EdgeConstants, EdgeTerm, Pairwise};
-use crate::metrics::{edge_update, nearest_edge, EdgeAcc, Outside};
+use crate::metrics::{edge_update, nearest_edge, EdgeAcc, EdgesFound, Fresh, Ledger, Records};
 use crate::proximity::Nearest;
 
 /// Whether the edge pass reads `formation`'s bounds as a per-edge stream
@@ -217,12 +217,24 @@ impl<const D: usize> EdgeOnce<D> {
     }
 }
 
-/// The metrics an edge pass updates with the squared distances it computes.
-pub(crate) struct EdgeObserver<'a> {
+/// The metrics an edge pass over every edge updates with the squared
+/// distances it computes.
+pub(crate) struct Observed<'a> {
     pub acc: &'a mut [EdgeAcc],
-    pub outside: &'a mut [Outside],
+    pub ledger: &'a mut Ledger,
     /// Time (s) and the interval since the previous instant (s).
     pub t: f64,
+    pub dt: f64,
+    /// The running closest approach before this instant (m²).
+    pub closest2: f64,
+}
+
+/// What an edge pass over some edges updates: their statistics and their
+/// violation records.
+pub(crate) struct EdgeObserver<'a> {
+    pub acc: &'a mut [EdgeAcc],
+    pub records: Records<'a>,
+    /// The interval since the previous instant (s).
     pub dt: f64,
     /// Index of the first edge of these slices.
     pub base: u32,
@@ -277,7 +289,7 @@ pub(crate) fn edge_terms<const D: usize, K: ConstantsAt>(
     positions: &[Vector<D>],
     out: &mut [Vector<D>],
     observer: Option<EdgeObserver<'_>>,
-) -> (bool, Nearest) {
+) -> EdgesFound {
     // Small formations take small tiles: a tile's arrays are initialised
     // once per call.
     if out.len() >= TILE {
@@ -295,7 +307,7 @@ fn tiled<const D: usize, const T: usize, K: ConstantsAt>(
     positions: &[Vector<D>],
     out: &mut [Vector<D>],
     mut observer: Option<EdgeObserver<'_>>,
-) -> (bool, Nearest) {
+) -> EdgesFound {
     let mut finite = true;
     let mut v = [Vector::<D>::zeros(); T];
     let mut tile = Tile::<T>::new();
@@ -310,8 +322,9 @@ fn tiled<const D: usize, const T: usize, K: ConstantsAt>(
             let k = constants.at(start + i);
             if let Some(ob) = observer.as_mut() {
                 let e = start + i;
-                finite &= edge_update(&mut ob.acc[e], &mut ob.outside[e], s, k.lo2, k.hi2, ob.t, ob.dt);
-                nearest_edge(&mut ob.near, s, ob.base + e as u32);
+                let g = ob.base + e as u32;
+                finite &= edge_update(&mut ob.acc[e], &mut ob.records, g, s, k.lo2, k.hi2, ob.dt);
+                nearest_edge(&mut ob.near, s, g);
             }
             v[i] = x;
             tile.set(i, s, &k);
@@ -322,10 +335,10 @@ fn tiled<const D: usize, const T: usize, K: ConstantsAt>(
         }
         start += m;
     }
-    (
-        finite,
-        observer.map_or(Nearest::above(f64::INFINITY), |ob| ob.near),
-    )
+    match observer {
+        Some(ob) => (finite, ob.near, ob.records.fresh()),
+        None => (finite, Nearest::above(f64::INFINITY), Fresh::NONE),
+    }
 }
 
 /// Edges (or agents) per tile of a vectorised pass.

@@ -82,5 +82,6 @@ pub mod safe;
 pub mod sensing;
 pub mod sim;
 pub mod target;
+mod violations;
 
 pub use geometry::{Vec2, Vector};

@@ -6,6 +6,12 @@
 //! one). Large formations are processed in parallel chunks whose results do
 //! not depend on the chunking, so metrics are bit-identical for any thread
 //! count.
+//!
+//! Each edge's least and largest squared distance are kept for every
+//! edge (16 B); its time outside its bounds and first exit only from the
+//! first instant it is found at or beyond one, in a list of records by
+//! edge ([`VIOLATION_RECORD_BYTES`] each), so a run whose edges keep their
+//! bounds holds none.
 
 use rayon::prelude::*;
 
@@ -14,11 +20,17 @@ use std::sync::Arc;
 use crate::formation::{EdgeBounds, Footprint, Formation};
 use crate::geometry::{orientation_sign, signed_area2, Vector};
 use crate::proximity::{Found, Nearest, Proximity};
+pub(crate) use crate::violations::{Fresh, Ledger, Records};
 
 /// Formations with at least this many edges (or agents) update their
 /// metrics in parallel.
 pub const PARALLEL_MIN: usize = 8192;
 const CHUNK: usize = 2048;
+
+/// Bytes of the record an edge gets the first time it is found at or
+/// beyond a bound (its index, time outside and first exit), on top of the
+/// stepping state [`Metrics::planned_footprint`] counts.
+pub const VIOLATION_RECORD_BYTES: usize = crate::violations::RECORD_BYTES;
 
 /// One evaluated instant of a run, as metrics and recorders see it.
 #[derive(Clone, Copy, Debug)]
@@ -170,14 +182,6 @@ pub(crate) struct EdgeAcc {
     max2: f64,
 }
 
-/// Per-edge violation record, touched only at instants the edge is outside.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Outside {
-    time: f64,
-    /// NaN until the first violation.
-    first: f64,
-}
-
 /// Per-agent results.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AgentStats {
@@ -200,7 +204,7 @@ pub(crate) struct Parts<'a> {
     /// (r_lo², r_hi²) per bound-table entry.
     pub bound2: &'a [[f64; 2]],
     pub edges: &'a mut [EdgeAcc],
-    pub outside: &'a mut [Outside],
+    pub ledger: &'a mut Ledger,
     pub signs: &'a mut [i8],
     pub max_command2: &'a mut [f64],
     /// Running closest approach of two agents before this instant (m²).
@@ -274,7 +278,8 @@ pub struct OrderChange {
 #[derive(Clone, Debug)]
 pub struct Metrics {
     edges: Vec<EdgeAcc>,
-    outside: Vec<Outside>,
+    /// Time outside and first exit of the edges that have been outside.
+    ledger: Ledger,
     /// The formation's table of distinct bounds, shared with it until
     /// moving bounds ([`Self::track_bounds`]) give the metrics their own.
     bound_table: Arc<Vec<EdgeBounds>>,
@@ -372,26 +377,52 @@ struct EdgeInputs<'a, const D: usize> {
     closest2: f64,
 }
 
-/// Updates the edges `acc`/`out`, which are `inp.ends[..]`'s edges, from
-/// the true positions; returns whether every distance was finite.
+/// What an edge pass over some edges found: whether every distance was
+/// finite, the nearest edge below the running closest approach, and the
+/// edges found outside their bounds with no record yet.
+pub(crate) type EdgesFound = (bool, Nearest, Fresh);
+
+/// Joins the findings of two disjoint edge passes.
+#[inline(always)]
+pub(crate) fn join_found(a: EdgesFound, b: EdgesFound) -> EdgesFound {
+    (a.0 && b.0, a.1.nearer(b.1), a.2.join(b.2))
+}
+
+/// Whether squared distance `s` is at or beyond the squared bounds
+/// `lo2`, `hi2` (m²).
+#[inline(always)]
+pub(crate) fn is_outside(s: f64, lo2: f64, hi2: f64) -> bool {
+    s <= lo2 || s >= hi2
+}
+
+/// The squared distance of edge `[i, j]` between `positions` (m²).
+#[inline(always)]
+pub(crate) fn square_of<const D: usize>(positions: &[Vector<D>], [i, j]: [u32; 2]) -> f64 {
+    (positions[i as usize] - positions[j as usize]).norm_squared()
+}
+
+/// Updates the edges `acc`, which are `inp.ends[..]`'s edges, the first
+/// numbered `base`, from the true positions.
 #[inline(always)]
 fn update_edges<const D: usize>(
     acc: &mut [EdgeAcc],
-    out: &mut [Outside],
+    ledger: &Ledger,
     ends: &[[u32; 2]],
     ids: &[u32],
     base: u32,
     inp: EdgeInputs<'_, D>,
-) -> (bool, Nearest) {
+) -> EdgesFound {
     let mut finite = true;
     let mut near = Nearest::above(inp.closest2);
-    for (e, (((a, o), &[i, j]), &b)) in acc.iter_mut().zip(out.iter_mut()).zip(ends).zip(ids).enumerate() {
-        let s = (inp.positions[i as usize] - inp.positions[j as usize]).norm_squared();
+    let mut rec = ledger.records(base, base + acc.len() as u32);
+    for (e, ((a, &ends), &b)) in acc.iter_mut().zip(ends).zip(ids).enumerate() {
+        let s = square_of(inp.positions, ends);
         let [lo2, hi2] = inp.table2[b as usize];
-        finite &= edge_update(a, o, s, lo2, hi2, inp.t, inp.dt);
-        nearest_edge(&mut near, s, base + e as u32);
+        let e = base + e as u32;
+        finite &= edge_update(a, &mut rec, e, s, lo2, hi2, inp.dt);
+        nearest_edge(&mut near, s, e);
     }
-    (finite, near)
+    (finite, near, rec.fresh())
 }
 
 /// Keeps edge `e` in `near` if its squared distance `s` is below it (the
@@ -403,55 +434,53 @@ pub(crate) fn nearest_edge(near: &mut Nearest, s: f64, e: u32) {
     }
 }
 
-/// One edge's update from its true squared distance `s` and squared bounds
-/// (m²) at time `t`, `dt` after the previous instant (s); returns whether
-/// `s` was finite.
+/// Edge `e`'s update from its true squared distance `s` and squared
+/// bounds (m²), `dt` after the previous instant (s), with its violation
+/// record in `rec`; returns whether `s` was finite.
 #[inline(always)]
 pub(crate) fn edge_update(
     a: &mut EdgeAcc,
-    o: &mut Outside,
+    rec: &mut Records<'_>,
+    e: u32,
     s: f64,
     lo2: f64,
     hi2: f64,
-    t: f64,
     dt: f64,
 ) -> bool {
     a.min2 = a.min2.min(s);
     a.max2 = a.max2.max(s);
-    if s <= lo2 || s >= hi2 {
-        o.time += dt;
-        if o.first.is_nan() {
-            o.first = t;
-        }
+    if is_outside(s, lo2, hi2) {
+        rec.outside(e, dt);
     }
     s.is_finite()
 }
 
-/// Updates every edge's statistics, in parallel chunks or in one loop;
-/// returns whether all distances were finite, and the nearest edge below
-/// the running closest approach.
+/// Updates every edge's statistics, in parallel chunks or in one loop,
+/// then gives the edges found outside for the first time their records.
 #[inline(always)]
 fn edge_pass<const D: usize>(
     parallel: bool,
     edges: &mut [EdgeAcc],
-    outside: &mut [Outside],
+    ledger: &mut Ledger,
     inp: EdgeInputs<'_, D>,
 ) -> (bool, Nearest) {
-    if parallel {
+    let (finite, near, fresh) = if parallel {
+        let shared = &*ledger;
         edges
             .par_chunks_mut(CHUNK)
-            .zip(outside.par_chunks_mut(CHUNK))
             .zip(inp.ends.par_chunks(CHUNK))
             .zip(inp.ids.par_chunks(CHUNK))
             .enumerate()
-            .map(|(c, (((acc, out), ends), ids))| update_edges(acc, out, ends, ids, (c * CHUNK) as u32, inp))
-            .reduce(
-                || (true, Nearest::above(inp.closest2)),
-                |a, b| (a.0 && b.0, a.1.nearer(b.1)),
-            )
+            .map(|(c, ((acc, ends), ids))| update_edges(acc, shared, ends, ids, (c * CHUNK) as u32, inp))
+            .reduce(|| (true, Nearest::above(inp.closest2), Fresh::NONE), join_found)
     } else {
-        update_edges(edges, outside, inp.ends, inp.ids, 0, inp)
-    }
+        update_edges(edges, ledger, inp.ends, inp.ids, 0, inp)
+    };
+    ledger.admit(fresh, inp.t, inp.dt, |e| {
+        let [lo2, hi2] = inp.table2[inp.ids[e] as usize];
+        is_outside(square_of(inp.positions, inp.ends[e]), lo2, hi2)
+    });
+    (finite, near)
 }
 
 /// The agent nearest the target whose squared distance is below `below`
@@ -576,13 +605,7 @@ impl Metrics {
                 };
                 e
             ],
-            outside: vec![
-                Outside {
-                    time: 0.0,
-                    first: f64::NAN
-                };
-                e
-            ],
+            ledger: Ledger::default(),
             bound_table,
             bound2: formation
                 .bound_table()
@@ -677,8 +700,8 @@ impl Metrics {
             closest2: p.closest2,
         };
         let (first, watching, closest2, target2) = (p.first, p.watching, p.closest2, p.target2);
-        let (edges, outside, signs, max_command2, prox) =
-            (p.edges, p.outside, p.signs, p.max_command2, p.proximity);
+        let (edges, ledger, signs, max_command2, prox) =
+            (p.edges, p.ledger, p.signs, p.max_command2, p.proximity);
         let mut order = |par: bool| {
             let triangle = if watching {
                 triangle_pass(par, tri, signs, positions, first)
@@ -700,12 +723,12 @@ impl Metrics {
         };
         let ((edges_finite, edge), ((triangle, found), (commands_finite, step, target))) = if parallel {
             rayon::join(
-                || edge_pass(true, edges, outside, inp),
+                || edge_pass(true, edges, ledger, inp),
                 || rayon::join(|| order(true), || agents(true)),
             )
         } else {
             (
-                edge_pass(false, edges, outside, inp),
+                edge_pass(false, edges, ledger, inp),
                 (order(false), agents(false)),
             )
         };
@@ -752,7 +775,7 @@ impl Metrics {
             watching: first || self.order_changed_at.is_none(),
             bound2: &self.bound2,
             edges: &mut self.edges,
-            outside: &mut self.outside,
+            ledger: &mut self.ledger,
             signs: &mut self.triangle_sign,
             max_command2: &mut self.max_command2,
             closest2: self.closest.d2,
@@ -848,10 +871,13 @@ impl Metrics {
 
     /// Edge `e`'s results; panics past the last edge.
     pub fn edge(&self, e: usize) -> EdgeStats {
-        let (a, o) = (&self.edges[e], &self.outside[e]);
+        let a = &self.edges[e];
+        let (time_outside, first_violation) = match self.ledger.get(e) {
+            Some((time, first)) => (time, Some(first)),
+            None => (0.0, None),
+        };
         let b = &self.bound_table[self.bound_ids[e] as usize];
         let (min, max) = (a.min2.sqrt(), a.max2.sqrt());
-        let first_violation = (!o.first.is_nan()).then_some(o.first);
         let (min_margin, violated) = match &self.moving_margins {
             Some(m) => (m[e], m[e] <= 0.0 || first_violation.is_some()),
             None => (
@@ -868,7 +894,7 @@ impl Metrics {
             min,
             max,
             final_distance,
-            time_outside: o.time,
+            time_outside,
             first_violation,
             min_margin,
             violated,
@@ -897,7 +923,7 @@ impl Metrics {
     /// Whether any edge reached or crossed a bound.
     pub fn bounds_violated(&self) -> bool {
         if let Some(m) = &self.moving_margins {
-            return m.iter().any(|&m| m <= 0.0) || self.outside.iter().any(|o| !o.first.is_nan());
+            return m.iter().any(|&m| m <= 0.0) || self.ledger.any();
         }
         self.edges.iter().zip(self.bound_ids.iter()).any(|(a, &i)| {
             let b = &self.bound_table[i as usize];
@@ -1032,6 +1058,7 @@ impl Metrics {
         .total()
             + self.proximity.memory_bytes()
             + self.last.bytes()
+            + self.ledger.bytes()
             + self.moving_margins.as_ref().map_or(0, |m| {
                 m.len() * size_of::<f64>() + self.bound_table.len() * size_of::<EdgeBounds>()
             })
@@ -1053,18 +1080,17 @@ impl Metrics {
         )
     }
 
-    /// Per edge its statistics (least and largest squared distance, time
-    /// outside and first exit); per agent its largest command; per
-    /// distinct bounds their squares; per triangle a sign. (The bound ids,
-    /// the bounds and the edge ends are the formation's; what the last
-    /// instant leaves, D + 1 numbers per agent, is allocated there.)
+    /// Per edge its least and largest squared distance; per agent its
+    /// largest command; per distinct bounds their squares; per triangle a
+    /// sign. (The bound ids, the bounds and the edge ends are the
+    /// formation's; what the last instant leaves, D + 1 numbers per agent,
+    /// is allocated there; an edge found outside its bounds gets a record
+    /// of 20 B then, see [`crate::violations`].)
     fn bytes(edges: usize, agents: usize, bounds: usize, triangles: usize) -> Footprint {
         use std::mem::size_of;
         Footprint {
             agents: agents * size_of::<f64>(),
-            edges: edges * (size_of::<EdgeAcc>() + size_of::<Outside>())
-                + bounds * size_of::<[f64; 2]>()
-                + triangles,
+            edges: edges * size_of::<EdgeAcc>() + bounds * size_of::<[f64; 2]>() + triangles,
             other: 0,
         }
     }

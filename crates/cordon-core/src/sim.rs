@@ -52,7 +52,7 @@ use thiserror::Error;
 
 use crate::dynamics::{AgentDynamics, SingleIntegrator};
 use crate::edge_once::{
-    bound_squares, edge_terms, scale_tile, ByStream, ByTable, ConstantsAt, EdgeObserver, EdgeOnce,
+    bound_squares, edge_terms, scale_tile, ByStream, ByTable, ConstantsAt, EdgeObserver, EdgeOnce, Observed,
     PairwiseTable, Tile, TILE,
 };
 use crate::filter::{MeasurementFilter, TargetTrack, Track};
@@ -61,7 +61,10 @@ use crate::geometry::Vector;
 use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
 use crate::law::{combine, EdgeTerm, Law, NeighbourObservation, Observation};
 use crate::lyapunov::Lyapunov;
-use crate::metrics::{triangle_pass, EdgeDistances, Frame, Measured, Metrics, Passes, TargetDistances};
+use crate::metrics::{
+    is_outside, join_found, square_of, triangle_pass, EdgeAcc, EdgeDistances, EdgesFound, Frame, Fresh,
+    Ledger, Measured, Metrics, Passes, TargetDistances,
+};
 use crate::obstacle::{ObstacleObservation, ObstacleSite};
 use crate::proximity::Nearest;
 use crate::reshape::Reshape;
@@ -1236,13 +1239,12 @@ where
         let p = metrics.parts(t);
         let (first, watching, closest2, target2) = (p.first, p.watching, p.closest2, p.target2);
         let (signs, prox) = (p.signs, p.proximity);
-        let ob = EdgeObserver {
+        let ob = Observed {
             acc: p.edges,
-            outside: p.outside,
+            ledger: p.ledger,
             t,
             dt: p.dt,
-            base: 0,
-            near: Nearest::above(closest2),
+            closest2,
         };
         let eo = self.edge_once.as_mut().expect("edge-once state");
         let pw = self.pairwise.as_ref().expect("a pairwise law");
@@ -1485,16 +1487,16 @@ where
 }
 
 /// The edge-once edge pass (see [`crate::edge_once`]) over every edge,
-/// updating the observer's edge statistics from the same squared distances
-/// when given; returns whether every distance was finite (true without
-/// one) and the observer's nearest edge.
+/// updating the observer's edge statistics and violation records from the
+/// same squared distances when given; returns whether every distance was
+/// finite (true without one) and the observer's nearest edge.
 fn edge_pass<const D: usize>(
     f: &Formation,
     positions: &[Vector<D>],
     eo: &mut EdgeOnce<D>,
     pw: &PairwiseTable,
     parallel: bool,
-    observer: Option<EdgeObserver<'_>>,
+    observer: Option<Observed<'_>>,
 ) -> (bool, Nearest) {
     let (constants, term) = (&pw.constants[..], pw.form.term);
     let (ends, ids) = (f.endpoints(), f.edge_bound_ids());
@@ -1521,20 +1523,69 @@ fn edge_pass_with<const D: usize, K: ConstantsAt, A: Fn(usize, usize) -> K + Syn
     terms: &mut [Vector<D>],
     term: EdgeTerm,
     parallel: bool,
-    observer: Option<EdgeObserver<'_>>,
+    observer: Option<Observed<'_>>,
     at: A,
 ) -> (bool, Nearest) {
+    let Some(Observed {
+        acc,
+        ledger,
+        t,
+        dt,
+        closest2,
+    }) = observer
+    else {
+        let (finite, near, _) = edge_pass_over(ends, positions, terms, term, parallel, None, &at);
+        return (finite, near);
+    };
+    let (finite, near, fresh) = edge_pass_over(
+        ends,
+        positions,
+        terms,
+        term,
+        parallel,
+        Some((acc, &*ledger, dt, closest2)),
+        &at,
+    );
+    ledger.admit(fresh, t, dt, |e| {
+        let k = at(e, e + 1).at(0);
+        is_outside(square_of(positions, ends[e]), k.lo2, k.hi2)
+    });
+    (finite, near)
+}
+
+/// What the chunks of an observed edge pass update: the edges'
+/// statistics, their violation records, the interval since the previous
+/// instant (s) and the running closest approach (m²).
+type ChunkObserver<'a> = (&'a mut [EdgeAcc], &'a Ledger, f64, f64);
+
+/// The edge pass of [`edge_pass_with`] in chunks, without admitting the
+/// edges found outside for the first time.
+fn edge_pass_over<const D: usize, K: ConstantsAt, A: Fn(usize, usize) -> K + Sync>(
+    ends: &[[u32; 2]],
+    positions: &[Vector<D>],
+    terms: &mut [Vector<D>],
+    term: EdgeTerm,
+    parallel: bool,
+    observer: Option<ChunkObserver<'_>>,
+    at: &A,
+) -> EdgesFound {
     let n = terms.len();
     if !parallel {
-        return edge_terms(term, &at(0, n), ends, positions, terms, observer);
+        let ob = observer.map(|(acc, ledger, dt, closest2)| EdgeObserver {
+            records: ledger.records(0, n as u32),
+            acc,
+            dt,
+            base: 0,
+            near: Nearest::above(closest2),
+        });
+        return edge_terms(term, &at(0, n), ends, positions, terms, ob);
     }
     let chunk = block_len(n);
     let parts = terms
         .par_chunks_mut(chunk)
         .zip(ends.par_chunks(chunk))
         .enumerate();
-    let none = Nearest::above(f64::INFINITY);
-    let join = |a: (bool, Nearest), b: (bool, Nearest)| (a.0 && b.0, a.1.nearer(b.1));
+    let none = (true, Nearest::above(f64::INFINITY), Fresh::NONE);
     let range = |c: usize, len: usize| (c * chunk, c * chunk + len);
     match observer {
         None => parts
@@ -1542,23 +1593,21 @@ fn edge_pass_with<const D: usize, K: ConstantsAt, A: Fn(usize, usize) -> K + Syn
                 let (lo, hi) = range(c, out.len());
                 edge_terms(term, &at(lo, hi), ends, positions, out, None)
             })
-            .reduce(|| (true, none), join),
-        Some(ob) => parts
-            .zip(ob.acc.par_chunks_mut(chunk))
-            .zip(ob.outside.par_chunks_mut(chunk))
-            .map(|(((c, (out, ends)), acc), outside)| {
+            .reduce(|| none, join_found),
+        Some((acc, ledger, dt, closest2)) => parts
+            .zip(acc.par_chunks_mut(chunk))
+            .map(|((c, (out, ends)), acc)| {
                 let (lo, hi) = range(c, out.len());
                 let ob = EdgeObserver {
                     acc,
-                    outside,
-                    t: ob.t,
-                    dt: ob.dt,
-                    base: ob.base + lo as u32,
-                    near: ob.near,
+                    records: ledger.records(lo as u32, hi as u32),
+                    dt,
+                    base: lo as u32,
+                    near: Nearest::above(closest2),
                 };
                 edge_terms(term, &at(lo, hi), ends, positions, out, Some(ob))
             })
-            .reduce(|| (true, none), join),
+            .reduce(|| none, join_found),
     }
 }
 

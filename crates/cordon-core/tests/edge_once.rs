@@ -488,6 +488,101 @@ fn parallel_edge_once_runs_equal_serial_per_agent_runs() {
     );
 }
 
+/// Every instant's time and positions.
+#[derive(Default)]
+struct Instants(Vec<(f64, Vec<Vec2>)>);
+
+impl Recorder<2> for Instants {
+    fn record(
+        &mut self,
+        frame: &cordon_core::metrics::Frame<'_, 2>,
+    ) -> Result<(), cordon_core::sim::RecordError> {
+        self.0.push((frame.t, frame.positions.to_vec()));
+        Ok(())
+    }
+}
+
+/// Each edge's time outside its bounds and first exit (s), counted in a
+/// dense array from every instant of `instants`: `d² <= r_lo²` or
+/// `d² >= r_hi²` puts the interval since the previous instant outside.
+fn dense_violations(f: &Formation, instants: &[(f64, Vec<Vec2>)]) -> Vec<(u64, u64)> {
+    let mut dense = vec![(0.0f64, None::<f64>); f.edges().len()];
+    let mut t0 = None;
+    for (t, x) in instants {
+        let dt = t0.map_or(0.0, |t0| t - t0);
+        for (d, e) in dense.iter_mut().zip(f.edges()) {
+            let s = (x[e.a] - x[e.b]).norm_squared();
+            let (lo, hi) = (e.bounds.lower, e.bounds.upper);
+            if s <= lo * lo || s >= hi * hi {
+                d.0 += dt;
+                d.1.get_or_insert(*t);
+            }
+        }
+        t0 = Some(*t);
+    }
+    dense
+        .iter()
+        .map(|&(time, first)| (time.to_bits(), first.unwrap_or(-1.0).to_bits()))
+        .collect()
+}
+
+/// The violation records (kept only for edges that leave their bounds,
+/// updated by parallel chunks and taken in after each instant's pass) hold
+/// each edge's time outside and first exit as a dense count over every
+/// instant does, bit for bit, on the edge-once path without recording (1
+/// and 3 threads) and on the per-agent path; edges leave at several
+/// instants, and some never do.
+#[test]
+fn violation_records_equal_a_dense_count_over_every_instant() {
+    let (f, x0) = random(PARALLEL_MIN_AGENTS + 3001, 5, 90.0);
+    assert!(f.edges().len() >= cordon_core::metrics::PARALLEL_MIN);
+    let qlf = Qlf {
+        target_gain: 0.03,
+        formation_gain: 0.05,
+    };
+    let motion = (Vec2::new(0.0, 0.0), Vec2::new(0.2, 0.1), 1.5);
+    let instants = with_exact_simulator((&f, &x0, &qlf), motion, false, |s| {
+        let mut all = Instants::default();
+        s.run_sampled(50.0, 1.0, 1, &mut all).unwrap();
+        all.0
+    });
+    assert_eq!(instants.len(), 51);
+    let dense = dense_violations(&f, &instants);
+    let left = dense.iter().filter(|d| d.1 != (-1.0f64).to_bits()).count();
+    assert!(
+        left > 0 && left < dense.len(),
+        "{left} of {} edges left their bounds",
+        dense.len()
+    );
+    let firsts: std::collections::BTreeSet<u64> = dense.iter().map(|d| d.1).collect();
+    assert!(firsts.len() > 3, "edges leave at {} instants", firsts.len() - 1);
+    let stats = |edge_once: bool, threads: usize| -> Vec<(u64, u64)> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            with_exact_simulator((&f, &x0, &qlf), motion, edge_once, |s| {
+                let r = s.run_sampled(50.0, 1.0, 1, &mut NoRecorder).unwrap();
+                r.metrics
+                    .edges()
+                    .iter()
+                    .map(|e| {
+                        (
+                            e.time_outside.to_bits(),
+                            e.first_violation.unwrap_or(-1.0).to_bits(),
+                        )
+                    })
+                    .collect()
+            })
+        })
+    };
+    for threads in [1, 3] {
+        assert!(stats(true, threads) == dense, "edge-once, {threads} threads");
+    }
+    assert!(stats(false, 2) == dense, "per agent");
+}
+
 /// Edges that each carry their own bounds, more of them than the bound
 /// table is looked up past, are read as a stream of squared bounds in edge
 /// order (and, by noisy tiles, in half-edge order), and the runs are the
