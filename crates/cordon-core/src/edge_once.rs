@@ -234,7 +234,8 @@ pub(crate) struct Observed<'a> {
 pub(crate) struct EdgeObserver<'a> {
     pub acc: &'a mut [EdgeAcc],
     pub records: Records<'a>,
-    /// The interval since the previous instant (s).
+    /// Time (s) and the interval since the previous instant (s).
+    pub t: f64,
     pub dt: f64,
     /// Index of the first edge of these slices.
     pub base: u32,
@@ -323,7 +324,7 @@ fn tiled<const D: usize, const T: usize, K: ConstantsAt>(
             if let Some(ob) = observer.as_mut() {
                 let e = start + i;
                 let g = ob.base + e as u32;
-                finite &= edge_update(&mut ob.acc[e], &mut ob.records, g, s, k.lo2, k.hi2, ob.dt);
+                finite &= edge_update(&mut ob.acc[e], &mut ob.records, g, s, k.lo2, k.hi2, ob.t, ob.dt);
                 nearest_edge(&mut ob.near, s, g);
             }
             v[i] = x;

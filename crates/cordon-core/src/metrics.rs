@@ -419,7 +419,7 @@ fn update_edges<const D: usize>(
         let s = square_of(inp.positions, ends);
         let [lo2, hi2] = inp.table2[b as usize];
         let e = base + e as u32;
-        finite &= edge_update(a, &mut rec, e, s, lo2, hi2, inp.dt);
+        finite &= edge_update(a, &mut rec, e, s, lo2, hi2, inp.t, inp.dt);
         nearest_edge(&mut near, s, e);
     }
     (finite, near, rec.fresh())
@@ -435,9 +435,10 @@ pub(crate) fn nearest_edge(near: &mut Nearest, s: f64, e: u32) {
 }
 
 /// Edge `e`'s update from its true squared distance `s` and squared
-/// bounds (m²), `dt` after the previous instant (s), with its violation
-/// record in `rec`; returns whether `s` was finite.
+/// bounds (m²) at time `t`, `dt` after the previous instant (s), with its
+/// violation record in `rec`; returns whether `s` was finite.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn edge_update(
     a: &mut EdgeAcc,
     rec: &mut Records<'_>,
@@ -445,12 +446,13 @@ pub(crate) fn edge_update(
     s: f64,
     lo2: f64,
     hi2: f64,
+    t: f64,
     dt: f64,
 ) -> bool {
     a.min2 = a.min2.min(s);
     a.max2 = a.max2.max(s);
     if is_outside(s, lo2, hi2) {
-        rec.outside(e, dt);
+        rec.outside(e, t, dt);
     }
     s.is_finite()
 }

@@ -1543,7 +1543,15 @@ fn edge_pass_with<const D: usize, K: ConstantsAt, A: Fn(usize, usize) -> K + Syn
         terms,
         term,
         parallel,
-        Some((acc, &*ledger, dt, closest2)),
+        Some((
+            acc,
+            ChunkView {
+                ledger: &*ledger,
+                t,
+                dt,
+                closest2,
+            },
+        )),
         &at,
     );
     ledger.admit(fresh, t, dt, |e| {
@@ -1553,10 +1561,33 @@ fn edge_pass_with<const D: usize, K: ConstantsAt, A: Fn(usize, usize) -> K + Syn
     (finite, near)
 }
 
-/// What the chunks of an observed edge pass update: the edges'
-/// statistics, their violation records, the interval since the previous
-/// instant (s) and the running closest approach (m²).
-type ChunkObserver<'a> = (&'a mut [EdgeAcc], &'a Ledger, f64, f64);
+/// What the chunks of an observed edge pass share: the violation
+/// records, the time and the interval since the previous instant (s), and
+/// the running closest approach (m²).
+#[derive(Clone, Copy)]
+struct ChunkView<'a> {
+    ledger: &'a Ledger,
+    t: f64,
+    dt: f64,
+    closest2: f64,
+}
+
+impl<'a> ChunkView<'a> {
+    /// The observer of edges `lo..hi`, whose statistics are `acc`.
+    fn observer<'b>(self, acc: &'b mut [EdgeAcc], lo: usize, hi: usize) -> EdgeObserver<'b>
+    where
+        'a: 'b,
+    {
+        EdgeObserver {
+            acc,
+            records: self.ledger.records(lo as u32, hi as u32),
+            t: self.t,
+            dt: self.dt,
+            base: lo as u32,
+            near: Nearest::above(self.closest2),
+        }
+    }
+}
 
 /// The edge pass of [`edge_pass_with`] in chunks, without admitting the
 /// edges found outside for the first time.
@@ -1566,18 +1597,12 @@ fn edge_pass_over<const D: usize, K: ConstantsAt, A: Fn(usize, usize) -> K + Syn
     terms: &mut [Vector<D>],
     term: EdgeTerm,
     parallel: bool,
-    observer: Option<ChunkObserver<'_>>,
+    observer: Option<(&mut [EdgeAcc], ChunkView<'_>)>,
     at: &A,
 ) -> EdgesFound {
     let n = terms.len();
     if !parallel {
-        let ob = observer.map(|(acc, ledger, dt, closest2)| EdgeObserver {
-            records: ledger.records(0, n as u32),
-            acc,
-            dt,
-            base: 0,
-            near: Nearest::above(closest2),
-        });
+        let ob = observer.map(|(acc, view)| view.observer(acc, 0, n));
         return edge_terms(term, &at(0, n), ends, positions, terms, ob);
     }
     let chunk = block_len(n);
@@ -1594,17 +1619,11 @@ fn edge_pass_over<const D: usize, K: ConstantsAt, A: Fn(usize, usize) -> K + Syn
                 edge_terms(term, &at(lo, hi), ends, positions, out, None)
             })
             .reduce(|| none, join_found),
-        Some((acc, ledger, dt, closest2)) => parts
+        Some((acc, view)) => parts
             .zip(acc.par_chunks_mut(chunk))
             .map(|((c, (out, ends)), acc)| {
                 let (lo, hi) = range(c, out.len());
-                let ob = EdgeObserver {
-                    acc,
-                    records: ledger.records(lo as u32, hi as u32),
-                    dt,
-                    base: lo as u32,
-                    near: Nearest::above(closest2),
-                };
+                let ob = view.observer(acc, lo, hi);
                 edge_terms(term, &at(lo, hi), ends, positions, out, Some(ob))
             })
             .reduce(|| none, join_found),

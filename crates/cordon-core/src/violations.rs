@@ -55,26 +55,31 @@ pub(crate) struct Ledger {
     edges: Vec<u32>,
     /// Each one's time outside (s), as `f64` bits.
     time: Vec<AtomicU64>,
-    /// Each one's first instant outside (s).
-    first: Vec<f64>,
-    /// The edges [`Self::admit`] takes in at one instant (kept for its
-    /// capacity).
-    admitted: Vec<u32>,
+    /// Each one's first instant outside (s), as `f64` bits (NaN while
+    /// every such instant's time was NaN).
+    first: Vec<AtomicU64>,
 }
 
 impl Clone for Ledger {
     fn clone(&self) -> Self {
         Self {
             edges: self.edges.clone(),
-            time: self
-                .time
-                .iter()
-                .map(|t| AtomicU64::new(t.load(Relaxed)))
-                .collect(),
-            first: self.first.clone(),
-            admitted: Vec::new(),
+            time: copy(&self.time),
+            first: copy(&self.first),
         }
     }
+}
+
+/// A copy of `a`'s values.
+fn copy(a: &[AtomicU64]) -> Vec<AtomicU64> {
+    a.iter().map(|t| AtomicU64::new(t.load(Relaxed))).collect()
+}
+
+/// The `f64` whose bits `a` holds (each record has one writer per
+/// instant, and the pass's join orders it before any reader).
+#[inline(always)]
+fn read(a: &AtomicU64) -> f64 {
+    f64::from_bits(a.load(Relaxed))
 }
 
 /// Bytes per record: the edge (4), its time outside (8), its first exit (8).
@@ -90,6 +95,7 @@ impl Ledger {
         Records {
             edges: &self.edges[a..b],
             time: &self.time[a..b],
+            first: &self.first[a..b],
             next: 0,
             fresh: Fresh::NONE,
         }
@@ -97,46 +103,51 @@ impl Ledger {
 
     /// Gives a record to each of the `fresh` edges, those for which
     /// `outside(e)` holds among the edges without a record in its span:
-    /// time outside `0 + dt`, first exit `t` (s). O(records) and
-    /// O(span) when there are any, nothing otherwise.
+    /// time outside `0 + dt`, first exit `t` (s). Serial: O(span) to find
+    /// them again and O(records) to merge them in, at the instants that
+    /// have any; nothing at the others. Each array is grown to its exact
+    /// length, so the records hold [`RECORD_BYTES`] each.
     pub(crate) fn admit(&mut self, fresh: Fresh, t: f64, dt: f64, outside: impl Fn(usize) -> bool) {
         if fresh.count == 0 {
             return;
         }
-        self.admitted.clear();
+        let mut admitted = Vec::with_capacity(fresh.count as usize);
         let mut have = self.edges.partition_point(|&e| e < fresh.first);
         for e in fresh.first..=fresh.last {
-            if self.admitted.len() == fresh.count as usize {
+            if admitted.len() == fresh.count as usize {
                 break;
             }
             while self.edges.get(have).is_some_and(|&h| h < e) {
                 have += 1;
             }
             if self.edges.get(have) != Some(&e) && outside(e as usize) {
-                self.admitted.push(e);
+                admitted.push(e);
             }
         }
-        debug_assert_eq!(self.admitted.len(), fresh.count as usize);
+        debug_assert_eq!(admitted.len(), fresh.count as usize);
         // Merge from the back, in place.
-        let (old, add) = (self.edges.len(), self.admitted.len());
+        let (old, add) = (self.edges.len(), admitted.len());
+        self.edges.reserve_exact(add);
+        self.time.reserve_exact(add);
+        self.first.reserve_exact(add);
         self.edges.resize(old + add, 0);
         self.time.resize_with(old + add, || AtomicU64::new(0));
-        self.first.resize(old + add, f64::NAN);
+        self.first.resize_with(old + add, || AtomicU64::new(0));
         let (mut i, mut j) = (old, add);
         for w in (0..old + add).rev() {
             if j == 0 {
                 break;
             }
-            if i > 0 && self.edges[i - 1] > self.admitted[j - 1] {
+            if i > 0 && self.edges[i - 1] > admitted[j - 1] {
                 i -= 1;
                 self.edges[w] = self.edges[i];
-                self.time[w] = AtomicU64::new(self.time[i].load(Relaxed));
-                self.first[w] = self.first[i];
+                self.time.swap(w, i);
+                self.first.swap(w, i);
             } else {
                 j -= 1;
-                self.edges[w] = self.admitted[j];
+                self.edges[w] = admitted[j];
                 self.time[w] = AtomicU64::new((0.0 + dt).to_bits());
-                self.first[w] = t;
+                self.first[w] = AtomicU64::new(t.to_bits());
             }
         }
     }
@@ -145,7 +156,7 @@ impl Ledger {
     /// `None` if it was never outside.
     pub(crate) fn get(&self, e: usize) -> Option<(f64, f64)> {
         let i = self.edges.binary_search(&u32::try_from(e).ok()?).ok()?;
-        Some((f64::from_bits(self.time[i].load(Relaxed)), self.first[i]))
+        Some((read(&self.time[i]), read(&self.first[i])))
     }
 
     /// Whether any edge has been outside.
@@ -163,9 +174,7 @@ impl Ledger {
     pub(crate) fn bytes(&self) -> usize {
         use std::mem::size_of;
         self.edges.capacity() * size_of::<u32>()
-            + self.time.capacity() * size_of::<AtomicU64>()
-            + self.first.capacity() * size_of::<f64>()
-            + self.admitted.capacity() * size_of::<u32>()
+            + (self.time.capacity() + self.first.capacity()) * size_of::<AtomicU64>()
     }
 }
 
@@ -173,6 +182,7 @@ impl Ledger {
 pub(crate) struct Records<'a> {
     edges: &'a [u32],
     time: &'a [AtomicU64],
+    first: &'a [AtomicU64],
     /// The first record not yet passed.
     next: usize,
     /// The edges found outside with no record.
@@ -180,17 +190,22 @@ pub(crate) struct Records<'a> {
 }
 
 impl Records<'_> {
-    /// Edge `e` (above any edge given before) was found outside `dt` (s)
-    /// after the previous instant: adds `dt` to its time outside, or
+    /// Edge `e` (above any edge given before) was found outside at time
+    /// `t`, `dt` after the previous instant (s): adds `dt` to its time
+    /// outside (and takes `t` as its first exit while that is NaN), or
     /// notes it as fresh.
     #[inline(always)]
-    pub(crate) fn outside(&mut self, e: u32, dt: f64) {
+    pub(crate) fn outside(&mut self, e: u32, t: f64, dt: f64) {
         while self.edges.get(self.next).is_some_and(|&h| h < e) {
             self.next += 1;
         }
         if self.edges.get(self.next) == Some(&e) {
             let c = &self.time[self.next];
-            c.store((f64::from_bits(c.load(Relaxed)) + dt).to_bits(), Relaxed);
+            c.store((read(c) + dt).to_bits(), Relaxed);
+            let f = &self.first[self.next];
+            if read(f).is_nan() {
+                f.store(t.to_bits(), Relaxed);
+            }
         } else {
             self.fresh.note(e);
         }
@@ -217,7 +232,7 @@ mod tests {
                 let hi = (lo + chunk).min(n);
                 let mut r = ledger.records(lo as u32, hi as u32);
                 for &e in out.iter().filter(|&&e| (lo..hi).contains(&(e as usize))) {
-                    r.outside(e, *dt);
+                    r.outside(e, *t, *dt);
                 }
                 fresh = fresh.join(r.fresh());
             }
@@ -241,6 +256,10 @@ mod tests {
             (0.2, 0.1, vec![]),
             (0.35, 0.15, vec![0, 7, 8, 39, 63]),
             (0.4, 0.05, vec![1, 3, 63]),
+            // An instant whose time is NaN: edge 9's first exit is the
+            // next instant it is outside.
+            (f64::NAN, 0.05, vec![3, 9]),
+            (0.5, 0.1, vec![9]),
         ];
         for chunk in [1, 3, 8, 64] {
             let (ledger, dense) = both(64, chunk, &instants);
@@ -257,7 +276,8 @@ mod tests {
                     }
                 }
             }
-            assert_eq!(ledger.len(), 8, "one record per edge ever outside");
+            assert_eq!(ledger.len(), 9, "one record per edge ever outside");
+            assert_eq!(ledger.get(9).map(|r| r.1), Some(0.5));
             assert!(ledger.edges.windows(2).all(|w| w[0] < w[1]));
         }
     }

@@ -529,24 +529,40 @@ fn dense_violations(f: &Formation, instants: &[(f64, Vec<Vec2>)]) -> Vec<(u64, u
 /// The violation records (kept only for edges that leave their bounds,
 /// updated by parallel chunks and taken in after each instant's pass) hold
 /// each edge's time outside and first exit as a dense count over every
-/// instant does, bit for bit, on the edge-once path without recording (1
-/// and 3 threads) and on the per-agent path; edges leave at several
-/// instants, and some never do.
+/// instant does, bit for bit: on the edge-once path without recording (1
+/// and 3 threads, and serial), whose bounds stream here, and on the
+/// per-agent path (the metrics' own pass, in parallel chunks); edges leave
+/// at several instants, and some never do.
 #[test]
 fn violation_records_equal_a_dense_count_over_every_instant() {
-    let (f, x0) = random(PARALLEL_MIN_AGENTS + 3001, 5, 90.0);
+    let (f, x0) = random(16_000, 5, 130.0);
     assert!(f.edges().len() >= cordon_core::metrics::PARALLEL_MIN);
+    assert!(streams_bounds(&f), "each edge's bounds its own, streamed");
     let qlf = Qlf {
         target_gain: 0.03,
         formation_gain: 0.05,
     };
     let motion = (Vec2::new(0.0, 0.0), Vec2::new(0.2, 0.1), 1.5);
-    let instants = with_exact_simulator((&f, &x0, &qlf), motion, false, |s| {
+    let of = |r: &cordon_core::sim::Report<2>| -> Vec<(u64, u64)> {
+        r.metrics
+            .edges()
+            .iter()
+            .map(|e| {
+                (
+                    e.time_outside.to_bits(),
+                    e.first_violation.unwrap_or(-1.0).to_bits(),
+                )
+            })
+            .collect()
+    };
+    // Recording every instant takes the per-agent path and the metrics'
+    // own pass.
+    let (instants, per_agent) = with_exact_simulator((&f, &x0, &qlf), motion, false, |s| {
         let mut all = Instants::default();
-        s.run_sampled(50.0, 1.0, 1, &mut all).unwrap();
-        all.0
+        let r = s.run_sampled(50.0, 0.6, 1, &mut all).unwrap();
+        (all.0, of(&r))
     });
-    assert_eq!(instants.len(), 51);
+    assert_eq!(instants.len(), 31);
     let dense = dense_violations(&f, &instants);
     let left = dense.iter().filter(|d| d.1 != (-1.0f64).to_bits()).count();
     assert!(
@@ -556,31 +572,23 @@ fn violation_records_equal_a_dense_count_over_every_instant() {
     );
     let firsts: std::collections::BTreeSet<u64> = dense.iter().map(|d| d.1).collect();
     assert!(firsts.len() > 3, "edges leave at {} instants", firsts.len() - 1);
-    let stats = |edge_once: bool, threads: usize| -> Vec<(u64, u64)> {
+    assert!(per_agent == dense, "per agent");
+    let edge_once = |threads: usize, parallel: bool| -> Vec<(u64, u64)> {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .unwrap();
         pool.install(|| {
-            with_exact_simulator((&f, &x0, &qlf), motion, edge_once, |s| {
-                let r = s.run_sampled(50.0, 1.0, 1, &mut NoRecorder).unwrap();
-                r.metrics
-                    .edges()
-                    .iter()
-                    .map(|e| {
-                        (
-                            e.time_outside.to_bits(),
-                            e.first_violation.unwrap_or(-1.0).to_bits(),
-                        )
-                    })
-                    .collect()
+            with_exact_simulator((&f, &x0, &qlf), motion, true, |s| {
+                s.set_parallel(parallel);
+                of(&s.run_sampled(50.0, 0.6, 1, &mut NoRecorder).unwrap())
             })
         })
     };
     for threads in [1, 3] {
-        assert!(stats(true, threads) == dense, "edge-once, {threads} threads");
+        assert!(edge_once(threads, true) == dense, "edge-once, {threads} threads");
     }
-    assert!(stats(false, 2) == dense, "per agent");
+    assert!(edge_once(1, false) == dense, "edge-once, serial");
 }
 
 /// Edges that each carry their own bounds, more of them than the bound
