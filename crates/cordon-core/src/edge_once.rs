@@ -222,11 +222,38 @@ impl<const D: usize> EdgeOnce<D> {
 pub(crate) struct Observed<'a> {
     pub acc: &'a mut [EdgeAcc],
     pub ledger: &'a mut Ledger,
+    pub at: PassAt,
+}
+
+/// The instant an observed edge pass is at.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PassAt {
     /// Time (s) and the interval since the previous instant (s).
     pub t: f64,
     pub dt: f64,
     /// The running closest approach before this instant (m²).
     pub closest2: f64,
+}
+
+impl PassAt {
+    /// The observer of edges `lo..hi`, whose statistics are `acc` and
+    /// whose records are `ledger`'s.
+    pub(crate) fn observer<'a>(
+        self,
+        acc: &'a mut [EdgeAcc],
+        ledger: &'a Ledger,
+        lo: usize,
+        hi: usize,
+    ) -> EdgeObserver<'a> {
+        EdgeObserver {
+            acc,
+            records: ledger.records(lo as u32, hi as u32),
+            t: self.t,
+            dt: self.dt,
+            base: lo as u32,
+            near: Nearest::above(self.closest2),
+        }
+    }
 }
 
 /// What an edge pass over some edges updates: their statistics and their

@@ -52,8 +52,8 @@ use thiserror::Error;
 
 use crate::dynamics::{AgentDynamics, SingleIntegrator};
 use crate::edge_once::{
-    bound_squares, edge_terms, scale_tile, ByStream, ByTable, ConstantsAt, EdgeObserver, EdgeOnce, Observed,
-    PairwiseTable, Tile, TILE,
+    bound_squares, edge_terms, scale_tile, ByStream, ByTable, ConstantsAt, EdgeOnce, Observed, PairwiseTable,
+    PassAt, Tile, TILE,
 };
 use crate::filter::{MeasurementFilter, TargetTrack, Track};
 use crate::formation::{EdgeBounds, Footprint, Formation};
@@ -1242,9 +1242,11 @@ where
         let ob = Observed {
             acc: p.edges,
             ledger: p.ledger,
-            t,
-            dt: p.dt,
-            closest2,
+            at: PassAt {
+                t,
+                dt: p.dt,
+                closest2,
+            },
         };
         let eo = self.edge_once.as_mut().expect("edge-once state");
         let pw = self.pairwise.as_ref().expect("a pairwise law");
@@ -1526,67 +1528,19 @@ fn edge_pass_with<const D: usize, K: ConstantsAt, A: Fn(usize, usize) -> K + Syn
     observer: Option<Observed<'_>>,
     at: A,
 ) -> (bool, Nearest) {
-    let Some(Observed {
-        acc,
-        ledger,
-        t,
-        dt,
-        closest2,
-    }) = observer
-    else {
-        let (finite, near, _) = edge_pass_over(ends, positions, terms, term, parallel, None, &at);
-        return (finite, near);
+    let (acc, ledger, pass) = match observer {
+        Some(Observed { acc, ledger, at: p }) => (Some(acc), Some(ledger), Some(p)),
+        None => (None, None, None),
     };
-    let (finite, near, fresh) = edge_pass_over(
-        ends,
-        positions,
-        terms,
-        term,
-        parallel,
-        Some((
-            acc,
-            ChunkView {
-                ledger: &*ledger,
-                t,
-                dt,
-                closest2,
-            },
-        )),
-        &at,
-    );
-    ledger.admit(fresh, t, dt, |e| {
-        let k = at(e, e + 1).at(0);
-        is_outside(square_of(positions, ends[e]), k.lo2, k.hi2)
-    });
-    (finite, near)
-}
-
-/// What the chunks of an observed edge pass share: the violation
-/// records, the time and the interval since the previous instant (s), and
-/// the running closest approach (m²).
-#[derive(Clone, Copy)]
-struct ChunkView<'a> {
-    ledger: &'a Ledger,
-    t: f64,
-    dt: f64,
-    closest2: f64,
-}
-
-impl<'a> ChunkView<'a> {
-    /// The observer of edges `lo..hi`, whose statistics are `acc`.
-    fn observer<'b>(self, acc: &'b mut [EdgeAcc], lo: usize, hi: usize) -> EdgeObserver<'b>
-    where
-        'a: 'b,
-    {
-        EdgeObserver {
-            acc,
-            records: self.ledger.records(lo as u32, hi as u32),
-            t: self.t,
-            dt: self.dt,
-            base: lo as u32,
-            near: Nearest::above(self.closest2),
-        }
+    let chunks = acc.zip(ledger.as_deref()).zip(pass).map(|((a, l), p)| (a, l, p));
+    let (finite, near, fresh) = edge_pass_over(ends, positions, terms, term, parallel, chunks, &at);
+    if let (Some(ledger), Some(p)) = (ledger, pass) {
+        ledger.admit(fresh, p.t, p.dt, |e| {
+            let k = at(e, e + 1).at(0);
+            is_outside(square_of(positions, ends[e]), k.lo2, k.hi2)
+        });
     }
+    (finite, near)
 }
 
 /// The edge pass of [`edge_pass_with`] in chunks, without admitting the
@@ -1597,12 +1551,12 @@ fn edge_pass_over<const D: usize, K: ConstantsAt, A: Fn(usize, usize) -> K + Syn
     terms: &mut [Vector<D>],
     term: EdgeTerm,
     parallel: bool,
-    observer: Option<(&mut [EdgeAcc], ChunkView<'_>)>,
+    observer: Option<(&mut [EdgeAcc], &Ledger, PassAt)>,
     at: &A,
 ) -> EdgesFound {
     let n = terms.len();
     if !parallel {
-        let ob = observer.map(|(acc, view)| view.observer(acc, 0, n));
+        let ob = observer.map(|(acc, ledger, p)| p.observer(acc, ledger, 0, n));
         return edge_terms(term, &at(0, n), ends, positions, terms, ob);
     }
     let chunk = block_len(n);
@@ -1619,11 +1573,11 @@ fn edge_pass_over<const D: usize, K: ConstantsAt, A: Fn(usize, usize) -> K + Syn
                 edge_terms(term, &at(lo, hi), ends, positions, out, None)
             })
             .reduce(|| none, join_found),
-        Some((acc, view)) => parts
+        Some((acc, ledger, p)) => parts
             .zip(acc.par_chunks_mut(chunk))
             .map(|((c, (out, ends)), acc)| {
                 let (lo, hi) = range(c, out.len());
-                let ob = view.observer(acc, lo, hi);
+                let ob = p.observer(acc, ledger, lo, hi);
                 edge_terms(term, &at(lo, hi), ends, positions, out, Some(ob))
             })
             .reduce(|| none, join_found),
