@@ -1151,7 +1151,7 @@ fn safe_flag_keeps_the_bounds_the_plain_law_crosses_and_says_so() {
         "run",
         "paper-circle-noisy",
         "--seed",
-        "38",
+        "44",
         "--out",
         &p(&plain),
         "-q",
@@ -1160,7 +1160,7 @@ fn safe_flag_keeps_the_bounds_the_plain_law_crosses_and_says_so() {
         "run",
         "paper-circle-noisy",
         "--seed",
-        "38",
+        "44",
         "--safe",
         "--out",
         &p(&safe),
@@ -1173,7 +1173,7 @@ fn safe_flag_keeps_the_bounds_the_plain_law_crosses_and_says_so() {
     assert_eq!(a["safe"], false);
     assert_eq!(
         a["bounds_violated"], true,
-        "seed 38 crosses a bound with the plain law"
+        "seed 44 crosses a bound with the plain law"
     );
     assert_eq!(b["safe"], true);
     assert_eq!(b["bounds_violated"], false);

@@ -366,8 +366,8 @@ fn a_shard_outside_its_count_is_refused_before_anything_runs() {
 }
 
 /// Seeds of `paper-circle-noisy` on which the plain BLF law crosses a bound
-/// (found by a 1000-seed sweep: 24 of 1000 do).
-const CROSSING_SEEDS: &str = "38,52,93,103,132";
+/// (found by a 1000-seed sweep: 21 of 1000 do).
+const CROSSING_SEEDS: &str = "44,68,70,140,180";
 
 #[test]
 fn safe_mode_keeps_the_bounds_on_seeds_where_the_plain_law_leaves_them() {
@@ -416,6 +416,40 @@ fn safe_mode_keeps_the_bounds_on_seeds_where_the_plain_law_leaves_them() {
         serde_json::from_str(&std::fs::read_to_string(out2.join("sweep.json")).unwrap()).unwrap();
     assert_eq!(json["safe"], true);
     assert_eq!(json["bounds_violated_runs"], 0);
+}
+
+/// With the paper's noise the safe mode keeps every agent of `obstacle`
+/// outside the keep-out disc, as it keeps the edges inside their bounds:
+/// its filter limits each agent's approach speed to the obstacle too.
+#[test]
+fn safe_mode_keeps_noisy_agents_out_of_the_obstacle_keep_out_disc() {
+    let dir = scratch("safe-obstacle");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("out");
+    let o = sweep(Path::new("obstacle"), &out)
+        .args(["--runs", "6", "--safe"])
+        .args(["--vary", "duration=60.0"])
+        .args([
+            "--vary",
+            "noise.distance=0.02",
+            "--vary",
+            "noise.target_velocity=0.02",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (margin, violated) = (col("obstacle_margin"), col("bounds_violated"));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 6);
+    for r in rows {
+        let m: f64 = r[margin].parse().unwrap();
+        assert!(m > 0.0, "an agent {:.3} m inside the keep-out disc: {r:?}", -m);
+        assert_eq!(r[violated], "false", "{r:?}");
+    }
 }
 
 #[test]

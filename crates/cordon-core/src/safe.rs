@@ -1,6 +1,7 @@
 //! The sampled-data safe mode: a filter on any law's command that keeps
-//! every edge inside its bounds between samples, under saturation and
-//! bounded measurement error.
+//! every edge inside its bounds, and every agent out of every obstacle's
+//! keep-out disc, between samples, under saturation and bounded
+//! measurement error.
 //!
 //! # Why the plain law can leave its bounds
 //!
@@ -38,9 +39,19 @@
 //! at its margin: both ends move with the target, and only their motion
 //! relative to it is limited.
 //!
+//! An agent that measures obstacles ([`crate::obstacle`]) also keeps out
+//! of each one's keep-out disc of radius `ρ_o`: with `ô` the measured unit
+//! vector from the obstacle's centre to the agent and `d̂_o` the measured
+//! distance, its approach speed is limited as a lower bound is, but with
+//! one mover and in the ground frame (the obstacle is static):
+//!
+//! ```text
+//! ô·u ≥ -a_o + ρ_b,   a_o = max(0, κ (d̂_o - m_d - ρ_o) / T),   ρ_b = e_v + 2 sin(m_b / 2) u_max
+//! ```
+//!
 //! Each agent decides from its own observation only: nothing is exchanged.
 //! The problem is a two-dimensional quadratic programme with at most
-//! `2 n_k` half-planes and a disc; its optimum is `u⁰`, or the projection
+//! `2 n_k + n_o` half-planes and a disc; its optimum is `u⁰`, or the projection
 //! of `u⁰` onto one constraint's boundary, or a crossing of two
 //! boundaries, and [`Safe`] finds it exactly by trying those candidates
 //! (only when `u⁰` itself breaks a constraint, so an inactive filter costs
@@ -81,6 +92,12 @@
 //!   agent's `a` is clipped at 0, it does not close at all). With the
 //!   clipping at 0, moving with the estimated target velocity meets every
 //!   lower constraint when `ρ = 0`.
+//! * *Obstacles.* With `o` the true unit vector from the centre and `d₀`
+//!   the true distance, `d(t) ≥ o·(x(t) - c_o) = d₀ + ∫ o·v`, and
+//!   `o·v ≥ ô·u - 2 sin(m_b/2) |u| - e_v ≥ -a_o` by (ii) and (iii); as
+//!   `d̂_o - m_d ≤ d₀`, `d(t) - ρ_o ≥ (1 - κ)(d₀ - ρ_o) > 0` on the whole
+//!   period. (An obstacle and an edge can demand opposite motions; the
+//!   filter then returns its least-violating command, as for two edges.)
 //! * *Upper bound.* `d(t)² = d₀² + 2 d₀ ∫ n·w + |∫ w|²` with `|w| ≤ 2V`,
 //!   a convex function of `t`, so its largest value on the period is at an
 //!   end. By (v) `b` is decreasing in the distance, so
@@ -114,6 +131,7 @@
 use crate::dynamics::saturate;
 use crate::law::{Law, NeighbourObservation, Observation, Pairwise};
 use crate::lyapunov::Lyapunov;
+use crate::obstacle::ObstacleObservation;
 use crate::Vec2;
 
 /// The error bounds the safe filter assumes ([module docs](self)).
@@ -162,6 +180,10 @@ struct Derived {
     /// 2 sin(m_b / 2), the largest distance between a true and a measured
     /// unit direction.
     chord: f64,
+    /// 1 / T (1/s).
+    inv_t: f64,
+    /// ρ_b = e_v + 2 sin(m_b / 2) u_max (m/s), an obstacle's tightening.
+    rho_obstacle: f64,
 }
 
 /// One agent's constraints: per neighbour, its unit direction and interval.
@@ -190,6 +212,8 @@ impl<L> Safe<L> {
                 beta_lo: period * v * v,
                 rho_fixed: margins.velocity_error + margins.target_velocity,
                 chord: 2.0 * (0.5 * margins.bearing).sin(),
+                inv_t: 1.0 / period,
+                rho_obstacle: margins.velocity_error + 2.0 * (0.5 * margins.bearing).sin() * max_speed,
             },
         }
     }
@@ -257,32 +281,72 @@ impl<L> Safe<L> {
         ]
     }
 
+    /// The constraint on `u` of an obstacle measured at `offset` (m, from
+    /// its centre to the agent) with keep-out radius `keep_out` (m):
+    /// `-ô·u ≤ a_o - ρ_b` of the module docs; absent (`c = ∞`) when the
+    /// offset gives no direction.
+    #[inline]
+    fn obstacle_constraint(&self, offset: &Vec2, keep_out: f64) -> Constraint {
+        let d = offset.norm();
+        if !(d > 0.0 && d.is_finite()) {
+            return Constraint::NONE;
+        }
+        let gap = d - self.margins.distance - keep_out;
+        let a = (GAP_FRACTION * gap * self.k.inv_t).max(0.0);
+        Constraint {
+            g: -(offset / d),
+            c: a - self.k.rho_obstacle,
+        }
+    }
+
     /// The filtered command for the saturated nominal command `u0`.
     pub fn filter(&self, obs: &Observation<'_, 2>, u0: Vec2) -> Vec2 {
-        let n = obs.neighbours.len();
+        let (n, no) = (obs.neighbours.len(), obs.obstacles.len());
         let (vt, rho) = (obs.target_velocity, self.rho(&obs.target_velocity));
         let of = |nb: &NeighbourObservation<2>| {
             self.constraints(&nb.offset, nb.bounds.lower, nb.bounds.upper, &vt, rho)
         };
-        let meets = |[hi, lo]: [Constraint; 2]| hi.g.dot(&u0) <= hi.c && lo.g.dot(&u0) <= lo.c;
-        if n <= MAX_BUFFERED {
+        let of_obstacle =
+            |o: &ObstacleObservation<'_, 2>| self.obstacle_constraint(&o.offset, o.obstacle.keep_out);
+        let meets_one = |k: Constraint| k.g.dot(&u0) <= k.c;
+        let meets = |[hi, lo]: [Constraint; 2]| meets_one(hi) && meets_one(lo);
+        if n <= MAX_BUFFERED && no <= MAX_BUFFERED {
             // One pass computes the constraints and checks the command: the
             // usual case, every constraint met, ends there.
             let mut buf = [[Constraint::NONE; 2]; MAX_BUFFERED];
+            let mut obuf = [Constraint::NONE; MAX_BUFFERED];
             let mut all = true;
             for (slot, nb) in buf.iter_mut().zip(obs.neighbours) {
                 *slot = of(nb);
                 all &= meets(*slot);
             }
+            for (slot, o) in obuf.iter_mut().zip(obs.obstacles) {
+                *slot = of_obstacle(o);
+                all &= meets_one(*slot);
+            }
             if all {
                 return u0;
             }
-            self.solve(u0, 2 * n, |i| buf[i / 2][i % 2])
+            self.solve(u0, 2 * n + no, |i| {
+                if i < 2 * n {
+                    buf[i / 2][i % 2]
+                } else {
+                    obuf[i - 2 * n]
+                }
+            })
         } else {
-            if obs.neighbours.iter().all(|nb| meets(of(nb))) {
+            if obs.neighbours.iter().all(|nb| meets(of(nb)))
+                && obs.obstacles.iter().all(|o| meets_one(of_obstacle(o)))
+            {
                 return u0;
             }
-            self.solve(u0, 2 * n, |i| of(&obs.neighbours[i / 2])[i % 2])
+            self.solve(u0, 2 * n + no, |i| {
+                if i < 2 * n {
+                    of(&obs.neighbours[i / 2])[i % 2]
+                } else {
+                    of_obstacle(&obs.obstacles[i - 2 * n])
+                }
+            })
         }
     }
 
@@ -414,6 +478,7 @@ mod tests {
     use super::*;
     use crate::formation::EdgeBounds;
     use crate::law::Blf;
+    use crate::obstacle::Obstacle;
     use proptest::prelude::*;
 
     fn safe(distance_margin: f64) -> Safe<Blf> {
@@ -585,6 +650,70 @@ mod tests {
                 }
                 xk += uk * s.period;
                 xj += uj * s.period;
+            }
+        }
+    }
+
+    fn obstacle_at_origin(offset: Vec2, o: &Obstacle) -> [ObstacleObservation<'_, 2>; 1] {
+        [ObstacleObservation { offset, obstacle: o }]
+    }
+
+    #[test]
+    fn near_an_obstacle_the_approach_speed_is_cut_and_the_sideways_part_kept() {
+        let s = safe(0.02);
+        let o = Obstacle {
+            keep_out: 1.0,
+            influence: 2.0,
+            gain: 0.1,
+        };
+        // 1.03 m from the centre along +x, the nominal command heads in at
+        // 2 m/s and sideways at 1 m/s.
+        let seen = obstacle_at_origin(Vec2::new(1.03, 0.0), &o);
+        let ob = Observation {
+            obstacles: &seen,
+            ..obs(Vec2::new(3.0, 0.0), &[])
+        };
+        let u = s.filter(&ob, Vec2::new(-2.0, 1.0));
+        let a = GAP_FRACTION * (1.03 - 0.02 - 1.0) / 0.01;
+        assert!((u.x + a).abs() < 1e-9, "approaching at {} instead of {a}", -u.x);
+        assert!((u.y - 1.0).abs() < 1e-9, "sideways part changed: {}", u.y);
+        // Leaving, or far away, the command is unchanged.
+        assert_eq!(s.filter(&ob, Vec2::new(2.0, 1.0)), Vec2::new(2.0, 1.0));
+        let far = obstacle_at_origin(Vec2::new(5.0, 0.0), &o);
+        let ob = Observation {
+            obstacles: &far,
+            ..obs(Vec2::new(3.0, 0.0), &[])
+        };
+        assert_eq!(s.filter(&ob, Vec2::new(-2.0, 1.0)), Vec2::new(-2.0, 1.0));
+    }
+
+    proptest! {
+        /// An agent that filters, driven by any nominal command toward or
+        /// past an obstacle, with distance and bearing errors inside the
+        /// margins, never enters the keep-out disc over a period.
+        #[test]
+        fn a_filtered_agent_never_enters_a_keep_out_disc_with_errors_inside_the_margins(
+            th in -3.2f64..3.2, d0 in 1.0001f64..1.5,
+            cmds in proptest::collection::vec((-4.0f64..4.0, -4.0f64..4.0, -1.0f64..1.0, -1.0f64..1.0), 1..200),
+        ) {
+            let margins = Margins { distance: 0.02, bearing: 0.05, ..Margins::default() };
+            let s = Safe::new(Blf::new(0.03, 0.01), 0.01, 3.0, margins);
+            let o = Obstacle { keep_out: 1.0, influence: 2.0, gain: 0.1 };
+            let mut x = Vec2::new(d0 * th.cos(), d0 * th.sin());
+            for (a, b, ed, eb) in cmds {
+                let d = x.norm();
+                let (sn, cs) = (0.05 * eb).sin_cos();
+                let turned = Vec2::new(cs * x.x - sn * x.y, sn * x.x + cs * x.y);
+                let seen = obstacle_at_origin(turned * ((d + 0.02 * ed) / d), &o);
+                let ob = Observation { obstacles: &seen, ..obs(Vec2::new(5.0, 0.0), &[]) };
+                let u = s.filter(&ob, saturate(Vec2::new(a, b), 3.0));
+                prop_assert!(u.norm() <= 3.0 + 1e-12);
+                for q in 1..=8 {
+                    let t = s.period * q as f64 / 8.0;
+                    let r = (x + u * t).norm();
+                    prop_assert!(r > 1.0, "{r} m from the centre at {t} s");
+                }
+                x += u * s.period;
             }
         }
     }

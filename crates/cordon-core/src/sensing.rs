@@ -1,10 +1,13 @@
 //! Measurement models: how an agent's sensors turn the true world into its
 //! observation.
 //!
-//! Each agent owns a random stream ([`MeasurementModel::Stream`]) derived
-//! from the scenario seed and the agent's index alone. An agent's draws
-//! therefore never depend on other agents or on the order agents are
-//! processed in, which keeps runs bit-identical whatever the thread count.
+//! Each agent draws, at each decide, from a random stream
+//! ([`MeasurementModel::Stream`]) that is a function of the scenario seed,
+//! the agent's index and the decide's number alone: a counter-based
+//! scheme, so a run keeps no random state between decides. An agent's
+//! draws therefore never depend on other agents or on the order agents
+//! are processed in, which keeps runs bit-identical whatever the thread
+//! count.
 
 use crate::geometry::Vector;
 use rand::RngExt;
@@ -13,15 +16,25 @@ use rand_pcg::Pcg64Mcg;
 
 /// A sensor model for relative positions and the target velocity.
 pub trait MeasurementModel<const D: usize>: Sync {
-    /// Per-agent random state.
+    /// The random state of one agent's decide, built by [`Self::stream`]
+    /// and dropped after it.
     type Stream: Clone + Send;
 
     /// The random part of one [`Self::relative`] measurement, drawn apart
     /// from the arithmetic that applies it (see [`Self::draw_relative`]).
     type Draw: Copy + Default + Send;
 
-    /// The stream of agent `agent` (a function of the model's seed and the index only).
-    fn stream(&self, agent: usize) -> Self::Stream;
+    /// What every agent's stream of one decide shares, computed once per
+    /// decide by [`Self::decide_key`].
+    type Key: Copy + Send + Sync;
+
+    /// The key of decide number `decide` (0 for a run's first decide): a
+    /// function of the model's seed and the number only.
+    fn decide_key(&self, decide: u64) -> Self::Key;
+
+    /// The stream agent `agent` draws from at the decide of `key`: a
+    /// function of the key and the index only.
+    fn stream(&self, key: Self::Key, agent: usize) -> Self::Stream;
 
     /// A measurement of the true relative position `truth` (m) of something
     /// seen from this agent, as distance and bearing.
@@ -59,8 +72,11 @@ pub struct Perfect;
 impl<const D: usize> MeasurementModel<D> for Perfect {
     type Stream = ();
     type Draw = ();
+    type Key = ();
 
-    fn stream(&self, _agent: usize) {}
+    fn decide_key(&self, _decide: u64) {}
+
+    fn stream(&self, _key: (), _agent: usize) {}
 
     #[inline(always)]
     fn relative(&self, _: &mut (), truth: Vector<D>) -> Vector<D> {
@@ -94,6 +110,19 @@ impl<const D: usize> MeasurementModel<D> for Perfect {
 /// with `n ~ N(0, 1)` fresh for each. A zero standard deviation draws
 /// nothing. The relative vector of a measurement is rebuilt from the noisy
 /// distance along the noisy bearing; a true offset of zero stays zero.
+///
+/// The normals come from `rand_distr`'s ziggurat on a `Pcg64Mcg` whose
+/// 128-bit state is keyed by the seed `s`, the agent `k` and the decide
+/// number `n`:
+///
+/// ```text
+/// a = h(s ⊕ h(n)),  b = h(a ⊕ c)         (the decide's key, shared by its agents)
+/// state(k, n) = h(a ⊕ k) · 2^64 + h(b ⊕ k)
+/// ```
+///
+/// with `h` the SplitMix64 finaliser, a bijection of 64 bits, and `c` a
+/// fixed odd constant. For one decide the agents' high words are distinct,
+/// so no two agents of a decide share a stream.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GaussianNoise {
     /// Seed of every agent's stream.
@@ -154,10 +183,18 @@ fn turn<const D: usize>(mut v: Vector<D>, angle: f64) -> Vector<D> {
 impl<const D: usize> MeasurementModel<D> for GaussianNoise {
     type Stream = Pcg64Mcg;
     type Draw = (f64, f64);
+    /// `(a, b)` of the type's docs.
+    type Key = (u64, u64);
 
-    fn stream(&self, agent: usize) -> Pcg64Mcg {
-        let hi = splitmix64(self.seed ^ splitmix64(agent as u64));
-        let lo = splitmix64(hi ^ 0xD1B5_4A32_D192_ED03);
+    fn decide_key(&self, decide: u64) -> (u64, u64) {
+        let a = splitmix64(self.seed ^ splitmix64(decide));
+        (a, splitmix64(a ^ 0xD1B5_4A32_D192_ED03))
+    }
+
+    #[inline(always)]
+    fn stream(&self, (a, b): (u64, u64), agent: usize) -> Pcg64Mcg {
+        let hi = splitmix64(a ^ agent as u64);
+        let lo = splitmix64(b ^ agent as u64);
         Pcg64Mcg::new(((hi as u128) << 64) | lo as u128)
     }
 
@@ -248,6 +285,11 @@ mod tests {
     use super::*;
     use crate::Vec2;
 
+    /// Agent `k`'s stream at a run's first decide.
+    fn first_stream(m: &GaussianNoise, k: usize) -> Pcg64Mcg {
+        MeasurementModel::<2>::stream(m, MeasurementModel::<2>::decide_key(m, 0), k)
+    }
+
     fn model() -> GaussianNoise {
         GaussianNoise {
             seed: 7,
@@ -258,15 +300,79 @@ mod tests {
     }
 
     #[test]
-    fn same_seed_and_agent_give_the_same_draws_other_agents_differ() {
+    fn same_seed_agent_and_decide_give_the_same_draws_other_agents_and_decides_differ() {
         let m = model();
-        let mut a = MeasurementModel::<2>::stream(&m, 3);
-        let mut b = MeasurementModel::<2>::stream(&m, 3);
-        let mut c = MeasurementModel::<2>::stream(&m, 4);
         let x = Vec2::new(1.0, 2.0);
-        let ra = m.relative(&mut a, x);
-        assert_eq!(ra, m.relative(&mut b, x));
-        assert_ne!(ra, m.relative(&mut c, x));
+        let draw = |k: usize, n: u64| {
+            m.relative(
+                &mut MeasurementModel::<2>::stream(&m, MeasurementModel::<2>::decide_key(&m, n), k),
+                x,
+            )
+        };
+        let ra = draw(3, 5);
+        assert_eq!(ra, draw(3, 5));
+        assert_ne!(ra, draw(4, 5));
+        assert_ne!(ra, draw(3, 6));
+        let other = GaussianNoise { seed: 8, ..m };
+        assert_ne!(
+            ra,
+            other.relative(
+                &mut MeasurementModel::<2>::stream(&other, MeasurementModel::<2>::decide_key(&other, 5), 3),
+                x
+            )
+        );
+    }
+
+    #[test]
+    fn no_two_agents_or_decides_start_the_same_stream() {
+        use rand::Rng;
+        let m = model();
+        let mut first: Vec<u64> = (0..2000)
+            .flat_map(|k| (0..200).map(move |n| (k, n)))
+            .map(|(k, n)| {
+                MeasurementModel::<2>::stream(&m, MeasurementModel::<2>::decide_key(&m, n), k).next_u64()
+            })
+            .collect();
+        first.sort_unstable();
+        first.dedup();
+        assert_eq!(first.len(), 2000 * 200);
+    }
+
+    #[test]
+    fn draws_across_agents_and_decides_are_standard_normal_and_uncorrelated() {
+        // The first normal of each (agent, decide) stream, over neighbouring
+        // agents and consecutive decides: mean 0, variance 1, and no
+        // correlation between agent k's and agent k + 1's, nor between
+        // decide n's and decide n + 1's.
+        let m = model();
+        let (na, nd) = (400usize, 100u64);
+        let z: Vec<f64> = (0..na)
+            .flat_map(|k| (0..nd).map(move |n| (k, n)))
+            .map(|(k, n)| {
+                MeasurementModel::<2>::stream(&m, MeasurementModel::<2>::decide_key(&m, n), k)
+                    .sample(StandardNormal)
+            })
+            .collect();
+        let len = z.len() as f64;
+        let mean = z.iter().sum::<f64>() / len;
+        let var = z.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / len;
+        assert!(mean.abs() < 0.02, "mean {mean}");
+        assert!((var - 1.0).abs() < 0.03, "variance {var}");
+        let at = |k: usize, n: u64| z[k * nd as usize + n as usize];
+        let corr =
+            |pairs: Vec<(f64, f64)>| pairs.iter().map(|(a, b)| a * b).sum::<f64>() / pairs.len() as f64;
+        let agents = corr(
+            (0..na - 1)
+                .flat_map(|k| (0..nd).map(move |n| (at(k, n), at(k + 1, n))))
+                .collect(),
+        );
+        let decides = corr(
+            (0..na)
+                .flat_map(|k| (0..nd - 1).map(move |n| (at(k, n), at(k, n + 1))))
+                .collect(),
+        );
+        assert!(agents.abs() < 0.02, "neighbouring agents {agents}");
+        assert!(decides.abs() < 0.02, "consecutive decides {decides}");
     }
 
     #[test]
@@ -275,7 +381,7 @@ mod tests {
             bearing: 0.0,
             ..model()
         };
-        let mut s = MeasurementModel::<2>::stream(&m, 0);
+        let mut s = first_stream(&m, 0);
         let x = Vec2::new(3.0, 4.0);
         let n = 20_000;
         let errs: Vec<f64> = (0..n).map(|_| m.relative(&mut s, x).norm() - 5.0).collect();
@@ -295,7 +401,7 @@ mod tests {
             target_velocity: 0.0,
             ..model()
         };
-        let mut s = MeasurementModel::<2>::stream(&m, 1);
+        let mut s = first_stream(&m, 1);
         let x = Vec2::new(3.0, 4.0);
         let r = m.relative(&mut s, x);
         assert!((r.norm() - 5.0).abs() < 1e-12);
@@ -303,7 +409,7 @@ mod tests {
         let v = Vec2::new(0.2, 0.2);
         assert_eq!(m.target_velocity(&mut s, v), v);
         let mv = model();
-        let mut s2 = MeasurementModel::<2>::stream(&mv, 1);
+        let mut s2 = first_stream(&mv, 1);
         assert_ne!(mv.target_velocity(&mut s2, v), v);
     }
 
@@ -332,11 +438,12 @@ mod tests {
             distance in proptest::prop_oneof![proptest::strategy::Just(0.0), 1e-3f64..2.0],
             bearing in proptest::prop_oneof![proptest::strategy::Just(0.0), 1e-3f64..0.5],
             agent in 0usize..1000,
+            decide in 0u64..1_000_000,
         ) {
             let m = GaussianNoise { seed: 11, distance, bearing, target_velocity: 0.1 };
-            let mut one = MeasurementModel::<2>::stream(&m, agent);
+            let mut one = MeasurementModel::<2>::stream(&m, MeasurementModel::<2>::decide_key(&m, decide), agent);
             let each: Vec<Vec2> = truths.iter().map(|&x| m.relative(&mut one, x)).collect();
-            let mut batch = MeasurementModel::<2>::stream(&m, agent);
+            let mut batch = MeasurementModel::<2>::stream(&m, MeasurementModel::<2>::decide_key(&m, decide), agent);
             let squares: Vec<f64> = truths.iter().map(|x| x.norm_squared()).collect();
             let draws: Vec<(f64, f64)> = squares
                 .iter()

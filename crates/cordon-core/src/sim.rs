@@ -2,7 +2,8 @@
 //!
 //! A [`System`] is immutable: formation, target motion, law, measurement
 //! model and agent dynamics. Everything that changes during a run (agent
-//! states, commands, random streams, scratch) lives in a [`Simulator`],
+//! states, commands, the decide count that keys the random streams,
+//! scratch) lives in a [`Simulator`],
 //! allocated once in [`Simulator::new`]; the step loop allocates nothing.
 //!
 //! Sampled-data mode ([`Timing::Sampled`]), with `dt = 1 / rate` and
@@ -300,14 +301,17 @@ pub struct Plan {
 /// The mutable state of a run.
 ///
 /// Stepping is per agent: agent k's command depends only on the positions
-/// at `t_n`, its own random stream and its own scratch, so splitting the
+/// at `t_n`, its own random stream of that decide and its own scratch, so splitting the
 /// agents over threads gives the same bits for any thread count.
 pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentDynamics<D>> {
     sys: System<'a, D, T, L, M, Y>,
     extra: Vec<Y::Extra>,
     positions: Vec<Vector<D>>,
     commands: Vec<Vector<D>>,
-    streams: Vec<M::Stream>,
+    /// The number of decides so far: with the agent's index and the seed,
+    /// it keys each agent's random stream at the next decide
+    /// ([`MeasurementModel::stream`]), so no random state is kept.
+    decides: u64,
     /// One scratch list per chunk of agents, each as long as the largest degree.
     scratch: Vec<Vec<NeighbourObservation<D>>>,
     /// Measured distances at recorded instants (to the target, per agent;
@@ -514,9 +518,9 @@ struct MeasuredTile<const D: usize, W> {
 /// [`TILE_AGENTS`] agents and [`TILE_HALF`] half-edges at a time:
 ///
 /// ```text
-/// draws:     each agent in turn takes its draws from its own stream, in the
-///            order decide_agent takes them (target, target velocity,
-///            neighbours)
+/// draws:     each agent in turn takes its draws from its own stream of
+///            the decide's `key`, in the order decide_agent takes them
+///            (target, target velocity, neighbours)
 /// measure:   every offset of the tile becomes its measurement, in lanes
 /// barrier:   g(|x̃_kj|²) for every half-edge of the tile, in lanes
 /// sum:       u_k = sat(ṽ_T - (K_T (|x̃_kT|² - R_k²) x̃_kT + K Σ_j g x̃_kj))
@@ -537,7 +541,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
     k0: usize,
     (xt, vt): (Vector<D>, Vector<D>),
     cmds: &mut [Vector<D>],
-    streams: &mut [M::Stream],
+    key: M::Key,
     chatter: &mut [f64],
     accumulate: bool,
     scratch: &mut [NeighbourObservation<D>],
@@ -557,7 +561,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
         velocity: [Vector::zeros(); TILE_AGENTS],
         u: [Vector::zeros(); TILE_AGENTS],
     };
-    let n = cmds.len().min(streams.len()).min(chatter.len());
+    let n = cmds.len().min(chatter.len());
     let mut i = 0;
     while i < n {
         let h0 = formation.offset(k0 + i);
@@ -578,7 +582,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
                 k,
                 xt,
                 vt,
-                &mut streams[i],
+                &mut sensing.stream(key, k),
                 scratch,
                 None,
                 &[],
@@ -616,8 +620,9 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
                 *s = x.norm_squared();
             }
         }
-        for (a, stream) in streams[i..e].iter_mut().enumerate() {
+        for a in 0..na {
             let k = k0 + i + a;
+            let stream = &mut sensing.stream(key, k);
             t.wt[a] = sensing.draw_relative(stream, t.st[a]);
             t.velocity[a] = sensing.target_velocity(stream, vt);
             let r = formation.offset(k) - h0..formation.offset(k + 1) - h0;
@@ -706,7 +711,7 @@ where
             extra: initial.iter().map(|&p| sys.dynamics.at_rest(p)).collect(),
             positions: initial.to_vec(),
             commands: vec![Vector::zeros(); n],
-            streams: (0..n).map(|k| sys.sensing.stream(k)).collect(),
+            decides: 0,
             scratch: vec![vec![blank; max_degree]; n.div_ceil(CHUNK).max(1)],
             measured_target: Vec::new(),
             measured_neighbours: Vec::new(),
@@ -902,15 +907,14 @@ where
     }
 
     /// Bytes of memory this run's state holds, beyond the formation and the
-    /// metrics: per agent its position, command, extra dynamics state,
-    /// random stream and chatter; the scratch lists; the edge-once terms; the streamed squared bounds
+    /// metrics: per agent its position, command, extra dynamics state
+    /// and chatter; the scratch lists; the edge-once terms; the streamed squared bounds
     /// (per edge or per half-edge) if any; the law's edge constants; the filter's tracks and the moving bounds'
     /// table if on. (The buffers of measured distances, allocated when a
     /// recorder asks for them, are not counted.)
     pub fn memory_bytes(&self) -> usize {
         use std::mem::size_of;
-        self.positions.len()
-            * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + size_of::<M::Stream>() + 8)
+        self.positions.len() * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + 8)
             + self
                 .scratch
                 .iter()
@@ -957,7 +961,7 @@ where
         // law's constants if the bounds stream).
         let edge_once_only = edge_once && e >= EDGE_ONCE_MIN_EDGES && !filter && obstacles == 0 && !reshape;
         let footprint = Footprint {
-            agents: n * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + size_of::<M::Stream>() + 8)
+            agents: n * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + 8)
                 + if filter {
                     n * size_of::<TargetTrack<D>>()
                 } else {
@@ -1038,6 +1042,8 @@ where
         let (dt, first) = self.filter_clock(t);
         self.last_decide = Some(t);
         self.chatter_samples += accumulate as usize;
+        let key = self.sys.sensing.decide_key(self.decides);
+        self.decides += 1;
         if self.edge_once() {
             return self.decide_edge_once(xt, vt, accumulate);
         }
@@ -1065,7 +1071,6 @@ where
         let chunk =
             |c: usize,
              cmds: &mut [Vector<D>],
-             streams: &mut [M::Stream],
              (scratch, oscratch): (&mut [NeighbourObservation<D>], &mut [ObstacleObservation<'a, D>]),
              chatter: &mut [f64],
              filter: Option<(&MeasurementFilter, &mut [TargetTrack<D>], &mut [Track<D>])>| {
@@ -1083,7 +1088,7 @@ where
                             k0,
                             (xt, vt),
                             cmds,
-                            streams,
+                            key,
                             chatter,
                             accumulate,
                             scratch,
@@ -1093,7 +1098,7 @@ where
                     }
                 }
                 let mut filter = filter;
-                for (i, (u, stream)) in cmds.iter_mut().zip(streams.iter_mut()).enumerate() {
+                for (i, u) in cmds.iter_mut().enumerate() {
                     let k = k0 + i;
                     let old = *u;
                     let af = filter.as_mut().map(|(f, targets, tracks)| {
@@ -1119,7 +1124,7 @@ where
                         k,
                         xt,
                         vt,
-                        stream,
+                        &mut sys.sensing.stream(key, k),
                         scratch,
                         af,
                         obstacles,
@@ -1136,7 +1141,6 @@ where
             (true, None) => self
                 .commands
                 .par_chunks_mut(CHUNK)
-                .zip(self.streams.par_chunks_mut(CHUNK))
                 .zip(
                     self.scratch
                         .par_iter_mut()
@@ -1144,14 +1148,13 @@ where
                 )
                 .zip(self.chatter.par_chunks_mut(CHUNK))
                 .enumerate()
-                .for_each(|(c, (((cmds, streams), (scratch, oscratch)), chatter))| {
-                    chunk(c, cmds, streams, (scratch, oscratch), chatter, None)
+                .for_each(|(c, ((cmds, (scratch, oscratch)), chatter))| {
+                    chunk(c, cmds, (scratch, oscratch), chatter, None)
                 }),
             (true, Some(fs)) => {
                 let f = &fs.filter;
                 self.commands
                     .par_chunks_mut(CHUNK)
-                    .zip(self.streams.par_chunks_mut(CHUNK))
                     .zip(
                         self.scratch
                             .par_iter_mut()
@@ -1162,26 +1165,19 @@ where
                     .zip(fs.tracks.par_iter_mut())
                     .enumerate()
                     .for_each(
-                        |(c, (((((cmds, streams), (scratch, oscratch)), chatter), targets), tracks))| {
-                            chunk(
-                                c,
-                                cmds,
-                                streams,
-                                (scratch, oscratch),
-                                chatter,
-                                Some((f, targets, tracks)),
-                            )
+                        |(c, ((((cmds, (scratch, oscratch)), chatter), targets), tracks))| {
+                            chunk(c, cmds, (scratch, oscratch), chatter, Some((f, targets, tracks)))
                         },
                     )
             }
             (false, filter) => {
                 // One chunk list each when serial: chunk c's agents are
                 // c * CHUNK.., its tracks its own list.
-                let (cmds, streams, chatter) = (&mut self.commands, &mut self.streams, &mut self.chatter);
+                let (cmds, chatter) = (&mut self.commands, &mut self.chatter);
                 let scratch = &mut self.scratch[0];
                 let oscratch = &mut self.obstacle_scratch[0];
                 match filter {
-                    None => chunk(0, cmds, streams, (scratch, oscratch), chatter, None),
+                    None => chunk(0, cmds, (scratch, oscratch), chatter, None),
                     Some(fs) => {
                         let f = &fs.filter;
                         let n = cmds.len();
@@ -1190,7 +1186,6 @@ where
                             chunk(
                                 c,
                                 &mut cmds[r.clone()],
-                                &mut streams[r.clone()],
                                 (&mut *scratch, &mut *oscratch),
                                 &mut chatter[r.clone()],
                                 Some((f, &mut fs.targets[r], tracks)),
@@ -1267,6 +1262,7 @@ where
         let accumulate = self.last_decide.is_some();
         self.last_decide = Some(t);
         self.chatter_samples += accumulate as usize;
+        self.decides += 1;
         let mut agents = Agents {
             positions: &mut self.positions,
             extra: &mut self.extra,
@@ -1316,18 +1312,18 @@ where
     }
 
     /// Every agent's measured distances at the current positions, as its
-    /// next [`Self::decide`] will draw them: each stream is copied and the
-    /// copy draws in the order `decide` does (target offset, target
-    /// velocity, then each neighbour's offset), so the agents' own streams
-    /// are untouched. With a filter on, they are the filtered distances
+    /// next [`Self::decide`] will draw them: each agent's stream of that
+    /// decide's number draws in the order `decide` does (target offset,
+    /// target velocity, then each neighbour's offset); nothing is kept. With a filter on, they are the filtered distances
     /// the law will see, from copies of the tracks. O(N + E), no
     /// allocation.
     fn measure_into(&mut self, t: f64, xt: Vector<D>, vt: Vector<D>) {
         let f = self.sys.formation;
         let sensing = self.sys.sensing;
         let (dt, first) = self.filter_clock(t);
+        let key = sensing.decide_key(self.decides);
         for k in 0..self.positions.len() {
-            let mut stream = self.streams[k].clone();
+            let mut stream = sensing.stream(key, k);
             let p = self.positions[k];
             let own = self.commands[k];
             let to_target = sensing.relative(&mut stream, p - xt);

@@ -117,7 +117,7 @@ fn law_command<L: Law<2>, M: MeasurementModel<2>>(
     k: usize,
     (xt, vt): (Vec2, Vec2),
 ) -> Vec2 {
-    let mut stream = sensing.stream(k);
+    let mut stream = sensing.stream(sensing.decide_key(0), k);
     let to_target = sensing.relative(&mut stream, x[k] - xt);
     let target_velocity = sensing.target_velocity(&mut stream, vt);
     let table = f.bound_table();
@@ -314,13 +314,9 @@ fn plan_matches<L: Law<2>, M: MeasurementModel<2>>(
         assert_eq!(plan.footprint.total(), s.memory_bytes(), "{what}");
         assert_eq!(plan.edge_once, s.edge_once(), "{what}");
         if !filter {
-            // Per agent: position and command (2 × 16 B), the chatter sum
-            // (8 B) and the random stream; no distances kept for recorders.
-            assert_eq!(
-                plan.footprint.agents,
-                f.len() * (40 + std::mem::size_of::<M::Stream>()),
-                "{what}"
-            );
+            // Per agent: position and command (2 × 16 B) and the chatter
+            // sum (8 B); no random state and no distances kept for recorders.
+            assert_eq!(plan.footprint.agents, f.len() * 40, "{what}");
         }
     }
     assert_eq!(Metrics::planned_bytes(f), Metrics::new(f).memory_bytes());

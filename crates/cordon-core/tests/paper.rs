@@ -419,6 +419,9 @@ struct Measurements {
     target: Vec<Vec<f64>>,
     neighbours: Vec<Vec<f64>>,
     commands: Vec<[Vec2; 3]>,
+    positions: Vec<[Vec2; 3]>,
+    /// Target position and velocity at each frame (m, m/s).
+    target_state: Vec<(Vec2, Vec2)>,
 }
 
 impl Recorder<2> for Measurements {
@@ -427,6 +430,9 @@ impl Recorder<2> for Measurements {
         self.target.push(m.target_distances.to_vec());
         self.neighbours.push(m.neighbour_distances.to_vec());
         self.commands.push([f.commands[0], f.commands[1], f.commands[2]]);
+        self.positions
+            .push([f.positions[0], f.positions[1], f.positions[2]]);
+        self.target_state.push((f.target_position, f.target_velocity));
         Ok(())
     }
 
@@ -439,7 +445,6 @@ impl Recorder<2> for Measurements {
 fn measured_distances_are_the_ones_the_agents_decide_on() {
     use cordon_core::dynamics::saturate;
     use cordon_core::law::{NeighbourObservation, Observation};
-    use cordon_core::target::TargetMotion;
     let noise = GaussianNoise {
         seed: 3,
         distance: 0.02,
@@ -453,13 +458,15 @@ fn measured_distances_are_the_ones_the_agents_decide_on() {
     let r0 = sampled(&law, &circle(), &noise, 1.0, &mut NoRecorder);
     assert_eq!(report_bits(&r), report_bits(&r0));
     assert_eq!(m.target.len(), 101);
-    // At t = 0, each agent's first draws from its own stream, in the order
-    // the agent measures: the recorded distances are those the law used.
+    // At decide n (the frame at t = n / rate), each agent draws from its
+    // stream of decide n, in the order the agent measures: the recorded
+    // distances are those the law used.
     let f = paper_formation();
-    let x0 = paper_initial();
-    let (xt, vt) = circle().state(0.0);
-    for k in 0..3 {
-        let mut s = MeasurementModel::<2>::stream(&noise, k);
+    assert_eq!(m.positions[0].to_vec(), paper_initial());
+    for (n, k) in [0, 1, 57].into_iter().flat_map(|n| (0..3).map(move |k| (n, k))) {
+        let (x0, (xt, vt)) = (m.positions[n], m.target_state[n]);
+        let key = MeasurementModel::<2>::decide_key(&noise, n as u64);
+        let mut s = MeasurementModel::<2>::stream(&noise, key, k);
         let to_target = noise.relative(&mut s, x0[k] - xt);
         let target_velocity = noise.target_velocity(&mut s, vt);
         let neighbours: Vec<NeighbourObservation<2>> = f
@@ -476,11 +483,16 @@ fn measured_distances_are_the_ones_the_agents_decide_on() {
             neighbours: &neighbours,
             obstacles: &[],
         };
-        assert_eq!(saturate(law.command(&obs), U_MAX), m.commands[0][k]);
-        assert_eq!(m.target[0][k], to_target.norm());
-        assert_ne!(m.target[0][k], (x0[k] - xt).norm());
-        for (i, n) in neighbours.iter().enumerate() {
-            assert_eq!(m.neighbours[0][f.offset(k) + i], n.offset.norm());
+        assert_eq!(
+            saturate(law.command(&obs), U_MAX),
+            m.commands[n][k],
+            "decide {n}, A{}",
+            k + 1
+        );
+        assert_eq!(m.target[n][k], to_target.norm());
+        assert_ne!(m.target[n][k], (x0[k] - xt).norm());
+        for (i, o) in neighbours.iter().enumerate() {
+            assert_eq!(m.neighbours[n][f.offset(k) + i], o.offset.norm());
         }
     }
 }
