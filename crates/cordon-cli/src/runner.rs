@@ -173,9 +173,7 @@ pub struct Stepping {
 /// How the run of `scenario` steps (see [`Stepping`]).
 pub fn stepping(scenario: &Scenario) -> Stepping {
     fn sim<L: Law<2>, M: MeasurementModel<2>>(sc: &Scenario, law: &L, sensing: &M) -> Plan
-    where
-        M::Stream: Send,
-    {
+where {
         let dynamics = SingleIntegrator {
             max_speed: sc.control.max_speed,
         };

@@ -109,7 +109,8 @@
 //!   `d(T)² ≤ d₀² + κ (r_hi² - d₀²)/2 < r_hi²`.
 //!
 //! By induction on the samples every edge stays inside `(r_lo, r_hi)` for
-//! all time. The margins come from the noise: with Gaussian errors of
+//! all time, and every agent that starts outside an obstacle's keep-out
+//! disc stays outside it. The margins come from the noise: with Gaussian errors of
 //! standard deviation σ, `m_d = z σ_d`, `m_b = z σ_b` and `m_v = z σ_v`
 //! (a per-component σ_v is the same σ_v along any direction), and (ii) holds
 //! for each measurement with probability `1 - 2Φ(-z)`. A violation needs
@@ -439,8 +440,9 @@ impl<L> Safe<L> {
 /// distance never reaches the bound, only approaches it geometrically.
 pub const GAP_FRACTION: f64 = 0.5;
 
-/// Neighbours up to which an agent's constraints are computed once into a
-/// buffer on the stack; beyond, they are recomputed where needed.
+/// Neighbours (and obstacles) up to which an agent's constraints are
+/// computed once into a buffer on the stack; beyond, they are recomputed
+/// where needed.
 const MAX_BUFFERED: usize = 8;
 
 impl Constraint {
@@ -685,6 +687,47 @@ mod tests {
             ..obs(Vec2::new(3.0, 0.0), &[])
         };
         assert_eq!(s.filter(&ob, Vec2::new(-2.0, 1.0)), Vec2::new(-2.0, 1.0));
+    }
+
+    /// The bearing term ρ_b is needed: an agent 0.5 mm outside the disc,
+    /// whose measured direction is 0.05 rad off (m_b = 0.05) and whose
+    /// nominal command runs almost along the disc's edge, stays outside
+    /// over the period; with the constraint's ρ_b left out it would not.
+    #[test]
+    fn a_bearing_error_inside_its_margin_does_not_take_an_agent_into_the_disc() {
+        let margins = Margins {
+            distance: 0.02,
+            bearing: 0.05,
+            ..Margins::default()
+        };
+        let s = Safe::new(Blf::new(0.03, 0.01), 0.01, 3.0, margins);
+        let o = Obstacle {
+            keep_out: 1.0,
+            influence: 2.0,
+            gain: 0.1,
+        };
+        let x = Vec2::new(1.0005, 0.0);
+        let seen = obstacle_at_origin(Vec2::new(0.05f64.cos(), 0.05f64.sin()) * 1.0205, &o);
+        let ob = Observation {
+            obstacles: &seen,
+            ..obs(Vec2::new(5.0, 0.0), &[])
+        };
+        let u = s.filter(&ob, saturate(Vec2::new(-0.175, 2.995), 3.0));
+        for q in 1..=64 {
+            let t = s.period * q as f64 / 64.0;
+            let r = (x + u * t).norm();
+            assert!(r > 1.0, "{r} m from the centre at {t} s");
+        }
+        // Without ρ_b: the same constraint with c = a_o lets it in.
+        let d = 1.0205;
+        let a = GAP_FRACTION * (d - 0.02 - 1.0) / 0.01;
+        let dir = Vec2::new(0.05f64.cos(), 0.05f64.sin());
+        let u0 = saturate(Vec2::new(-0.175, 2.995), 3.0);
+        let over = -dir.dot(&u0) - a;
+        assert!(over > 0.0, "the nominal command breaks the constraint");
+        let loose = u0 + dir * over;
+        let r = (x + loose * s.period).norm();
+        assert!(r < 1.0, "without ρ_b the agent ends {r} m from the centre");
     }
 
     proptest! {

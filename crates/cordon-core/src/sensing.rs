@@ -18,7 +18,7 @@ use rand_pcg::Pcg64Mcg;
 pub trait MeasurementModel<const D: usize>: Sync {
     /// The random state of one agent's decide, built by [`Self::stream`]
     /// and dropped after it.
-    type Stream: Clone + Send;
+    type Stream;
 
     /// The random part of one [`Self::relative`] measurement, drawn apart
     /// from the arithmetic that applies it (see [`Self::draw_relative`]).

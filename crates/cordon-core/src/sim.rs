@@ -672,7 +672,6 @@ where
     T: TargetMotion<D>,
     L: Law<D>,
     M: MeasurementModel<D>,
-    M::Stream: Send,
     Y: AgentDynamics<D>,
 {
     /// Allocates the run's state with agents at rest at `initial` (m).

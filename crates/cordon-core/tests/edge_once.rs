@@ -169,7 +169,6 @@ fn decided_bits<L: Law<2>, M: MeasurementModel<2>>(
     parallel: bool,
 ) -> Vec<u64>
 where
-    M::Stream: Send,
 {
     let (target, _) = decide_target();
     let dynamics = SingleIntegrator { max_speed: 2.0 };
@@ -274,9 +273,7 @@ fn plan_matches<L: Law<2>, M: MeasurementModel<2>>(
     law: &L,
     sensing: &M,
     reshape: &Reshape,
-) where
-    M::Stream: Send,
-{
+) {
     let target = Target::Straight {
         position: Vec2::new(0.0, 0.0),
         velocity: Vec2::new(0.1, 0.0),

@@ -44,7 +44,6 @@ fn run<M: MeasurementModel<2>>(
     threads: usize,
 ) -> Report<2>
 where
-    M::Stream: Send,
 {
     let target = Target::Straight {
         position: Vec2::new(0.0, 0.0),

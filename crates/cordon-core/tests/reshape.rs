@@ -34,7 +34,6 @@ fn table2_pair() -> Formation {
 
 fn run_pair<M: MeasurementModel<2>>(changes: &[Change], sensing: &M, duration: f64) -> Report<2>
 where
-    M::Stream: Send,
 {
     let (f, reshape) = Reshape::new(table2_pair(), changes, f64::INFINITY).unwrap();
     let target = Target::Straight {

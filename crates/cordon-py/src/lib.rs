@@ -405,10 +405,7 @@ struct Parts<L, M> {
 }
 
 #[ouroboros::self_referencing]
-struct Owned<L: Law<2> + 'static, M: MeasurementModel<2> + 'static>
-where
-    M::Stream: Send,
-{
+struct Owned<L: Law<2> + 'static, M: MeasurementModel<2> + 'static> {
     parts: Box<Parts<L, M>>,
     #[borrows(parts)]
     #[not_covariant]
@@ -423,10 +420,7 @@ trait Stepped {
     fn commands(&self) -> Vec<f64>;
 }
 
-impl<L: Law<2> + 'static, M: MeasurementModel<2> + 'static> Stepped for Owned<L, M>
-where
-    M::Stream: Send,
-{
+impl<L: Law<2> + 'static, M: MeasurementModel<2> + 'static> Stepped for Owned<L, M> {
     fn step(&mut self, t: f64, dt: f64, overrides: &[(usize, Vec2)]) {
         self.with_sim_mut(|s| {
             s.decide(t);
@@ -452,7 +446,6 @@ fn stepped<L: Law<2> + 'static, M: MeasurementModel<2> + 'static>(
     sensing: M,
 ) -> PyResult<Box<dyn Stepped>>
 where
-    M::Stream: Send,
 {
     let parts = Box::new(Parts {
         formation: sc.formation.clone(),
