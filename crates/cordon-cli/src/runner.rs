@@ -196,10 +196,13 @@ where {
         Some(n) => sim(scenario, &law, n),
         None => sim(scenario, &law, &Perfect),
     };
-    let footprint = scenario.formation.footprint()
-        + cordon_core::metrics::Metrics::planned_footprint(&scenario.formation)
-        + plan.footprint;
     let sampled = matches!(scenario.timing, Timing::Sampled { .. });
+    // The metrics make their own edge pass unless the simulator's fused
+    // edge-once pass updates them.
+    let own_pass = !(plan.edge_once && sampled);
+    let footprint = scenario.formation.footprint()
+        + cordon_core::metrics::Metrics::planned_footprint(&scenario.formation, own_pass)
+        + plan.footprint;
     Stepping {
         footprint,
         edge_once: plan.edge_once && sampled,

@@ -388,6 +388,14 @@ pub(crate) fn join_found(a: EdgesFound, b: EdgesFound) -> EdgesFound {
     (a.0 && b.0, a.1.nearer(b.1), a.2.join(b.2))
 }
 
+/// `[r_lo², r_hi²]` (m²) of every entry of a bound table.
+fn squares_of(table: &[EdgeBounds]) -> Vec<[f64; 2]> {
+    table
+        .iter()
+        .map(|b| [b.lower * b.lower, b.upper * b.upper])
+        .collect()
+}
+
 /// Whether squared distance `s` is at or beyond the squared bounds
 /// `lo2`, `hi2` (m²).
 #[inline(always)]
@@ -609,11 +617,14 @@ impl Metrics {
             ],
             ledger: Ledger::default(),
             bound_table,
-            bound2: formation
-                .bound_table()
-                .iter()
-                .map(|b| [b.lower * b.lower, b.upper * b.upper])
-                .collect(),
+            // A formation whose bounds stream gives the simulator's fused
+            // pass the squares edge by edge: the metrics' table is built
+            // only if their own pass runs (`ensure_squares`).
+            bound2: if crate::edge_once::streams_bounds(formation) {
+                Vec::new()
+            } else {
+                squares_of(formation.bound_table())
+            },
             bound_ids,
             ends: formation.shared_endpoints(),
             max_command2: vec![0.0; n],
@@ -655,6 +666,7 @@ impl Metrics {
             return;
         }
         self.bounds_at = Some(t);
+        self.ensure_squares();
         reshape.bounds_at(t, &mut Arc::make_mut(&mut self.bound_table)[..]);
         for (b2, b) in self.bound2.iter_mut().zip(self.bound_table.iter()) {
             *b2 = [b.lower * b.lower, b.upper * b.upper];
@@ -683,6 +695,7 @@ impl Metrics {
     /// the proximity lists (see [`crate::proximity`]).
     #[inline]
     pub fn observe<const D: usize>(&mut self, formation: &Formation, frame: &Frame<'_, D>) {
+        self.ensure_squares();
         let t = frame.t;
         let ends = formation.endpoints();
         self.moving_margin_pass(ends, frame.positions);
@@ -1069,21 +1082,35 @@ impl Metrics {
     /// The bytes [`Metrics::new`] of `formation` allocates, without
     /// building it: [`Self::memory_bytes`] before the first instant.
     pub fn planned_bytes(formation: &Formation) -> usize {
-        Self::planned_footprint(formation).total()
+        Self::planned_footprint(formation, false).total()
     }
 
-    /// [`Self::planned_bytes`] by what it grows with.
-    pub fn planned_footprint(formation: &Formation) -> Footprint {
+    /// What the metrics of `formation` hold while stepping, by what it
+    /// grows with, when their own edge pass runs (`own_pass`: noisy and
+    /// per-agent runs, continuous time, replays; the first
+    /// [`Self::observe`] then builds the squared bounds of a formation
+    /// whose bounds stream) or when the simulator's fused pass updates
+    /// them (`false`: [`Self::planned_bytes`]).
+    pub fn planned_footprint(formation: &Formation, own_pass: bool) -> Footprint {
+        let squares = own_pass || !crate::edge_once::streams_bounds(formation);
         Self::bytes(
             formation.edges().len(),
             formation.len(),
-            formation.bound_table().len(),
+            if squares { formation.bound_table().len() } else { 0 },
             formation.triangles().len(),
         )
     }
 
+    /// Builds the squared bounds their own pass reads, if not yet built.
+    fn ensure_squares(&mut self) {
+        if self.bound2.len() != self.bound_table.len() {
+            self.bound2 = squares_of(&self.bound_table);
+        }
+    }
+
     /// Per edge its least and largest squared distance; per agent its
-    /// largest command; per distinct bounds their squares; per triangle a
+    /// largest command; per distinct bounds their squares (those the
+    /// metrics' own pass reads); per triangle a
     /// sign. (The bound ids, the bounds and the edge ends are the
     /// formation's; what the last instant leaves, D + 1 numbers per agent,
     /// is allocated there; an edge found outside its bounds gets a record

@@ -659,6 +659,35 @@ fn edges_with_bounds_of_their_own_stream_them_with_the_same_runs() {
         let got = pool.install(|| decided_bits((&f, &x0), &blf, &noise, parallel));
         assert_eq!(got, expected, "noisy, parallel {parallel}");
     }
+    // The metrics hold the squared bounds (16 B per distinct bounds) only
+    // for their own pass: the fused edge-once run, which streams them,
+    // holds none; the first instant their own pass observes builds them.
+    let mut m = Metrics::new(&f);
+    m.set_proximity(false);
+    let (fused, own) = (
+        Metrics::planned_footprint(&f, false).total(),
+        Metrics::planned_footprint(&f, true).total(),
+    );
+    assert_eq!(own - fused, 16 * f.bound_table().len());
+    assert_eq!(m.memory_bytes(), fused);
+    let commands = vec![Vec2::zeros(); n];
+    m.observe(
+        &f,
+        &cordon_core::metrics::Frame {
+            t: 0.0,
+            positions: &x0,
+            commands: &commands,
+            target_position: Vec2::zeros(),
+            target_velocity: Vec2::zeros(),
+            edge_distances: cordon_core::metrics::EdgeDistances::OfEnds(f.endpoints()),
+            target_distances: cordon_core::metrics::TargetDistances::OfPositions,
+            lyapunov: None,
+            full: false,
+            applied: true,
+            measured: None,
+        },
+    );
+    assert_eq!(m.memory_bytes(), own);
     let (f, reshape) = Reshape::new(f, &[], f64::INFINITY).unwrap();
     plan_matches(&f, &x0, &blf, &Perfect, &reshape);
     plan_matches(&f, &x0, &blf, &noise, &reshape);
