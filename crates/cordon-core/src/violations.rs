@@ -85,6 +85,13 @@ fn read(a: &AtomicU64) -> f64 {
 /// Bytes per record: the edge (4), its time outside (8), its first exit (8).
 pub(crate) const RECORD_BYTES: usize = 20;
 
+/// Spans of fresh edges longer than this are searched in parallel blocks
+/// by [`Ledger::admit`].
+pub(crate) const ADMIT_PARALLEL_SPAN: usize = 1 << 16;
+
+/// Edges per block of [`Ledger::admit`]'s parallel search.
+pub(crate) const ADMIT_BLOCK: u32 = 1 << 14;
+
 impl Ledger {
     /// The records of edges `lo..hi`, for a pass that visits those edges
     /// in increasing order.
@@ -103,28 +110,52 @@ impl Ledger {
 
     /// Gives a record to each of the `fresh` edges, those for which
     /// `outside(e)` holds among the edges without a record in its span:
-    /// time outside `0 + dt`, first exit `t` (s). Serial: O(span) to find
-    /// them again and O(records) to merge them in, at the instants that
-    /// have any; nothing at the others. Each array is grown to its exact
+    /// time outside `0 + dt`, first exit `t` (s). O(span) to find them
+    /// again, in parallel blocks of [`ADMIT_BLOCK`] edges when the span
+    /// holds more than [`ADMIT_PARALLEL_SPAN`] (the same edges, in the same
+    /// order), and O(records) to merge them in, at the instants that have
+    /// any; nothing at the others. Each array is grown to its exact
     /// length, so the records hold [`RECORD_BYTES`] each.
-    pub(crate) fn admit(&mut self, fresh: Fresh, t: f64, dt: f64, outside: impl Fn(usize) -> bool) {
+    pub(crate) fn admit(&mut self, fresh: Fresh, t: f64, dt: f64, outside: impl Fn(usize) -> bool + Sync) {
         if fresh.count == 0 {
             return;
         }
-        let mut admitted = Vec::with_capacity(fresh.count as usize);
-        let mut have = self.edges.partition_point(|&e| e < fresh.first);
-        for e in fresh.first..=fresh.last {
-            if admitted.len() == fresh.count as usize {
-                break;
+        let edges = &self.edges;
+        // The edges of `lo..hi` outside with no record, in order, until
+        // `out` holds `limit`.
+        let scan = |lo: u32, hi: u32, limit: usize, out: &mut Vec<u32>| {
+            let mut have = edges.partition_point(|&e| e < lo);
+            for e in lo..hi {
+                if out.len() == limit {
+                    break;
+                }
+                while edges.get(have).is_some_and(|&h| h < e) {
+                    have += 1;
+                }
+                if edges.get(have) != Some(&e) && outside(e as usize) {
+                    out.push(e);
+                }
             }
-            while self.edges.get(have).is_some_and(|&h| h < e) {
-                have += 1;
-            }
-            if self.edges.get(have) != Some(&e) && outside(e as usize) {
-                admitted.push(e);
-            }
-        }
-        debug_assert_eq!(admitted.len(), fresh.count as usize);
+        };
+        let (end, count) = (fresh.last + 1, fresh.count as usize);
+        let admitted = if (end - fresh.first) as usize > ADMIT_PARALLEL_SPAN {
+            use rayon::prelude::*;
+            let blocks: Vec<u32> = (fresh.first..end).step_by(ADMIT_BLOCK as usize).collect();
+            let found: Vec<Vec<u32>> = blocks
+                .into_par_iter()
+                .map(|lo| {
+                    let mut out = Vec::new();
+                    scan(lo, lo.saturating_add(ADMIT_BLOCK).min(end), usize::MAX, &mut out);
+                    out
+                })
+                .collect();
+            found.concat()
+        } else {
+            let mut out = Vec::with_capacity(count);
+            scan(fresh.first, end, count, &mut out);
+            out
+        };
+        debug_assert_eq!(admitted.len(), count);
         // Merge from the back, in place.
         let (old, add) = (self.edges.len(), admitted.len());
         self.edges.reserve_exact(add);
@@ -246,6 +277,51 @@ mod tests {
             }
         }
         (ledger, dense)
+    }
+
+    /// Fresh edges spread over a span longer than
+    /// [`ADMIT_PARALLEL_SPAN`] are found in parallel blocks: the same
+    /// records as the dense array, in order.
+    #[test]
+    fn records_of_fresh_edges_spread_over_a_long_span_match_the_dense_array() {
+        let n = 3 * ADMIT_PARALLEL_SPAN + 17;
+        let spread = |k: u32, step: u32| (0..k).map(|i| (i * step) % n as u32).collect::<Vec<_>>();
+        let mut late = spread(40, 4_999);
+        late.sort_unstable();
+        let instants = vec![
+            (0.0, 0.0, vec![5, (n - 1) as u32]),
+            (0.1, 0.1, late.clone()),
+            // Fresh edges either side of the first block boundary (the
+            // span starts at edge 100; edge 5 has its record).
+            (
+                0.2,
+                0.1,
+                vec![5, 100, 99 + ADMIT_BLOCK, 100 + ADMIT_BLOCK, (n - 2) as u32],
+            ),
+        ];
+        assert!(
+            (n - 1 - 5) > ADMIT_PARALLEL_SPAN,
+            "the first instant's span is searched in parallel"
+        );
+        let (ledger, dense) = both(n, 4096, &instants);
+        for (e, &(time, first)) in dense.iter().enumerate() {
+            let got = ledger.get(e);
+            if first.is_nan() {
+                assert!(got.is_none(), "edge {e}");
+            } else {
+                let (gt, gf) = got.unwrap_or_else(|| panic!("edge {e} has no record"));
+                assert_eq!(
+                    (gt.to_bits(), gf.to_bits()),
+                    (time.to_bits(), first.to_bits()),
+                    "edge {e}"
+                );
+            }
+        }
+        let mut expected: Vec<u32> = instants.iter().flat_map(|i| i.2.clone()).collect();
+        expected.sort_unstable();
+        expected.dedup();
+        assert_eq!(ledger.len(), expected.len());
+        assert!(ledger.edges.windows(2).all(|w| w[0] < w[1]));
     }
 
     #[test]
