@@ -390,10 +390,14 @@ pub(crate) fn join_found(a: EdgesFound, b: EdgesFound) -> EdgesFound {
 
 /// `[r_lo², r_hi²]` (m²) of every entry of a bound table.
 fn squares_of(table: &[EdgeBounds]) -> Vec<[f64; 2]> {
-    table
-        .iter()
-        .map(|b| [b.lower * b.lower, b.upper * b.upper])
-        .collect()
+    table.iter().map(lo_hi_squares).collect()
+}
+
+/// `[r_lo², r_hi²]` (m²) of `b`.
+#[inline]
+fn lo_hi_squares(b: &EdgeBounds) -> [f64; 2] {
+    let (lo2, hi2, _) = crate::lyapunov::squares(b);
+    [lo2, hi2]
 }
 
 /// Whether squared distance `s` is at or beyond the squared bounds
@@ -669,7 +673,7 @@ impl Metrics {
         self.ensure_squares();
         reshape.bounds_at(t, &mut Arc::make_mut(&mut self.bound_table)[..]);
         for (b2, b) in self.bound2.iter_mut().zip(self.bound_table.iter()) {
-            *b2 = [b.lower * b.lower, b.upper * b.upper];
+            *b2 = lo_hi_squares(b);
         }
         if self.moving_margins.is_none() {
             self.moving_margins = Some(vec![f64::INFINITY; self.edges.len()]);

@@ -660,14 +660,27 @@ mod tests {
         [ObstacleObservation { offset, obstacle: o }]
     }
 
+    /// The obstacle of the tests: a keep-out disc of 1 m.
+    const DISC: Obstacle = Obstacle {
+        keep_out: 1.0,
+        influence: 2.0,
+        gain: 0.1,
+    };
+
+    /// The filter with distance and bearing margins (0.02 m, 0.05 rad).
+    fn safe_with_bearing() -> Safe<Blf> {
+        let margins = Margins {
+            distance: 0.02,
+            bearing: 0.05,
+            ..Margins::default()
+        };
+        Safe::new(Blf::new(0.03, 0.01), 0.01, 3.0, margins)
+    }
+
     #[test]
     fn near_an_obstacle_the_approach_speed_is_cut_and_the_sideways_part_kept() {
         let s = safe(0.02);
-        let o = Obstacle {
-            keep_out: 1.0,
-            influence: 2.0,
-            gain: 0.1,
-        };
+        let o = DISC;
         // 1.03 m from the centre along +x, the nominal command heads in at
         // 2 m/s and sideways at 1 m/s.
         let seen = obstacle_at_origin(Vec2::new(1.03, 0.0), &o);
@@ -695,17 +708,7 @@ mod tests {
     /// over the period; with the constraint's ρ_b left out it would not.
     #[test]
     fn a_bearing_error_inside_its_margin_does_not_take_an_agent_into_the_disc() {
-        let margins = Margins {
-            distance: 0.02,
-            bearing: 0.05,
-            ..Margins::default()
-        };
-        let s = Safe::new(Blf::new(0.03, 0.01), 0.01, 3.0, margins);
-        let o = Obstacle {
-            keep_out: 1.0,
-            influence: 2.0,
-            gain: 0.1,
-        };
+        let (s, o) = (safe_with_bearing(), DISC);
         let x = Vec2::new(1.0005, 0.0);
         let seen = obstacle_at_origin(Vec2::new(0.05f64.cos(), 0.05f64.sin()) * 1.0205, &o);
         let ob = Observation {
@@ -739,9 +742,7 @@ mod tests {
             th in -3.2f64..3.2, d0 in 1.0001f64..1.5,
             cmds in proptest::collection::vec((-4.0f64..4.0, -4.0f64..4.0, -1.0f64..1.0, -1.0f64..1.0), 1..200),
         ) {
-            let margins = Margins { distance: 0.02, bearing: 0.05, ..Margins::default() };
-            let s = Safe::new(Blf::new(0.03, 0.01), 0.01, 3.0, margins);
-            let o = Obstacle { keep_out: 1.0, influence: 2.0, gain: 0.1 };
+            let (s, o) = (safe_with_bearing(), DISC);
             let mut x = Vec2::new(d0 * th.cos(), d0 * th.sin());
             for (a, b, ed, eb) in cmds {
                 let d = x.norm();

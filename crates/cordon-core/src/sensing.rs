@@ -285,9 +285,14 @@ mod tests {
     use super::*;
     use crate::Vec2;
 
+    /// Agent `k`'s stream at decide `n`.
+    fn stream_at(m: &GaussianNoise, k: usize, n: u64) -> Pcg64Mcg {
+        MeasurementModel::<2>::stream(m, MeasurementModel::<2>::decide_key(m, n), k)
+    }
+
     /// Agent `k`'s stream at a run's first decide.
     fn first_stream(m: &GaussianNoise, k: usize) -> Pcg64Mcg {
-        MeasurementModel::<2>::stream(m, MeasurementModel::<2>::decide_key(m, 0), k)
+        stream_at(m, k, 0)
     }
 
     fn model() -> GaussianNoise {
@@ -303,24 +308,13 @@ mod tests {
     fn same_seed_agent_and_decide_give_the_same_draws_other_agents_and_decides_differ() {
         let m = model();
         let x = Vec2::new(1.0, 2.0);
-        let draw = |k: usize, n: u64| {
-            m.relative(
-                &mut MeasurementModel::<2>::stream(&m, MeasurementModel::<2>::decide_key(&m, n), k),
-                x,
-            )
-        };
+        let draw = |k: usize, n: u64| m.relative(&mut stream_at(&m, k, n), x);
         let ra = draw(3, 5);
         assert_eq!(ra, draw(3, 5));
         assert_ne!(ra, draw(4, 5));
         assert_ne!(ra, draw(3, 6));
         let other = GaussianNoise { seed: 8, ..m };
-        assert_ne!(
-            ra,
-            other.relative(
-                &mut MeasurementModel::<2>::stream(&other, MeasurementModel::<2>::decide_key(&other, 5), 3),
-                x
-            )
-        );
+        assert_ne!(ra, other.relative(&mut stream_at(&other, 3, 5), x));
     }
 
     #[test]
@@ -329,9 +323,7 @@ mod tests {
         let m = model();
         let mut first: Vec<u64> = (0..2000)
             .flat_map(|k| (0..200).map(move |n| (k, n)))
-            .map(|(k, n)| {
-                MeasurementModel::<2>::stream(&m, MeasurementModel::<2>::decide_key(&m, n), k).next_u64()
-            })
+            .map(|(k, n)| stream_at(&m, k, n).next_u64())
             .collect();
         first.sort_unstable();
         first.dedup();
@@ -348,10 +340,7 @@ mod tests {
         let (na, nd) = (400usize, 100u64);
         let z: Vec<f64> = (0..na)
             .flat_map(|k| (0..nd).map(move |n| (k, n)))
-            .map(|(k, n)| {
-                MeasurementModel::<2>::stream(&m, MeasurementModel::<2>::decide_key(&m, n), k)
-                    .sample(StandardNormal)
-            })
+            .map(|(k, n)| stream_at(&m, k, n).sample(StandardNormal))
             .collect();
         let len = z.len() as f64;
         let mean = z.iter().sum::<f64>() / len;
@@ -441,9 +430,9 @@ mod tests {
             decide in 0u64..1_000_000,
         ) {
             let m = GaussianNoise { seed: 11, distance, bearing, target_velocity: 0.1 };
-            let mut one = MeasurementModel::<2>::stream(&m, MeasurementModel::<2>::decide_key(&m, decide), agent);
+            let mut one = stream_at(&m, agent, decide);
             let each: Vec<Vec2> = truths.iter().map(|&x| m.relative(&mut one, x)).collect();
-            let mut batch = MeasurementModel::<2>::stream(&m, MeasurementModel::<2>::decide_key(&m, decide), agent);
+            let mut batch = stream_at(&m, agent, decide);
             let squares: Vec<f64> = truths.iter().map(|x| x.norm_squared()).collect();
             let draws: Vec<(f64, f64)> = squares
                 .iter()

@@ -1027,6 +1027,17 @@ where
         self.decide_with(t, xt, vt);
     }
 
+    /// Counts a decide at `t` (s): whether it adds to the chatter (a
+    /// decide after the first) and the key of its random streams.
+    fn begin_decide(&mut self, t: f64) -> (bool, M::Key) {
+        let accumulate = self.last_decide.is_some();
+        self.last_decide = Some(t);
+        self.chatter_samples += accumulate as usize;
+        let key = self.sys.sensing.decide_key(self.decides);
+        self.decides += 1;
+        (accumulate, key)
+    }
+
     /// The time since the last decide (s) and whether the tracks start now.
     fn filter_clock(&self, t: f64) -> (f64, bool) {
         match self.last_decide {
@@ -1037,12 +1048,8 @@ where
 
     #[inline]
     fn decide_with(&mut self, t: f64, xt: Vector<D>, vt: Vector<D>) {
-        let accumulate = self.last_decide.is_some();
         let (dt, first) = self.filter_clock(t);
-        self.last_decide = Some(t);
-        self.chatter_samples += accumulate as usize;
-        let key = self.sys.sensing.decide_key(self.decides);
-        self.decides += 1;
+        let (accumulate, key) = self.begin_decide(t);
         if self.edge_once() {
             return self.decide_edge_once(xt, vt, accumulate);
         }
@@ -1227,6 +1234,8 @@ where
         applied: bool,
         advance: Option<f64>,
     ) -> Passes {
+        // Exact measurements: the decide's key draws nothing.
+        let (accumulate, _) = self.begin_decide(t);
         let parallel = self.parallel;
         let f = self.sys.formation;
         let tri = f.triangles();
@@ -1258,10 +1267,6 @@ where
         } else {
             (edge_pass(f, positions, eo, pw, false, Some(ob)), order(false))
         };
-        let accumulate = self.last_decide.is_some();
-        self.last_decide = Some(t);
-        self.chatter_samples += accumulate as usize;
-        self.decides += 1;
         let mut agents = Agents {
             positions: &mut self.positions,
             extra: &mut self.extra,
