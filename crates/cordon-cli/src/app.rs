@@ -1073,7 +1073,7 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
     let edges = sc.formation.edges().len();
     let _ = writeln!(
         s,
-        "  memory while stepping: {:.3} MB for {} agents and {} edges: {:.0} B per agent, {}{} kB other (the order check's proximity lists, which depend on the positions, and {} B per edge found outside its bounds come on top)",
+        "  memory while stepping: {:.3} MB for {} agents and {} edges: {:.0} B per agent, {}{} kB other; of it the proximity lists of the order and collision checks, as built at the start: {:.3} MB, {:.0} B per agent{} (they are rebuilt as the agents move; {} B more per edge found outside its bounds)",
         st.footprint.total() as f64 / 1e6,
         n,
         edges,
@@ -1084,6 +1084,13 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             String::new()
         },
         (st.footprint.other + if edges == 0 { st.footprint.edges } else { 0 }).div_ceil(1000),
+        st.proximity.total() as f64 / 1e6,
+        st.proximity.agents as f64 / n as f64,
+        if edges > 0 {
+            format!(", {:.0} B per edge", st.proximity.edges as f64 / edges as f64)
+        } else {
+            String::new()
+        },
         cordon_core::metrics::VIOLATION_RECORD_BYTES
     );
     let peak = crate::limits::bytes_needed(

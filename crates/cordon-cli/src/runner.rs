@@ -158,8 +158,12 @@ pub struct Stepping {
     /// Bytes the run holds while stepping, by what they grow with:
     /// formation, metrics and simulator state (planned from the
     /// formation's sizes, nothing allocated; the sum is
-    /// [`Footprint::total`]).
+    /// [`Footprint::total`]), the proximity lists at the first instant
+    /// included.
     pub footprint: Footprint,
+    /// Of it, the proximity lists as the first instant builds them from
+    /// the initial positions (they change as the agents move).
+    pub proximity: Footprint,
     /// Whether each edge's term is evaluated once for both ends (exact
     /// measurements, a pairwise law, enough edges).
     pub edge_once: bool,
@@ -203,8 +207,11 @@ where {
     let footprint = scenario.formation.footprint()
         + cordon_core::metrics::Metrics::planned_footprint(&scenario.formation, own_pass)
         + plan.footprint;
+    let proximity =
+        cordon_core::metrics::Metrics::proximity_footprint(&scenario.formation, &scenario.initial);
     Stepping {
-        footprint,
+        footprint: footprint + proximity,
+        proximity,
         edge_once: plan.edge_once && sampled,
         bounds_stream: plan.bounds_stream && sampled,
         parallel: scenario.formation.len() >= cordon_core::sim::PARALLEL_MIN_AGENTS && sampled,

@@ -387,7 +387,9 @@ fn check_warns_when_the_target_is_too_fast_for_the_safe_modes_margins() {
 }
 
 /// `cordon check` splits the memory while stepping into bytes per agent,
-/// per edge and the rest, and they add up to the total it prints.
+/// per edge and the rest, and they add up to the total it prints; of it
+/// the proximity lists as built at the start take their own share, with
+/// the anchors' 8 B per agent (two single-precision coordinates).
 #[test]
 fn check_reports_memory_per_agent_and_per_edge_adding_up_to_the_total() {
     for preset in ["ring-large", "paper-circle-noisy"] {
@@ -410,6 +412,17 @@ fn check_reports_memory_per_agent_and_per_edge_adding_up_to_the_total() {
             (sum - total * 1e6).abs() <= slack + 500.0,
             "{line}: {sum} B against {total} MB"
         );
+        let lists = &line[line.find("proximity lists").unwrap_or_else(|| panic!("{line}"))..];
+        let num = |after: &str| -> f64 {
+            let at = lists
+                .find(after)
+                .unwrap_or_else(|| panic!("{after:?} in {lists}"));
+            lists[..at].split_whitespace().last().unwrap().parse().unwrap()
+        };
+        let (lists_mb, lists_agent) = (num(" MB,"), num(" B per agent"));
+        assert!(lists_mb < total && lists_agent < per_agent, "{line}");
+        assert_eq!(lists_agent, 8.0, "{line}");
+        assert!(num(" B per edge") > 0.0, "{line}");
     }
 }
 

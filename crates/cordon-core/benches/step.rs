@@ -1,5 +1,6 @@
 //! Simulator benchmarks (divan): one step and whole runs of the paper's
-//! presets, and one step of large rings. `cargo bench -p cordon-core`.
+//! presets, one step of large rings and the build of a ring's proximity
+//! lists. `cargo bench -p cordon-core`.
 //! `bench/compare.py` puts the whole-run figures beside NumPy's.
 
 use cordon_core::dynamics::SingleIntegrator;
@@ -159,4 +160,15 @@ fn ring_step<const EDGE_ONCE: bool>(b: Bencher, n: usize) {
         s.decide(0.0);
         s.advance(0.01);
     });
+}
+
+/// The proximity lists of the order and collision checks built at a
+/// ring's first instant (`Metrics::proximity_footprint` builds them as the
+/// run does): the closest-approach bound, the agent pairs, the edge pairs
+/// and the pairs that intersect at the start.
+#[divan::bench(args = [100_000, 1_000_000], sample_count = 5)]
+fn ring_proximity_build(b: Bencher, n: usize) {
+    let (f, x0) = ring_formation(n);
+    b.counter(divan::counter::ItemsCount::new(n))
+        .bench_local(|| cordon_core::metrics::Metrics::proximity_footprint(&f, &x0));
 }

@@ -1105,6 +1105,17 @@ impl Metrics {
         )
     }
 
+    /// What the proximity pass's lists (closest approach of two agents,
+    /// edge crossings; see [`crate::proximity`]) hold after the first
+    /// instant of a run of `formation` from `positions` (m), by what it
+    /// grows with: the lists are built there from the positions, so this
+    /// builds them, in O(N log N + E). They are rebuilt as the agents move
+    /// and grow or shrink with the pairs then near each other; with the
+    /// pass off ([`Self::set_proximity`]) they hold nothing.
+    pub fn proximity_footprint<const D: usize>(formation: &Formation, positions: &[Vector<D>]) -> Footprint {
+        Proximity::at_start(formation, positions).footprint()
+    }
+
     /// Builds the squared bounds their own pass reads, if not yet built.
     fn ensure_squares(&mut self) {
         if self.bound2.len() != self.bound_table.len() {
@@ -1235,5 +1246,48 @@ mod tests {
     #[test]
     fn final_distances_positions_and_standoff_errors_come_from_the_last_instant_in_3d() {
         final_state_comes_from_the_last_instant_only::<3>();
+    }
+
+    /// What [`Metrics::proximity_footprint`] plans is what the metrics'
+    /// lists hold after the first instant, and it is what each part of
+    /// them takes: 4 B per coordinate of an anchor, 8 B per agent pair
+    /// and per watched edge pair with the distance of one pair in 64, and
+    /// 4 B per edge and per pair that intersected at the start.
+    #[test]
+    fn proximity_footprint_is_what_the_first_instant_builds() {
+        let n = 3000;
+        let (f, x0) = crate::proximity::test_ring(n);
+        let planned = Metrics::proximity_footprint(&f, &x0);
+        let mut m = Metrics::new(&f);
+        assert_eq!(
+            m.proximity.footprint().total(),
+            0,
+            "nothing before the first instant"
+        );
+        let commands = vec![crate::Vec2::zeros(); n];
+        let frame = Frame {
+            t: 0.0,
+            positions: &x0,
+            commands: &commands,
+            target_position: crate::Vec2::zeros(),
+            target_velocity: crate::Vec2::zeros(),
+            edge_distances: EdgeDistances::OfEnds(f.endpoints()),
+            target_distances: TargetDistances::OfPositions,
+            lyapunov: None,
+            full: false,
+            applied: true,
+            measured: None,
+        };
+        m.observe(&f, &frame);
+        let p = &m.proximity;
+        assert_eq!(p.footprint(), planned);
+        assert!(!p.edge_pairs.is_empty() && !p.initial_with.is_empty());
+        assert_eq!(planned.agents, n * 2 * 4 + p.pairs.len() * 8);
+        assert_eq!(
+            planned.edges,
+            p.edge_pairs.len() * 8
+                + p.edge_pairs.len().div_ceil(64) * 8
+                + (f.edges().len() + 1 + p.initial_with.len()) * 4
+        );
     }
 }

@@ -26,7 +26,10 @@
 //!   other's ends) only at distance 0, so a pair off the list cannot cross
 //!   while the list is valid, and a listed pair at distance `d` at the
 //!   build needs only be tested once `Δ ≥ d`: the list is sorted by `d`
-//!   and an instant tests its prefix up to a bound on `Δ`.
+//!   and an instant tests its prefix up to a bound on `Δ`. The list keeps
+//!   the pairs (8 B each) and the distance of one pair in 64, the nearest
+//!   of its run, so the prefix an instant tests may end up to 63 pairs
+//!   late: a pair tested early costs a test and changes nothing found.
 //!
 //! **Common motion.** The displacements are measured from a reference
 //! motion `T(a) = m + λ (a - ā)` fitted to the agents (ā the anchors'
@@ -37,7 +40,11 @@
 //! `Δ < 2 λ s`, and a listed edge pair at `d` is tested once `Δ ≥ λ d`.
 //! With λ = 1 and m = ā these are plain displacements; the fit lets a
 //! formation that drifts and contracts together (a ring closing on its
-//! target at the speed limit) keep its lists.
+//! target at the speed limit) keep its lists. The anchors are kept as
+//! `a_k - ā` in single precision (4 B per coordinate), each within `ε =
+//! 2^-24 max_k |a_k - ā|` of its value; the measured `Δ` then counts
+//! `2 λ ε` more, since each `δ_k` computed from a rounded anchor is within
+//! `λ ε` of the exact one.
 //!
 //! `Δ` is not measured at every instant. The simulator reports a bound on
 //! each step's motion (see [`crate::metrics::Metrics::allow_motion`]); the
@@ -59,9 +66,12 @@
 
 use rayon::prelude::*;
 
-use crate::formation::Formation;
+use crate::formation::{Footprint, Formation};
 use crate::geometry::{orientation_sign, Vector};
 
+/// The watched edge pairs keep their build's distance for one pair in this
+/// many (see `Proximity::due`).
+const EDGE_STEP: usize = 64;
 /// Lists and formations from this size on are built and checked in parallel.
 const PARALLEL_MIN: usize = 8192;
 /// Entries per block of a parallel grid search or pass.
@@ -314,8 +324,11 @@ pub(crate) struct Proximity {
     /// Whether the edge-pair list was built with the agent-pair list.
     edges_built: bool,
     skin: f64,
-    /// Positions at the last build, `dims` per agent (m).
-    anchor: Vec<f64>,
+    /// Positions at the last build less `anchor_mean`, rounded to single
+    /// precision, `dims` per agent (m).
+    anchor: Vec<f32>,
+    /// A bound on that rounding, `|stored - (a_k - ā)|` for every agent (m).
+    anchor_err: f64,
     /// `Δ` measured at the last check (m), from the reference motion then fitted.
     measured: f64,
     /// The reference motion's scale, `λ` (1 at a build).
@@ -335,14 +348,18 @@ pub(crate) struct Proximity {
     /// Largest coordinate plus the cut-off at the last build (m): scales
     /// the rounding bounds.
     scale: f64,
-    pairs: Vec<[u32; 2]>,
-    /// Watched edge pairs with their segment distance at the build (m),
-    /// nearest first.
-    edge_pairs: Vec<(f64, [u32; 2])>,
+    pub(crate) pairs: Vec<[u32; 2]>,
+    /// Watched edge pairs, nearest first by their segment distance at
+    /// the build (ties by the pair).
+    pub(crate) edge_pairs: Vec<[u32; 2]>,
+    /// The build's distance (m) of every [`EDGE_STEP`]-th watched pair,
+    /// starting with the first: all an instant needs to know which
+    /// prefix of the list is due.
+    edge_steps: Vec<f64>,
     /// Edge pairs whose segments intersected at the start: for edge `e`,
     /// the larger edges `initial_with[initial_at[e]..initial_at[e + 1]]`.
     initial_at: Vec<u32>,
-    initial_with: Vec<u32>,
+    pub(crate) initial_with: Vec<u32>,
     grid: Grid,
     points: Vec<[f64; 3]>,
     midpoints: Vec<[f64; 2]>,
@@ -363,6 +380,7 @@ impl Default for Proximity {
             edges_built: false,
             skin: 0.0,
             anchor: Vec::new(),
+            anchor_err: 0.0,
             measured: 0.0,
             lambda: 1.0,
             c_build: 0.0,
@@ -374,6 +392,7 @@ impl Default for Proximity {
             scale: 0.0,
             pairs: Vec::new(),
             edge_pairs: Vec::new(),
+            edge_steps: Vec::new(),
             initial_at: Vec::new(),
             initial_with: Vec::new(),
             grid: Grid::default(),
@@ -503,19 +522,41 @@ fn top2(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
 impl Proximity {
     /// Bytes held.
     pub(crate) fn memory_bytes(&self) -> usize {
-        self.pairs.capacity() * 8
-            + self.edge_pairs.capacity() * 16
-            + (self.initial_at.capacity() + self.initial_with.capacity()) * 4
-            + self.anchor.capacity() * 8
-            + self.grid.entries.capacity() * 16
-            + self.points.capacity() * 24
-            + self.midpoints.capacity() * 16
-            + self.pair_blocks.iter().map(|b| b.capacity() * 8).sum::<usize>()
-            + self
-                .edge_blocks
-                .iter()
-                .map(|b| b.0.capacity() * 16 + b.1.capacity() * 8)
-                .sum::<usize>()
+        self.footprint().total()
+    }
+
+    /// What the lists hold, by what it grows with: per agent its anchor
+    /// (D × 8 B) and the unlinked agent pairs (8 B each); per edge the
+    /// watched edge pairs (12 B each) and the pairs that intersected at
+    /// the start (4 B per edge and 4 B per pair); the rest is the
+    /// builds' scratch a small formation keeps and the fits' block sums.
+    pub(crate) fn footprint(&self) -> Footprint {
+        use std::mem::size_of;
+        Footprint {
+            agents: self.anchor.capacity() * size_of::<f32>() + self.pairs.capacity() * size_of::<[u32; 2]>(),
+            edges: self.edge_pairs.capacity() * size_of::<[u32; 2]>()
+                + self.edge_steps.capacity() * size_of::<f64>()
+                + (self.initial_at.capacity() + self.initial_with.capacity()) * size_of::<u32>(),
+            other: self.grid.entries.capacity() * size_of::<(u64, u32)>()
+                + self.points.capacity() * size_of::<[f64; 3]>()
+                + self.midpoints.capacity() * size_of::<[f64; 2]>()
+                + self.pair_blocks.iter().map(|b| b.capacity() * 8).sum::<usize>()
+                + self
+                    .edge_blocks
+                    .iter()
+                    .map(|b| b.0.capacity() * 16 + b.1.capacity() * 8)
+                    .sum::<usize>()
+                + (self.fit_blocks.capacity() + self.anchor_mean.capacity() + self.min_blocks.capacity())
+                    * size_of::<f64>(),
+        }
+    }
+
+    /// The lists of `formation`'s run at its first instant, with the
+    /// agents at `positions` (m): what [`Self::pass`] builds there.
+    pub(crate) fn at_start<const D: usize>(formation: &Formation, positions: &[Vector<D>]) -> Self {
+        let mut p = Self::default();
+        p.pass(formation, positions, f64::INFINITY, true, true, true);
+        p
     }
 
     /// Turns the pass on (the default) or off.
@@ -566,14 +607,14 @@ impl Proximity {
     fn displacements<const D: usize>(&mut self, positions: &[Vector<D>], parallel: bool) -> (f64, f64, f64) {
         let n = positions.len();
         let parallel = parallel && n >= PARALLEL_MIN;
-        let (anchor, am) = (&self.anchor, &self.anchor_mean);
+        let anchor = &self.anchor;
         let sums = |k0: usize, p: &[Vector<D>], out: &mut [f64]| {
             out.fill(0.0);
             for (k, x) in p.iter().enumerate() {
                 let a = &anchor[(k0 + k) * D..(k0 + k + 1) * D];
                 for i in 0..D {
                     out[i] += x[i];
-                    out[D] += (a[i] - am[i]) * x[i];
+                    out[D] += f64::from(a[i]) * x[i];
                 }
             }
         };
@@ -616,7 +657,7 @@ impl Proximity {
                 let a = &anchor[(k0 + k) * D..(k0 + k + 1) * D];
                 let mut s = 0.0;
                 for i in 0..D {
-                    let d = x[i] - m[i] - lambda * (a[i] - am[i]);
+                    let d = x[i] - m[i] - lambda * f64::from(a[i]);
                     s += d * d;
                 }
                 let s = if s.is_nan() { f64::INFINITY } else { s };
@@ -640,10 +681,16 @@ impl Proximity {
         (lambda, a.sqrt(), b.sqrt())
     }
 
-    /// How many listed edge pairs are due at a bound `reach` on `Δ` (m).
+    /// How many listed edge pairs an instant tests at a bound `reach` on
+    /// `Δ` (m): every pair whose distance `d` at the build has `λ d ≤
+    /// reach`, and up to [`EDGE_STEP`] − 1 more. A pair is due once `λ d ≤
+    /// Δ`; the first pair of each run of [`EDGE_STEP`] is the nearest of
+    /// the run, so each due pair is in a run whose first pair is due, and
+    /// a pair tested early only costs a test.
     fn due(&self, reach: f64) -> usize {
         let lambda = self.lambda;
-        self.edge_pairs.partition_point(|&(d, _)| lambda * d <= reach)
+        let runs = self.edge_steps.partition_point(|&d| lambda * d <= reach);
+        (runs * EDGE_STEP).min(self.edge_pairs.len())
     }
 
     /// The bound on `Δ` below which the lists are valid (m): with the
@@ -688,7 +735,9 @@ impl Proximity {
             if !self.bounded || !below(bound, self.limit()) || crowded(self, bound) {
                 let (lambda, d1, d2) = self.displacements(positions, parallel);
                 self.lambda = lambda;
-                self.measured = d1 + d2;
+                // The anchors' rounding moves each displacement by at most
+                // λ times its bound.
+                self.measured = d1 + d2 + 2.0 * lambda * self.anchor_err;
                 self.moved = 0.0;
                 // With a motion bound, a measurement past half the limit
                 // rebuilds at once: the next would come too soon.
@@ -729,7 +778,7 @@ impl Proximity {
         if watch && self.edges_built {
             let ends = f.endpoints();
             let due = self.due(reach);
-            let test = |&(_, [e, g]): &(f64, [u32; 2])| {
+            let test = |&[e, g]: &[u32; 2]| {
                 let [a, b] = ends[e as usize];
                 let [c, d] = ends[g as usize];
                 let p = |k: u32| plane(&positions[k as usize]);
@@ -741,7 +790,7 @@ impl Proximity {
             } else {
                 due.iter().position(test)
             };
-            crossing = at.map(|k| due[k].1);
+            crossing = at.map(|k| due[k]);
         }
         Found { pair, crossing }
     }
@@ -764,9 +813,7 @@ impl Proximity {
         self.moved = 0.0;
         self.pairs.clear();
         self.edge_pairs.clear();
-        self.anchor.clear();
-        self.anchor
-            .extend(positions.iter().flat_map(|p| p.iter().copied()));
+        self.edge_steps.clear();
         self.points.clear();
         self.points.extend(positions.iter().map(|p| {
             let mut q = [0.0; 3];
@@ -786,23 +833,33 @@ impl Proximity {
             self.built = false;
             return;
         }
+        let (mut sum_edge, mut shortest) = (0.0, f64::INFINITY);
+        for &[a, b] in ends {
+            let d = (positions[a as usize] - positions[b as usize]).norm();
+            sum_edge += d;
+            shortest = shortest.min(d);
+        }
         let mean_edge = if ends.is_empty() {
             f64::NAN
         } else {
-            ends.iter()
-                .map(|&[a, b]| (positions[a as usize] - positions[b as usize]).norm())
-                .sum::<f64>()
-                / ends.len() as f64
+            sum_edge / ends.len() as f64
         };
-        // An upper bound on the closest approach.
+        let even = self.mean_spacing(positions);
+        // An upper bound on the closest approach: the shortest edge, the
+        // distance of a pair, when it is no longer than the mean spacing
+        // (lists cut at it are then no longer than at that spacing), else
+        // a grid search.
         let mut c = closest2.sqrt();
         if !c.is_finite() {
-            c = self.upper_bound(positions, parallel);
+            c = if shortest <= even {
+                shortest
+            } else {
+                self.upper_bound(positions, parallel)
+            };
         }
         // The length scale of the formation: its mean edge length (a ring's
         // spacing), or the mean spacing over the bounding box when that is
         // smaller (edges across the formation) or there are no edges.
-        let even = self.mean_spacing(positions);
         let spacing = if mean_edge.is_finite() && mean_edge > 0.0 {
             if even > 0.0 {
                 mean_edge.min(even)
@@ -828,15 +885,24 @@ impl Proximity {
         for m in &mut self.anchor_mean {
             *m /= n as f64;
         }
-        self.anchor_var = positions
-            .iter()
-            .map(|p| {
-                p.iter()
-                    .zip(&self.anchor_mean)
-                    .map(|(v, m)| (v - m) * (v - m))
-                    .sum::<f64>()
-            })
-            .sum();
+        // Each anchor relative to the mean, in single precision: each
+        // coordinate within 2^-24 of |a_k - ā| (the subtraction's rounding
+        // in double precision included, with room to spare).
+        let am = &self.anchor_mean;
+        self.anchor.clear();
+        self.anchor.reserve_exact(n * D);
+        self.anchor.extend(
+            positions
+                .iter()
+                .flat_map(|p| p.iter().zip(am).map(|(v, m)| (v - m) as f32)),
+        );
+        let mut reach2: f64 = 0.0;
+        for p in positions {
+            reach2 = reach2.max(p.iter().zip(am).map(|(v, m)| (v - m) * (v - m)).sum::<f64>());
+        }
+        // (The absolute term covers single precision's subnormal range.)
+        self.anchor_err = reach2.sqrt() * (f64::from(f32::EPSILON) * 0.5) * (1.0 + 1e-6) + 1e-40;
+        self.anchor_var = self.anchor.iter().map(|&r| f64::from(r) * f64::from(r)).sum();
         let cut = c + 2.0 * skin;
         self.scale = scale + cut;
         if n >= 2 && c.is_finite() {
@@ -857,6 +923,8 @@ impl Proximity {
                     }
                 },
             );
+            self.pairs
+                .reserve_exact(self.pair_blocks.iter().map(Vec::len).sum());
             for b in &self.pair_blocks {
                 self.pairs.extend_from_slice(b);
             }
@@ -958,15 +1026,27 @@ impl Proximity {
             self.edge_blocks = Vec::new();
             return;
         }
+        // Sorted by distance; the list keeps the pairs, and the distances
+        // of every EDGE_STEP-th.
+        let mut sorted: Vec<(f64, [u32; 2])> =
+            Vec::with_capacity(self.edge_blocks.iter().map(|b| b.0.len()).sum());
         for b in &self.edge_blocks {
-            self.edge_pairs.extend_from_slice(&b.0);
+            sorted.extend_from_slice(&b.0);
         }
         let order = |x: &(f64, [u32; 2]), y: &(f64, [u32; 2])| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1));
-        if parallel && self.edge_pairs.len() >= PARALLEL_MIN {
-            self.edge_pairs.par_sort_unstable_by(order);
+        if parallel && sorted.len() >= PARALLEL_MIN {
+            sorted.par_sort_unstable_by(order);
         } else {
-            self.edge_pairs.sort_unstable_by(order);
+            sorted.sort_unstable_by(order);
         }
+        self.edge_pairs.clear();
+        self.edge_pairs.reserve_exact(sorted.len());
+        self.edge_pairs.extend(sorted.iter().map(|&(_, pair)| pair));
+        self.edge_steps.clear();
+        self.edge_steps.reserve_exact(sorted.len().div_ceil(EDGE_STEP));
+        self.edge_steps
+            .extend(sorted.iter().step_by(EDGE_STEP).map(|&(d, _)| d));
+        drop(sorted);
         if first {
             let mut packed: Vec<u64> = self
                 .edge_blocks
@@ -1051,6 +1131,26 @@ impl Proximity {
     }
 }
 
+/// A ring of `n` agents 1 m apart, each linked to the next two, its
+/// bounds half and one and a half times each edge's length (for tests).
+#[cfg(test)]
+pub(crate) fn test_ring(n: usize) -> (Formation, Vec<crate::Vec2>) {
+    use crate::formation::{Edge, EdgeBounds};
+    let (x0, pairs) = crate::generate::ring(n, 2, 1.0).unwrap();
+    let edges = pairs
+        .iter()
+        .map(|&(a, b)| {
+            let d = (x0[a] - x0[b]).norm();
+            Edge {
+                a,
+                b,
+                bounds: EdgeBounds::new(d, 0.5 * d, 1.5 * d).unwrap(),
+            }
+        })
+        .collect();
+    (Formation::new(vec![1.0; n], edges).unwrap(), x0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1119,21 +1219,8 @@ mod tests {
     /// way the next build finds the same lists.
     #[test]
     fn builds_give_back_large_scratch_and_keep_small_scratch() {
-        use crate::formation::{Edge, EdgeBounds};
         for (n, kept) in [(200, true), (60_000, false)] {
-            let (x0, pairs) = crate::generate::ring(n, 2, 1.0).unwrap();
-            let edges = pairs
-                .iter()
-                .map(|&(a, b)| {
-                    let d = (x0[a] - x0[b]).norm();
-                    Edge {
-                        a,
-                        b,
-                        bounds: EdgeBounds::new(d, 0.5 * d, 1.5 * d).unwrap(),
-                    }
-                })
-                .collect();
-            let f = Formation::new(vec![1.0; n], edges).unwrap();
+            let (f, x0) = test_ring(n);
             let mut p = Proximity::default();
             p.build(&f, &x0, 1.0, true, true, false);
             assert!(p.edges_built && !p.crossings_off, "{n} agents");

@@ -251,11 +251,16 @@ mod tests {
             let t = n as f64 * dt;
             assert_eq!(bits(tab.state(t)), bits(m.state(t)), "n = {n}");
         }
-        // Instants off the table, before it, past it and not numbers.
-        for t in [0.005, 12.3456, -0.01, 60.01, 1e300, f64::NAN] {
+        // Instants off the table, before it and past it.
+        for t in [0.005, 12.3456, -0.01, 60.01, 1e300] {
             let (a, b) = (bits(tab.state(t)), bits(m.state(t)));
             assert_eq!(a, b, "t = {t}");
         }
+        // Not a number: NaN in both (Rust leaves a NaN's bits to the
+        // optimiser, so only NaN-ness is the same).
+        let nan = |(p, v): (Vec2, Vec2)| [p[0], p[1], v[0], v[1]].map(f64::is_nan);
+        assert_eq!(nan(tab.state(f64::NAN)), nan(m.state(f64::NAN)));
+        assert_eq!(nan(m.state(f64::NAN)), [true; 4]);
         // A clone shares the table.
         let c = tab.clone();
         assert!(c.same_table(&tab));

@@ -367,3 +367,35 @@ fn proximity_results_are_the_same_bits_on_one_and_two_threads() {
         assert_eq!(one, bits(2, bounded), "bounded: {bounded}");
     }
 }
+
+/// The proximity lists keep each anchor relative to the anchors' mean in
+/// single precision, which at 10^8 m from the mean is a multiple of 8 m:
+/// here two unlinked agents 7.8 m apart each have the anchor 100000008 m,
+/// 3.9 m from each. When both move onto it they meet, though every
+/// displacement measured from the rounded anchors is 0; the measured
+/// displacements count the rounding, so the lists are rebuilt and the
+/// meeting is the closest approach.
+#[test]
+fn agents_moving_onto_their_rounded_anchors_are_still_found() {
+    let x0 = vec![
+        Vec2::new(-1e8 - 8.0, 0.0),
+        Vec2::new(-1e8 - 8.0, 1.0),
+        Vec2::new(1e8 + 4.1, 0.0),
+        Vec2::new(1e8 + 11.9, 0.0),
+    ];
+    assert_eq!((x0[2][0] - 0.0) as f32, (x0[3][0] - 0.0) as f32);
+    let f = Formation::new(vec![1.0; 4], vec![edge(&x0, 0, 1)]).unwrap();
+    let mut x1 = x0.clone();
+    x1[2][0] = 1e8 + 8.0;
+    x1[3][0] = 1e8 + 8.0;
+    let target = [Vec2::new(0.0, 1e3); 2];
+    for bounded in [true, false] {
+        let m = observe(&f, &[x0.clone(), x1.clone()], &target, 0.01, bounded);
+        let c = m.closest_approach().unwrap();
+        assert_eq!(
+            (c.distance, c.agents, c.time),
+            (0.0, [2, 3], 0.01),
+            "bounded: {bounded}"
+        );
+    }
+}
