@@ -29,7 +29,9 @@
 //!   and an instant tests its prefix up to a bound on `Δ`. The list keeps
 //!   the pairs (8 B each) and the distance of one pair in 64, the nearest
 //!   of its run, so the prefix an instant tests may end up to 63 pairs
-//!   late: a pair tested early costs a test and changes nothing found.
+//!   late: a pair tested early cannot cross, so the crossing found is the
+//!   same. (The count of due pairs also decides when crowding forces a
+//!   measurement, which may then come a little earlier.)
 //!
 //! **Common motion.** The displacements are measured from a reference
 //! motion `T(a) = m + λ (a - ā)` fitted to the agents (ā the anchors'
@@ -365,6 +367,8 @@ pub(crate) struct Proximity {
     midpoints: Vec<[f64; 2]>,
     pair_blocks: Vec<Vec<[u32; 2]>>,
     edge_blocks: Vec<EdgeBlock>,
+    /// The watched edge pairs with their distances, sorted at a build.
+    sorted: Vec<(f64, [u32; 2])>,
     min_blocks: Vec<f64>,
     builds: usize,
     checks: usize,
@@ -400,6 +404,7 @@ impl Default for Proximity {
             midpoints: Vec::new(),
             pair_blocks: Vec::new(),
             edge_blocks: Vec::new(),
+            sorted: Vec::new(),
             min_blocks: Vec::new(),
             builds: 0,
             checks: 0,
@@ -526,10 +531,11 @@ impl Proximity {
     }
 
     /// What the lists hold, by what it grows with: per agent its anchor
-    /// (D × 8 B) and the unlinked agent pairs (8 B each); per edge the
-    /// watched edge pairs (12 B each) and the pairs that intersected at
-    /// the start (4 B per edge and 4 B per pair); the rest is the
-    /// builds' scratch a small formation keeps and the fits' block sums.
+    /// (D × 4 B) and the unlinked agent pairs (8 B each); per edge the
+    /// watched edge pairs (8 B each, and 8 B per [`EDGE_STEP`] of them)
+    /// and the pairs that intersected at the start (4 B per edge and 4 B
+    /// per pair); the rest is the builds' scratch a small formation keeps
+    /// and the fits' block sums.
     pub(crate) fn footprint(&self) -> Footprint {
         use std::mem::size_of;
         Footprint {
@@ -547,7 +553,8 @@ impl Proximity {
                     .map(|b| b.0.capacity() * 16 + b.1.capacity() * 8)
                     .sum::<usize>()
                 + (self.fit_blocks.capacity() + self.anchor_mean.capacity() + self.min_blocks.capacity())
-                    * size_of::<f64>(),
+                    * size_of::<f64>()
+                + self.sorted.capacity() * size_of::<(f64, [u32; 2])>(),
         }
     }
 
@@ -1028,8 +1035,9 @@ impl Proximity {
         }
         // Sorted by distance; the list keeps the pairs, and the distances
         // of every EDGE_STEP-th.
-        let mut sorted: Vec<(f64, [u32; 2])> =
-            Vec::with_capacity(self.edge_blocks.iter().map(|b| b.0.len()).sum());
+        let sorted = &mut self.sorted;
+        sorted.clear();
+        sorted.reserve_exact(self.edge_blocks.iter().map(|b| b.0.len()).sum());
         for b in &self.edge_blocks {
             sorted.extend_from_slice(&b.0);
         }
@@ -1046,7 +1054,7 @@ impl Proximity {
         self.edge_steps.reserve_exact(sorted.len().div_ceil(EDGE_STEP));
         self.edge_steps
             .extend(sorted.iter().step_by(EDGE_STEP).map(|&(d, _)| d));
-        drop(sorted);
+        release_array_if_large(&mut self.sorted);
         if first {
             let mut packed: Vec<u64> = self
                 .edge_blocks
@@ -1242,6 +1250,60 @@ mod tests {
             );
             assert_eq!(p.initial_with, lists.2, "{n} agents");
         }
+    }
+
+    /// Each anchor kept in single precision is within the bound the
+    /// measured displacements add, for agents from 1 m to 10^8 m from
+    /// their mean, in 2D and 3D; and the bound is no looser than twice
+    /// the rounding of the farthest agent's coordinates can be.
+    fn anchors_within_their_rounding_bound<const D: usize>() {
+        use crate::geometry::Vector;
+        let mut z: u64 = 99;
+        let mut next = || {
+            z = z
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for scale in [1.0, 1e3, 1e8] {
+            let x: Vec<Vector<D>> = (0..500)
+                .map(|_| Vector::<D>::from_fn(|_, _| 7.0 + scale * next()))
+                .collect();
+            let f = Formation::new(vec![1.0; x.len()], Vec::new()).unwrap();
+            let mut p = Proximity::default();
+            p.build(&f, &x, f64::INFINITY, false, true, false);
+            let (mut worst, mut far): (f64, f64) = (0.0, 0.0);
+            for (k, xk) in x.iter().enumerate() {
+                let (mut e2, mut v2) = (0.0, 0.0);
+                for i in 0..D {
+                    let v = xk[i] - p.anchor_mean[i];
+                    e2 += (f64::from(p.anchor[k * D + i]) - v).powi(2);
+                    v2 += v * v;
+                }
+                worst = worst.max(e2.sqrt());
+                far = far.max(v2.sqrt());
+            }
+            assert!(
+                worst > 0.0 && worst <= p.anchor_err,
+                "{scale}: {worst} > {}",
+                p.anchor_err
+            );
+            assert!(
+                p.anchor_err <= far * f64::from(f32::EPSILON),
+                "{scale}: {}",
+                p.anchor_err
+            );
+        }
+    }
+
+    #[test]
+    fn anchors_are_within_their_rounding_bound_in_2d() {
+        anchors_within_their_rounding_bound::<2>();
+    }
+
+    #[test]
+    fn anchors_are_within_their_rounding_bound_in_3d() {
+        anchors_within_their_rounding_bound::<3>();
     }
 
     #[test]
