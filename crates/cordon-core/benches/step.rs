@@ -162,6 +162,31 @@ fn ring_step<const EDGE_ONCE: bool>(b: Bencher, n: usize) {
     });
 }
 
+/// One noisy decide of a ring with k = 2 (distance and target-velocity
+/// noise, σ = 0.02, seven normal draws per agent), in parallel: the
+/// per-agent path noisy runs take, its random streams included.
+#[divan::bench(args = [100_000], sample_count = 30)]
+fn ring_decide_noisy(b: Bencher, n: usize) {
+    let (f, x0) = ring_formation(n);
+    let target = Target::Stationary {
+        position: Vec2::zeros(),
+    };
+    let law = Blf::new(0.03, 0.01);
+    let sys = System {
+        formation: &f,
+        target: &target,
+        law: &law,
+        sensing: &NOISE,
+        dynamics: &DYN,
+    };
+    let mut s = Simulator::new(sys, &x0).unwrap();
+    let mut t = 0.0;
+    b.counter(divan::counter::ItemsCount::new(n)).bench_local(|| {
+        s.decide(t);
+        t += 0.01;
+    });
+}
+
 /// The proximity lists of the order and collision checks built at a
 /// ring's first instant (`Metrics::proximity_footprint` builds them as the
 /// run does): the closest-approach bound, the agent pairs, the edge pairs

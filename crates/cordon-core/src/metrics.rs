@@ -1251,8 +1251,8 @@ mod tests {
     /// What [`Metrics::proximity_footprint`] plans is what the metrics'
     /// lists hold after the first instant, and it is what each part of
     /// them takes: 4 B per coordinate of an anchor, 8 B per agent pair
-    /// and per watched edge pair with the distance of one pair in 64, and
-    /// 4 B per edge and per pair that intersected at the start.
+    /// and per watched edge pair, and 4 B per edge and per pair that
+    /// intersected at the start.
     #[test]
     fn proximity_footprint_is_what_the_first_instant_builds() {
         let n = 3000;
@@ -1285,9 +1285,7 @@ mod tests {
         assert_eq!(planned.agents, n * 2 * 4 + p.pairs.len() * 8);
         assert_eq!(
             planned.edges,
-            p.edge_pairs.len() * 8
-                + p.edge_pairs.len().div_ceil(64) * 8
-                + (f.edges().len() + 1 + p.initial_with.len()) * 4
+            p.edge_pairs.len() * 8 + (f.edges().len() + 1 + p.initial_with.len()) * 4
         );
     }
 }

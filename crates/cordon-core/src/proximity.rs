@@ -25,13 +25,17 @@
 //!   `Δ`. Two segments cross (each one's line strictly separates the
 //!   other's ends) only at distance 0, so a pair off the list cannot cross
 //!   while the list is valid, and a listed pair at distance `d` at the
-//!   build needs only be tested once `Δ ≥ d`: the list is sorted by `d`
-//!   and an instant tests its prefix up to a bound on `Δ`. The list keeps
-//!   the pairs (8 B each) and the distance of one pair in 64, the nearest
-//!   of its run, so the prefix an instant tests may end up to 63 pairs
-//!   late: a pair tested early cannot cross, so the crossing found is the
-//!   same. (The count of due pairs also decides when crowding forces a
-//!   measurement, which may then come a little earlier.)
+//!   build needs only be tested once `Δ ≥ d`: the list is kept in 64
+//!   bands of `d` over `[0, 2s]`, nearest band first (a counting sort,
+//!   O(pairs)), and an instant tests the bands whose nearest pair is due
+//!   at a bound on `Δ`. The list keeps the pairs (8 B each) and each
+//!   band's nearest distance and end, so an instant may test the rest of
+//!   a band early: a pair tested early cannot cross, so the crossing found
+//!   is the same. Within a band the pairs are in the build's order, so of
+//!   two edge pairs first crossing at one instant the one named is the
+//!   first in that order. (The count of due pairs also decides when
+//!   crowding forces a measurement, which may then come a little
+//!   earlier.)
 //!
 //! **Common motion.** The displacements are measured from a reference
 //! motion `T(a) = m + λ (a - ā)` fitted to the agents (ā the anchors'
@@ -71,9 +75,9 @@ use rayon::prelude::*;
 use crate::formation::{Footprint, Formation};
 use crate::geometry::{orientation_sign, Vector};
 
-/// The watched edge pairs keep their build's distance for one pair in this
-/// many (see `Proximity::due`).
-const EDGE_STEP: usize = 64;
+/// The watched edge pairs are kept in this many bands of their build
+/// distance over `[0, 2s]` (see `Proximity::due`).
+const EDGE_BANDS: usize = 64;
 /// Lists and formations from this size on are built and checked in parallel.
 const PARALLEL_MIN: usize = 8192;
 /// Entries per block of a parallel grid search or pass.
@@ -351,13 +355,13 @@ pub(crate) struct Proximity {
     /// the rounding bounds.
     scale: f64,
     pub(crate) pairs: Vec<[u32; 2]>,
-    /// Watched edge pairs, nearest first by their segment distance at
-    /// the build (ties by the pair).
+    /// Watched edge pairs, band by band of their segment distance at the
+    /// build (nearest band first; within a band in the build's order).
     pub(crate) edge_pairs: Vec<[u32; 2]>,
-    /// The build's distance (m) of every [`EDGE_STEP`]-th watched pair,
-    /// starting with the first: all an instant needs to know which
-    /// prefix of the list is due.
-    edge_steps: Vec<f64>,
+    /// The bands holding pairs, in order: each one's smallest build
+    /// distance (m) and the end of its pairs in `edge_pairs`; all an
+    /// instant needs to know which prefix of the list is due.
+    edge_bands: Vec<(f64, u32)>,
     /// Edge pairs whose segments intersected at the start: for edge `e`,
     /// the larger edges `initial_with[initial_at[e]..initial_at[e + 1]]`.
     initial_at: Vec<u32>,
@@ -367,8 +371,6 @@ pub(crate) struct Proximity {
     midpoints: Vec<[f64; 2]>,
     pair_blocks: Vec<Vec<[u32; 2]>>,
     edge_blocks: Vec<EdgeBlock>,
-    /// The watched edge pairs with their distances, sorted at a build.
-    sorted: Vec<(f64, [u32; 2])>,
     min_blocks: Vec<f64>,
     builds: usize,
     checks: usize,
@@ -396,7 +398,7 @@ impl Default for Proximity {
             scale: 0.0,
             pairs: Vec::new(),
             edge_pairs: Vec::new(),
-            edge_steps: Vec::new(),
+            edge_bands: Vec::new(),
             initial_at: Vec::new(),
             initial_with: Vec::new(),
             grid: Grid::default(),
@@ -404,7 +406,6 @@ impl Default for Proximity {
             midpoints: Vec::new(),
             pair_blocks: Vec::new(),
             edge_blocks: Vec::new(),
-            sorted: Vec::new(),
             min_blocks: Vec::new(),
             builds: 0,
             checks: 0,
@@ -532,16 +533,15 @@ impl Proximity {
 
     /// What the lists hold, by what it grows with: per agent its anchor
     /// (D × 4 B) and the unlinked agent pairs (8 B each); per edge the
-    /// watched edge pairs (8 B each, and 8 B per [`EDGE_STEP`] of them)
-    /// and the pairs that intersected at the start (4 B per edge and 4 B
-    /// per pair); the rest is the builds' scratch a small formation keeps
-    /// and the fits' block sums.
+    /// watched edge pairs (8 B each) and the pairs that intersected at the
+    /// start (4 B per edge and 4 B per pair); the rest is the builds'
+    /// scratch a small formation keeps, the fits' block sums and the
+    /// bands of the watched pairs (at most [`EDGE_BANDS`] of 16 B).
     pub(crate) fn footprint(&self) -> Footprint {
         use std::mem::size_of;
         Footprint {
             agents: self.anchor.capacity() * size_of::<f32>() + self.pairs.capacity() * size_of::<[u32; 2]>(),
             edges: self.edge_pairs.capacity() * size_of::<[u32; 2]>()
-                + self.edge_steps.capacity() * size_of::<f64>()
                 + (self.initial_at.capacity() + self.initial_with.capacity()) * size_of::<u32>(),
             other: self.grid.entries.capacity() * size_of::<(u64, u32)>()
                 + self.points.capacity() * size_of::<[f64; 3]>()
@@ -554,7 +554,7 @@ impl Proximity {
                     .sum::<usize>()
                 + (self.fit_blocks.capacity() + self.anchor_mean.capacity() + self.min_blocks.capacity())
                     * size_of::<f64>()
-                + self.sorted.capacity() * size_of::<(f64, [u32; 2])>(),
+                + self.edge_bands.capacity() * size_of::<(f64, u32)>(),
         }
     }
 
@@ -689,15 +689,15 @@ impl Proximity {
     }
 
     /// How many listed edge pairs an instant tests at a bound `reach` on
-    /// `Δ` (m): every pair whose distance `d` at the build has `λ d ≤
-    /// reach`, and up to [`EDGE_STEP`] − 1 more. A pair is due once `λ d ≤
-    /// Δ`; the first pair of each run of [`EDGE_STEP`] is the nearest of
-    /// the run, so each due pair is in a run whose first pair is due, and
-    /// a pair tested early only costs a test.
+    /// `Δ` (m): those of every band whose nearest pair at the build has
+    /// `λ d ≤ reach`. A pair is due once `λ d ≤ Δ`; each band's pairs are
+    /// no nearer than its nearest, and no farther than the next band's
+    /// nearest, so each due pair is in a band that is due, and a pair
+    /// tested early only costs a test.
     fn due(&self, reach: f64) -> usize {
         let lambda = self.lambda;
-        let runs = self.edge_steps.partition_point(|&d| lambda * d <= reach);
-        (runs * EDGE_STEP).min(self.edge_pairs.len())
+        let bands = self.edge_bands.partition_point(|&(d, _)| lambda * d <= reach);
+        bands.checked_sub(1).map_or(0, |b| self.edge_bands[b].1 as usize)
     }
 
     /// The bound on `Δ` below which the lists are valid (m): with the
@@ -820,7 +820,7 @@ impl Proximity {
         self.moved = 0.0;
         self.pairs.clear();
         self.edge_pairs.clear();
-        self.edge_steps.clear();
+        self.edge_bands.clear();
         self.points.clear();
         self.points.extend(positions.iter().map(|p| {
             let mut q = [0.0; 3];
@@ -1033,28 +1033,10 @@ impl Proximity {
             self.edge_blocks = Vec::new();
             return;
         }
-        // Sorted by distance; the list keeps the pairs, and the distances
-        // of every EDGE_STEP-th.
-        let sorted = &mut self.sorted;
-        sorted.clear();
-        sorted.reserve_exact(self.edge_blocks.iter().map(|b| b.0.len()).sum());
-        for b in &self.edge_blocks {
-            sorted.extend_from_slice(&b.0);
-        }
-        let order = |x: &(f64, [u32; 2]), y: &(f64, [u32; 2])| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1));
-        if parallel && sorted.len() >= PARALLEL_MIN {
-            sorted.par_sort_unstable_by(order);
-        } else {
-            sorted.sort_unstable_by(order);
-        }
-        self.edge_pairs.clear();
-        self.edge_pairs.reserve_exact(sorted.len());
-        self.edge_pairs.extend(sorted.iter().map(|&(_, pair)| pair));
-        self.edge_steps.clear();
-        self.edge_steps.reserve_exact(sorted.len().div_ceil(EDGE_STEP));
-        self.edge_steps
-            .extend(sorted.iter().step_by(EDGE_STEP).map(|&(d, _)| d));
-        release_array_if_large(&mut self.sorted);
+        // Banded by distance (a counting sort: a band's index does not
+        // decrease with the distance); the list keeps the pairs, and each
+        // band its nearest distance and its end.
+        self.band_edge_pairs(s);
         if first {
             let mut packed: Vec<u64> = self
                 .edge_blocks
@@ -1081,6 +1063,50 @@ impl Proximity {
             .sum();
         release_if_large(&mut self.edge_blocks, held);
         self.edges_built = true;
+    }
+
+    /// Puts the watched pairs of the edge blocks into `edge_pairs`, band by
+    /// band of their distance over `[0, 2 skin]`, and fills `edge_bands`:
+    /// two passes over the pairs in the blocks' order, so the same lists
+    /// whatever the thread count.
+    fn band_edge_pairs(&mut self, skin: f64) {
+        let width = 2.0 * skin;
+        let scale = if width > 0.0 && width.is_finite() {
+            EDGE_BANDS as f64 / width
+        } else {
+            0.0
+        };
+        // `as` saturates (NaN to 0): in range for any distance.
+        let band = |d: f64| ((d * scale) as usize).min(EDGE_BANDS - 1);
+        let mut count = [0usize; EDGE_BANDS];
+        let mut nearest = [f64::INFINITY; EDGE_BANDS];
+        for b in &self.edge_blocks {
+            for &(d, _) in &b.0 {
+                let k = band(d);
+                count[k] += 1;
+                nearest[k] = nearest[k].min(d);
+            }
+        }
+        let mut at = [0usize; EDGE_BANDS];
+        let mut end = 0;
+        self.edge_bands.clear();
+        for k in 0..EDGE_BANDS {
+            at[k] = end;
+            end += count[k];
+            if count[k] > 0 {
+                self.edge_bands.push((nearest[k], end as u32));
+            }
+        }
+        self.edge_pairs.clear();
+        self.edge_pairs.reserve_exact(end);
+        self.edge_pairs.resize(end, [0, 0]);
+        for b in &self.edge_blocks {
+            for &(d, pair) in &b.0 {
+                let k = band(d);
+                self.edge_pairs[at[k]] = pair;
+                at[k] += 1;
+            }
+        }
     }
 
     /// Mean spacing of `positions` if spread evenly over their bounding box (m).
@@ -1249,6 +1275,93 @@ mod tests {
                 "{n} agents"
             );
             assert_eq!(p.initial_with, lists.2, "{n} agents");
+        }
+    }
+
+    /// The build's (shaded) segment distance of the watched pair `[e, g]`
+    /// at `x` (m), computed as a build computes it.
+    fn build_distance(f: &Formation, x: &[crate::Vec2], [e, g]: [u32; 2]) -> f64 {
+        let ends = f.endpoints();
+        let ([a, b], [c, d]) = (ends[e as usize], ends[g as usize]);
+        let p = |k: u32| plane(&x[k as usize]);
+        let (pa, pb, pc, pd) = (p(a), p(b), p(c), p(d));
+        let dist = if intersect(&pa, &pb, &pc, &pd) {
+            0.0
+        } else {
+            segment_distance(&pa, &pb, &pc, &pd)
+        };
+        dist * (1.0 - 1e-9)
+    }
+
+    /// On jittered rings, small and large, built serially and in
+    /// parallel (the same lists): each band's pairs lie between its
+    /// nearest distance and the next band's, and as a bound on Δ grows
+    /// from 0 past the farthest pair, every watched pair whose build
+    /// distance is within it lies in the prefix an instant tests, which
+    /// holds no more than the due bands.
+    #[test]
+    fn bands_hold_every_due_pair_in_the_tested_prefix() {
+        for n in [300, 30_000] {
+            let (f, mut x) = test_ring(n);
+            let mut seed = 0x2545_F491_4F6C_DD1Du64;
+            for p in &mut x {
+                for v in p.iter_mut() {
+                    seed = seed
+                        .wrapping_mul(6_364_136_223_846_793_005)
+                        .wrapping_add(1_442_695_040_888_963_407);
+                    *v += ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.6;
+                }
+            }
+            let built = |parallel: bool| {
+                let mut p = Proximity::default();
+                p.pass(&f, &x, f64::INFINITY, true, true, parallel);
+                p
+            };
+            let p = built(true);
+            let serial = built(false);
+            assert_eq!(p.edge_pairs, serial.edge_pairs, "{n} agents");
+            assert_eq!(p.edge_bands, serial.edge_bands, "{n} agents");
+            assert!(
+                p.edges_built && p.edge_pairs.len() > n,
+                "{n} agents: {} pairs",
+                p.edge_pairs.len()
+            );
+            assert!(p.edge_bands.len() > 8, "{n} agents: {} bands", p.edge_bands.len());
+            let d: Vec<f64> = p.edge_pairs.iter().map(|&q| build_distance(&f, &x, q)).collect();
+            let mut start = 0;
+            for (b, &(near, end)) in p.edge_bands.iter().enumerate() {
+                let next = p.edge_bands.get(b + 1).map_or(f64::INFINITY, |x| x.0);
+                let band = &d[start..end as usize];
+                assert!(!band.is_empty(), "{n} agents: band {b} empty");
+                assert_eq!(
+                    band.iter().copied().fold(f64::INFINITY, f64::min),
+                    near,
+                    "{n} agents: band {b}"
+                );
+                assert!(
+                    band.iter().all(|&v| v <= next),
+                    "{n} agents: band {b} reaches past the next"
+                );
+                start = end as usize;
+            }
+            assert_eq!(start, d.len(), "{n} agents");
+            let limit = 2.0 * p.skin;
+            for i in 0..=40 {
+                let reach = limit * f64::from(i) / 32.0;
+                let due = p.due(reach);
+                for (k, &v) in d.iter().enumerate() {
+                    if v <= reach {
+                        assert!(k < due, "{n} agents: a pair at {v} m not tested at {reach} m");
+                    }
+                }
+                // Nothing past the first band whose nearest is beyond reach.
+                let beyond = p.edge_bands.iter().position(|&(near, _)| near > reach);
+                if let Some(b) = beyond {
+                    let from = if b == 0 { 0 } else { p.edge_bands[b - 1].1 as usize };
+                    assert_eq!(due, from, "{n} agents at {reach} m");
+                }
+            }
+            assert_eq!(p.due(limit), d.len(), "{n} agents: every pair due at 2s");
         }
     }
 
