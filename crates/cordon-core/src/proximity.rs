@@ -34,8 +34,8 @@
 //!   is the same. Within a band the pairs are in the build's order, so of
 //!   two edge pairs first crossing at one instant the one named is the
 //!   first in that order. (The count of due pairs also decides when
-//!   crowding forces a measurement, which may then come a little
-//!   earlier.)
+//!   crowding forces a measurement, which may then come earlier by at
+//!   most a band's width, `2s / 64`, of the bound on `Δ`.)
 //!
 //! **Common motion.** The displacements are measured from a reference
 //! motion `T(a) = m + λ (a - ā)` fitted to the agents (ā the anchors'
@@ -361,7 +361,7 @@ pub(crate) struct Proximity {
     /// The bands holding pairs, in order: each one's smallest build
     /// distance (m) and the end of its pairs in `edge_pairs`; all an
     /// instant needs to know which prefix of the list is due.
-    edge_bands: Vec<(f64, u32)>,
+    edge_bands: Vec<(f64, usize)>,
     /// Edge pairs whose segments intersected at the start: for edge `e`,
     /// the larger edges `initial_with[initial_at[e]..initial_at[e + 1]]`.
     initial_at: Vec<u32>,
@@ -554,7 +554,7 @@ impl Proximity {
                     .sum::<usize>()
                 + (self.fit_blocks.capacity() + self.anchor_mean.capacity() + self.min_blocks.capacity())
                     * size_of::<f64>()
-                + self.edge_bands.capacity() * size_of::<(f64, u32)>(),
+                + self.edge_bands.capacity() * size_of::<(f64, usize)>(),
         }
     }
 
@@ -697,7 +697,7 @@ impl Proximity {
     fn due(&self, reach: f64) -> usize {
         let lambda = self.lambda;
         let bands = self.edge_bands.partition_point(|&(d, _)| lambda * d <= reach);
-        bands.checked_sub(1).map_or(0, |b| self.edge_bands[b].1 as usize)
+        bands.checked_sub(1).map_or(0, |b| self.edge_bands[b].1)
     }
 
     /// The bound on `Δ` below which the lists are valid (m): with the
@@ -1094,7 +1094,7 @@ impl Proximity {
             at[k] = end;
             end += count[k];
             if count[k] > 0 {
-                self.edge_bands.push((nearest[k], end as u32));
+                self.edge_bands.push((nearest[k], end));
             }
         }
         self.edge_pairs.clear();
@@ -1331,7 +1331,7 @@ mod tests {
             let mut start = 0;
             for (b, &(near, end)) in p.edge_bands.iter().enumerate() {
                 let next = p.edge_bands.get(b + 1).map_or(f64::INFINITY, |x| x.0);
-                let band = &d[start..end as usize];
+                let band = &d[start..end];
                 assert!(!band.is_empty(), "{n} agents: band {b} empty");
                 assert_eq!(
                     band.iter().copied().fold(f64::INFINITY, f64::min),
@@ -1342,7 +1342,7 @@ mod tests {
                     band.iter().all(|&v| v <= next),
                     "{n} agents: band {b} reaches past the next"
                 );
-                start = end as usize;
+                start = end;
             }
             assert_eq!(start, d.len(), "{n} agents");
             let limit = 2.0 * p.skin;
@@ -1357,7 +1357,7 @@ mod tests {
                 // Nothing past the first band whose nearest is beyond reach.
                 let beyond = p.edge_bands.iter().position(|&(near, _)| near > reach);
                 if let Some(b) = beyond {
-                    let from = if b == 0 { 0 } else { p.edge_bands[b - 1].1 as usize };
+                    let from = if b == 0 { 0 } else { p.edge_bands[b - 1].1 };
                     assert_eq!(due, from, "{n} agents at {reach} m");
                 }
             }
