@@ -61,6 +61,11 @@ const NOISE: GaussianNoise = GaussianNoise {
 
 const DYN: SingleIntegrator = SingleIntegrator { max_speed: 3.0 };
 
+/// The rings' target, standing at their centre.
+const AT_ORIGIN: Target<2> = Target::Stationary {
+    position: Vec2::new(0.0, 0.0),
+};
+
 /// One sense-decide-advance step of the paper's three agents.
 #[divan::bench]
 fn paper_step(b: Bencher) {
@@ -143,13 +148,10 @@ fn ring_formation(n: usize) -> (Formation, Vec<Vec2>) {
 #[divan::bench(args = [10_000, 100_000, 1_000_000], consts = [true, false], sample_count = 20)]
 fn ring_step<const EDGE_ONCE: bool>(b: Bencher, n: usize) {
     let (f, x0) = ring_formation(n);
-    let target = Target::Stationary {
-        position: Vec2::zeros(),
-    };
     let law = Blf::new(0.03, 0.01);
     let sys = System {
         formation: &f,
-        target: &target,
+        target: &AT_ORIGIN,
         law: &law,
         sensing: &Perfect,
         dynamics: &DYN,
@@ -168,13 +170,10 @@ fn ring_step<const EDGE_ONCE: bool>(b: Bencher, n: usize) {
 #[divan::bench(args = [100_000], sample_count = 30)]
 fn ring_decide_noisy(b: Bencher, n: usize) {
     let (f, x0) = ring_formation(n);
-    let target = Target::Stationary {
-        position: Vec2::zeros(),
-    };
     let law = Blf::new(0.03, 0.01);
     let sys = System {
         formation: &f,
-        target: &target,
+        target: &AT_ORIGIN,
         law: &law,
         sensing: &NOISE,
         dynamics: &DYN,

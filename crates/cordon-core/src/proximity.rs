@@ -491,6 +491,22 @@ fn segment_distance(p1: &P2, p2: &P2, p3: &P2, p4: &P2) -> f64 {
         .sqrt()
 }
 
+/// Distance between the segments `p1 p2` and `p3 p4` (m), 0 when they
+/// `meet` (have a point in common, see [`intersect`]).
+fn pair_distance(p1: &P2, p2: &P2, p3: &P2, p4: &P2, meet: bool) -> f64 {
+    if meet {
+        0.0
+    } else {
+        segment_distance(p1, p2, p3, p4)
+    }
+}
+
+/// A watched pair's distance as the list keeps it (m): shaded down so
+/// that the rounding of the distance cannot delay a test.
+fn shaded(dist: f64) -> f64 {
+    dist * (1.0 - 1e-9)
+}
+
 /// Scratch of a build (the grid's points and cells, each block's finds)
 /// holding more than this (B) is given back once the lists are built:
 /// kept, it would more than double the memory of the lists between
@@ -1015,15 +1031,9 @@ impl Proximity {
                 if initial(e, g) {
                     return;
                 }
-                let dist = if meet {
-                    0.0
-                } else {
-                    segment_distance(&pa, &pb, &pc, &pd)
-                };
+                let dist = pair_distance(&pa, &pb, &pc, &pd, meet);
                 if dist <= 2.0 * s {
-                    // Shaded down so that the rounding of the distance
-                    // cannot delay a test.
-                    acc.0.push((dist * (1.0 - 1e-9), [e, g]));
+                    acc.0.push((shaded(dist), [e, g]));
                 }
             },
         );
@@ -1285,12 +1295,7 @@ mod tests {
         let ([a, b], [c, d]) = (ends[e as usize], ends[g as usize]);
         let p = |k: u32| plane(&x[k as usize]);
         let (pa, pb, pc, pd) = (p(a), p(b), p(c), p(d));
-        let dist = if intersect(&pa, &pb, &pc, &pd) {
-            0.0
-        } else {
-            segment_distance(&pa, &pb, &pc, &pd)
-        };
-        dist * (1.0 - 1e-9)
+        shaded(pair_distance(&pa, &pb, &pc, &pd, intersect(&pa, &pb, &pc, &pd)))
     }
 
     /// On jittered rings, small and large, built serially and in
