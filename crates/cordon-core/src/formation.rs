@@ -3,9 +3,10 @@
 //!
 //! A [`Formation`] is immutable once built and validated. Each agent's
 //! neighbours are stored as a compressed adjacency list (CSR): the half-edges
-//! of agent `k` are entries `offsets[k]..offsets[k + 1]` of the half-edge
+//! of agent `k` are entries `offset(k)..offset(k + 1)` of the half-edge
 //! arrays (`neighbours(k)`), so visiting every agent's neighbourhood costs
-//! O(N + E).
+//! O(N + E). The offsets are packed (see [`CsrOffsets`]): about 2 B per
+//! agent instead of 4.
 
 use std::sync::Arc;
 use thiserror::Error;
@@ -449,12 +450,65 @@ pub enum FormationError {
 /// Most triangles a formation may have (1.2 GB of indices).
 pub const MAX_TRIANGLES: usize = 100_000_000;
 
+/// Most agents in a group of [`CsrOffsets`]: `2^GROUP_SHIFT`.
+const GROUP_SHIFT: u32 = 6;
+
+/// CSR offsets (`o_0 = 0 ≤ o_1 ≤ … ≤ o_N`, half-edge indices) packed in
+/// groups of `2^shift` consecutive entries: each group's first offset as
+/// a `u32`, and each entry's difference from it as a `u16`, so `o_k =
+/// first[k >> shift] + within[k]`. With groups of 64 that is 2 + 4/64 B
+/// per agent instead of 4; `shift` is the largest, at most 6, whose groups
+/// each span fewer than 2^16 half-edges (a group of one always does, as
+/// its difference is 0).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct CsrOffsets {
+    shift: u32,
+    first: Vec<u32>,
+    within: Vec<u16>,
+}
+
+impl CsrOffsets {
+    /// Packs `offsets` (non-decreasing, each below 2^32).
+    pub(crate) fn new(offsets: &[usize]) -> Self {
+        let fits = |shift: u32| {
+            offsets
+                .chunks(1 << shift)
+                .all(|g| g[g.len() - 1] - g[0] <= usize::from(u16::MAX))
+        };
+        let shift = (0..=GROUP_SHIFT).rev().find(|&s| fits(s)).unwrap_or(0);
+        let first = offsets.iter().step_by(1 << shift).map(|&o| o as u32).collect();
+        let within = offsets
+            .iter()
+            .enumerate()
+            .map(|(k, &o)| (o - offsets[(k >> shift) << shift]) as u16)
+            .collect();
+        Self { shift, first, within }
+    }
+
+    /// `o_k`.
+    #[inline(always)]
+    pub(crate) fn get(&self, k: usize) -> usize {
+        self.first[k >> self.shift] as usize + usize::from(self.within[k])
+    }
+
+    /// How many offsets (N + 1 for N lists; 0 when empty).
+    pub(crate) fn len(&self) -> usize {
+        self.within.len()
+    }
+
+    /// Bytes held.
+    pub(crate) fn bytes(&self) -> usize {
+        self.first.capacity() * std::mem::size_of::<u32>()
+            + self.within.capacity() * std::mem::size_of::<u16>()
+    }
+}
+
 /// Agents (standoff radii) and their undirected, bounded-distance graph.
 #[derive(Clone, Debug)]
 pub struct Formation {
     standoff: Vec<f64>,
     /// CSR offsets, N + 1 of them (half-edges number at most 2^32 − 2).
-    offsets: Vec<u32>,
+    offsets: CsrOffsets,
     /// Edge index of each half-edge, agent after agent (CSR order), with
     /// [`AT_B`] set when the owner is the edge's `b` end.
     half_edge: Vec<u32>,
@@ -665,7 +719,7 @@ impl Formation {
         drop(edges);
         let mut f = Self {
             standoff,
-            offsets: offsets.iter().map(|&o| o as u32).collect(),
+            offsets: CsrOffsets::new(&offsets),
             half_edge,
             edge_bound: Arc::new(edge_bound),
             bound_table: Arc::new(bound_table),
@@ -752,8 +806,15 @@ impl Formation {
     /// ([`Self::edge_bound_ids`]), read through the half-edge's edge index.
     #[inline]
     pub fn neighbour_bound_ids(&self, k: usize) -> BoundIds<'_> {
+        self.neighbour_bound_ids_from(k, k + 1)
+    }
+
+    /// The bound ids of agents `a..b`'s half-edges (`a <= b <= len`), one
+    /// list after another.
+    #[inline]
+    pub fn neighbour_bound_ids_from(&self, a: usize, b: usize) -> BoundIds<'_> {
         BoundIds {
-            edges: self.half_edge[self.span(k, k + 1)].iter(),
+            edges: self.half_edge[self.span(a, b)].iter(),
             edge_bound: &self.edge_bound,
         }
     }
@@ -834,7 +895,7 @@ impl Formation {
     pub fn footprint(&self) -> Footprint {
         use std::mem::size_of;
         Footprint {
-            agents: self.standoff.len() * size_of::<f64>() + self.offsets.len() * size_of::<u32>(),
+            agents: self.standoff.len() * size_of::<f64>() + self.offsets.bytes(),
             edges: self.endpoints.len() * (size_of::<[u32; 2]>() + size_of::<u32>())
                 + self.half_edge.len() * size_of::<u32>()
                 + self.bound_table.len() * size_of::<EdgeBounds>()
@@ -843,23 +904,28 @@ impl Formation {
         }
     }
 
-    /// CSR offsets, N + 1 entries: agent `k`'s half-edges are entries
-    /// `offsets[k]..offsets[k + 1]` of the half-edge arrays.
-    pub fn offsets(&self) -> &[u32] {
-        &self.offsets
+    /// Agent `k`'s number of neighbours.
+    #[inline]
+    pub fn degree(&self, k: usize) -> usize {
+        self.offset(k + 1) - self.offset(k)
+    }
+
+    /// The largest number of neighbours of any agent (0 without agents).
+    pub fn max_degree(&self) -> usize {
+        (0..self.len()).map(|k| self.degree(k)).max().unwrap_or(0)
     }
 
     /// The half-edges of agents `a..b` (`a <= b <= len`), as a range of
     /// indices into the half-edge arrays.
     #[inline(always)]
     pub fn span(&self, a: usize, b: usize) -> std::ops::Range<usize> {
-        self.offsets[a] as usize..self.offsets[b] as usize
+        self.offsets.get(a)..self.offsets.get(b)
     }
 
     /// The first half-edge of agent `k` (`k <= len`; `len` gives 2E).
     #[inline(always)]
     pub fn offset(&self, k: usize) -> usize {
-        self.offsets[k] as usize
+        self.offsets.get(k)
     }
 
     /// All half-edges, 2E entries, grouped by owning agent.
@@ -1007,6 +1073,37 @@ mod tests {
             b: bb,
             bounds: b(1.0),
         }
+    }
+
+    /// The packed offsets give back every offset, in groups of 64 when
+    /// they fit in 16 bits and in smaller groups when one agent holds more
+    /// half-edges than that.
+    #[test]
+    fn packed_offsets_give_back_every_offset() {
+        use proptest::prelude::*;
+        use proptest::test_runner::TestRunner;
+        let mut runner = TestRunner::default();
+        let degrees = proptest::collection::vec(prop_oneof![8 => 0usize..12, 1 => 0usize..70_000], 0..300);
+        runner
+            .run(&degrees, |degrees| {
+                let mut offsets = vec![0usize];
+                for d in &degrees {
+                    offsets.push(offsets.last().unwrap() + d);
+                }
+                let packed = CsrOffsets::new(&offsets);
+                for (k, &o) in offsets.iter().enumerate() {
+                    prop_assert_eq!(packed.get(k), o);
+                }
+                let groups_fit = offsets.chunks(64).all(|g| g[g.len() - 1] - g[0] <= 65_535);
+                prop_assert_eq!(packed.shift == GROUP_SHIFT, groups_fit);
+                Ok(())
+            })
+            .unwrap();
+        // A ring's agents: 2 + 4/64 B each (and the end's entry).
+        let ring: Vec<usize> = (0..=1_000).map(|k| 4 * k).collect();
+        let packed = CsrOffsets::new(&ring);
+        assert_eq!(packed.shift, GROUP_SHIFT);
+        assert_eq!(packed.bytes(), 1_001 * 2 + 1_001usize.div_ceil(64) * 4);
     }
 
     #[test]

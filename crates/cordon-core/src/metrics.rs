@@ -1250,9 +1250,10 @@ mod tests {
 
     /// What [`Metrics::proximity_footprint`] plans is what the metrics'
     /// lists hold after the first instant, and it is what each part of
-    /// them takes: 4 B per coordinate of an anchor, 8 B per agent pair
-    /// and per watched edge pair, and 4 B per edge and per pair that
-    /// intersected at the start.
+    /// them takes: 2 B per coordinate of an anchor and a frame's origin
+    /// and step per 256 agents (the ring's frames are all 16-bit), 8 B per agent pair
+    /// and per watched edge pair, about 2 B per edge (the packed offsets)
+    /// and 4 B per pair that intersected at the start.
     #[test]
     fn proximity_footprint_is_what_the_first_instant_builds() {
         let n = 3000;
@@ -1282,10 +1283,16 @@ mod tests {
         let p = &m.proximity;
         assert_eq!(p.footprint(), planned);
         assert!(!p.edge_pairs.is_empty() && !p.initial_with.is_empty());
-        assert_eq!(planned.agents, n * 2 * 4 + p.pairs.len() * 8);
+        assert_eq!(
+            planned.agents,
+            n * 2 * 2 + n.div_ceil(256) * std::mem::size_of::<[f64; 5]>() + p.pairs.len() * 8
+        );
         assert_eq!(
             planned.edges,
-            p.edge_pairs.len() * 8 + (f.edges().len() + 1 + p.initial_with.len()) * 4
+            p.edge_pairs.len() * 8
+                + (f.edges().len() + 1) * 2
+                + (f.edges().len() + 1).div_ceil(64) * 4
+                + p.initial_with.len() * 4
         );
     }
 }

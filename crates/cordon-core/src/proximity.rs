@@ -47,10 +47,11 @@
 //! With λ = 1 and m = ā these are plain displacements; the fit lets a
 //! formation that drifts and contracts together (a ring closing on its
 //! target at the speed limit) keep its lists. The anchors are kept as
-//! `a_k - ā` in single precision (4 B per coordinate), each within `ε =
-//! 2^-24 max_k |a_k - ā|` of its value; the measured `Δ` then counts
-//! `2 λ ε` more, since each `δ_k` computed from a rounded anchor is within
-//! `λ ε` of the exact one.
+//! `a_k - ā` in 16-bit frames of 256 agents (2 B per coordinate; see
+//! [`anchors`]), each read back within a bound `ε` of its value (at most
+//! `s / 64`, or single precision's `2^-24 max_k |a_k - ā|` where that is
+//! larger); the measured `Δ` then counts `2 λ ε` more, since each `δ_k`
+//! computed from a rounded anchor is within `λ ε` of the exact one.
 //!
 //! `Δ` is not measured at every instant. The simulator reports a bound on
 //! each step's motion (see [`crate::metrics::Metrics::allow_motion`]); the
@@ -70,9 +71,13 @@
 //! results are combined in a fixed order (minima tie-broken by agent
 //! indices), so results do not depend on the thread count.
 
+mod anchors;
+
 use rayon::prelude::*;
 
-use crate::formation::{Footprint, Formation};
+use anchors::Anchors;
+
+use crate::formation::{CsrOffsets, Footprint, Formation};
 use crate::geometry::{orientation_sign, Vector};
 
 /// The watched edge pairs are kept in this many bands of their build
@@ -82,6 +87,8 @@ const EDGE_BANDS: usize = 64;
 const PARALLEL_MIN: usize = 8192;
 /// Entries per block of a parallel grid search or pass.
 const BLOCK: usize = 4096;
+// A block's agents are whole frames of anchors.
+const _: () = assert!(BLOCK % anchors::FRAME == 0);
 
 /// The nearest pair or agent seen at one instant, as a squared distance
 /// (m²) and indices (`a`, `b` agents; or `a` an edge index and `b` unused;
@@ -330,21 +337,17 @@ pub(crate) struct Proximity {
     /// Whether the edge-pair list was built with the agent-pair list.
     edges_built: bool,
     skin: f64,
-    /// Positions at the last build less `anchor_mean`, rounded to single
-    /// precision, `dims` per agent (m).
-    anchor: Vec<f32>,
-    /// A bound on that rounding, `|stored - (a_k - ā)|` for every agent (m).
-    anchor_err: f64,
+    /// Positions at the last build less `anchor_mean`, in 16-bit frames
+    /// (see [`anchors`]), with a bound on their rounding.
+    anchors: Anchors,
     /// `Δ` measured at the last check (m), from the reference motion then fitted.
     measured: f64,
     /// The reference motion's scale, `λ` (1 at a build).
     lambda: f64,
     /// The running closest approach at the build, `c` (m).
     c_build: f64,
-    /// Mean of the anchors (`dims` values) and the sum of their squared
-    /// distances to it (m²).
+    /// Mean of the anchors (`dims` values).
     anchor_mean: Vec<f64>,
-    anchor_var: f64,
     /// Per-block sums of a fit, `dims + 1` values per block.
     fit_blocks: Vec<f64>,
     /// Motion reported since the last check, rounding included (m).
@@ -363,8 +366,9 @@ pub(crate) struct Proximity {
     /// instant needs to know which prefix of the list is due.
     edge_bands: Vec<(f64, usize)>,
     /// Edge pairs whose segments intersected at the start: for edge `e`,
-    /// the larger edges `initial_with[initial_at[e]..initial_at[e + 1]]`.
-    initial_at: Vec<u32>,
+    /// the larger edges `initial_with[initial_at(e)..initial_at(e + 1)]`
+    /// (the offsets packed as the formation's are, about 2 B per edge).
+    initial_at: CsrOffsets,
     pub(crate) initial_with: Vec<u32>,
     grid: Grid,
     points: Vec<[f64; 3]>,
@@ -385,13 +389,11 @@ impl Default for Proximity {
             built: false,
             edges_built: false,
             skin: 0.0,
-            anchor: Vec::new(),
-            anchor_err: 0.0,
+            anchors: Anchors::default(),
             measured: 0.0,
             lambda: 1.0,
             c_build: 0.0,
             anchor_mean: Vec::new(),
-            anchor_var: 0.0,
             fit_blocks: Vec::new(),
             moved: 0.0,
             bounded: false,
@@ -399,7 +401,7 @@ impl Default for Proximity {
             pairs: Vec::new(),
             edge_pairs: Vec::new(),
             edge_bands: Vec::new(),
-            initial_at: Vec::new(),
+            initial_at: CsrOffsets::default(),
             initial_with: Vec::new(),
             grid: Grid::default(),
             points: Vec::new(),
@@ -548,17 +550,19 @@ impl Proximity {
     }
 
     /// What the lists hold, by what it grows with: per agent its anchor
-    /// (D × 4 B) and the unlinked agent pairs (8 B each); per edge the
+    /// (D × 2 B, and a frame's origin and step per [`anchors::FRAME`]
+    /// agents; D × 4 B more in a frame kept in single precision) and the unlinked agent pairs (8 B each); per edge the
     /// watched edge pairs (8 B each) and the pairs that intersected at the
-    /// start (4 B per edge and 4 B per pair); the rest is the builds'
+    /// start (about 2 B per edge and 4 B per pair); the rest is the builds'
     /// scratch a small formation keeps, the fits' block sums and the
     /// bands of the watched pairs (at most [`EDGE_BANDS`] of 16 B).
     pub(crate) fn footprint(&self) -> Footprint {
         use std::mem::size_of;
         Footprint {
-            agents: self.anchor.capacity() * size_of::<f32>() + self.pairs.capacity() * size_of::<[u32; 2]>(),
+            agents: self.anchors.bytes() + self.pairs.capacity() * size_of::<[u32; 2]>(),
             edges: self.edge_pairs.capacity() * size_of::<[u32; 2]>()
-                + (self.initial_at.capacity() + self.initial_with.capacity()) * size_of::<u32>(),
+                + self.initial_at.bytes()
+                + self.initial_with.capacity() * size_of::<u32>(),
             other: self.grid.entries.capacity() * size_of::<(u64, u32)>()
                 + self.points.capacity() * size_of::<[f64; 3]>()
                 + self.midpoints.capacity() * size_of::<[f64; 2]>()
@@ -630,16 +634,15 @@ impl Proximity {
     fn displacements<const D: usize>(&mut self, positions: &[Vector<D>], parallel: bool) -> (f64, f64, f64) {
         let n = positions.len();
         let parallel = parallel && n >= PARALLEL_MIN;
-        let anchor = &self.anchor;
+        let anchors = &self.anchors;
         let sums = |k0: usize, p: &[Vector<D>], out: &mut [f64]| {
             out.fill(0.0);
-            for (k, x) in p.iter().enumerate() {
-                let a = &anchor[(k0 + k) * D..(k0 + k + 1) * D];
+            anchors.each(k0, p, |x, a| {
                 for i in 0..D {
                     out[i] += x[i];
-                    out[D] += f64::from(a[i]) * x[i];
+                    out[D] += a[i] * x[i];
                 }
-            }
+            });
         };
         self.fit_blocks.clear();
         self.fit_blocks.resize(n.div_ceil(BLOCK) * (D + 1), 0.0);
@@ -670,17 +673,16 @@ impl Proximity {
         for v in &mut m {
             *v /= n as f64;
         }
-        let mut lambda = cross / self.anchor_var;
+        let mut lambda = cross / self.anchors.var;
         if !(lambda.is_finite() && lambda > 0.0) {
             lambda = 1.0;
         }
         let scan = |k0: usize, p: &[Vector<D>]| {
             let mut t = (0.0f64, 0.0f64);
-            for (k, x) in p.iter().enumerate() {
-                let a = &anchor[(k0 + k) * D..(k0 + k + 1) * D];
+            anchors.each(k0, p, |x, a| {
                 let mut s = 0.0;
                 for i in 0..D {
-                    let d = x[i] - m[i] - lambda * f64::from(a[i]);
+                    let d = x[i] - m[i] - lambda * a[i];
                     s += d * d;
                 }
                 let s = if s.is_nan() { f64::INFINITY } else { s };
@@ -689,7 +691,7 @@ impl Proximity {
                 } else if s > t.1 {
                     t.1 = s;
                 }
-            }
+            });
             t
         };
         let (a, b) = if parallel {
@@ -760,7 +762,7 @@ impl Proximity {
                 self.lambda = lambda;
                 // The anchors' rounding moves each displacement by at most
                 // λ times its bound.
-                self.measured = d1 + d2 + 2.0 * lambda * self.anchor_err;
+                self.measured = d1 + d2 + 2.0 * lambda * self.anchors.err;
                 self.moved = 0.0;
                 // With a motion bound, a measurement past half the limit
                 // rebuilds at once: the next would come too soon.
@@ -908,24 +910,9 @@ impl Proximity {
         for m in &mut self.anchor_mean {
             *m /= n as f64;
         }
-        // Each anchor relative to the mean, in single precision: each
-        // coordinate within 2^-24 of |a_k - ā| (the subtraction's rounding
-        // in double precision included, with room to spare).
-        let am = &self.anchor_mean;
-        self.anchor.clear();
-        self.anchor.reserve_exact(n * D);
-        self.anchor.extend(
-            positions
-                .iter()
-                .flat_map(|p| p.iter().zip(am).map(|(v, m)| (v - m) as f32)),
-        );
-        let mut reach2: f64 = 0.0;
-        for p in positions {
-            reach2 = reach2.max(p.iter().zip(am).map(|(v, m)| (v - m) * (v - m)).sum::<f64>());
-        }
-        // (The absolute term covers single precision's subnormal range.)
-        self.anchor_err = reach2.sqrt() * (f64::from(f32::EPSILON) * 0.5) * (1.0 + 1e-6) + 1e-40;
-        self.anchor_var = self.anchor.iter().map(|&r| f64::from(r) * f64::from(r)).sum();
+        // Each anchor relative to the mean, in 16-bit frames.
+        self.anchors
+            .keep(positions, &self.anchor_mean, skin, parallel && n >= PARALLEL_MIN);
         let cut = c + 2.0 * skin;
         self.scale = scale + cut;
         if n >= 2 && c.is_finite() {
@@ -995,7 +982,7 @@ impl Proximity {
         let (at, with) = (&self.initial_at, &self.initial_with);
         let initial = |e: u32, g: u32| {
             let e = e as usize;
-            !first && e + 1 < at.len() && with[at[e] as usize..at[e + 1] as usize].contains(&g)
+            !first && e + 1 < at.len() && with[at.get(e)..at.get(e + 1)].contains(&g)
         };
         let limit = CROSSING_BUDGET * (ends.len() + n);
         let complete = self.grid.pairs(
@@ -1054,14 +1041,14 @@ impl Proximity {
                 .flat_map(|b| b.1.iter().copied())
                 .collect();
             packed.sort_unstable();
-            self.initial_at.clear();
-            self.initial_at.resize(ends.len() + 1, 0);
+            let mut at = vec![0usize; ends.len() + 1];
             for &k in &packed {
-                self.initial_at[(k >> 32) as usize + 1] += 1;
+                at[(k >> 32) as usize + 1] += 1;
             }
             for e in 0..ends.len() {
-                self.initial_at[e + 1] += self.initial_at[e];
+                at[e + 1] += at[e];
             }
+            self.initial_at = CsrOffsets::new(&at);
             self.initial_with.clear();
             self.initial_with
                 .extend(packed.iter().map(|&k| (k & u64::from(u32::MAX)) as u32));
@@ -1370,10 +1357,12 @@ mod tests {
         }
     }
 
-    /// Each anchor kept in single precision is within the bound the
+    /// Each anchor read back from its frame is within the bound the
     /// measured displacements add, for agents from 1 m to 10^8 m from
-    /// their mean, in 2D and 3D; and the bound is no looser than twice
-    /// the rounding of the farthest agent's coordinates can be.
+    /// their mean, in 2D and 3D, in index order along a line (16-bit
+    /// frames, the bound at most skin / 64) and scattered (single
+    /// precision, the bound no looser than twice the farthest agent's
+    /// rounding can be).
     fn anchors_within_their_rounding_bound<const D: usize>() {
         use crate::geometry::Vector;
         let mut z: u64 = 99;
@@ -1384,33 +1373,76 @@ mod tests {
             (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5
         };
         for scale in [1.0, 1e3, 1e8] {
-            let x: Vec<Vector<D>> = (0..500)
-                .map(|_| Vector::<D>::from_fn(|_, _| 7.0 + scale * next()))
-                .collect();
-            let f = Formation::new(vec![1.0; x.len()], Vec::new()).unwrap();
-            let mut p = Proximity::default();
-            p.build(&f, &x, f64::INFINITY, false, true, false);
-            let (mut worst, mut far): (f64, f64) = (0.0, 0.0);
-            for (k, xk) in x.iter().enumerate() {
-                let (mut e2, mut v2) = (0.0, 0.0);
-                for i in 0..D {
-                    let v = xk[i] - p.anchor_mean[i];
-                    e2 += (f64::from(p.anchor[k * D + i]) - v).powi(2);
-                    v2 += v * v;
+            for ordered in [true, false] {
+                let n: usize = 1500;
+                let x: Vec<Vector<D>> = (0..n)
+                    .map(|k| {
+                        Vector::<D>::from_fn(|i, _| {
+                            let along = if ordered && i == 0 {
+                                k as f64 / n as f64
+                            } else {
+                                0.0
+                            };
+                            7.0 + scale * (next() * if ordered { 1e-3 } else { 1.0 } + along)
+                        })
+                    })
+                    .collect();
+                let mean: Vec<f64> = (0..D)
+                    .map(|i| x.iter().map(|p| p[i]).sum::<f64>() / n as f64)
+                    .collect();
+                // Half the spacing along the line; scattered, a skin far
+                // below what 16 bits of a frame give.
+                let skin = if ordered {
+                    0.5 * scale / n as f64
+                } else {
+                    1e-7 * scale
+                };
+                let mut anchors = anchors::Anchors::default();
+                anchors.keep(&x, &mean, skin, false);
+                let mut again = anchors::Anchors::default();
+                again.keep(&x, &mean, skin, true);
+                assert_eq!(
+                    (again.err, again.var),
+                    (anchors.err, anchors.var),
+                    "in parallel the same"
+                );
+                let (mut worst, mut far): (f64, f64) = (0.0, 0.0);
+                let mut k = 0;
+                anchors.each(0, &x, |xk, a| {
+                    let (mut e2, mut v2) = (0.0, 0.0);
+                    for i in 0..D {
+                        let v = xk[i] - mean[i];
+                        e2 += (a[i] - v).powi(2);
+                        v2 += v * v;
+                    }
+                    worst = worst.max(e2.sqrt());
+                    far = far.max(v2.sqrt());
+                    k += 1;
+                });
+                let at = format!("{scale} m, ordered {ordered}");
+                assert_eq!(k, n, "{at}: every anchor read back");
+                assert!(
+                    worst > 0.0 && worst <= anchors.err,
+                    "{at}: {worst} > {}",
+                    anchors.err
+                );
+                let single = anchors.single_frames();
+                if ordered {
+                    assert_eq!(single, 0, "{at}: 16-bit frames");
+                    assert!(
+                        anchors.err <= skin / 64.0,
+                        "{at}: {} against skin {skin}",
+                        anchors.err
+                    );
+                } else {
+                    assert_eq!(single, n.div_ceil(anchors::FRAME), "{at}: single precision");
+                    assert!(
+                        anchors.err <= far * f64::from(f32::EPSILON),
+                        "{at}: {}",
+                        anchors.err
+                    );
                 }
-                worst = worst.max(e2.sqrt());
-                far = far.max(v2.sqrt());
             }
-            assert!(
-                worst > 0.0 && worst <= p.anchor_err,
-                "{scale}: {worst} > {}",
-                p.anchor_err
-            );
-            assert!(
-                p.anchor_err <= far * f64::from(f32::EPSILON),
-                "{scale}: {}",
-                p.anchor_err
-            );
         }
     }
 

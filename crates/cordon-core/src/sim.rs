@@ -562,12 +562,20 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
         u: [Vector::zeros(); TILE_AGENTS],
     };
     let n = cmds.len().min(chatter.len());
+    // A tile's agents' first half-edges, from the tile's first: agent
+    // `k0 + i + a` holds `at[a]..at[a + 1]`, read from the formation once.
+    let mut at = [0usize; TILE_AGENTS + 1];
     let mut i = 0;
     while i < n {
         let h0 = formation.offset(k0 + i);
         let mut e = i;
-        while e < n && e - i < TILE_AGENTS && formation.offset(k0 + e + 1) - h0 <= TILE_HALF {
+        while e < n && e - i < TILE_AGENTS {
+            let next = formation.offset(k0 + e + 1) - h0;
+            if next > TILE_HALF {
+                break;
+            }
             e += 1;
+            at[e - i] = next;
         }
         if e == i {
             let k = k0 + i;
@@ -596,7 +604,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
             i += 1;
             continue;
         }
-        let (na, m) = (e - i, formation.offset(k0 + e) - h0);
+        let (na, m) = (e - i, at[e - i]);
         // The true offsets first, then the draws: the draws' loop holds
         // nothing but each stream's chain.
         let (ids, hx, hs) = (
@@ -613,8 +621,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
             let x = p - xt;
             *tx = x;
             *ts = x.norm_squared();
-            let k = k0 + i + a;
-            let r = formation.offset(k) - h0..formation.offset(k + 1) - h0;
+            let r = at[a]..at[a + 1];
             for ((x, s), j) in hx[r.clone()].iter_mut().zip(&mut hs[r.clone()]).zip(ids.slice(r)) {
                 *x = p - positions[j as usize];
                 *s = x.norm_squared();
@@ -625,7 +632,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
             let stream = &mut sensing.stream(key, k);
             t.wt[a] = sensing.draw_relative(stream, t.st[a]);
             t.velocity[a] = sensing.target_velocity(stream, vt);
-            let r = formation.offset(k) - h0..formation.offset(k + 1) - h0;
+            let r = at[a]..at[a + 1];
             for (w, &s) in t.w[r.clone()].iter_mut().zip(&t.s[r]) {
                 *w = sensing.draw_relative(stream, s);
             }
@@ -633,12 +640,9 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
         sensing.apply_relative(&mut t.to_target[..na], &t.st[..na], &t.wt[..na]);
         sensing.apply_relative(&mut t.x[..m], &t.s[..m], &t.w[..m]);
         if half_squares.is_empty() {
-            for a in 0..na {
-                let k = k0 + i + a;
-                let hb = formation.offset(k) - h0;
-                for (h, b) in formation.neighbour_bound_ids(k).enumerate() {
-                    t.g.set(hb + h, t.x[hb + h].norm_squared(), &pw.constants[b as usize]);
-                }
+            // The tile's half-edges in CSR order.
+            for (h, b) in formation.neighbour_bound_ids_from(k0 + i, k0 + e).enumerate() {
+                t.g.set(h, t.x[h].norm_squared(), &pw.constants[b as usize]);
             }
         } else {
             // The tile's half-edges in CSR order, their bounds a stream.
@@ -651,7 +655,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
         for a in 0..na {
             let k = k0 + i + a;
             let mut f = Vector::<D>::zeros();
-            for h in formation.offset(k) - h0..formation.offset(k + 1) - h0 {
+            for h in at[a]..at[a + 1] {
                 f += t.x[h] * t.g.s[h];
             }
             t.u[a] = combine(&t.to_target[a], standoffs[k], &t.velocity[a], &f, kt, kf);
@@ -948,12 +952,7 @@ where
         let f = sys.formation;
         let (n, e) = (f.len(), f.edges().len());
         let chunks = n.div_ceil(CHUNK).max(1);
-        let max_degree = f
-            .offsets()
-            .windows(2)
-            .map(|w| (w[1] - w[0]) as usize)
-            .max()
-            .unwrap_or(0);
+        let max_degree = f.max_degree();
         let pairwise = sys.law.pairwise().is_some();
         let edge_once = sys.sensing.is_exact() && pairwise && EdgeOnce::<D>::fits(f);
         // Whether the run steps edge-once (and then reads no table of the
@@ -1728,11 +1727,15 @@ fn agent_block<const D: usize, Y: AgentDynamics<D>>(
     let n = a.commands.len();
     let mut start = 0;
     let mut old = [Vector::<D>::zeros(); TILE];
+    // The next agent's first half-edge.
+    let mut h = f.offset(k0);
     while start < n {
         let m = TILE.min(n - start);
         for i in start..start + m {
             old[i - start] = a.commands[i];
-            a.commands[i] = eo.command(pw, f, k0 + i, a.positions[i], xt, vt);
+            let end = f.offset(k0 + i + 1);
+            a.commands[i] = eo.command(pw, f, k0 + i, h..end, a.positions[i], xt, vt);
+            h = end;
         }
         dynamics.saturate_all(&mut a.commands[start..start + m]);
         if a.accumulate {
