@@ -389,10 +389,11 @@ fn check_warns_when_the_target_is_too_fast_for_the_safe_modes_margins() {
 /// `cordon check` splits the memory while stepping into bytes per agent,
 /// per edge and the rest, and they add up to the total it prints; of it
 /// the proximity lists as built at the start take their own share, with
-/// the anchors' 8 B per agent (two single-precision coordinates).
+/// the anchors' two 16-bit coordinates per agent and 40 B per frame of
+/// 256 agents: 4 B per agent on a ring of 10^4, 4 + 40/3 on three agents.
 #[test]
 fn check_reports_memory_per_agent_and_per_edge_adding_up_to_the_total() {
-    for preset in ["ring-large", "paper-circle-noisy"] {
+    for (preset, anchors) in [("ring-large", 4.0), ("paper-circle-noisy", 17.0)] {
         let out = run_ok(&["check", preset]);
         let line = out
             .lines()
@@ -421,7 +422,7 @@ fn check_reports_memory_per_agent_and_per_edge_adding_up_to_the_total() {
         };
         let (lists_mb, lists_agent) = (num(" MB,"), num(" B per agent"));
         assert!(lists_mb < total && lists_agent < per_agent, "{line}");
-        assert_eq!(lists_agent, 8.0, "{line}");
+        assert_eq!(lists_agent, anchors, "{line}");
         assert!(num(" B per edge") > 0.0, "{line}");
     }
 }
