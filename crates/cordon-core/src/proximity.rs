@@ -551,8 +551,9 @@ impl Proximity {
 
     /// What the lists hold, by what it grows with: per agent its anchor
     /// (D × 2 B, and a frame's origin and step per [`anchors::FRAME`]
-    /// agents; D × 4 B more in a frame kept in single precision) and the unlinked agent pairs (8 B each); per edge the
-    /// watched edge pairs (8 B each) and the pairs that intersected at the
+    /// agents; D × 4 B more in a frame kept in single precision) and the
+    /// unlinked agent pairs (8 B each); per edge the watched edge pairs
+    /// (8 B each) and the pairs that intersected at the
     /// start (about 2 B per edge and 4 B per pair); the rest is the builds'
     /// scratch a small formation keeps, the fits' block sums and the
     /// bands of the watched pairs (at most [`EDGE_BANDS`] of 16 B).
