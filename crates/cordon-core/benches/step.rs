@@ -61,6 +61,23 @@ const NOISE: GaussianNoise = GaussianNoise {
 
 const DYN: SingleIntegrator = SingleIntegrator { max_speed: 3.0 };
 
+/// The benches' system: `f` tracking `target` under `law`, measured by
+/// `sensing`, each agent a single integrator at 3 m/s.
+fn system<'a, M>(
+    f: &'a Formation,
+    target: &'a Target<2>,
+    law: &'a Blf,
+    sensing: &'a M,
+) -> System<'a, 2, Target<2>, Blf, M, SingleIntegrator> {
+    System {
+        formation: f,
+        target,
+        law,
+        sensing,
+        dynamics: &DYN,
+    }
+}
+
 /// The rings' target, standing at their centre.
 const AT_ORIGIN: Target<2> = Target::Stationary {
     position: Vec2::new(0.0, 0.0),
@@ -71,13 +88,7 @@ const AT_ORIGIN: Target<2> = Target::Stationary {
 fn paper_step(b: Bencher) {
     let (f, x0) = paper();
     let law = Blf::new(0.03, 0.01);
-    let sys = System {
-        formation: &f,
-        target: &STRAIGHT,
-        law: &law,
-        sensing: &Perfect,
-        dynamics: &DYN,
-    };
+    let sys = system(&f, &STRAIGHT, &law, &Perfect);
     let mut s = Simulator::new(sys, &x0).unwrap();
     b.bench_local(|| {
         s.decide(divan::black_box(1.0));
@@ -91,13 +102,7 @@ fn paper_straight_run(b: Bencher) {
     let (f, x0) = paper();
     let law = Blf::new(0.03, 0.01);
     b.bench_local(|| {
-        let sys = System {
-            formation: &f,
-            target: &STRAIGHT,
-            law: &law,
-            sensing: &Perfect,
-            dynamics: &DYN,
-        };
+        let sys = system(&f, &STRAIGHT, &law, &Perfect);
         Simulator::new(sys, &x0)
             .unwrap()
             .run_sampled(100.0, 100.0, 1_000_000, &mut NoRecorder)
@@ -111,13 +116,7 @@ fn paper_circle_noisy_run(b: Bencher) {
     let (f, x0) = paper();
     let law = Blf::new(0.03, 0.01);
     b.bench_local(|| {
-        let sys = System {
-            formation: &f,
-            target: &CIRCLE,
-            law: &law,
-            sensing: &NOISE,
-            dynamics: &DYN,
-        };
+        let sys = system(&f, &CIRCLE, &law, &NOISE);
         Simulator::new(sys, &x0)
             .unwrap()
             .run_sampled(100.0, 60.0, 1_000_000, &mut NoRecorder)
@@ -149,13 +148,7 @@ fn ring_formation(n: usize) -> (Formation, Vec<Vec2>) {
 fn ring_step<const EDGE_ONCE: bool>(b: Bencher, n: usize) {
     let (f, x0) = ring_formation(n);
     let law = Blf::new(0.03, 0.01);
-    let sys = System {
-        formation: &f,
-        target: &AT_ORIGIN,
-        law: &law,
-        sensing: &Perfect,
-        dynamics: &DYN,
-    };
+    let sys = system(&f, &AT_ORIGIN, &law, &Perfect);
     let mut s = Simulator::new(sys, &x0).unwrap();
     s.set_edge_once(EDGE_ONCE);
     b.counter(divan::counter::ItemsCount::new(n)).bench_local(|| {
@@ -171,13 +164,7 @@ fn ring_step<const EDGE_ONCE: bool>(b: Bencher, n: usize) {
 fn ring_decide_noisy(b: Bencher, n: usize) {
     let (f, x0) = ring_formation(n);
     let law = Blf::new(0.03, 0.01);
-    let sys = System {
-        formation: &f,
-        target: &AT_ORIGIN,
-        law: &law,
-        sensing: &NOISE,
-        dynamics: &DYN,
-    };
+    let sys = system(&f, &AT_ORIGIN, &law, &NOISE);
     let mut s = Simulator::new(sys, &x0).unwrap();
     let mut t = 0.0;
     b.counter(divan::counter::ItemsCount::new(n)).bench_local(|| {

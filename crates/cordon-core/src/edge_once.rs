@@ -185,24 +185,20 @@ impl<const D: usize> EdgeOnce<D> {
         (&mut self.terms, &self.squares)
     }
 
-    /// Agent k's unsaturated command from the filled terms, its
-    /// half-edges `halves` (`formation.span(k, k + 1)`), its position `p`
-    /// and the target state (m, m/s).
+    /// Agent k's unsaturated command from the filled terms, its position
+    /// `p` and the target state (m, m/s).
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     pub(crate) fn command(
         &self,
         pw: &PairwiseTable,
         formation: &Formation,
         k: usize,
-        halves: std::ops::Range<usize>,
         p: Vector<D>,
         xt: Vector<D>,
         vt: Vector<D>,
     ) -> Vector<D> {
-        debug_assert_eq!(halves, formation.span(k, k + 1));
         let mut f = Vector::<D>::zeros();
-        for &h in &formation.signed_half_edges()[halves] {
+        for &h in &formation.signed_half_edges()[formation.span(k, k + 1)] {
             let t = self.terms[(h & !SIGN) as usize];
             if h & SIGN == 0 {
                 f += t;

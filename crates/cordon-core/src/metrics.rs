@@ -1251,9 +1251,9 @@ mod tests {
     /// What [`Metrics::proximity_footprint`] plans is what the metrics'
     /// lists hold after the first instant, and it is what each part of
     /// them takes: 2 B per coordinate of an anchor and a frame's origin
-    /// and step per 256 agents (the ring's frames are all 16-bit), 8 B per agent pair
-    /// and per watched edge pair, about 2 B per edge (the packed offsets)
-    /// and 4 B per pair that intersected at the start.
+    /// and step per 256 agents (the ring's frames are all 16-bit), 8 B
+    /// per agent pair and per watched edge pair, about 2 B per edge (the
+    /// packed offsets) and 4 B per pair that intersected at the start.
     #[test]
     fn proximity_footprint_is_what_the_first_instant_builds() {
         let n = 3000;

@@ -337,7 +337,7 @@ pub(crate) struct Proximity {
     /// Whether the edge-pair list was built with the agent-pair list.
     edges_built: bool,
     skin: f64,
-    /// Positions at the last build less `anchor_mean`, in 16-bit frames
+    /// Positions at the last build less their mean, in 16-bit frames
     /// (see [`anchors`]), with a bound on their rounding.
     anchors: Anchors,
     /// `Δ` measured at the last check (m), from the reference motion then fitted.
@@ -346,8 +346,6 @@ pub(crate) struct Proximity {
     lambda: f64,
     /// The running closest approach at the build, `c` (m).
     c_build: f64,
-    /// Mean of the anchors (`dims` values).
-    anchor_mean: Vec<f64>,
     /// Per-block sums of a fit, `dims + 1` values per block.
     fit_blocks: Vec<f64>,
     /// Motion reported since the last check, rounding included (m).
@@ -393,7 +391,6 @@ impl Default for Proximity {
             measured: 0.0,
             lambda: 1.0,
             c_build: 0.0,
-            anchor_mean: Vec::new(),
             fit_blocks: Vec::new(),
             moved: 0.0,
             bounded: false,
@@ -573,8 +570,7 @@ impl Proximity {
                     .iter()
                     .map(|b| b.0.capacity() * 16 + b.1.capacity() * 8)
                     .sum::<usize>()
-                + (self.fit_blocks.capacity() + self.anchor_mean.capacity() + self.min_blocks.capacity())
-                    * size_of::<f64>()
+                + (self.fit_blocks.capacity() + self.min_blocks.capacity()) * size_of::<f64>()
                 + self.edge_bands.capacity() * size_of::<(f64, usize)>(),
         }
     }
@@ -901,19 +897,8 @@ impl Proximity {
         }
         self.skin = skin;
         self.c_build = if c.is_finite() { c } else { 0.0 };
-        self.anchor_mean.clear();
-        self.anchor_mean.resize(D, 0.0);
-        for p in positions {
-            for (m, v) in self.anchor_mean.iter_mut().zip(p.iter()) {
-                *m += v;
-            }
-        }
-        for m in &mut self.anchor_mean {
-            *m /= n as f64;
-        }
-        // Each anchor relative to the mean, in 16-bit frames.
-        self.anchors
-            .keep(positions, &self.anchor_mean, skin, parallel && n >= PARALLEL_MIN);
+        // Each anchor relative to the anchors' mean, in 16-bit frames.
+        self.anchors.keep(positions, skin, parallel && n >= PARALLEL_MIN);
         let cut = c + 2.0 * skin;
         self.scale = scale + cut;
         if n >= 2 && c.is_finite() {
@@ -1388,9 +1373,6 @@ mod tests {
                         })
                     })
                     .collect();
-                let mean: Vec<f64> = (0..D)
-                    .map(|i| x.iter().map(|p| p[i]).sum::<f64>() / n as f64)
-                    .collect();
                 // Half the spacing along the line; scattered, a skin far
                 // below what 16 bits of a frame give.
                 let skin = if ordered {
@@ -1399,9 +1381,9 @@ mod tests {
                     1e-7 * scale
                 };
                 let mut anchors = anchors::Anchors::default();
-                anchors.keep(&x, &mean, skin, false);
+                anchors.keep(&x, skin, false);
                 let mut again = anchors::Anchors::default();
-                again.keep(&x, &mean, skin, true);
+                again.keep(&x, skin, true);
                 assert_eq!(
                     (again.err, again.var),
                     (anchors.err, anchors.var),
@@ -1412,7 +1394,7 @@ mod tests {
                 anchors.each(0, &x, |xk, a| {
                     let (mut e2, mut v2) = (0.0, 0.0);
                     for i in 0..D {
-                        let v = xk[i] - mean[i];
+                        let v = xk[i] - anchors.mean[i];
                         e2 += (a[i] - v).powi(2);
                         v2 += v * v;
                     }

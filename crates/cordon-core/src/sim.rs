@@ -1727,15 +1727,11 @@ fn agent_block<const D: usize, Y: AgentDynamics<D>>(
     let n = a.commands.len();
     let mut start = 0;
     let mut old = [Vector::<D>::zeros(); TILE];
-    // The next agent's first half-edge.
-    let mut h = f.offset(k0);
     while start < n {
         let m = TILE.min(n - start);
         for i in start..start + m {
             old[i - start] = a.commands[i];
-            let end = f.offset(k0 + i + 1);
-            a.commands[i] = eo.command(pw, f, k0 + i, h..end, a.positions[i], xt, vt);
-            h = end;
+            a.commands[i] = eo.command(pw, f, k0 + i, a.positions[i], xt, vt);
         }
         dynamics.saturate_all(&mut a.commands[start..start + m]);
         if a.accumulate {

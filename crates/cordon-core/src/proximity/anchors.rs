@@ -51,6 +51,8 @@ struct Frame {
 /// The anchors of one build.
 #[derive(Clone, Debug, Default)]
 pub(super) struct Anchors {
+    /// ā, the mean of the positions kept (m), the first D used.
+    pub(super) mean: [f64; 3],
     /// `q`, D per agent (0 in a single-precision frame).
     q: Vec<i16>,
     frames: Vec<Frame>,
@@ -87,17 +89,21 @@ impl Anchors {
             + self.wide.capacity() * size_of::<f32>()
     }
 
-    /// Keeps `positions` less `mean` (D values), with the frames' bound no
-    /// looser than `skin / 64` (m) or single precision's; in parallel by
-    /// frames if `parallel` (the same anchors either way).
-    pub(super) fn keep<const D: usize>(
-        &mut self,
-        positions: &[Vector<D>],
-        mean: &[f64],
-        skin: f64,
-        parallel: bool,
-    ) {
+    /// Keeps `positions` less their mean, with the frames' bound no looser
+    /// than `skin / 64` (m) or single precision's; in parallel by frames
+    /// if `parallel` (the same anchors either way).
+    pub(super) fn keep<const D: usize>(&mut self, positions: &[Vector<D>], skin: f64, parallel: bool) {
         let n = positions.len();
+        self.mean = [0.0; 3];
+        for p in positions {
+            for i in 0..D {
+                self.mean[i] += p[i];
+            }
+        }
+        for m in &mut self.mean[..D] {
+            *m /= n as f64;
+        }
+        let mean = self.mean;
         let r = |p: &Vector<D>| -> [f64; D] { std::array::from_fn(|i| p[i] - mean[i]) };
         let far2 = |p: &[Vector<D>]| {
             p.iter()
