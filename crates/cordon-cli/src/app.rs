@@ -1110,7 +1110,9 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
     let _ = writeln!(
         s,
         "  stepping: {}, {}",
-        if st.edge_once {
+        if st.terms_in_tiles {
+            "each edge's term once for both ends (exact measurements), kept tile by tile"
+        } else if st.edge_once {
             "each edge's term once for both ends (exact measurements)"
         } else {
             "each agent from its own observation"

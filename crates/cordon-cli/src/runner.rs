@@ -172,6 +172,9 @@ pub struct Stepping {
     /// Whether the decides read the edges' bounds as a stream
     /// (`cordon_core::sim::Plan::bounds_stream`).
     pub bounds_stream: bool,
+    /// Whether the edge-once path keeps its terms tile by tile
+    /// (`cordon_core::sim::Plan::terms_in_tiles`).
+    pub terms_in_tiles: bool,
 }
 
 /// How the run of `scenario` steps (see [`Stepping`]).
@@ -214,6 +217,7 @@ where {
         proximity,
         edge_once: plan.edge_once && sampled,
         bounds_stream: plan.bounds_stream && sampled,
+        terms_in_tiles: plan.terms_in_tiles && sampled,
         parallel: scenario.formation.len() >= cordon_core::sim::PARALLEL_MIN_AGENTS && sampled,
     }
 }

@@ -350,10 +350,13 @@ fn check_says_how_the_run_steps() {
         out.contains("stepping: each agent from its own observation, one core"),
         "{out}"
     );
+    // A generated ring's edges follow their first agent: the edge-once
+    // pass keeps their terms tile by tile.
     let out = run_ok(&["check", "ring-large"]);
     assert!(
         out.contains(
-            "stepping: each edge's term once for both ends (exact measurements), agents split over the cores"
+            "stepping: each edge's term once for both ends (exact measurements), kept tile by tile, \
+             agents split over the cores"
         ),
         "{out}"
     );

@@ -20,7 +20,26 @@
 //! without the `fma` target feature, the barrier is evaluated one edge at a
 //! time instead, since the vector fused multiply-add would then round twice.
 //!
-//! Memory: one term vector per edge (8·D B), a signed edge index per
+//! When the edge list is in at most [`MAX_SEGMENTS`] segments by tile of
+//! [`TILE`] agents (see [`LocalTiles`]: generated formations, edge lists
+//! sorted by their first agent, a ring written offset by offset), the two
+//! passes are one, tile by tile, and no array of terms is kept:
+//!
+//! ```text
+//! per tile j:  t_e = φ(x_a - x_b) into the tile's buffer     every edge e the tile owns (a in j)
+//!              f_k = Σ_{h in CSR(k)} ±t_{e(h)}                every agent k of the tile, reading
+//!                    the buffer, or recomputing t_e for an edge owned by another tile
+//!              u_k = sat(...)
+//! then:        x_k += u_k dt                                  (other tiles read x until all are done)
+//! ```
+//!
+//! A recomputed term goes through the same operations as the lanes' (the
+//! lanes fuse multiply-adds exactly where [`EdgeTerm::scale`] does), so the
+//! commands have the same bits either way (tested, with tiles whose edges
+//! mostly reach into other tiles).
+//!
+//! Memory: one term vector per edge (8·D B) unless the tiles keep their
+//! own (then 4 B per tile and segment), a signed edge index per
 //! half-edge (4 B) and one [`EdgeConstants`] (40 B) per distinct bounds.
 //! When the distinct bounds are many (a table past [`STREAM_TABLE_BYTES`]
 //! with more than one entry per [`STREAM_EDGES_PER_ENTRY`] edges, as in a
@@ -125,15 +144,113 @@ impl PairwiseTable {
     }
 }
 
+/// Edges a tile of [`TILE`] agents may own for the fused pass to keep
+/// their terms in its own buffer (see [`LocalTiles`]).
+pub const LOCAL_EDGES: usize = 2048;
+
+/// Segments of the edge list a formation may have for the fused pass to
+/// keep its terms tile by tile (see [`LocalTiles`]).
+pub const MAX_SEGMENTS: usize = 4;
+
+/// The edges each tile of [`TILE`] agents owns (those whose `a` end is in
+/// it), when the edge list is at most [`MAX_SEGMENTS`] consecutive
+/// segments in each of which the tile of the `a` end, `ends[e][0] / TILE`,
+/// never decreases, and no tile owns more than [`LOCAL_EDGES`] edges.
+///
+/// Generated formations are one segment (each agent's links follow it), so
+/// is any edge list sorted by its first column, and a ring written offset
+/// by offset (every `(k, k + 1)`, then every `(k, k + 2)`) is one segment
+/// per offset. Such a formation keeps no array of edge terms: the fused
+/// pass computes each tile's own edges, segment by segment, into a buffer
+/// of [`LOCAL_EDGES`] terms, then its agents' sums from it, and recomputes
+/// (with the same bits) the terms of edges that reach into the tile from
+/// another one.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct LocalTiles {
+    /// Segments (1 to [`MAX_SEGMENTS`]).
+    pub segments: usize,
+    /// Tiles.
+    pub tiles: usize,
+    /// Per segment `s`, per tile `j` and one past the last, the first edge
+    /// of that segment the tile owns: `starts[s * (tiles + 1) + j]`.
+    starts: Vec<u32>,
+}
+
+impl LocalTiles {
+    /// The tiles of `formation`, or `None` if its edges are not in
+    /// segments as above.
+    pub fn of(formation: &Formation) -> Option<Self> {
+        let tiles = formation.len().div_ceil(TILE);
+        let ends = formation.endpoints();
+        let mut starts: Vec<u32> = Vec::with_capacity(tiles + 1);
+        let mut segments = 1;
+        // Where the current segment's starts begin; it has them for tiles
+        // 0..starts.len() - seg.
+        let mut seg = 0;
+        starts.push(0);
+        for (e, &[a, _]) in ends.iter().enumerate() {
+            let tile = a as usize / TILE;
+            if tile + 1 < starts.len() - seg {
+                // A new segment: this one ends at e.
+                while starts.len() - seg <= tiles {
+                    starts.push(e as u32);
+                }
+                segments += 1;
+                if segments > MAX_SEGMENTS {
+                    return None;
+                }
+                seg = starts.len();
+                starts.push(e as u32);
+            }
+            while starts.len() - seg <= tile {
+                starts.push(e as u32);
+            }
+        }
+        while starts.len() - seg <= tiles {
+            starts.push(ends.len() as u32);
+        }
+        let t = Self {
+            segments,
+            tiles,
+            starts,
+        };
+        (0..tiles)
+            .all(|j| (0..segments).map(|s| t.range(s, j).len()).sum::<usize>() <= LOCAL_EDGES)
+            .then_some(t)
+    }
+
+    /// The edges of segment `s` that tile `j` owns.
+    #[inline(always)]
+    pub fn range(&self, s: usize, j: usize) -> std::ops::Range<usize> {
+        self.start(s, j)..self.start(s, j + 1)
+    }
+
+    /// The first edge of segment `s` that tile `j` owns, or the segment's
+    /// end for `j` the number of tiles.
+    #[inline(always)]
+    pub fn start(&self, s: usize, j: usize) -> usize {
+        self.starts[s * (self.tiles + 1) + j] as usize
+    }
+
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        self.starts.len() * std::mem::size_of::<u32>()
+    }
+}
+
 /// The edge-once state of one run: the edge terms (the agent pass sums
 /// them through the formation's signed half-edge indices; the law and its
-/// constants come from a [`PairwiseTable`]).
+/// constants come from a [`PairwiseTable`]), or for a formation whose
+/// edges are in segments by tile ([`LocalTiles`]) the edges each tile
+/// owns.
 #[derive(Clone, Debug)]
 pub(crate) struct EdgeOnce<const D: usize> {
-    /// Per edge: `φ(x_a - x_b)`.
+    /// Per edge: `φ(x_a - x_b)`; empty when the tiles keep their own.
     terms: Vec<Vector<D>>,
     /// Per edge, when the bounds stream: `(r_lo², r_hi², r²)` (m²); else empty.
     squares: Vec<(f64, f64, f64)>,
+    /// The edges each tile owns when the tiles keep their own terms.
+    tiles: Option<LocalTiles>,
 }
 
 impl<const D: usize> EdgeOnce<D> {
@@ -148,10 +265,22 @@ impl<const D: usize> EdgeOnce<D> {
         } else {
             Vec::new()
         };
+        let tiles = LocalTiles::of(formation);
+        let terms = match tiles {
+            Some(_) => Vec::new(),
+            None => vec![Vector::zeros(); formation.edges().len()],
+        };
         Some(Self {
-            terms: vec![Vector::zeros(); formation.edges().len()],
+            terms,
             squares,
+            tiles,
         })
+    }
+
+    /// The edges each tile owns when the tiles keep their own terms
+    /// ([`LocalTiles`]).
+    pub(crate) fn tiles(&self) -> Option<&LocalTiles> {
+        self.tiles.as_ref()
     }
 
     /// Whether the edge pass reads the bounds as a stream.
@@ -166,17 +295,28 @@ impl<const D: usize> EdgeOnce<D> {
 
     /// Bytes this state holds.
     pub(crate) fn memory_bytes(&self) -> usize {
-        Self::bytes(self.terms.len(), self.squares.len())
+        let tiles = self.tiles.as_ref().map_or(0, LocalTiles::bytes);
+        Self::bytes(self.terms.len(), self.squares.len(), tiles)
     }
 
-    /// Bytes the state of `formation` holds, without building it.
+    /// Bytes the state of `formation` holds, without building it (one
+    /// O(E) look at whether its edges are in segments by tile).
     pub(crate) fn planned_bytes(formation: &Formation) -> usize {
         let e = formation.edges().len();
-        Self::bytes(e, if streams_bounds(formation) { e } else { 0 })
+        let streamed = if streams_bounds(formation) { e } else { 0 };
+        match LocalTiles::of(formation) {
+            Some(tiles) => Self::bytes(0, streamed, tiles.bytes()),
+            None => Self::bytes(e, streamed, 0),
+        }
     }
 
-    fn bytes(edges: usize, streamed: usize) -> usize {
-        edges * std::mem::size_of::<Vector<D>>() + streamed * std::mem::size_of::<(f64, f64, f64)>()
+    fn bytes(terms: usize, streamed: usize, tiles: usize) -> usize {
+        terms * std::mem::size_of::<Vector<D>>() + streamed * std::mem::size_of::<(f64, f64, f64)>() + tiles
+    }
+
+    /// The per-edge squared bounds when they stream (else empty).
+    pub(crate) fn squares(&self) -> &[(f64, f64, f64)] {
+        &self.squares
     }
 
     /// The terms, for the edge pass to fill, and the per-edge squared
@@ -460,5 +600,90 @@ fn barrier_tile<const T: usize>(t: &mut Tile<T>, m: usize) {
                 s_max: t.s_max[i],
             },
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::formation::{Edge, EdgeBounds};
+    use proptest::prelude::*;
+
+    fn formation(n: usize, pairs: &[(usize, usize)]) -> Formation {
+        let bounds = EdgeBounds::new(1.0, 0.5, 2.0).unwrap();
+        let edges = pairs.iter().map(|&(a, b)| Edge { a, b, bounds }).collect();
+        Formation::new(vec![1.0; n], edges).unwrap()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        /// An edge list cut into `cuts` runs, each sorted by its `a` end,
+        /// is at most that many segments (fewer where two runs join up in
+        /// order), and every edge is owned, once, by its `a` end's tile in
+        /// its segment; a tile owning more than LOCAL_EDGES, or more than
+        /// MAX_SEGMENTS segments, gives none.
+        #[test]
+        fn every_edge_is_owned_by_its_a_ends_tile(
+            n in 3usize..2000, cuts in 1usize..7, seed in any::<u64>()
+        ) {
+            use rand::{RngExt, SeedableRng};
+            let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+            let mut pairs = Vec::new();
+            let mut seen = std::collections::HashSet::new();
+            for _ in 0..cuts {
+                let mut run: Vec<(usize, usize)> = (0..rng.random_range(0..2 * n))
+                    .map(|_| {
+                        let a = rng.random_range(0..n);
+                        (a, (a + rng.random_range(1..n)) % n)
+                    })
+                    .collect();
+                run.sort_by_key(|p| p.0);
+                pairs.extend(run.into_iter().filter(|&(a, b)| seen.insert((a.min(b), a.max(b)))));
+            }
+            let f = formation(n, &pairs);
+            let tiles = n.div_ceil(TILE);
+            let most = (0..tiles)
+                .map(|j| pairs.iter().filter(|p| p.0 / TILE == j).count())
+                .max()
+                .unwrap_or(0);
+            let descents = pairs.windows(2).filter(|w| w[1].0 / TILE < w[0].0 / TILE).count();
+            match LocalTiles::of(&f) {
+                Some(t) => {
+                    prop_assert_eq!(t.segments, descents + 1);
+                    prop_assert!(t.segments <= cuts.min(MAX_SEGMENTS));
+                    prop_assert!(most <= LOCAL_EDGES);
+                    let mut owner = vec![usize::MAX; pairs.len()];
+                    for s in 0..t.segments {
+                        for j in 0..tiles {
+                            for e in t.range(s, j) {
+                                prop_assert_eq!(owner[e], usize::MAX, "edge {} owned twice", e);
+                                owner[e] = j;
+                            }
+                        }
+                    }
+                    for (e, p) in pairs.iter().enumerate() {
+                        prop_assert_eq!(owner[e], p.0 / TILE, "edge {}", e);
+                    }
+                }
+                None => {
+                    prop_assert!(descents + 1 > MAX_SEGMENTS || most > LOCAL_EDGES);
+                }
+            }
+        }
+    }
+
+    /// A ring written offset by offset is one segment per offset.
+    #[test]
+    fn a_ring_written_offset_by_offset_is_a_segment_per_offset() {
+        let n = 1000;
+        let pairs: Vec<_> = (1..=3)
+            .flat_map(|o| (0..n).map(move |k| (k, (k + o) % n)))
+            .collect();
+        let t = LocalTiles::of(&formation(n, &pairs)).unwrap();
+        assert_eq!((t.segments, t.tiles), (3, 4));
+        assert_eq!(t.range(1, 1), n + TILE..n + 2 * TILE);
+        assert_eq!(t.range(2, 3), 2 * n + 3 * TILE..3 * n);
+        assert_eq!(t.bytes(), 3 * 5 * 4);
     }
 }

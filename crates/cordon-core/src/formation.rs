@@ -5,7 +5,7 @@
 //! neighbours are stored as a compressed adjacency list (CSR): the half-edges
 //! of agent `k` are entries `offset(k)..offset(k + 1)` of the half-edge
 //! arrays (`neighbours(k)`), so visiting every agent's neighbourhood costs
-//! O(N + E). The offsets are packed (see [`CsrOffsets`]): about 2 B per
+//! O(N + E). The offsets are packed (see `CsrOffsets`): about 2 B per
 //! agent instead of 4.
 
 use std::sync::Arc;

@@ -146,7 +146,7 @@ pub struct Measured<'a> {
     pub target_distances: &'a [f64],
     /// Agent k's measured distance to each neighbour, in the order of
     /// [`Formation::neighbour_ids`], all agents concatenated
-    /// ([`Formation::offsets`] indexes it) (m).
+    /// ([`Formation::offset`] indexes it) (m).
     pub neighbour_distances: &'a [f64],
 }
 

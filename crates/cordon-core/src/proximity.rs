@@ -48,7 +48,7 @@
 //! formation that drifts and contracts together (a ring closing on its
 //! target at the speed limit) keep its lists. The anchors are kept as
 //! `a_k - ā` in 16-bit frames of 256 agents (2 B per coordinate; see
-//! [`anchors`]), each read back within a bound `ε` of its value (at most
+//! the `anchors` module), each read back within a bound `ε` of its value (at most
 //! `s / 64`, or single precision's `2^-24 max_k |a_k - ā|` where that is
 //! larger); the measured `Δ` then counts `2 λ ε` more, since each `δ_k`
 //! computed from a rounded anchor is within `λ ε` of the exact one.

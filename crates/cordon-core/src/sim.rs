@@ -35,8 +35,9 @@
 //! [`EDGE_ONCE_MIN_EDGES`] edges on, decide and observe run as the
 //! edge-once passes of [`crate::edge_once`] (each edge's term once, the
 //! edge metrics from the same squared distances, and at instants no
-//! recorder sees, the advance in the same pass as the commands): the same
-//! bits as the loop above. With noisy measurements, a pairwise law and no
+//! recorder sees, the advance in the same pass as the commands; or, for an
+//! edge list in segments by tile, edge and agent passes fused tile by
+//! tile, then the advance): the same bits as the loop above. With noisy measurements, a pairwise law and no
 //! filter or obstacles, chunks of at least 64 agents decide in tiles: each
 //! agent's draws in its own order first, then every measurement and
 //! barrier term of the tile side by side in vector lanes (`decide_tiles`),
@@ -53,11 +54,11 @@ use thiserror::Error;
 
 use crate::dynamics::{AgentDynamics, SingleIntegrator};
 use crate::edge_once::{
-    bound_squares, edge_terms, scale_tile, ByStream, ByTable, ConstantsAt, EdgeOnce, Observed, PairwiseTable,
-    PassAt, Tile, TILE,
+    bound_squares, edge_terms, scale_tile, ByStream, ByTable, ConstantsAt, EdgeOnce, LocalTiles, Observed,
+    PairwiseTable, PassAt, Tile, MAX_SEGMENTS, TILE,
 };
 use crate::filter::{MeasurementFilter, TargetTrack, Track};
-use crate::formation::{EdgeBounds, Footprint, Formation};
+use crate::formation::{EdgeBounds, Footprint, Formation, AT_B as SIGN};
 use crate::geometry::Vector;
 use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
 use crate::law::{combine, EdgeTerm, Law, NeighbourObservation, Observation};
@@ -296,6 +297,8 @@ pub struct Plan {
     /// half-edge order ([`crate::edge_once::streams_bounds`]) rather than
     /// through the bound table.
     pub bounds_stream: bool,
+    /// Its [`Simulator::edge_terms_in_tiles`].
+    pub terms_in_tiles: bool,
 }
 
 /// The mutable state of a run.
@@ -895,6 +898,17 @@ where
             && self.reshape.is_none()
     }
 
+    /// Whether the edge-once path keeps its edge terms tile by tile
+    /// rather than in an array of one per edge: the formation's edges are
+    /// grouped by the tile of [`crate::edge_once::TILE`] agents their `a`
+    /// end is in, each tile owning at most
+    /// [`crate::edge_once::LOCAL_EDGES`] of them (as generated formations
+    /// and edge lists sorted by their first agent are). 8·D B less per
+    /// edge, the same bits.
+    pub fn edge_terms_in_tiles(&self) -> bool {
+        self.edge_once() && self.edge_once.as_ref().is_some_and(|eo| eo.tiles().is_some())
+    }
+
     /// True agent positions (m).
     pub fn positions(&self) -> &[Vector<D>] {
         &self.positions
@@ -1001,6 +1015,7 @@ where
             edge_once,
             bounds_stream: (edge_once && crate::edge_once::streams_bounds(f))
                 || (tiles && Self::streams_half_edges(sys)),
+            terms_in_tiles: edge_once && crate::edge_once::LocalTiles::of(f).is_some(),
         }
     }
 
@@ -1207,6 +1222,27 @@ where
     fn decide_edge_once(&mut self, xt: Vector<D>, vt: Vector<D>, accumulate: bool) {
         let eo = self.edge_once.as_mut().expect("edge-once state");
         let pw = self.pairwise.as_ref().expect("a pairwise law");
+        if eo.tiles().is_some() {
+            let out = LocalOut {
+                commands: &mut self.commands,
+                chatter: &mut self.chatter,
+                max2: None,
+                acc: None,
+            };
+            let inp = LocalInputs {
+                f: self.sys.formation,
+                eo,
+                pw,
+                dynamics: self.sys.dynamics,
+                positions: &self.positions,
+                parallel: self.parallel,
+                target: (xt, vt),
+                accumulate,
+                target_below: -1.0,
+            };
+            local_pass(inp, out, None);
+            return;
+        }
         edge_pass(self.sys.formation, &self.positions, eo, pw, self.parallel, None);
         let mut agents = Agents {
             positions: &mut self.positions,
@@ -1261,22 +1297,56 @@ where
             };
             (triangle, prox.pass(f, positions, closest2, watching, first, par))
         };
-        let ((edges_finite, edge), (triangle, found)) = if parallel {
-            rayon::join(|| edge_pass(f, positions, eo, pw, true, Some(ob)), || order(true))
+        let (r, edges_finite, edge, triangle, found) = if let Some(tiles) = eo.tiles() {
+            // The tiles keep their own terms: commands and edge statistics
+            // in one pass beside the triangle pass, then the advance.
+            let out = LocalOut {
+                commands: &mut self.commands,
+                chatter: &mut self.chatter,
+                max2: applied.then_some(p.max_command2),
+                acc: Some(segment_slices(ob.acc, tiles)),
+            };
+            let inp = |parallel: bool| LocalInputs {
+                f,
+                eo: &*eo,
+                pw,
+                dynamics: self.sys.dynamics,
+                positions,
+                parallel,
+                target: (xt, vt),
+                accumulate,
+                target_below: target2,
+            };
+            let observer = Some((ob.ledger, ob.at));
+            let local = |par: bool| local_pass(inp(par), out, observer);
+            let ((r, edges_finite, edge), (triangle, found)) = if parallel {
+                rayon::join(|| local(true), || order(true))
+            } else {
+                (local(false), order(false))
+            };
+            // A non-finite distance stops the run before the agents move.
+            if let Some(dt) = advance.filter(|_| edges_finite) {
+                self.advance(dt);
+            }
+            (r, edges_finite, edge, triangle, found)
         } else {
-            (edge_pass(f, positions, eo, pw, false, Some(ob)), order(false))
+            let ((edges_finite, edge), (triangle, found)) = if parallel {
+                rayon::join(|| edge_pass(f, positions, eo, pw, true, Some(ob)), || order(true))
+            } else {
+                (edge_pass(f, positions, eo, pw, false, Some(ob)), order(false))
+            };
+            let mut agents = Agents {
+                positions: &mut self.positions,
+                extra: &mut self.extra,
+                commands: &mut self.commands,
+                chatter: &mut self.chatter,
+                accumulate,
+            };
+            let max2 = applied.then_some(p.max_command2);
+            let advance = advance.filter(|_| edges_finite);
+            let r = agents.pass(&self.sys, eo, pw, parallel, xt, vt, max2, target2, advance);
+            (r, edges_finite, edge, triangle, found)
         };
-        let mut agents = Agents {
-            positions: &mut self.positions,
-            extra: &mut self.extra,
-            commands: &mut self.commands,
-            chatter: &mut self.chatter,
-            accumulate,
-        };
-        let max2 = applied.then_some(p.max_command2);
-        // A non-finite distance stops the run before the agents move.
-        let advance = advance.filter(|_| edges_finite);
-        let r = agents.pass(&self.sys, eo, pw, parallel, xt, vt, max2, target2, advance);
         Passes {
             edges_finite,
             commands_finite: !applied || r.finite,
@@ -1750,6 +1820,327 @@ fn agent_block<const D: usize, Y: AgentDynamics<D>>(
         max2: step,
         target,
     }
+}
+
+/// The arrays the tile-local pass writes for agents `k0..`: their
+/// commands and chatter sums, with statistics their largest squared
+/// commands and the statistics of the edges their tiles own.
+struct LocalOut<'s, const D: usize> {
+    commands: &'s mut [Vector<D>],
+    chatter: &'s mut [f64],
+    max2: Option<&'s mut [f64]>,
+    /// Per segment of the edge list, the statistics of the edges of that
+    /// segment these agents' tiles own.
+    acc: Option<[&'s mut [EdgeAcc]; MAX_SEGMENTS]>,
+}
+
+/// `acc` cut into the segments of `tiles`' edge list (the rest empty).
+fn segment_slices<'a>(acc: &'a mut [EdgeAcc], tiles: &LocalTiles) -> [&'a mut [EdgeAcc]; MAX_SEGMENTS] {
+    let mut out: [&mut [EdgeAcc]; MAX_SEGMENTS] = Default::default();
+    let mut rest = acc;
+    for (s, o) in out.iter_mut().enumerate().take(tiles.segments) {
+        let len = tiles.start(s, tiles.tiles) - tiles.start(s, 0);
+        let (a, b) = std::mem::take(&mut rest).split_at_mut(len);
+        *o = a;
+        rest = b;
+    }
+    out
+}
+
+impl<'s, const D: usize> LocalOut<'s, D> {
+    /// The agents before `k` (a multiple of [`TILE`]) and after, each
+    /// segment's edges split where the tile `k / TILE` from here owns
+    /// them: at `e[s]` from this part's first.
+    fn split_at(self, k: usize, e: [usize; MAX_SEGMENTS]) -> (Self, Self) {
+        let (c1, c2) = self.commands.split_at_mut(k);
+        let (z1, z2) = self.chatter.split_at_mut(k);
+        let (m1, m2) = match self.max2 {
+            Some(m) => {
+                let (a, b) = m.split_at_mut(k);
+                (Some(a), Some(b))
+            }
+            None => (None, None),
+        };
+        let (a1, a2) = match self.acc {
+            Some(a) => {
+                let (mut x, mut y): ([&mut [EdgeAcc]; MAX_SEGMENTS], [&mut [EdgeAcc]; MAX_SEGMENTS]) =
+                    Default::default();
+                for (s, a) in a.into_iter().enumerate() {
+                    (x[s], y[s]) = a.split_at_mut(e[s].min(a.len()));
+                }
+                (Some(x), Some(y))
+            }
+            None => (None, None),
+        };
+        (
+            Self {
+                commands: c1,
+                chatter: z1,
+                max2: m1,
+                acc: a1,
+            },
+            Self {
+                commands: c2,
+                chatter: z2,
+                max2: m2,
+                acc: a2,
+            },
+        )
+    }
+}
+
+/// The edge-once pass of a formation whose edges are grouped by tile
+/// ([`crate::edge_once::LocalTiles`]), one tile of [`TILE`] agents at a
+/// time: the terms of the edges the tile owns into a buffer of its own
+/// (with their statistics when observed), then each agent's sum in its own
+/// neighbour order, reading the buffer, or for an edge owned by another
+/// tile recomputing its term with the same operations, so the same bits as
+/// the terms' array; then the saturation, the chatter and the command
+/// statistics. The agents do not move here: other tiles read their
+/// positions.
+struct LocalPass<'s, const D: usize, Y, A> {
+    f: &'s Formation,
+    tiles: &'s LocalTiles,
+    pw: &'s PairwiseTable,
+    dynamics: &'s Y,
+    positions: &'s [Vector<D>],
+    at: &'s A,
+    xt: Vector<D>,
+    vt: Vector<D>,
+    accumulate: bool,
+    /// The running closest approach to the target (m²).
+    target_below: f64,
+    observe: Option<(&'s Ledger, PassAt)>,
+}
+
+impl<const D: usize, Y: AgentDynamics<D>, K: ConstantsAt, A: Fn(usize, usize) -> K + Sync>
+    LocalPass<'_, D, Y, A>
+{
+    /// The pass over agents `k0..` of `out`, split in halves on tile
+    /// boundaries down to `chunk` agents, the halves in parallel.
+    fn split(&self, k0: usize, out: LocalOut<'_, D>, chunk: usize) -> (AgentResult, EdgesFound) {
+        let n = out.commands.len();
+        if n <= chunk {
+            // The segments' count fixed at compile time for the few a
+            // formation usually has, so their loops unroll.
+            return match self.tiles.segments {
+                1 => self.run::<1>(k0, out),
+                2 => self.run::<2>(k0, out),
+                _ => self.run::<MAX_SEGMENTS>(k0, out),
+            };
+        }
+        let half = (n / 2).div_ceil(TILE) * TILE;
+        let (j0, j) = (k0 / TILE, (k0 + half) / TILE);
+        let mut e = [0; MAX_SEGMENTS];
+        for (s, e) in e.iter_mut().enumerate().take(self.tiles.segments) {
+            *e = self.tiles.start(s, j) - self.tiles.start(s, j0);
+        }
+        let (left, right) = out.split_at(half, e);
+        let (a, b) = rayon::join(
+            || self.split(k0, left, chunk),
+            || self.split(k0 + half, right, chunk),
+        );
+        (a.0.join(b.0), join_found(a.1, b.1))
+    }
+
+    /// The pass over agents `k0..` of `out` (`k0` a multiple of [`TILE`])
+    /// for a formation of at most `S` segments.
+    fn run<const S: usize>(&self, k0: usize, mut out: LocalOut<'_, D>) -> (AgentResult, EdgesFound) {
+        debug_assert_eq!(k0 % TILE, 0);
+        let (f, positions, xt, vt) = (self.f, self.positions, self.xt, self.vt);
+        let (ends, half) = (f.endpoints(), f.signed_half_edges());
+        let standoffs = f.standoffs();
+        let term = self.pw.form.term;
+        let (kt, kf) = (self.pw.form.target_gain, self.pw.form.formation_gain);
+        let mut local = [Vector::<D>::zeros(); crate::edge_once::LOCAL_EDGES];
+        let mut old = [Vector::<D>::zeros(); TILE];
+        let mut r = AgentResult {
+            finite: true,
+            max2: 0.0,
+            target: Nearest::above(self.target_below),
+        };
+        let mut found: EdgesFound = (true, Nearest::above(f64::INFINITY), Fresh::NONE);
+        debug_assert!(self.tiles.segments <= S);
+        let segments = self.tiles.segments.min(S);
+        let mut e0 = [0; MAX_SEGMENTS];
+        for (s, e) in e0.iter_mut().enumerate().take(segments) {
+            *e = self.tiles.start(s, k0 / TILE);
+        }
+        // Per segment, the tile's edges there and where their terms are.
+        let mut own = [(0usize, 0usize, 0usize); S];
+        let n = out.commands.len();
+        let mut start = 0;
+        while start < n {
+            let m = TILE.min(n - start);
+            let j = (k0 + start) / TILE;
+            let mut at = 0;
+            for s in 0..segments {
+                let r = self.tiles.range(s, j);
+                let ob = match (out.acc.as_mut(), self.observe) {
+                    (Some(acc), Some((ledger, p))) => {
+                        let acc = &mut acc[s][r.start - e0[s]..r.end - e0[s]];
+                        Some(p.observer(acc, ledger, r.start, r.end))
+                    }
+                    _ => None,
+                };
+                let mine = &mut local[at..at + r.len()];
+                let terms = edge_terms(
+                    term,
+                    &(self.at)(r.start, r.end),
+                    &ends[r.clone()],
+                    positions,
+                    mine,
+                    ob,
+                );
+                found = join_found(found, terms);
+                own[s] = (r.start, r.end, at);
+                at += r.len();
+            }
+            for i in start..start + m {
+                let k = k0 + i;
+                let mut sum = Vector::<D>::zeros();
+                for &h in &half[f.span(k, k + 1)] {
+                    let e = (h & !SIGN) as usize;
+                    let mut t = None;
+                    for &(lo, hi, at) in &own {
+                        if e.wrapping_sub(lo) < hi - lo {
+                            t = Some(local[at + e - lo]);
+                            break;
+                        }
+                    }
+                    let t = t.unwrap_or_else(|| {
+                        let [a, b] = ends[e];
+                        let x = positions[a as usize] - positions[b as usize];
+                        x * term.scale(x.norm_squared(), &(self.at)(e, e + 1).at(0))
+                    });
+                    if h & SIGN == 0 {
+                        sum += t;
+                    } else {
+                        sum -= t;
+                    }
+                }
+                old[i - start] = out.commands[i];
+                out.commands[i] = combine(&(positions[k] - xt), standoffs[k], &vt, &sum, kt, kf);
+            }
+            self.dynamics.saturate_all(&mut out.commands[start..start + m]);
+            if self.accumulate {
+                for i in start..start + m {
+                    out.chatter[i] += (out.commands[i] - old[i - start]).norm_squared();
+                }
+            }
+            for i in start..start + m {
+                let u = out.commands[i];
+                if let Some(mx) = out.max2.as_deref_mut() {
+                    let n2 = u.norm_squared();
+                    r.finite &= n2.is_finite();
+                    mx[i] = mx[i].max(n2);
+                    r.max2 = r.max2.max(n2);
+                }
+                let d2 = (positions[k0 + i] - xt).norm_squared();
+                if d2 < r.target.d2 {
+                    r.target = Nearest {
+                        d2,
+                        a: (k0 + i) as u32,
+                        b: 0,
+                    };
+                }
+            }
+            start += m;
+        }
+        (r, found)
+    }
+}
+
+/// What the tile-local pass reads besides its constants (see [`LocalPass`]).
+#[derive(Clone, Copy)]
+struct LocalInputs<'s, const D: usize, Y> {
+    f: &'s Formation,
+    eo: &'s EdgeOnce<D>,
+    pw: &'s PairwiseTable,
+    dynamics: &'s Y,
+    positions: &'s [Vector<D>],
+    parallel: bool,
+    /// Target position and velocity (m, m/s).
+    target: (Vector<D>, Vector<D>),
+    /// Whether the chatter sums add up.
+    accumulate: bool,
+    /// The running closest approach to the target (m²).
+    target_below: f64,
+}
+
+/// The tile-local edge-once pass ([`LocalPass`]) over every agent, with
+/// the edge statistics and violation records of `observer` when given;
+/// returns the agents' result and whether every edge distance was finite
+/// (true without an observer) with the observer's nearest edge.
+fn local_pass<const D: usize, Y: AgentDynamics<D>>(
+    inp: LocalInputs<'_, D, Y>,
+    out: LocalOut<'_, D>,
+    observer: Option<(&mut Ledger, PassAt)>,
+) -> (AgentResult, bool, Nearest) {
+    let (pw, f) = (inp.pw, inp.f);
+    let (constants, term, ids) = (&pw.constants[..], pw.form.term, f.edge_bound_ids());
+    let squares = inp.eo.squares();
+    if squares.is_empty() {
+        let at = |lo: usize, hi: usize| ByTable {
+            constants,
+            ids: &ids[lo..hi],
+        };
+        local_pass_with(inp, out, observer, &at)
+    } else {
+        let at = |lo: usize, hi: usize| ByStream {
+            term,
+            squares: &squares[lo..hi],
+        };
+        local_pass_with(inp, out, observer, &at)
+    }
+}
+
+/// [`local_pass`] with the constants of edges `lo..hi` from `at(lo, hi)`.
+fn local_pass_with<const D: usize, Y: AgentDynamics<D>, K: ConstantsAt, A: Fn(usize, usize) -> K + Sync>(
+    inp: LocalInputs<'_, D, Y>,
+    out: LocalOut<'_, D>,
+    observer: Option<(&mut Ledger, PassAt)>,
+    at: &A,
+) -> (AgentResult, bool, Nearest) {
+    let LocalInputs {
+        f,
+        eo,
+        pw,
+        dynamics,
+        positions,
+        parallel,
+        target: (xt, vt),
+        accumulate,
+        target_below,
+    } = inp;
+    let (ledger, pass) = match observer {
+        Some((l, p)) => (Some(l), Some(p)),
+        None => (None, None),
+    };
+    let lp = LocalPass {
+        f,
+        tiles: eo.tiles().expect("the tiles' edges"),
+        pw,
+        dynamics,
+        positions,
+        at,
+        xt,
+        vt,
+        accumulate,
+        target_below,
+        observe: ledger.as_deref().zip(pass),
+    };
+    let n = out.commands.len();
+    let chunk = if parallel { block_len(n) } else { n.max(1) };
+    let (r, (finite, near, fresh)) = lp.split(0, out, chunk);
+    if let (Some(ledger), Some(p)) = (ledger, pass) {
+        let ends = f.endpoints();
+        ledger.admit(fresh, p.t, p.dt, |e| {
+            let k = at(e, e + 1).at(0);
+            is_outside(square_of(positions, ends[e]), k.lo2, k.hi2)
+        });
+    }
+    (r, finite, near)
 }
 
 /// The noise-free closed loop `dx_k/dt = sat(law(obs_k(t, x)), u_max)` of

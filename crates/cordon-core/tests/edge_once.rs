@@ -51,6 +51,39 @@ fn random(n: usize, seed: u64, side: f64) -> (Formation, Vec<Vec2>) {
     (Formation::new(vec![side * 0.3; n], edges).unwrap(), pos)
 }
 
+/// `f` with its edges sorted by their `a` end (a stable sort), so that they
+/// are grouped by tile and the edge-once path keeps its terms tile by tile.
+fn grouped(f: &Formation) -> Formation {
+    let mut edges: Vec<Edge> = f.edges().iter().collect();
+    edges.sort_by_key(|e| e.a);
+    Formation::new(f.standoffs().to_vec(), edges).unwrap()
+}
+
+/// Whether a simulator of `f` under `law` (exact measurements) keeps the
+/// edge terms tile by tile, and its memory (B).
+fn tiles_and_memory<const D: usize, L: Law<D>>(
+    f: &Formation,
+    law: &L,
+    x0: &[cordon_core::Vector<D>],
+) -> (bool, usize) {
+    let target = Target::Stationary {
+        position: cordon_core::Vector::<D>::zeros(),
+    };
+    let dynamics = SingleIntegrator { max_speed: 2.0 };
+    let sys = System {
+        formation: f,
+        target: &target,
+        law,
+        sensing: &Perfect,
+        dynamics: &dynamics,
+    };
+    let plan = Simulator::plan(&sys, false, 0, false);
+    let s = Simulator::new(sys, x0).unwrap();
+    assert_eq!(plan.terms_in_tiles, s.edge_terms_in_tiles());
+    assert_eq!(plan.footprint.total(), s.memory_bytes());
+    (s.edge_terms_in_tiles(), s.memory_bytes())
+}
+
 /// Runs `go` on a simulator of `f` under `law` with exact measurements, a
 /// straight-line target from `target` at `velocity` (m, m/s) and speed
 /// limit `max_speed` (m/s), on the edge-once path or not (checked).
@@ -103,7 +136,52 @@ proptest! {
         prop_assert_eq!(command_bits(&f, &x0, &blf, true), command_bits(&f, &x0, &blf, false));
         let qlf = Qlf { target_gain: 0.03, formation_gain: gain };
         prop_assert_eq!(command_bits(&f, &x0, &qlf, true), command_bits(&f, &x0, &qlf, false));
+        // The same edges grouped by tile: each tile's terms in its own
+        // buffer, the terms of edges reaching in from other tiles (most of
+        // them here, the ends being random) recomputed.
+        let g = grouped(&f);
+        prop_assert_eq!(tiles_and_memory(&g, &blf, &x0).0, g.edges().len() >= EDGE_ONCE_MIN_EDGES);
+        prop_assert_eq!(command_bits(&g, &x0, &blf, true), command_bits(&g, &x0, &blf, false));
+        prop_assert_eq!(command_bits(&g, &x0, &qlf, true), command_bits(&g, &x0, &qlf, false));
     }
+}
+
+/// Formations whose edges are grouped by tile of agents keep no array of
+/// edge terms (16 B per edge in 2D less, the tiles' first edges more);
+/// edges out of order, or a tile owning more edges than its buffer holds,
+/// keep the array.
+#[test]
+fn grouped_edges_keep_their_terms_tile_by_tile() {
+    use cordon_core::edge_once::{LOCAL_EDGES, TILE};
+    let blf = Blf::new(0.03, 0.05);
+    let (f, x0) = random(3000, 4, 60.0);
+    let g = grouped(&f);
+    let (loose, loose_bytes) = tiles_and_memory(&f, &blf, &x0);
+    let (tiled, tiled_bytes) = tiles_and_memory(&g, &blf, &x0);
+    assert!(!loose && tiled);
+    let tiles = 3000usize.div_ceil(TILE) + 1;
+    assert_eq!(loose_bytes - tiled_bytes, 16 * f.edges().len() - 4 * tiles);
+    // Agent 0 linked to LOCAL_EDGES + 1 others: tile 0 owns too many.
+    let n = LOCAL_EDGES + 2;
+    let hub = |count: usize| {
+        let edges = (1..=count)
+            .map(|b| Edge {
+                a: 0,
+                b,
+                bounds: EdgeBounds::new(1.0, 0.5, 3.0).unwrap(),
+            })
+            .collect();
+        Formation::new(vec![1.0; n], edges).unwrap()
+    };
+    let x0: Vec<Vec2> = (0..n).map(|k| Vec2::new(k as f64 * 1e-3, 1.0)).collect();
+    assert!(tiles_and_memory(&hub(LOCAL_EDGES), &blf, &x0).0);
+    assert!(!tiles_and_memory(&hub(LOCAL_EDGES + 1), &blf, &x0).0);
+    // A tile owning its limit decides as each agent's own law does.
+    let f = hub(LOCAL_EDGES);
+    assert_eq!(
+        command_bits(&f, &x0, &blf, true),
+        command_bits(&f, &x0, &blf, false)
+    );
 }
 
 /// Agent k's command as its law computes it through [`Law::command`], from
@@ -310,6 +388,7 @@ fn plan_matches<L: Law<2>, M: MeasurementModel<2>>(
         );
         assert_eq!(plan.footprint.total(), s.memory_bytes(), "{what}");
         assert_eq!(plan.edge_once, s.edge_once(), "{what}");
+        assert_eq!(plan.terms_in_tiles, s.edge_terms_in_tiles(), "{what}");
         if !filter {
             // Per agent: position and command (2 × 16 B) and the chatter
             // sum (8 B); no random state and no distances kept for recorders.
@@ -325,8 +404,12 @@ fn plan_matches<L: Law<2>, M: MeasurementModel<2>>(
 /// edge-once, for every law, measurement model and option.
 #[test]
 fn planned_memory_and_path_equal_a_built_simulators() {
-    for n in [3, 20, 1500, 5000] {
+    for (n, group) in [3, 20, 1500, 5000]
+        .into_iter()
+        .flat_map(|n| [(n, false), (n, true)])
+    {
         let (f, x0) = random(n, n as u64, 20.0);
+        let f = if group { grouped(&f) } else { f };
         let change = Change {
             start: 0.0,
             duration: 1.0,
@@ -415,17 +498,20 @@ fn edge_once_runs_equal_per_agent_runs_with_and_without_recording() {
         target_gain: 0.03,
         formation_gain: 0.05,
     };
-    for every in [0, 1, 7] {
-        assert_eq!(
-            run(&f, &x0, &blf, true, false, every),
-            run(&f, &x0, &blf, false, false, every),
-            "BLF, every {every}"
-        );
-        assert_eq!(
-            run(&f, &x0, &qlf, true, false, every),
-            run(&f, &x0, &qlf, false, false, every),
-            "QLF, every {every}"
-        );
+    // The edges as drawn (an array of terms) and grouped by tile.
+    for (f, how) in [(&f, "as drawn"), (&grouped(&f), "grouped")] {
+        for every in [0, 1, 7] {
+            assert_eq!(
+                run(f, &x0, &blf, true, false, every),
+                run(f, &x0, &blf, false, false, every),
+                "BLF, {how}, every {every}"
+            );
+            assert_eq!(
+                run(f, &x0, &qlf, true, false, every),
+                run(f, &x0, &qlf, false, false, every),
+                "QLF, {how}, every {every}"
+            );
+        }
     }
     // Some edges of this formation start outside their bounds, so the
     // violation statistics are compared too.
@@ -460,14 +546,18 @@ fn edge_once_runs_equal_per_agent_runs_with_and_without_recording() {
 fn parallel_edge_once_runs_equal_serial_per_agent_runs() {
     let (f, x0) = random(PARALLEL_MIN_AGENTS + 3001, 5, 90.0);
     let blf = Blf::new(0.03, 0.05);
-    let reference = run(&f, &x0, &blf, false, false, 10);
-    for threads in [1, 2, 3] {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        let fast = pool.install(|| run(&f, &x0, &blf, true, true, 10));
-        assert_eq!(fast, reference, "BLF, {threads} threads");
+    // As drawn (an array of terms), and grouped by tile (the tiles split
+    // over the threads).
+    for (f, how) in [(&f, "as drawn"), (&grouped(&f), "grouped")] {
+        let reference = run(f, &x0, &blf, false, false, 10);
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let fast = pool.install(|| run(f, &x0, &blf, true, true, 10));
+            assert_eq!(fast, reference, "BLF, {how}, {threads} threads");
+        }
     }
     let qlf = Qlf {
         target_gain: 0.03,
@@ -531,57 +621,60 @@ fn violation_records_equal_a_dense_count_over_every_instant() {
     let (f, x0) = random(16_000, 5, 130.0);
     assert!(f.edges().len() >= cordon_core::metrics::PARALLEL_MIN);
     assert!(streams_bounds(&f), "each edge's bounds its own, streamed");
-    let qlf = Qlf {
-        target_gain: 0.03,
-        formation_gain: 0.05,
-    };
-    let motion = (Vec2::new(0.0, 0.0), Vec2::new(0.2, 0.1), 1.5);
-    let of = |r: &cordon_core::sim::Report<2>| -> Vec<(u64, u64)> {
-        r.metrics
-            .edges()
-            .iter()
-            .map(|e| {
-                (
-                    e.time_outside.to_bits(),
-                    e.first_violation.unwrap_or(-1.0).to_bits(),
-                )
+    // The edges as drawn (one array of terms) and grouped by tile.
+    for f in [grouped(&f), f] {
+        let qlf = Qlf {
+            target_gain: 0.03,
+            formation_gain: 0.05,
+        };
+        let motion = (Vec2::new(0.0, 0.0), Vec2::new(0.2, 0.1), 1.5);
+        let of = |r: &cordon_core::sim::Report<2>| -> Vec<(u64, u64)> {
+            r.metrics
+                .edges()
+                .iter()
+                .map(|e| {
+                    (
+                        e.time_outside.to_bits(),
+                        e.first_violation.unwrap_or(-1.0).to_bits(),
+                    )
+                })
+                .collect()
+        };
+        // Recording every instant takes the per-agent path and the metrics'
+        // own pass.
+        let (instants, per_agent) = with_exact_simulator((&f, &x0, &qlf), motion, false, |s| {
+            let mut all = Instants::default();
+            let r = s.run_sampled(50.0, 0.6, 1, &mut all).unwrap();
+            (all.0, of(&r))
+        });
+        assert_eq!(instants.len(), 31);
+        let dense = dense_violations(&f, &instants);
+        let left = dense.iter().filter(|d| d.1 != (-1.0f64).to_bits()).count();
+        assert!(
+            left > 0 && left < dense.len(),
+            "{left} of {} edges left their bounds",
+            dense.len()
+        );
+        let firsts: std::collections::BTreeSet<u64> = dense.iter().map(|d| d.1).collect();
+        assert!(firsts.len() > 3, "edges leave at {} instants", firsts.len() - 1);
+        assert!(per_agent == dense, "per agent");
+        let edge_once = |threads: usize, parallel: bool| -> Vec<(u64, u64)> {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                with_exact_simulator((&f, &x0, &qlf), motion, true, |s| {
+                    s.set_parallel(parallel);
+                    of(&s.run_sampled(50.0, 0.6, 1, &mut NoRecorder).unwrap())
+                })
             })
-            .collect()
-    };
-    // Recording every instant takes the per-agent path and the metrics'
-    // own pass.
-    let (instants, per_agent) = with_exact_simulator((&f, &x0, &qlf), motion, false, |s| {
-        let mut all = Instants::default();
-        let r = s.run_sampled(50.0, 0.6, 1, &mut all).unwrap();
-        (all.0, of(&r))
-    });
-    assert_eq!(instants.len(), 31);
-    let dense = dense_violations(&f, &instants);
-    let left = dense.iter().filter(|d| d.1 != (-1.0f64).to_bits()).count();
-    assert!(
-        left > 0 && left < dense.len(),
-        "{left} of {} edges left their bounds",
-        dense.len()
-    );
-    let firsts: std::collections::BTreeSet<u64> = dense.iter().map(|d| d.1).collect();
-    assert!(firsts.len() > 3, "edges leave at {} instants", firsts.len() - 1);
-    assert!(per_agent == dense, "per agent");
-    let edge_once = |threads: usize, parallel: bool| -> Vec<(u64, u64)> {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
-            with_exact_simulator((&f, &x0, &qlf), motion, true, |s| {
-                s.set_parallel(parallel);
-                of(&s.run_sampled(50.0, 0.6, 1, &mut NoRecorder).unwrap())
-            })
-        })
-    };
-    for threads in [1, 3] {
-        assert!(edge_once(threads, true) == dense, "edge-once, {threads} threads");
+        };
+        for threads in [1, 3] {
+            assert!(edge_once(threads, true) == dense, "edge-once, {threads} threads");
+        }
+        assert!(edge_once(1, false) == dense, "edge-once, serial");
     }
-    assert!(edge_once(1, false) == dense, "edge-once, serial");
 }
 
 /// Edges that each carry their own bounds, more of them than the bound
@@ -618,6 +711,8 @@ fn edges_with_bounds_of_their_own_stream_them_with_the_same_runs() {
     assert!(streams_bounds(&f));
     assert!(!streams_bounds(&random(300, 11, 12.0).0));
     let blf = Blf::new(0.03, 0.05);
+    // Written offset by offset, the edge list is two segments by tile.
+    assert!(tiles_and_memory(&f, &blf, &x0).0);
     let reference = run_at(&f, &x0, &blf, (false, false), 2, 10.0);
     assert_eq!(
         run_at(&f, &x0, &blf, (true, false), 2, 10.0),
@@ -627,6 +722,14 @@ fn edges_with_bounds_of_their_own_stream_them_with_the_same_runs() {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     let parallel = pool.install(|| run_at(&f, &x0, &blf, (true, true), 2, 10.0));
     assert_eq!(parallel, reference, "BLF, 2 threads");
+    // The same edges grouped by tile stream their bounds in their new order.
+    let g = grouped(&f);
+    assert!(streams_bounds(&g) && tiles_and_memory(&g, &blf, &x0).0);
+    let reference_g = run_at(&g, &x0, &blf, (false, false), 2, 10.0);
+    for parallel in [false, true] {
+        let got = pool.install(|| run_at(&g, &x0, &blf, (true, parallel), 2, 10.0));
+        assert_eq!(got, reference_g, "BLF, grouped, parallel {parallel}");
+    }
     let qlf = Qlf {
         target_gain: 0.03,
         formation_gain: 0.05,
@@ -736,9 +839,9 @@ fn edge_once_commands_in_three_dimensions_equal_each_agents_own_law() {
     };
     let law = Blf::new(0.03, 0.05);
     let dynamics = SingleIntegrator { max_speed: 2.0 };
-    let commands = |edge_once: bool| {
+    let commands = |edge_once: bool, f: &Formation| {
         let sys = System {
-            formation: &f,
+            formation: f,
             target: &target,
             law: &law,
             sensing: &Perfect,
@@ -752,7 +855,10 @@ fn edge_once_commands_in_three_dimensions_equal_each_agents_own_law() {
             .flat_map(|u| u.iter().map(|c| c.to_bits()).collect::<Vec<_>>())
             .collect::<Vec<_>>()
     };
-    assert_eq!(commands(true), commands(false));
+    assert_eq!(commands(true, &f), commands(false, &f));
+    let g = grouped(&f);
+    assert!(tiles_and_memory(&g, &law, &x0).0);
+    assert_eq!(commands(true, &g), commands(false, &g));
 }
 
 #[test]
