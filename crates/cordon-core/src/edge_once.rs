@@ -21,7 +21,7 @@
 //! time instead, since the vector fused multiply-add would then round twice.
 //!
 //! When the edge list is in at most [`MAX_SEGMENTS`] segments by tile of
-//! [`TILE`] agents (see [`LocalTiles`]: generated formations, edge lists
+//! [`LOCAL_AGENTS`] agents (see [`LocalTiles`]: generated formations, edge lists
 //! sorted by their first agent, a ring written offset by offset), the two
 //! passes are one, tile by tile, and no array of terms is kept:
 //!
@@ -144,17 +144,23 @@ impl PairwiseTable {
     }
 }
 
-/// Edges a tile of [`TILE`] agents may own for the fused pass to keep
-/// their terms in its own buffer (see [`LocalTiles`]).
-pub const LOCAL_EDGES: usize = 2048;
+/// Agents per tile of the fused pass (see [`LocalTiles`]): four tiles of
+/// [`TILE`], so that each array the pass reads in several places (one per
+/// segment) is read in runs of a few kB.
+pub const LOCAL_AGENTS: usize = 4 * TILE;
+
+/// Edges a tile of [`LOCAL_AGENTS`] agents may own for the fused pass to
+/// keep their terms in its own buffer (see [`LocalTiles`]).
+pub const LOCAL_EDGES: usize = 8192;
 
 /// Segments of the edge list a formation may have for the fused pass to
 /// keep its terms tile by tile (see [`LocalTiles`]).
 pub const MAX_SEGMENTS: usize = 4;
 
-/// The edges each tile of [`TILE`] agents owns (those whose `a` end is in
-/// it), when the edge list is at most [`MAX_SEGMENTS`] consecutive
-/// segments in each of which the tile of the `a` end, `ends[e][0] / TILE`,
+/// The edges each tile of [`LOCAL_AGENTS`] agents owns (those whose `a`
+/// end is in it), when the edge list is at most [`MAX_SEGMENTS`]
+/// consecutive segments in each of which the tile of the `a` end,
+/// `ends[e][0] / LOCAL_AGENTS`,
 /// never decreases, and no tile owns more than [`LOCAL_EDGES`] edges.
 ///
 /// Generated formations are one segment (each agent's links follow it), so
@@ -180,7 +186,7 @@ impl LocalTiles {
     /// The tiles of `formation`, or `None` if its edges are not in
     /// segments as above.
     pub fn of(formation: &Formation) -> Option<Self> {
-        let tiles = formation.len().div_ceil(TILE);
+        let tiles = formation.len().div_ceil(LOCAL_AGENTS);
         let ends = formation.endpoints();
         let mut starts: Vec<u32> = Vec::with_capacity(tiles + 1);
         let mut segments = 1;
@@ -189,7 +195,7 @@ impl LocalTiles {
         let mut seg = 0;
         starts.push(0);
         for (e, &[a, _]) in ends.iter().enumerate() {
-            let tile = a as usize / TILE;
+            let tile = a as usize / LOCAL_AGENTS;
             if tile + 1 < starts.len() - seg {
                 // A new segment: this one ends at e.
                 while starts.len() - seg <= tiles {
@@ -625,7 +631,7 @@ mod tests {
         /// MAX_SEGMENTS segments, gives none.
         #[test]
         fn every_edge_is_owned_by_its_a_ends_tile(
-            n in 3usize..2000, cuts in 1usize..7, seed in any::<u64>()
+            n in 3usize..6000, cuts in 1usize..7, seed in any::<u64>()
         ) {
             use rand::{RngExt, SeedableRng};
             let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
@@ -642,12 +648,12 @@ mod tests {
                 pairs.extend(run.into_iter().filter(|&(a, b)| seen.insert((a.min(b), a.max(b)))));
             }
             let f = formation(n, &pairs);
-            let tiles = n.div_ceil(TILE);
+            let tiles = n.div_ceil(LOCAL_AGENTS);
             let most = (0..tiles)
-                .map(|j| pairs.iter().filter(|p| p.0 / TILE == j).count())
+                .map(|j| pairs.iter().filter(|p| p.0 / LOCAL_AGENTS == j).count())
                 .max()
                 .unwrap_or(0);
-            let descents = pairs.windows(2).filter(|w| w[1].0 / TILE < w[0].0 / TILE).count();
+            let descents = pairs.windows(2).filter(|w| w[1].0 / LOCAL_AGENTS < w[0].0 / LOCAL_AGENTS).count();
             match LocalTiles::of(&f) {
                 Some(t) => {
                     prop_assert_eq!(t.segments, descents + 1);
@@ -663,7 +669,7 @@ mod tests {
                         }
                     }
                     for (e, p) in pairs.iter().enumerate() {
-                        prop_assert_eq!(owner[e], p.0 / TILE, "edge {}", e);
+                        prop_assert_eq!(owner[e], p.0 / LOCAL_AGENTS, "edge {}", e);
                     }
                 }
                 None => {
@@ -676,14 +682,15 @@ mod tests {
     /// A ring written offset by offset is one segment per offset.
     #[test]
     fn a_ring_written_offset_by_offset_is_a_segment_per_offset() {
-        let n = 1000;
+        let n = 5000;
         let pairs: Vec<_> = (1..=3)
             .flat_map(|o| (0..n).map(move |k| (k, (k + o) % n)))
             .collect();
         let t = LocalTiles::of(&formation(n, &pairs)).unwrap();
-        assert_eq!((t.segments, t.tiles), (3, 4));
-        assert_eq!(t.range(1, 1), n + TILE..n + 2 * TILE);
-        assert_eq!(t.range(2, 3), 2 * n + 3 * TILE..3 * n);
-        assert_eq!(t.bytes(), 3 * 5 * 4);
+        assert_eq!((t.segments, t.tiles), (3, 5));
+        const L: usize = LOCAL_AGENTS;
+        assert_eq!(t.range(1, 1), n + L..n + 2 * L);
+        assert_eq!(t.range(2, 4), 2 * n + 4 * L..3 * n);
+        assert_eq!(t.bytes(), 3 * 6 * 4);
     }
 }

@@ -55,7 +55,7 @@ use thiserror::Error;
 use crate::dynamics::{AgentDynamics, SingleIntegrator};
 use crate::edge_once::{
     bound_squares, edge_terms, scale_tile, ByStream, ByTable, ConstantsAt, EdgeOnce, LocalTiles, Observed,
-    PairwiseTable, PassAt, Tile, MAX_SEGMENTS, TILE,
+    PairwiseTable, PassAt, Tile, LOCAL_AGENTS, MAX_SEGMENTS, TILE,
 };
 use crate::filter::{MeasurementFilter, TargetTrack, Track};
 use crate::formation::{EdgeBounds, Footprint, Formation, AT_B as SIGN};
@@ -1890,7 +1890,7 @@ impl<'s, const D: usize> LocalOut<'s, D> {
 }
 
 /// The edge-once pass of a formation whose edges are grouped by tile
-/// ([`crate::edge_once::LocalTiles`]), one tile of [`TILE`] agents at a
+/// ([`crate::edge_once::LocalTiles`]), one tile of [`LOCAL_AGENTS`] agents at a
 /// time: the terms of the edges the tile owns into a buffer of its own
 /// (with their statistics when observed), then each agent's sum in its own
 /// neighbour order, reading the buffer, or for an edge owned by another
@@ -1920,7 +1920,8 @@ impl<const D: usize, Y: AgentDynamics<D>, K: ConstantsAt, A: Fn(usize, usize) ->
     /// boundaries down to `chunk` agents, the halves in parallel.
     fn split(&self, k0: usize, out: LocalOut<'_, D>, chunk: usize) -> (AgentResult, EdgesFound) {
         let n = out.commands.len();
-        if n <= chunk {
+        let half = (n / 2).div_ceil(LOCAL_AGENTS) * LOCAL_AGENTS;
+        if n <= chunk || half >= n {
             // The segments' count fixed at compile time for the few a
             // formation usually has, so their loops unroll.
             return match self.tiles.segments {
@@ -1929,8 +1930,7 @@ impl<const D: usize, Y: AgentDynamics<D>, K: ConstantsAt, A: Fn(usize, usize) ->
                 _ => self.run::<MAX_SEGMENTS>(k0, out),
             };
         }
-        let half = (n / 2).div_ceil(TILE) * TILE;
-        let (j0, j) = (k0 / TILE, (k0 + half) / TILE);
+        let (j0, j) = (k0 / LOCAL_AGENTS, (k0 + half) / LOCAL_AGENTS);
         let mut e = [0; MAX_SEGMENTS];
         for (s, e) in e.iter_mut().enumerate().take(self.tiles.segments) {
             *e = self.tiles.start(s, j) - self.tiles.start(s, j0);
@@ -1943,10 +1943,10 @@ impl<const D: usize, Y: AgentDynamics<D>, K: ConstantsAt, A: Fn(usize, usize) ->
         (a.0.join(b.0), join_found(a.1, b.1))
     }
 
-    /// The pass over agents `k0..` of `out` (`k0` a multiple of [`TILE`])
-    /// for a formation of at most `S` segments.
+    /// The pass over agents `k0..` of `out` (`k0` a multiple of
+    /// [`LOCAL_AGENTS`]) for a formation of at most `S` segments.
     fn run<const S: usize>(&self, k0: usize, mut out: LocalOut<'_, D>) -> (AgentResult, EdgesFound) {
-        debug_assert_eq!(k0 % TILE, 0);
+        debug_assert_eq!(k0 % LOCAL_AGENTS, 0);
         let (f, positions, xt, vt) = (self.f, self.positions, self.xt, self.vt);
         let (ends, half) = (f.endpoints(), f.signed_half_edges());
         let standoffs = f.standoffs();
@@ -1964,15 +1964,15 @@ impl<const D: usize, Y: AgentDynamics<D>, K: ConstantsAt, A: Fn(usize, usize) ->
         let segments = self.tiles.segments.min(S);
         let mut e0 = [0; MAX_SEGMENTS];
         for (s, e) in e0.iter_mut().enumerate().take(segments) {
-            *e = self.tiles.start(s, k0 / TILE);
+            *e = self.tiles.start(s, k0 / LOCAL_AGENTS);
         }
         // Per segment, the tile's edges there and where their terms are.
         let mut own = [(0usize, 0usize, 0usize); S];
         let n = out.commands.len();
         let mut start = 0;
         while start < n {
-            let m = TILE.min(n - start);
-            let j = (k0 + start) / TILE;
+            let end = n.min(start + LOCAL_AGENTS);
+            let j = (k0 + start) / LOCAL_AGENTS;
             let mut at = 0;
             for s in 0..segments {
                 let r = self.tiles.range(s, j);
@@ -1996,56 +1996,62 @@ impl<const D: usize, Y: AgentDynamics<D>, K: ConstantsAt, A: Fn(usize, usize) ->
                 own[s] = (r.start, r.end, at);
                 at += r.len();
             }
-            for i in start..start + m {
-                let k = k0 + i;
-                let mut sum = Vector::<D>::zeros();
-                for &h in &half[f.span(k, k + 1)] {
-                    let e = (h & !SIGN) as usize;
-                    let mut t = None;
-                    for &(lo, hi, at) in &own {
-                        if e.wrapping_sub(lo) < hi - lo {
-                            t = Some(local[at + e - lo]);
-                            break;
+            // The tile's agents, TILE at a time.
+            let mut sub = start;
+            while sub < end {
+                let m = TILE.min(end - sub);
+                for i in sub..sub + m {
+                    let k = k0 + i;
+                    let mut sum = Vector::<D>::zeros();
+                    for &h in &half[f.span(k, k + 1)] {
+                        let e = (h & !SIGN) as usize;
+                        let mut t = None;
+                        for &(lo, hi, at) in &own {
+                            if e.wrapping_sub(lo) < hi - lo {
+                                t = Some(local[at + e - lo]);
+                                break;
+                            }
+                        }
+                        let t = t.unwrap_or_else(|| {
+                            let [a, b] = ends[e];
+                            let x = positions[a as usize] - positions[b as usize];
+                            x * term.scale(x.norm_squared(), &(self.at)(e, e + 1).at(0))
+                        });
+                        if h & SIGN == 0 {
+                            sum += t;
+                        } else {
+                            sum -= t;
                         }
                     }
-                    let t = t.unwrap_or_else(|| {
-                        let [a, b] = ends[e];
-                        let x = positions[a as usize] - positions[b as usize];
-                        x * term.scale(x.norm_squared(), &(self.at)(e, e + 1).at(0))
-                    });
-                    if h & SIGN == 0 {
-                        sum += t;
-                    } else {
-                        sum -= t;
+                    old[i - sub] = out.commands[i];
+                    out.commands[i] = combine(&(positions[k] - xt), standoffs[k], &vt, &sum, kt, kf);
+                }
+                self.dynamics.saturate_all(&mut out.commands[sub..sub + m]);
+                if self.accumulate {
+                    for i in sub..sub + m {
+                        out.chatter[i] += (out.commands[i] - old[i - sub]).norm_squared();
                     }
                 }
-                old[i - start] = out.commands[i];
-                out.commands[i] = combine(&(positions[k] - xt), standoffs[k], &vt, &sum, kt, kf);
-            }
-            self.dynamics.saturate_all(&mut out.commands[start..start + m]);
-            if self.accumulate {
-                for i in start..start + m {
-                    out.chatter[i] += (out.commands[i] - old[i - start]).norm_squared();
+                for i in sub..sub + m {
+                    let u = out.commands[i];
+                    if let Some(mx) = out.max2.as_deref_mut() {
+                        let n2 = u.norm_squared();
+                        r.finite &= n2.is_finite();
+                        mx[i] = mx[i].max(n2);
+                        r.max2 = r.max2.max(n2);
+                    }
+                    let d2 = (positions[k0 + i] - xt).norm_squared();
+                    if d2 < r.target.d2 {
+                        r.target = Nearest {
+                            d2,
+                            a: (k0 + i) as u32,
+                            b: 0,
+                        };
+                    }
                 }
+                sub += m;
             }
-            for i in start..start + m {
-                let u = out.commands[i];
-                if let Some(mx) = out.max2.as_deref_mut() {
-                    let n2 = u.norm_squared();
-                    r.finite &= n2.is_finite();
-                    mx[i] = mx[i].max(n2);
-                    r.max2 = r.max2.max(n2);
-                }
-                let d2 = (positions[k0 + i] - xt).norm_squared();
-                if d2 < r.target.d2 {
-                    r.target = Nearest {
-                        d2,
-                        a: (k0 + i) as u32,
-                        b: 0,
-                    };
-                }
-            }
-            start += m;
+            start = end;
         }
         (r, found)
     }

@@ -129,7 +129,7 @@ proptest! {
     /// bit, across tile and lane boundaries and the barrier's clamp.
     #[test]
     fn edge_once_commands_equal_each_agents_own_law_bit_for_bit(
-        n in 2usize..700, seed in any::<u64>(), side in 1.0f64..40.0, gain in 1e-4f64..1.0
+        n in 2usize..2600, seed in any::<u64>(), side in 1.0f64..40.0, gain in 1e-4f64..1.0
     ) {
         let (f, x0) = random(n, seed, side);
         let blf = Blf { target_gain: 0.03, formation_gain: gain, clamp: 1e-3 };
@@ -152,14 +152,14 @@ proptest! {
 /// keep the array.
 #[test]
 fn grouped_edges_keep_their_terms_tile_by_tile() {
-    use cordon_core::edge_once::{LOCAL_EDGES, TILE};
+    use cordon_core::edge_once::{LOCAL_AGENTS, LOCAL_EDGES};
     let blf = Blf::new(0.03, 0.05);
     let (f, x0) = random(3000, 4, 60.0);
     let g = grouped(&f);
     let (loose, loose_bytes) = tiles_and_memory(&f, &blf, &x0);
     let (tiled, tiled_bytes) = tiles_and_memory(&g, &blf, &x0);
     assert!(!loose && tiled);
-    let tiles = 3000usize.div_ceil(TILE) + 1;
+    let tiles = 3000usize.div_ceil(LOCAL_AGENTS) + 1;
     assert_eq!(loose_bytes - tiled_bytes, 16 * f.edges().len() - 4 * tiles);
     // Agent 0 linked to LOCAL_EDGES + 1 others: tile 0 owns too many.
     let n = LOCAL_EDGES + 2;
