@@ -37,8 +37,8 @@
 //! edge metrics from the same squared distances, and at instants no
 //! recorder sees, the advance in the same pass as the commands; or, for an
 //! edge list in segments by tile, edge and agent passes fused tile by
-//! tile, then the advance): the same bits as the loop above. With noisy measurements, a pairwise law and no
-//! filter or obstacles, chunks of at least 64 agents decide in tiles: each
+//! tile, then the advance): the same bits as the loop above. With noisy
+//! measurements, a pairwise law and no filter or obstacles, chunks of at least 64 agents decide in tiles: each
 //! agent's draws in its own order first, then every measurement and
 //! barrier term of the tile side by side in vector lanes (`decide_tiles`),
 //! again with the same bits.
@@ -899,12 +899,13 @@ where
     }
 
     /// Whether the edge-once path keeps its edge terms tile by tile
-    /// rather than in an array of one per edge: the formation's edges are
-    /// grouped by the tile of [`crate::edge_once::TILE`] agents their `a`
-    /// end is in, each tile owning at most
-    /// [`crate::edge_once::LOCAL_EDGES`] of them (as generated formations
-    /// and edge lists sorted by their first agent are). 8·D B less per
-    /// edge, the same bits.
+    /// rather than in an array of one per edge: the formation's edge list
+    /// is in at most [`crate::edge_once::MAX_SEGMENTS`] segments by the
+    /// tile of [`crate::edge_once::LOCAL_AGENTS`] agents their `a` end is
+    /// in, each tile owning at most [`crate::edge_once::LOCAL_EDGES`] of
+    /// them ([`crate::edge_once::LocalTiles`]; generated formations and
+    /// edge lists sorted by their first agent are one segment). 8·D B less
+    /// per edge, the same bits.
     pub fn edge_terms_in_tiles(&self) -> bool {
         self.edge_once() && self.edge_once.as_ref().is_some_and(|eo| eo.tiles().is_some())
     }
