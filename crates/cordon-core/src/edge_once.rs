@@ -21,16 +21,17 @@
 //! time instead, since the vector fused multiply-add would then round twice.
 //!
 //! When the edge list is in at most [`MAX_SEGMENTS`] segments by tile of
-//! [`LOCAL_AGENTS`] agents (see [`LocalTiles`]: generated formations, edge lists
-//! sorted by their first agent, a ring written offset by offset), the two
-//! passes are one, tile by tile, and no array of terms is kept:
+//! [`LOCAL_AGENTS`] agents (see [`LocalTiles`]: generated formations,
+//! edge lists sorted by their first agent, a ring written offset by
+//! offset), the two passes are one, tile by tile, and no array of terms
+//! is kept:
 //!
 //! ```text
 //! per tile j:  t_e = φ(x_a - x_b) into the tile's buffer     every edge e the tile owns (a in j)
 //!              f_k = Σ_{h in CSR(k)} ±t_{e(h)}                every agent k of the tile, reading
 //!                    the buffer, or recomputing t_e for an edge owned by another tile
 //!              u_k = sat(...)
-//! then:        x_k += u_k dt                                  (other tiles read x until all are done)
+//! then:        every agent advances under u_k for dt          (other tiles read x until all are done)
 //! ```
 //!
 //! A recomputed term goes through the same operations as the lanes' (the
@@ -160,8 +161,8 @@ pub const MAX_SEGMENTS: usize = 4;
 /// The edges each tile of [`LOCAL_AGENTS`] agents owns (those whose `a`
 /// end is in it), when the edge list is at most [`MAX_SEGMENTS`]
 /// consecutive segments in each of which the tile of the `a` end,
-/// `ends[e][0] / LOCAL_AGENTS`,
-/// never decreases, and no tile owns more than [`LOCAL_EDGES`] edges.
+/// `ends[e][0] / LOCAL_AGENTS`, never decreases, and no tile owns more
+/// than [`LOCAL_EDGES`] edges.
 ///
 /// Generated formations are one segment (each agent's links follow it), so
 /// is any edge list sorted by its first column, and a ring written offset
