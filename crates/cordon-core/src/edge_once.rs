@@ -178,6 +178,8 @@ pub struct LocalTiles {
     pub segments: usize,
     /// Tiles.
     pub tiles: usize,
+    /// Edges the fullest tile owns (at most [`LOCAL_EDGES`]).
+    pub most: usize,
     /// Per segment `s`, per tile `j` and one past the last, the first edge
     /// of that segment the tile owns: `starts[s * (tiles + 1) + j]`.
     starts: Vec<u32>,
@@ -216,14 +218,17 @@ impl LocalTiles {
         while starts.len() - seg <= tiles {
             starts.push(ends.len() as u32);
         }
-        let t = Self {
+        let mut t = Self {
             segments,
             tiles,
+            most: 0,
             starts,
         };
-        (0..tiles)
-            .all(|j| (0..segments).map(|s| t.range(s, j).len()).sum::<usize>() <= LOCAL_EDGES)
-            .then_some(t)
+        t.most = (0..tiles)
+            .map(|j| (0..segments).map(|s| t.range(s, j).len()).sum::<usize>())
+            .max()
+            .unwrap_or(0);
+        (t.most <= LOCAL_EDGES).then_some(t)
     }
 
     /// The edges of segment `s` that tile `j` owns.
@@ -660,6 +665,7 @@ mod tests {
                     prop_assert_eq!(t.segments, descents + 1);
                     prop_assert!(t.segments <= cuts.min(MAX_SEGMENTS));
                     prop_assert!(most <= LOCAL_EDGES);
+                    prop_assert_eq!(t.most, most);
                     let mut owner = vec![usize::MAX; pairs.len()];
                     for s in 0..t.segments {
                         for j in 0..tiles {

@@ -55,7 +55,7 @@ use thiserror::Error;
 use crate::dynamics::{AgentDynamics, SingleIntegrator};
 use crate::edge_once::{
     bound_squares, edge_terms, scale_tile, ByStream, ByTable, ConstantsAt, EdgeOnce, LocalTiles, Observed,
-    PairwiseTable, PassAt, Tile, LOCAL_AGENTS, MAX_SEGMENTS, TILE,
+    PairwiseTable, PassAt, Tile, LOCAL_AGENTS, LOCAL_EDGES, MAX_SEGMENTS, TILE,
 };
 use crate::filter::{MeasurementFilter, TargetTrack, Track};
 use crate::formation::{EdgeBounds, Footprint, Formation, AT_B as SIGN};
@@ -1771,55 +1771,92 @@ fn agent_block<const D: usize, Y: AgentDynamics<D>>(
     target_below: f64,
     advance: Option<f64>,
 ) -> AgentResult {
-    let mut finite = true;
-    let mut step: f64 = 0.0;
-    let mut target = Nearest::above(target_below);
-    let mut finish = |i: usize, u: Vector<D>, a: &mut Agents<'_, D, Y::Extra>| {
-        a.commands[i] = u;
-        if let Some(m) = max2.as_deref_mut() {
-            let n2 = u.norm_squared();
-            finite &= n2.is_finite();
-            m[i] = m[i].max(n2);
-            step = step.max(n2);
-        }
-        let d2 = (a.positions[i] - xt).norm_squared();
-        if d2 < target.d2 {
-            target = Nearest {
-                d2,
-                a: (k0 + i) as u32,
-                b: 0,
-            };
-        }
-        if let Some(dt) = advance {
-            dynamics.advance(&mut a.positions[i], &mut a.extra[i], u, dt);
-        }
+    let mut r = AgentResult {
+        finite: true,
+        max2: 0.0,
+        target: Nearest::above(target_below),
     };
-    let mut a = a;
     let n = a.commands.len();
     let mut start = 0;
     let mut old = [Vector::<D>::zeros(); TILE];
     while start < n {
         let m = TILE.min(n - start);
-        for i in start..start + m {
+        let tile = start..start + m;
+        for i in tile.clone() {
             old[i - start] = a.commands[i];
             a.commands[i] = eo.command(pw, f, k0 + i, a.positions[i], xt, vt);
         }
-        dynamics.saturate_all(&mut a.commands[start..start + m]);
-        if a.accumulate {
-            for i in start..start + m {
-                a.chatter[i] += (a.commands[i] - old[i - start]).norm_squared();
+        let stats = TileStats {
+            chatter: a.accumulate.then_some(&mut a.chatter[tile.clone()]),
+            max2: max2.as_deref_mut().map(|m| &mut m[tile.clone()]),
+        };
+        finish_tile(
+            dynamics,
+            &mut a.commands[tile.clone()],
+            &old,
+            stats,
+            &a.positions[tile.clone()],
+            k0 + start,
+            xt,
+            &mut r,
+        );
+        if let Some(dt) = advance {
+            for i in tile {
+                dynamics.advance(&mut a.positions[i], &mut a.extra[i], a.commands[i], dt);
             }
-        }
-        for i in start..start + m {
-            let u = a.commands[i];
-            finish(i, u, &mut a);
         }
         start += m;
     }
-    AgentResult {
-        finite,
-        max2: step,
-        target,
+    r
+}
+
+/// What a tile of agents adds its commands to: each one's chatter sum
+/// (when the sums add up) and largest squared command (when kept).
+struct TileStats<'s> {
+    chatter: Option<&'s mut [f64]>,
+    max2: Option<&'s mut [f64]>,
+}
+
+/// The end of a decide for a tile of agents `k..k + commands.len()`
+/// whose unsaturated commands are in `commands` and previous ones in
+/// `old`, at `positions` (m): the saturation (vectorised by the dynamics),
+/// the chatter sums, the command statistics and the agent nearest the
+/// target, into `r`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn finish_tile<const D: usize, Y: AgentDynamics<D>>(
+    dynamics: &Y,
+    commands: &mut [Vector<D>],
+    old: &[Vector<D>],
+    stats: TileStats<'_>,
+    positions: &[Vector<D>],
+    k: usize,
+    xt: Vector<D>,
+    r: &mut AgentResult,
+) {
+    dynamics.saturate_all(commands);
+    if let Some(chatter) = stats.chatter {
+        for ((z, u), o) in chatter.iter_mut().zip(&*commands).zip(old) {
+            *z += (*u - *o).norm_squared();
+        }
+    }
+    if let Some(mx) = stats.max2 {
+        for (m, u) in mx.iter_mut().zip(&*commands) {
+            let n2 = u.norm_squared();
+            r.finite &= n2.is_finite();
+            *m = m.max(n2);
+            r.max2 = r.max2.max(n2);
+        }
+    }
+    for (i, p) in positions.iter().enumerate() {
+        let d2 = (p - xt).norm_squared();
+        if d2 < r.target.d2 {
+            r.target = Nearest {
+                d2,
+                a: (k + i) as u32,
+                b: 0,
+            };
+        }
     }
 }
 
@@ -1900,17 +1937,9 @@ impl<'s, const D: usize> LocalOut<'s, D> {
 /// statistics. The agents do not move here: other tiles read their
 /// positions.
 struct LocalPass<'s, const D: usize, Y, A> {
-    f: &'s Formation,
+    inp: LocalInputs<'s, D, Y>,
     tiles: &'s LocalTiles,
-    pw: &'s PairwiseTable,
-    dynamics: &'s Y,
-    positions: &'s [Vector<D>],
     at: &'s A,
-    xt: Vector<D>,
-    vt: Vector<D>,
-    accumulate: bool,
-    /// The running closest approach to the target (m²).
-    target_below: f64,
     observe: Option<(&'s Ledger, PassAt)>,
 }
 
@@ -1924,11 +1953,14 @@ impl<const D: usize, Y: AgentDynamics<D>, K: ConstantsAt, A: Fn(usize, usize) ->
         let half = (n / 2).div_ceil(LOCAL_AGENTS) * LOCAL_AGENTS;
         if n <= chunk || half >= n {
             // The segments' count fixed at compile time for the few a
-            // formation usually has, so their loops unroll.
-            return match self.tiles.segments {
-                1 => self.run::<1>(k0, out),
-                2 => self.run::<2>(k0, out),
-                _ => self.run::<MAX_SEGMENTS>(k0, out),
+            // formation usually has, so their loops unroll,
+            // and their buffer no larger than the fullest tile needs (it
+            // is initialised at every call).
+            const SMALL: usize = LOCAL_EDGES / 4;
+            return match (self.tiles.segments, self.tiles.most <= SMALL) {
+                (1, true) => self.run::<1, SMALL>(k0, out),
+                (2, true) => self.run::<2, SMALL>(k0, out),
+                _ => self.run::<MAX_SEGMENTS, LOCAL_EDGES>(k0, out),
             };
         }
         let (j0, j) = (k0 / LOCAL_AGENTS, (k0 + half) / LOCAL_AGENTS);
@@ -1945,20 +1977,26 @@ impl<const D: usize, Y: AgentDynamics<D>, K: ConstantsAt, A: Fn(usize, usize) ->
     }
 
     /// The pass over agents `k0..` of `out` (`k0` a multiple of
-    /// [`LOCAL_AGENTS`]) for a formation of at most `S` segments.
-    fn run<const S: usize>(&self, k0: usize, mut out: LocalOut<'_, D>) -> (AgentResult, EdgesFound) {
+    /// [`LOCAL_AGENTS`]) for a formation of at most `S` segments whose
+    /// tiles own at most `C` edges each.
+    fn run<const S: usize, const C: usize>(
+        &self,
+        k0: usize,
+        mut out: LocalOut<'_, D>,
+    ) -> (AgentResult, EdgesFound) {
         debug_assert_eq!(k0 % LOCAL_AGENTS, 0);
-        let (f, positions, xt, vt) = (self.f, self.positions, self.xt, self.vt);
+        let (f, positions, (xt, vt)) = (self.inp.f, self.inp.positions, self.inp.target);
         let (ends, half) = (f.endpoints(), f.signed_half_edges());
         let standoffs = f.standoffs();
-        let term = self.pw.form.term;
-        let (kt, kf) = (self.pw.form.target_gain, self.pw.form.formation_gain);
-        let mut local = [Vector::<D>::zeros(); crate::edge_once::LOCAL_EDGES];
+        let term = self.inp.pw.form.term;
+        let (kt, kf) = (self.inp.pw.form.target_gain, self.inp.pw.form.formation_gain);
+        debug_assert!(self.tiles.most <= C);
+        let mut local = [Vector::<D>::zeros(); C];
         let mut old = [Vector::<D>::zeros(); TILE];
         let mut r = AgentResult {
             finite: true,
             max2: 0.0,
-            target: Nearest::above(self.target_below),
+            target: Nearest::above(self.inp.target_below),
         };
         let mut found: EdgesFound = (true, Nearest::above(f64::INFINITY), Fresh::NONE);
         debug_assert!(self.tiles.segments <= S);
@@ -2027,29 +2065,23 @@ impl<const D: usize, Y: AgentDynamics<D>, K: ConstantsAt, A: Fn(usize, usize) ->
                     old[i - sub] = out.commands[i];
                     out.commands[i] = combine(&(positions[k] - xt), standoffs[k], &vt, &sum, kt, kf);
                 }
-                self.dynamics.saturate_all(&mut out.commands[sub..sub + m]);
-                if self.accumulate {
-                    for i in sub..sub + m {
-                        out.chatter[i] += (out.commands[i] - old[i - sub]).norm_squared();
-                    }
-                }
-                for i in sub..sub + m {
-                    let u = out.commands[i];
-                    if let Some(mx) = out.max2.as_deref_mut() {
-                        let n2 = u.norm_squared();
-                        r.finite &= n2.is_finite();
-                        mx[i] = mx[i].max(n2);
-                        r.max2 = r.max2.max(n2);
-                    }
-                    let d2 = (positions[k0 + i] - xt).norm_squared();
-                    if d2 < r.target.d2 {
-                        r.target = Nearest {
-                            d2,
-                            a: (k0 + i) as u32,
-                            b: 0,
-                        };
-                    }
-                }
+                let tile = sub..sub + m;
+                let stats = TileStats {
+                    chatter: self.inp.accumulate.then_some(&mut out.chatter[tile.clone()]),
+                    max2: out.max2.as_deref_mut().map(|m| &mut m[tile.clone()]),
+                };
+                let (tile_positions, commands) =
+                    (&positions[k0 + sub..k0 + sub + m], &mut out.commands[tile]);
+                finish_tile(
+                    self.inp.dynamics,
+                    commands,
+                    &old,
+                    stats,
+                    tile_positions,
+                    k0 + sub,
+                    xt,
+                    &mut r,
+                );
                 sub += m;
             }
             start = end;
@@ -2059,7 +2091,6 @@ impl<const D: usize, Y: AgentDynamics<D>, K: ConstantsAt, A: Fn(usize, usize) ->
 }
 
 /// What the tile-local pass reads besides its constants (see [`LocalPass`]).
-#[derive(Clone, Copy)]
 struct LocalInputs<'s, const D: usize, Y> {
     f: &'s Formation,
     eo: &'s EdgeOnce<D>,
@@ -2109,32 +2140,15 @@ fn local_pass_with<const D: usize, Y: AgentDynamics<D>, K: ConstantsAt, A: Fn(us
     observer: Option<(&mut Ledger, PassAt)>,
     at: &A,
 ) -> (AgentResult, bool, Nearest) {
-    let LocalInputs {
-        f,
-        eo,
-        pw,
-        dynamics,
-        positions,
-        parallel,
-        target: (xt, vt),
-        accumulate,
-        target_below,
-    } = inp;
     let (ledger, pass) = match observer {
         Some((l, p)) => (Some(l), Some(p)),
         None => (None, None),
     };
+    let (f, positions, parallel) = (inp.f, inp.positions, inp.parallel);
     let lp = LocalPass {
-        f,
-        tiles: eo.tiles().expect("the tiles' edges"),
-        pw,
-        dynamics,
-        positions,
+        tiles: inp.eo.tiles().expect("the tiles' edges"),
+        inp,
         at,
-        xt,
-        vt,
-        accumulate,
-        target_below,
         observe: ledger.as_deref().zip(pass),
     };
     let n = out.commands.len();
