@@ -1114,6 +1114,8 @@ pub fn check(arg: &str, law: Option<LawKind>) -> Result<(), AppError> {
             "each edge's term once for both ends (exact measurements), kept tile by tile"
         } else if st.edge_once {
             "each edge's term once for both ends (exact measurements)"
+        } else if st.noisy_tiles {
+            "each agent from its own observation, observed in the same pass tile by tile"
         } else {
             "each agent from its own observation"
         },

@@ -175,6 +175,9 @@ pub struct Stepping {
     /// Whether the edge-once path keeps its terms tile by tile
     /// (`cordon_core::sim::Plan::terms_in_tiles`).
     pub terms_in_tiles: bool,
+    /// Whether noisy decides and the metrics' edge and agent passes are
+    /// one pass, tile by tile (`cordon_core::sim::Plan::noisy_tiles`).
+    pub noisy_tiles: bool,
 }
 
 /// How the run of `scenario` steps (see [`Stepping`]).
@@ -218,6 +221,7 @@ where {
         edge_once: plan.edge_once && sampled,
         bounds_stream: plan.bounds_stream && sampled,
         terms_in_tiles: plan.terms_in_tiles && sampled,
+        noisy_tiles: plan.noisy_tiles && sampled,
         parallel: scenario.formation.len() >= cordon_core::sim::PARALLEL_MIN_AGENTS && sampled,
     }
 }

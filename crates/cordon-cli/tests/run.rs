@@ -360,6 +360,21 @@ fn check_says_how_the_run_steps() {
         ),
         "{out}"
     );
+    // The same ring with noise: each agent decides from its own
+    // measurements, and the metrics observe in the same pass.
+    let dir = scratch("check-noisy-ring");
+    std::fs::create_dir_all(&dir).unwrap();
+    let noisy = dir.join("noisy-ring.toml");
+    let text = include_str!("../../../scenarios/ring-large.toml");
+    std::fs::write(&noisy, format!("{text}\n[noise]\ndistance = 0.02\nseed = 3\n")).unwrap();
+    let out = run_ok(&["check", noisy.to_str().unwrap()]);
+    assert!(
+        out.contains(
+            "stepping: each agent from its own observation, observed in the same pass tile by tile, \
+             agents split over the cores"
+        ),
+        "{out}"
+    );
 }
 
 /// `cordon check` warns when the safe mode's speed assumption fails: a

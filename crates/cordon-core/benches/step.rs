@@ -173,6 +173,24 @@ fn ring_decide_noisy(b: Bencher, n: usize) {
     });
 }
 
+/// A noisy run of a ring with k = 2 (the noise of [`ring_decide_noisy`]),
+/// 0.3 s at 100 Hz with every metric, in parallel: decides and the
+/// metrics' edge and agent passes in one pass tile by tile (`TILES =
+/// true`), or the decide then the metrics' own passes (`false`). Each
+/// iteration builds the run's metrics and proximity lists too.
+#[divan::bench(args = [100_000], consts = [true, false], sample_count = 10)]
+fn ring_run_noisy<const TILES: bool>(b: Bencher, n: usize) {
+    let (f, x0) = ring_formation(n);
+    let law = Blf::new(0.03, 0.01);
+    b.counter(divan::counter::ItemsCount::new(n * 30))
+        .bench_local(|| {
+            let sys = system(&f, &AT_ORIGIN, &law, &NOISE);
+            let mut s = Simulator::new(sys, &x0).unwrap();
+            s.set_noisy_tiles(TILES);
+            s.run_sampled(100.0, 0.3, 1_000_000, &mut NoRecorder).unwrap()
+        });
+}
+
 /// The proximity lists of the order and collision checks built at a
 /// ring's first instant (`Metrics::proximity_footprint` builds them as the
 /// run does): the closest-approach bound, the agent pairs, the edge pairs

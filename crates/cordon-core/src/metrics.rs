@@ -469,6 +469,57 @@ pub(crate) fn edge_update(
     s.is_finite()
 }
 
+/// The edge pass of [`Metrics::observe`] for a caller that visits the
+/// edges range by range, in any order and on any thread: each range's
+/// statistics through [`Self::range`], then the joined findings through
+/// [`Self::admit`]. The same updates, so the same bits.
+#[derive(Clone, Copy)]
+pub(crate) struct EdgeRanges<'a, const D: usize> {
+    inp: EdgeInputs<'a, D>,
+}
+
+impl<'a, const D: usize> EdgeRanges<'a, D> {
+    /// The edges of `formation` at `positions` (m), with the squared
+    /// bounds `table2` of its bound table ([`Metrics::ensure_squares`]), at
+    /// the instant `t` (s), `dt` (s) after the previous one, with the
+    /// running closest approach `closest2` (m²).
+    pub(crate) fn new(
+        formation: &'a Formation,
+        table2: &'a [[f64; 2]],
+        positions: &'a [Vector<D>],
+        (t, dt, closest2): (f64, f64, f64),
+    ) -> Self {
+        Self {
+            inp: EdgeInputs {
+                ends: formation.endpoints(),
+                ids: formation.edge_bound_ids(),
+                table2,
+                positions,
+                t,
+                dt,
+                closest2,
+            },
+        }
+    }
+
+    /// Updates the edges `lo..lo + acc.len()`, whose statistics are `acc`.
+    #[inline(always)]
+    pub(crate) fn range(&self, acc: &mut [EdgeAcc], ledger: &Ledger, lo: usize) -> EdgesFound {
+        let hi = lo + acc.len();
+        let (ends, ids) = (&self.inp.ends[lo..hi], &self.inp.ids[lo..hi]);
+        update_edges(acc, ledger, ends, ids, lo as u32, self.inp)
+    }
+
+    /// Records the edges `fresh` found outside their bounds.
+    pub(crate) fn admit(&self, ledger: &mut Ledger, fresh: Fresh) {
+        let inp = self.inp;
+        ledger.admit(fresh, inp.t, inp.dt, |e| {
+            let [lo2, hi2] = inp.table2[inp.ids[e] as usize];
+            is_outside(square_of(inp.positions, inp.ends[e]), lo2, hi2)
+        });
+    }
+}
+
 /// Updates every edge's statistics, in parallel chunks or in one loop,
 /// then gives the edges found outside for the first time their records.
 #[inline(always)]
@@ -490,10 +541,7 @@ fn edge_pass<const D: usize>(
     } else {
         update_edges(edges, ledger, inp.ends, inp.ids, 0, inp)
     };
-    ledger.admit(fresh, inp.t, inp.dt, |e| {
-        let [lo2, hi2] = inp.table2[inp.ids[e] as usize];
-        is_outside(square_of(inp.positions, inp.ends[e]), lo2, hi2)
-    });
+    EdgeRanges { inp }.admit(ledger, fresh);
     (finite, near)
 }
 
@@ -1117,7 +1165,11 @@ impl Metrics {
     }
 
     /// Builds the squared bounds their own pass reads, if not yet built.
-    fn ensure_squares(&mut self) {
+    /// Builds, on first use, the squared bounds `[r_lo², r_hi²]` (m²) of
+    /// every entry of the formation's bound table that [`Self::parts`]
+    /// gives and the edge pass reads (also for a caller that runs it
+    /// itself, [`EdgeRanges`]).
+    pub(crate) fn ensure_squares(&mut self) {
         if self.bound2.len() != self.bound_table.len() {
             self.bound2 = squares_of(&self.bound_table);
         }

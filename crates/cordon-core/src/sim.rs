@@ -41,7 +41,11 @@
 //! measurements, a pairwise law and no filter or obstacles, chunks of at least 64 agents decide in tiles: each
 //! agent's draws in its own order first, then every measurement and
 //! barrier term of the tile side by side in vector lanes (`decide_tiles`),
-//! again with the same bits.
+//! again with the same bits. When the edges are in segments by tile too,
+//! a sampled noisy run decides and observes in one pass
+//! ([`Simulator::noisy_tiles`]): each tile of 1024 agents updates the
+//! statistics of the edges it owns, decides its agents, then takes their
+//! command statistics, beside the triangle and proximity pass.
 
 // Agent index k addresses several parallel arrays at once.
 #![allow(clippy::needless_range_loop)]
@@ -64,11 +68,11 @@ use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
 use crate::law::{combine, EdgeTerm, Law, NeighbourObservation, Observation};
 use crate::lyapunov::Lyapunov;
 use crate::metrics::{
-    is_outside, join_found, square_of, triangle_pass, EdgeAcc, EdgeDistances, EdgesFound, Frame, Fresh,
-    Ledger, Measured, Metrics, Passes, TargetDistances,
+    is_outside, join_found, square_of, triangle_pass, EdgeAcc, EdgeDistances, EdgeRanges, EdgesFound, Frame,
+    Fresh, Ledger, Measured, Metrics, Passes, TargetDistances,
 };
 use crate::obstacle::{ObstacleObservation, ObstacleSite};
-use crate::proximity::Nearest;
+use crate::proximity::{Found, Nearest};
 use crate::reshape::Reshape;
 use crate::sensing::{MeasurementModel, Perfect};
 use crate::target::TargetMotion;
@@ -299,6 +303,8 @@ pub struct Plan {
     pub bounds_stream: bool,
     /// Its [`Simulator::edge_terms_in_tiles`].
     pub terms_in_tiles: bool,
+    /// Its [`Simulator::noisy_tiles`].
+    pub noisy_tiles: bool,
 }
 
 /// The mutable state of a run.
@@ -332,6 +338,11 @@ pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentD
     /// Exact measurements and a pairwise law: each edge's term once.
     edge_once: Option<EdgeOnce<D>>,
     use_edge_once: bool,
+    /// Noisy measurements, a pairwise law, at least [`TILE_AGENTS`] agents
+    /// and edges grouped by tile: the tiles of the pass that decides and
+    /// observes at once ([`Self::noisy_tiles`]).
+    noisy_tiles: Option<LocalTiles>,
+    use_noisy_tiles: bool,
     /// Whether the metrics run their proximity pass.
     proximity: bool,
     /// The measurement filter and its tracks, if on.
@@ -708,6 +719,11 @@ where
         // The law's constants per distinct bounds: built below
         // (`constants_for_the_path`) unless every read streams the bounds.
         let pairwise = form.map(PairwiseTable::empty);
+        let noisy_tiles = if Self::observes_noisy_tiles(&sys) {
+            LocalTiles::of(sys.formation)
+        } else {
+            None
+        };
         let half_squares = if Self::streams_half_edges(&sys) {
             bound_squares(sys.formation, sys.formation.half_edge_bound_ids())
         } else {
@@ -727,6 +743,8 @@ where
             half_squares,
             edge_once,
             use_edge_once: sys.formation.edges().len() >= EDGE_ONCE_MIN_EDGES,
+            noisy_tiles,
+            use_noisy_tiles: true,
             proximity: true,
             filter: None,
             chatter: vec![0.0; n],
@@ -882,6 +900,41 @@ where
         self.constants_for_the_path();
     }
 
+    /// Turns the noisy path's single pass ([`Self::noisy_tiles`]) on, the
+    /// default, or off, which decides first and then runs the metrics'
+    /// passes ([`Metrics::observe`]); the results are the same bits either
+    /// way.
+    pub fn set_noisy_tiles(&mut self, on: bool) {
+        self.use_noisy_tiles = on;
+    }
+
+    /// Whether a sampled run's noisy decides and the metrics' edge and
+    /// agent passes are one pass, tile by tile of
+    /// [`crate::edge_once::LOCAL_AGENTS`] agents: each tile updates the
+    /// statistics of the edges it owns (from the true positions), decides
+    /// its agents from their noisy measurements, then takes their command
+    /// statistics and their distances to the target, while the triangle
+    /// and proximity pass runs beside it. Noisy measurements, a pairwise
+    /// law, at least 64 agents, no filter, obstacles or moving bounds, and
+    /// edges grouped by tile as for [`Self::edge_terms_in_tiles`]. The same
+    /// bits as the separate passes.
+    pub fn noisy_tiles(&self) -> bool {
+        self.use_noisy_tiles && self.noisy_tiles.is_some() && self.unadorned()
+    }
+
+    /// Whether the run has no filter, obstacles or moving bounds, as the
+    /// edge-once path and the noisy tiles' single pass need.
+    fn unadorned(&self) -> bool {
+        self.filter.is_none() && self.obstacles.is_empty() && self.reshape.is_none()
+    }
+
+    /// Whether `sys` has what [`Self::noisy_tiles`] asks of the system:
+    /// noisy measurements, a pairwise law and at least [`TILE_AGENTS`]
+    /// agents.
+    fn observes_noisy_tiles(sys: &System<'a, D, T, L, M, Y>) -> bool {
+        !sys.sensing.is_exact() && sys.law.pairwise().is_some() && sys.formation.len() >= TILE_AGENTS
+    }
+
     /// Turns the metrics' proximity pass (closest approach of two agents,
     /// edge crossings) on, the default, or off: see
     /// [`Metrics::set_proximity`]. Everything else is the same bits.
@@ -891,11 +944,7 @@ where
 
     /// Whether commands come from the edge-once path (see [`crate::edge_once`]).
     pub fn edge_once(&self) -> bool {
-        self.use_edge_once
-            && self.edge_once.is_some()
-            && self.filter.is_none()
-            && self.obstacles.is_empty()
-            && self.reshape.is_none()
+        self.use_edge_once && self.edge_once.is_some() && self.unadorned()
     }
 
     /// Whether the edge-once path keeps its edge terms tile by tile
@@ -945,6 +994,7 @@ where
                 .sum::<usize>()
             + self.edge_once.as_ref().map_or(0, |e| e.memory_bytes())
             + self.half_squares.len() * size_of::<(f64, f64, f64)>()
+            + self.noisy_tiles.as_ref().map_or(0, |t| t.bytes())
             + self.pairwise.as_ref().map_or(0, |p| p.memory_bytes())
             + self.filter.as_ref().map_or(0, |f| {
                 f.targets.len() * size_of::<TargetTrack<D>>()
@@ -973,6 +1023,9 @@ where
         // Whether the run steps edge-once (and then reads no table of the
         // law's constants if the bounds stream).
         let edge_once_only = edge_once && e >= EDGE_ONCE_MIN_EDGES && !filter && obstacles == 0 && !reshape;
+        let noisy_tiles = Self::observes_noisy_tiles(sys)
+            .then(|| LocalTiles::of(f))
+            .flatten();
         let footprint = Footprint {
             agents: n * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + 8)
                 + if filter {
@@ -997,15 +1050,17 @@ where
                 f.half_edges().len() * size_of::<(f64, f64, f64)>()
             } else {
                 0
-            } + if filter {
-                f.half_edges().len() * size_of::<Track<D>>()
-            } else {
-                0
-            } + if reshape {
-                std::mem::size_of_val(f.bound_table())
-            } else {
-                0
-            },
+            } + noisy_tiles.as_ref().map_or(0, |t| t.bytes())
+                + if filter {
+                    f.half_edges().len() * size_of::<Track<D>>()
+                } else {
+                    0
+                }
+                + if reshape {
+                    std::mem::size_of_val(f.bound_table())
+                } else {
+                    0
+                },
             other: chunks * max_degree * size_of::<NeighbourObservation<D>>()
                 + chunks * obstacles * size_of::<ObstacleObservation<'a, D>>(),
         };
@@ -1016,7 +1071,8 @@ where
             edge_once,
             bounds_stream: (edge_once && crate::edge_once::streams_bounds(f))
                 || (tiles && Self::streams_half_edges(sys)),
-            terms_in_tiles: edge_once && crate::edge_once::LocalTiles::of(f).is_some(),
+            terms_in_tiles: edge_once && LocalTiles::of(f).is_some(),
+            noisy_tiles: tiles && noisy_tiles.is_some(),
         }
     }
 
@@ -1348,15 +1404,72 @@ where
             let r = agents.pass(&self.sys, eo, pw, parallel, xt, vt, max2, target2, advance);
             (r, edges_finite, edge, triangle, found)
         };
-        Passes {
-            edges_finite,
-            commands_finite: !applied || r.finite,
-            edge,
-            triangle,
-            found,
-            target: r.target,
-            step_max_command2: r.max2,
-        }
+        r.passes(applied, edges_finite, edge, (triangle, found))
+    }
+
+    /// One instant of the noisy path with its metrics ([`Self::noisy_tiles`]):
+    /// the tiles' decides with the edge, command and target statistics,
+    /// beside the triangle and proximity pass. The same bits as
+    /// [`Self::decide`] and [`Metrics::observe`] in turn.
+    fn step_observed_noisy(
+        &mut self,
+        metrics: &mut Metrics,
+        t: f64,
+        xt: Vector<D>,
+        vt: Vector<D>,
+        applied: bool,
+    ) -> Passes {
+        let (accumulate, key) = self.begin_decide(t);
+        metrics.ensure_squares();
+        let (parallel, sys) = (self.parallel, self.sys);
+        let f = sys.formation;
+        let tri = f.triangles();
+        let p = metrics.parts(t);
+        let (first, watching, closest2, target2) = (p.first, p.watching, p.closest2, p.target2);
+        let (signs, prox, ledger) = (p.signs, p.proximity, p.ledger);
+        let positions = &self.positions;
+        let tiles = self.noisy_tiles.as_ref().expect("the noisy tiles");
+        let edges = EdgeRanges::new(f, p.bound2, positions, (t, p.dt, closest2));
+        let mut order = |par: bool| {
+            let triangle = if watching {
+                triangle_pass(par, tri, signs, positions, first)
+            } else {
+                None
+            };
+            (triangle, prox.pass(f, positions, closest2, watching, first, par))
+        };
+        let out = LocalOut {
+            commands: &mut self.commands,
+            chatter: &mut self.chatter,
+            max2: applied.then_some(p.max_command2),
+            acc: Some(segment_slices(p.edges, tiles)),
+        };
+        let n = out.commands.len();
+        let pass = NoisyPass {
+            formation: f,
+            law: sys.law,
+            pw: self.pairwise.as_ref().expect("a pairwise law"),
+            sensing: sys.sensing,
+            dynamics: sys.dynamics,
+            positions,
+            target: (xt, vt),
+            key,
+            accumulate,
+            table: f.bound_table(),
+            half_squares: &self.half_squares,
+            tiles,
+            edges,
+            ledger,
+            target_below: target2,
+        };
+        let scratch = &mut self.scratch[..];
+        let ((r, (edges_finite, edge, fresh)), (triangle, found)) = if parallel {
+            rayon::join(|| pass.split(0, out, scratch, block_len(n)), || order(true))
+        } else {
+            (pass.split(0, out, scratch, n.max(1)), order(false))
+        };
+        edges.admit(ledger, fresh);
+        r.passes(applied, edges_finite, edge, (triangle, found))
     }
 
     /// Step 3: holds the commands for `dt` (s) and advances every agent.
@@ -1466,6 +1579,7 @@ where
         let start = Instant::now();
         let mut in_recorder = 0.0;
         let fused = self.edge_once();
+        let noisy_tiles = !fused && self.noisy_tiles();
         let measure =
             recorder.wants_measurements() && (!self.sys.sensing.is_exact() || self.filter.is_some());
         let mut obstacle_margin = f64::INFINITY;
@@ -1487,6 +1601,8 @@ where
             let fused_result = if fused {
                 advanced = applied && !record;
                 Some(self.step_observed(&mut metrics, t, xt, vt, applied, advanced.then_some(dt)))
+            } else if noisy_tiles {
+                Some(self.step_observed_noisy(&mut metrics, t, xt, vt, applied))
             } else {
                 self.decide_with(t, xt, vt);
                 None
@@ -1676,6 +1792,28 @@ struct AgentResult {
 }
 
 impl AgentResult {
+    /// What the metrics conclude an instant from: these agents' result
+    /// (their commands' only if `applied`), the edges' (whether their
+    /// distances were finite, the nearest) and the triangle and proximity
+    /// pass's.
+    fn passes(
+        self,
+        applied: bool,
+        edges_finite: bool,
+        edge: Nearest,
+        (triangle, found): (Option<u32>, Found),
+    ) -> Passes {
+        Passes {
+            edges_finite,
+            commands_finite: !applied || self.finite,
+            edge,
+            triangle,
+            found,
+            target: self.target,
+            step_max_command2: self.max2,
+        }
+    }
+
     fn join(self, o: Self) -> Self {
         Self {
             finite: self.finite && o.finite,
@@ -1841,13 +1979,28 @@ fn finish_tile<const D: usize, Y: AgentDynamics<D>>(
         }
     }
     if let Some(mx) = stats.max2 {
-        for (m, u) in mx.iter_mut().zip(&*commands) {
-            let n2 = u.norm_squared();
-            r.finite &= n2.is_finite();
-            *m = m.max(n2);
-            r.max2 = r.max2.max(n2);
-        }
+        command_stats(mx, commands, r);
     }
+    nearest_target(positions, k, xt, r);
+}
+
+/// Each agent's largest squared command `max2` (m²/s²) against its
+/// command `commands` (m/s), with whether they are finite and the largest
+/// of the instant, into `r`.
+#[inline(always)]
+fn command_stats<const D: usize>(max2: &mut [f64], commands: &[Vector<D>], r: &mut AgentResult) {
+    for (m, u) in max2.iter_mut().zip(commands) {
+        let n2 = u.norm_squared();
+        r.finite &= n2.is_finite();
+        *m = m.max(n2);
+        r.max2 = r.max2.max(n2);
+    }
+}
+
+/// The agent of `k..k + positions.len()` at `positions` (m) nearest the
+/// target at `xt` (m), if nearer than `r`'s (the first of equals).
+#[inline(always)]
+fn nearest_target<const D: usize>(positions: &[Vector<D>], k: usize, xt: Vector<D>, r: &mut AgentResult) {
     for (i, p) in positions.iter().enumerate() {
         let d2 = (p - xt).norm_squared();
         if d2 < r.target.d2 {
@@ -2162,6 +2315,128 @@ fn local_pass_with<const D: usize, Y: AgentDynamics<D>, K: ConstantsAt, A: Fn(us
         });
     }
     (r, finite, near)
+}
+
+/// A noisy decide and the metrics' edge and agent passes in one pass
+/// ([`Simulator::noisy_tiles`]), one tile of [`LOCAL_AGENTS`] agents at a
+/// time: the statistics of the edges the tile owns, from the true
+/// positions as [`Metrics::observe`] computes them
+/// ([`crate::metrics::EdgeRanges`]); the tile's decides ([`decide_tiles`],
+/// each agent from its own stream); then its command statistics and its
+/// agent nearest the target. Every edge, agent and draw sees the same
+/// values as in the separate passes, so the same bits.
+struct NoisyPass<'s, const D: usize, L, M: MeasurementModel<D>, Y> {
+    formation: &'s Formation,
+    law: &'s L,
+    pw: &'s PairwiseTable,
+    sensing: &'s M,
+    dynamics: &'s Y,
+    positions: &'s [Vector<D>],
+    /// Target position and velocity (m, m/s).
+    target: (Vector<D>, Vector<D>),
+    key: M::Key,
+    /// Whether the chatter sums add up.
+    accumulate: bool,
+    table: &'s [EdgeBounds],
+    half_squares: &'s [(f64, f64, f64)],
+    tiles: &'s LocalTiles,
+    edges: EdgeRanges<'s, D>,
+    ledger: &'s Ledger,
+    /// The running closest approach to the target (m²).
+    target_below: f64,
+}
+
+// A tile of the pass is a chunk of the simulator's scratch lists.
+const _: () = assert!(LOCAL_AGENTS % CHUNK == 0);
+
+impl<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynamics<D>> NoisyPass<'_, D, L, M, Y> {
+    /// The pass over agents `k0..` of `out` (`k0` a multiple of
+    /// [`LOCAL_AGENTS`]), whose scratch lists are `scratch`, split in
+    /// halves on tile boundaries down to `chunk` agents, the halves in
+    /// parallel.
+    fn split(
+        &self,
+        k0: usize,
+        out: LocalOut<'_, D>,
+        scratch: &mut [Vec<NeighbourObservation<D>>],
+        chunk: usize,
+    ) -> (AgentResult, EdgesFound) {
+        let n = out.commands.len();
+        let half = (n / 2).div_ceil(LOCAL_AGENTS) * LOCAL_AGENTS;
+        if n <= chunk || half >= n {
+            return self.run(k0, out, scratch);
+        }
+        let (j0, j) = (k0 / LOCAL_AGENTS, (k0 + half) / LOCAL_AGENTS);
+        let mut e = [0; MAX_SEGMENTS];
+        for (s, e) in e.iter_mut().enumerate().take(self.tiles.segments) {
+            *e = self.tiles.start(s, j) - self.tiles.start(s, j0);
+        }
+        let (left, right) = out.split_at(half, e);
+        let (s1, s2) = scratch.split_at_mut(half / CHUNK);
+        let (a, b) = rayon::join(
+            || self.split(k0, left, s1, chunk),
+            || self.split(k0 + half, right, s2, chunk),
+        );
+        (a.0.join(b.0), join_found(a.1, b.1))
+    }
+
+    /// The pass over agents `k0..` of `out`, a tile at a time.
+    fn run(
+        &self,
+        k0: usize,
+        mut out: LocalOut<'_, D>,
+        scratch: &mut [Vec<NeighbourObservation<D>>],
+    ) -> (AgentResult, EdgesFound) {
+        debug_assert_eq!(k0 % LOCAL_AGENTS, 0);
+        let mut r = AgentResult {
+            finite: true,
+            max2: 0.0,
+            target: Nearest::above(self.target_below),
+        };
+        let mut found: EdgesFound = (true, Nearest::above(f64::INFINITY), Fresh::NONE);
+        let segments = self.tiles.segments;
+        let mut e0 = [0; MAX_SEGMENTS];
+        for (s, e) in e0.iter_mut().enumerate().take(segments) {
+            *e = self.tiles.start(s, k0 / LOCAL_AGENTS);
+        }
+        let n = out.commands.len();
+        let mut start = 0;
+        while start < n {
+            let end = n.min(start + LOCAL_AGENTS);
+            if let Some(acc) = out.acc.as_mut() {
+                for (s, acc) in acc.iter_mut().enumerate().take(segments) {
+                    let rg = self.tiles.range(s, (k0 + start) / LOCAL_AGENTS);
+                    let acc = &mut acc[rg.start - e0[s]..rg.end - e0[s]];
+                    found = join_found(found, self.edges.range(acc, self.ledger, rg.start));
+                }
+            }
+            let k = k0 + start;
+            let (commands, chatter) = (&mut out.commands[start..end], &mut out.chatter[start..end]);
+            decide_tiles(
+                self.formation,
+                self.law,
+                self.pw,
+                self.sensing,
+                self.dynamics,
+                self.positions,
+                k,
+                self.target,
+                commands,
+                self.key,
+                chatter,
+                self.accumulate,
+                &mut scratch[start / CHUNK],
+                self.table,
+                self.half_squares,
+            );
+            if let Some(mx) = out.max2.as_deref_mut() {
+                command_stats(&mut mx[start..end], &out.commands[start..end], &mut r);
+            }
+            nearest_target(&self.positions[k..k0 + end], k, self.target.0, &mut r);
+            start = end;
+        }
+        (r, found)
+    }
 }
 
 /// The noise-free closed loop `dx_k/dt = sat(law(obs_k(t, x)), u_max)` of

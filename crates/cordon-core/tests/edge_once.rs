@@ -389,6 +389,7 @@ fn plan_matches<L: Law<2>, M: MeasurementModel<2>>(
         assert_eq!(plan.footprint.total(), s.memory_bytes(), "{what}");
         assert_eq!(plan.edge_once, s.edge_once(), "{what}");
         assert_eq!(plan.terms_in_tiles, s.edge_terms_in_tiles(), "{what}");
+        assert_eq!(plan.noisy_tiles, s.noisy_tiles(), "{what}");
         if !filter {
             // Per agent: position and command (2 × 16 B) and the chatter
             // sum (8 B); no random state and no distances kept for recorders.
@@ -1033,4 +1034,152 @@ fn recorders_read_distances_from_the_frames_positions() {
     assert_eq!(rec.targets.last().unwrap(), &want);
     // The frames moved: the first and last distances differ.
     assert_ne!(rec.edges.first(), rec.edges.last());
+}
+
+/// A noisy run of `f` from `x0` under `law` with `noise`, 0.6 s at 50 Hz,
+/// recording every 7th instant, split over the current pool's threads or
+/// not, deciding and observing in one pass if `tiles` and the formation
+/// allows it (`allowed`, checked): the report's bits, W's largest increase
+/// and the recorded frames, and how many edges were found outside their
+/// bounds.
+fn noisy_run<L: Law<2>>(
+    (f, x0, law, noise): (&Formation, &[Vec2], &L, &GaussianNoise),
+    (tiles, allowed, parallel): (bool, bool, bool),
+) -> Result<(Vec<u64>, Vec<u64>, usize), cordon_core::sim::SimError> {
+    let target = Target::Straight {
+        position: Vec2::new(1.0, -2.0),
+        velocity: Vec2::new(0.3, 0.1),
+    };
+    let dynamics = SingleIntegrator { max_speed: 1.5 };
+    let sys = System {
+        formation: f,
+        target: &target,
+        law,
+        sensing: noise,
+        dynamics: &dynamics,
+    };
+    let plan = Simulator::plan(&sys, false, 0, false);
+    let mut s = Simulator::new(sys, x0).unwrap();
+    assert_eq!(plan.noisy_tiles, allowed);
+    assert_eq!(plan.footprint.total(), s.memory_bytes());
+    s.set_noisy_tiles(tiles);
+    s.set_parallel(parallel);
+    assert_eq!(s.noisy_tiles(), tiles && allowed);
+    let mut trace = Trace::default();
+    let r = s.run_sampled(50.0, 0.6, 7, &mut trace)?;
+    let mut bits = report_bits(&r);
+    bits.push(r.metrics.lyapunov_max_increase().to_bits());
+    let violated = r
+        .metrics
+        .edges()
+        .iter()
+        .filter(|e| e.first_violation.is_some())
+        .count();
+    Ok((bits, trace.0, violated))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(6))]
+
+    /// Noisy runs whose decides and metrics are one pass, tile by tile,
+    /// report what the separate passes report, bit for bit: every edge's
+    /// statistics and violation records, the order, the closest
+    /// approaches, the commands' statistics and the recorded frames, for
+    /// both laws (QLF on grouped edges), from one tile to three, serial
+    /// and split over threads.
+    #[test]
+    fn noisy_runs_observed_in_the_deciding_pass_report_the_same_bits(
+        n in 64usize..2600, seed in any::<u64>(), side in 3.0f64..40.0, parallel in any::<bool>()
+    ) {
+        let (f, x0) = random(n, seed, side);
+        let noise = GaussianNoise { seed, distance: 0.05, bearing: 0.01, target_velocity: 0.02 };
+        let blf = Blf::new(0.03, 0.05);
+        let qlf = Qlf { target_gain: 0.03, formation_gain: 0.05 };
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        // Grouped by tile (always allowed), and as drawn: allowed when one
+        // tile holds every agent, else in too many segments, and then the
+        // separate passes run either way.
+        for (g, laws) in [(grouped(&f), 2), (f.clone(), 1)] {
+            let allowed = cordon_core::edge_once::LocalTiles::of(&g).is_some();
+            let one = pool.install(|| noisy_run((&g, &x0, &blf, &noise), (true, allowed, parallel))).unwrap();
+            let separate = noisy_run((&g, &x0, &blf, &noise), (false, allowed, false)).unwrap();
+            prop_assert_eq!(one, separate, "BLF, allowed {}", allowed);
+            if laws == 2 {
+                let one = pool.install(|| noisy_run((&g, &x0, &qlf, &noise), (true, allowed, parallel))).unwrap();
+                let separate = noisy_run((&g, &x0, &qlf, &noise), (false, allowed, false)).unwrap();
+                prop_assert_eq!(one, separate, "QLF, allowed {}", allowed);
+            }
+        }
+    }
+}
+
+#[test]
+fn noisy_runs_in_one_pass_keep_violations_hubs_shared_bounds_and_non_finite_stops() {
+    let noise = GaussianNoise {
+        seed: 5,
+        distance: 0.05,
+        bearing: 0.01,
+        target_velocity: 0.02,
+    };
+    let blf = Blf::new(0.03, 0.05);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
+    let same = |f: &Formation, x0: &[Vec2], what: &str| {
+        let reference = noisy_run((f, x0, &blf, &noise), (false, true, false));
+        for parallel in [false, true] {
+            let one = pool.install(|| noisy_run((f, x0, &blf, &noise), (true, true, parallel)));
+            match (&one, &reference) {
+                (Ok(a), Ok(b)) => assert_eq!(a, b, "{what}, parallel {parallel}"),
+                (Err(a), Err(b)) => assert_eq!(format!("{a:?}"), format!("{b:?}"), "{what}"),
+                _ => panic!("{what}: {:?} against {:?}", one.is_ok(), reference.is_ok()),
+            }
+        }
+        reference
+    };
+    // Edges found outside their bounds get their records in either pass.
+    let (f, x0) = random(2100, 4, 30.0);
+    let g = grouped(&f);
+    let (_, _, violated) = same(&g, &x0, "random").unwrap();
+    assert!(
+        violated > 0 && violated < g.edges().len(),
+        "{violated} violated edges"
+    );
+    // An agent with more neighbours than a tile of half-edges holds
+    // decides alone, from its chunk's scratch list.
+    let (h, x0h) = with_hub(1500, 6, 20.0, 300);
+    let h = grouped(&h);
+    assert!(h.degree(0) > 256);
+    assert!(same(&h, &x0h, "hub").is_ok());
+    // A ring of two neighbours each side, written offset by offset (two
+    // segments of edges), whose edges share one bound per offset: the
+    // law's constants from the table rather than streamed.
+    let n = 3000;
+    let ring_x0: Vec<Vec2> = (0..n)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::TAU / n as f64;
+            Vec2::new(a.cos(), a.sin()) * 480.0
+        })
+        .collect();
+    let ring = Formation::new(
+        vec![480.0; n],
+        (1..=2)
+            .flat_map(|o| {
+                let d = (ring_x0[0] - ring_x0[o]).norm();
+                let bounds = EdgeBounds::new(d, 0.9 * d, 1.1 * d).unwrap();
+                (0..n).map(move |a| Edge {
+                    a,
+                    b: (a + o) % n,
+                    bounds,
+                })
+            })
+            .collect(),
+    )
+    .unwrap();
+    assert!(!streams_bounds(&ring));
+    let tiles = cordon_core::edge_once::LocalTiles::of(&ring).unwrap();
+    assert_eq!(tiles.segments, 2);
+    assert!(same(&ring, &ring_x0, "shared bounds").is_ok());
+    // A run whose distances stop being finite stops at the same instant.
+    let mut x0 = x0;
+    x0[1500] = Vec2::new(f64::INFINITY, 0.0);
+    assert!(same(&g, &x0, "non-finite").is_err());
 }
