@@ -2039,6 +2039,26 @@ fn segment_slices<'a>(acc: &'a mut [EdgeAcc], tiles: &LocalTiles) -> [&'a mut [E
 }
 
 impl<'s, const D: usize> LocalOut<'s, D> {
+    /// These agents, `k0..` (`k0` a multiple of [`LOCAL_AGENTS`]), cut on
+    /// the tile boundary nearest their middle ([`Self::split_at`]):
+    /// `Ok((half, before, after))` with `before` the first `half` agents,
+    /// or `Err(self)`, uncut, when they are at most `chunk` agents or a
+    /// single tile.
+    fn halves(self, tiles: &LocalTiles, k0: usize, chunk: usize) -> Result<(usize, Self, Self), Self> {
+        let n = self.commands.len();
+        let half = (n / 2).div_ceil(LOCAL_AGENTS) * LOCAL_AGENTS;
+        if n <= chunk || half >= n {
+            return Err(self);
+        }
+        let (j0, j) = (k0 / LOCAL_AGENTS, (k0 + half) / LOCAL_AGENTS);
+        let mut e = [0; MAX_SEGMENTS];
+        for (s, e) in e.iter_mut().enumerate().take(tiles.segments) {
+            *e = tiles.start(s, j) - tiles.start(s, j0);
+        }
+        let (before, after) = self.split_at(half, e);
+        Ok((half, before, after))
+    }
+
     /// The agents before `k` (a multiple of [`TILE`]) and after, each
     /// segment's edges split where the tile `k / TILE` from here owns
     /// them: at `e[s]` from this part's first.
@@ -2102,26 +2122,21 @@ impl<const D: usize, Y: AgentDynamics<D>, K: ConstantsAt, A: Fn(usize, usize) ->
     /// The pass over agents `k0..` of `out`, split in halves on tile
     /// boundaries down to `chunk` agents, the halves in parallel.
     fn split(&self, k0: usize, out: LocalOut<'_, D>, chunk: usize) -> (AgentResult, EdgesFound) {
-        let n = out.commands.len();
-        let half = (n / 2).div_ceil(LOCAL_AGENTS) * LOCAL_AGENTS;
-        if n <= chunk || half >= n {
-            // The segments' count fixed at compile time for the few a
-            // formation usually has, so their loops unroll,
-            // and their buffer no larger than the fullest tile needs (it
-            // is initialised at every call).
-            const SMALL: usize = LOCAL_EDGES / 4;
-            return match (self.tiles.segments, self.tiles.most <= SMALL) {
-                (1, true) => self.run::<1, SMALL>(k0, out),
-                (2, true) => self.run::<2, SMALL>(k0, out),
-                _ => self.run::<MAX_SEGMENTS, LOCAL_EDGES>(k0, out),
-            };
-        }
-        let (j0, j) = (k0 / LOCAL_AGENTS, (k0 + half) / LOCAL_AGENTS);
-        let mut e = [0; MAX_SEGMENTS];
-        for (s, e) in e.iter_mut().enumerate().take(self.tiles.segments) {
-            *e = self.tiles.start(s, j) - self.tiles.start(s, j0);
-        }
-        let (left, right) = out.split_at(half, e);
+        let (half, left, right) = match out.halves(self.tiles, k0, chunk) {
+            Ok(h) => h,
+            Err(out) => {
+                // The segments' count fixed at compile time for the few a
+                // formation usually has, so their loops unroll,
+                // and their buffer no larger than the fullest tile needs (it
+                // is initialised at every call).
+                const SMALL: usize = LOCAL_EDGES / 4;
+                return match (self.tiles.segments, self.tiles.most <= SMALL) {
+                    (1, true) => self.run::<1, SMALL>(k0, out),
+                    (2, true) => self.run::<2, SMALL>(k0, out),
+                    _ => self.run::<MAX_SEGMENTS, LOCAL_EDGES>(k0, out),
+                };
+            }
+        };
         let (a, b) = rayon::join(
             || self.split(k0, left, chunk),
             || self.split(k0 + half, right, chunk),
@@ -2361,17 +2376,10 @@ impl<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynamics<D>> Noi
         scratch: &mut [Vec<NeighbourObservation<D>>],
         chunk: usize,
     ) -> (AgentResult, EdgesFound) {
-        let n = out.commands.len();
-        let half = (n / 2).div_ceil(LOCAL_AGENTS) * LOCAL_AGENTS;
-        if n <= chunk || half >= n {
-            return self.run(k0, out, scratch);
-        }
-        let (j0, j) = (k0 / LOCAL_AGENTS, (k0 + half) / LOCAL_AGENTS);
-        let mut e = [0; MAX_SEGMENTS];
-        for (s, e) in e.iter_mut().enumerate().take(self.tiles.segments) {
-            *e = self.tiles.start(s, j) - self.tiles.start(s, j0);
-        }
-        let (left, right) = out.split_at(half, e);
+        let (half, left, right) = match out.halves(self.tiles, k0, chunk) {
+            Ok(h) => h,
+            Err(out) => return self.run(k0, out, scratch),
+        };
         let (s1, s2) = scratch.split_at_mut(half / CHUNK);
         let (a, b) = rayon::join(
             || self.split(k0, left, s1, chunk),
