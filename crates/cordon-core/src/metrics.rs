@@ -579,13 +579,38 @@ fn target_pass<const D: usize>(
     }
 }
 
+/// The order and closest-approach checks of one instant at `positions`
+/// (m): while `watching`, every triangle's orientation against its
+/// reference ([`triangle_pass`]), and the proximity pass, with `first`
+/// whether this is the first instant and `closest2` the running closest
+/// approach (m²); split over threads if `parallel`.
+#[inline(always)]
+pub(crate) fn order_pass<const D: usize>(
+    parallel: bool,
+    formation: &Formation,
+    positions: &[Vector<D>],
+    signs: &mut [i8],
+    prox: &mut Proximity,
+    (first, watching, closest2): (bool, bool, f64),
+) -> (Option<u32>, Found) {
+    let triangle = if watching {
+        triangle_pass(parallel, formation.triangles(), signs, positions, first)
+    } else {
+        None
+    };
+    (
+        triangle,
+        prox.pass(formation, positions, closest2, watching, first, parallel),
+    )
+}
+
 /// Checks every triangle's orientation against its reference; returns
 /// the first (lowest-index) triangle whose orientation changed. At the
 /// first instant, and for a triangle that started collinear (sign 0), the
 /// orientation seen becomes the reference. Every reference is visited (no
 /// short circuit).
 #[inline(always)]
-pub(crate) fn triangle_pass<const D: usize>(
+fn triangle_pass<const D: usize>(
     parallel: bool,
     tri: &[[u32; 3]],
     signs: &mut [i8],
@@ -754,7 +779,6 @@ impl Metrics {
         let parallel = self.edges.len() >= PARALLEL_MIN || self.max_command2.len() >= PARALLEL_MIN;
         let positions = frame.positions;
         let applied = frame.applied;
-        let tri = formation.triangles();
         let xt = frame.target_position;
         let p = self.parts(t);
         let inp = EdgeInputs {
@@ -770,14 +794,13 @@ impl Metrics {
         let (edges, ledger, signs, max_command2, prox) =
             (p.edges, p.ledger, p.signs, p.max_command2, p.proximity);
         let mut order = |par: bool| {
-            let triangle = if watching {
-                triangle_pass(par, tri, signs, positions, first)
-            } else {
-                None
-            };
-            (
-                triangle,
-                prox.pass(formation, positions, closest2, watching, first, par),
+            order_pass(
+                par,
+                formation,
+                positions,
+                signs,
+                prox,
+                (first, watching, closest2),
             )
         };
         let mut agents = |par: bool| {

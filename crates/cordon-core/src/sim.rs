@@ -68,7 +68,7 @@ use crate::integrate::{Dopri5, IntegrationError, OdeSystem, Stats};
 use crate::law::{combine, EdgeTerm, Law, NeighbourObservation, Observation};
 use crate::lyapunov::Lyapunov;
 use crate::metrics::{
-    is_outside, join_found, square_of, triangle_pass, EdgeAcc, EdgeDistances, EdgeRanges, EdgesFound, Frame,
+    is_outside, join_found, order_pass, square_of, EdgeAcc, EdgeDistances, EdgeRanges, EdgesFound, Frame,
     Fresh, Ledger, Measured, Metrics, Passes, TargetDistances,
 };
 use crate::obstacle::{ObstacleObservation, ObstacleSite};
@@ -1330,7 +1330,6 @@ where
         let (accumulate, _) = self.begin_decide(t);
         let parallel = self.parallel;
         let f = self.sys.formation;
-        let tri = f.triangles();
         let p = metrics.parts(t);
         let (first, watching, closest2, target2) = (p.first, p.watching, p.closest2, p.target2);
         let (signs, prox) = (p.signs, p.proximity);
@@ -1346,14 +1345,7 @@ where
         let eo = self.edge_once.as_mut().expect("edge-once state");
         let pw = self.pairwise.as_ref().expect("a pairwise law");
         let positions = &self.positions;
-        let mut order = |par: bool| {
-            let triangle = if watching {
-                triangle_pass(par, tri, signs, positions, first)
-            } else {
-                None
-            };
-            (triangle, prox.pass(f, positions, closest2, watching, first, par))
-        };
+        let mut order = |par: bool| order_pass(par, f, positions, signs, prox, (first, watching, closest2));
         let (r, edges_finite, edge, triangle, found) = if let Some(tiles) = eo.tiles() {
             // The tiles keep their own terms: commands and edge statistics
             // in one pass beside the triangle pass, then the advance.
@@ -1423,21 +1415,13 @@ where
         metrics.ensure_squares();
         let (parallel, sys) = (self.parallel, self.sys);
         let f = sys.formation;
-        let tri = f.triangles();
         let p = metrics.parts(t);
         let (first, watching, closest2, target2) = (p.first, p.watching, p.closest2, p.target2);
         let (signs, prox, ledger) = (p.signs, p.proximity, p.ledger);
         let positions = &self.positions;
         let tiles = self.noisy_tiles.as_ref().expect("the noisy tiles");
         let edges = EdgeRanges::new(f, p.bound2, positions, (t, p.dt, closest2));
-        let mut order = |par: bool| {
-            let triangle = if watching {
-                triangle_pass(par, tri, signs, positions, first)
-            } else {
-                None
-            };
-            (triangle, prox.pass(f, positions, closest2, watching, first, par))
-        };
+        let mut order = |par: bool| order_pass(par, f, positions, signs, prox, (first, watching, closest2));
         let out = LocalOut {
             commands: &mut self.commands,
             chatter: &mut self.chatter,
