@@ -207,9 +207,10 @@ where {
         None => sim(scenario, &law, &Perfect),
     };
     let sampled = matches!(scenario.timing, Timing::Sampled { .. });
-    // The metrics make their own edge pass unless the simulator's fused
-    // edge-once pass updates them.
-    let own_pass = !(plan.edge_once && sampled);
+    // The metrics build their own squared bounds unless the simulator's
+    // fused edge-once pass updates them, or its noisy one pass hands them
+    // its stream in edge order.
+    let own_pass = !(sampled && (plan.edge_once || (plan.noisy_tiles && plan.squares_by_edge)));
     let footprint = scenario.formation.footprint()
         + cordon_core::metrics::Metrics::planned_footprint(&scenario.formation, own_pass)
         + plan.footprint;

@@ -359,6 +359,9 @@ impl Last {
     }
 }
 
+/// One edge's squared bounds `(r_lo², r_hi², r²)` (m²).
+pub(crate) type Squares = (f64, f64, f64);
+
 /// What the edge pass reads at one instant.
 #[derive(Clone, Copy)]
 struct EdgeInputs<'a, const D: usize> {
@@ -368,6 +371,9 @@ struct EdgeInputs<'a, const D: usize> {
     ids: &'a [u32],
     /// (r_lo², r_hi²) per bound-table entry.
     table2: &'a [[f64; 2]],
+    /// Or, when not empty, every edge's squared bounds in edge order (the
+    /// simulator's stream), read instead of `table2`.
+    stream: &'a [Squares],
     /// True positions (m).
     positions: &'a [Vector<D>],
     /// Time (s) and the interval since the previous instant (s).
@@ -427,12 +433,21 @@ fn update_edges<const D: usize>(
     let mut finite = true;
     let mut near = Nearest::above(inp.closest2);
     let mut rec = ledger.records(base, base + acc.len() as u32);
-    for (e, ((a, &ends), &b)) in acc.iter_mut().zip(ends).zip(ids).enumerate() {
+    let mut one = |e: usize, a: &mut EdgeAcc, ends: [u32; 2], [lo2, hi2]: [f64; 2]| {
         let s = square_of(inp.positions, ends);
-        let [lo2, hi2] = inp.table2[b as usize];
         let e = base + e as u32;
         finite &= edge_update(a, &mut rec, e, s, lo2, hi2, inp.t, inp.dt);
         nearest_edge(&mut near, s, e);
+    };
+    if inp.stream.is_empty() {
+        for (e, ((a, &ends), &b)) in acc.iter_mut().zip(ends).zip(ids).enumerate() {
+            one(e, a, ends, inp.table2[b as usize]);
+        }
+    } else {
+        let stream = &inp.stream[base as usize..base as usize + acc.len()];
+        for (e, ((a, &ends), &(lo2, hi2, _))) in acc.iter_mut().zip(ends).zip(stream).enumerate() {
+            one(e, a, ends, [lo2, hi2]);
+        }
     }
     (finite, near, rec.fresh())
 }
@@ -480,12 +495,14 @@ pub(crate) struct EdgeRanges<'a, const D: usize> {
 
 impl<'a, const D: usize> EdgeRanges<'a, D> {
     /// The edges of `formation` at `positions` (m), with the squared
-    /// bounds `table2` of its bound table ([`Metrics::ensure_squares`]), at
-    /// the instant `t` (s), `dt` (s) after the previous one, with the
-    /// running closest approach `closest2` (m²).
+    /// bounds `table2` of its bound table ([`Metrics::ensure_squares`]) or,
+    /// when `stream` is not empty, every edge's squared bounds
+    /// `(r_lo², r_hi², r²)` in edge order, at the instant `t` (s), `dt` (s)
+    /// after the previous one, with the running closest approach
+    /// `closest2` (m²).
     pub(crate) fn new(
         formation: &'a Formation,
-        table2: &'a [[f64; 2]],
+        (table2, stream): (&'a [[f64; 2]], &'a [Squares]),
         positions: &'a [Vector<D>],
         (t, dt, closest2): (f64, f64, f64),
     ) -> Self {
@@ -494,6 +511,7 @@ impl<'a, const D: usize> EdgeRanges<'a, D> {
                 ends: formation.endpoints(),
                 ids: formation.edge_bound_ids(),
                 table2,
+                stream,
                 positions,
                 t,
                 dt,
@@ -514,7 +532,10 @@ impl<'a, const D: usize> EdgeRanges<'a, D> {
     pub(crate) fn admit(&self, ledger: &mut Ledger, fresh: Fresh) {
         let inp = self.inp;
         ledger.admit(fresh, inp.t, inp.dt, |e| {
-            let [lo2, hi2] = inp.table2[inp.ids[e] as usize];
+            let [lo2, hi2] = match inp.stream.get(e) {
+                Some(&(lo2, hi2, _)) => [lo2, hi2],
+                None => inp.table2[inp.ids[e] as usize],
+            };
             is_outside(square_of(inp.positions, inp.ends[e]), lo2, hi2)
         });
     }
@@ -785,6 +806,7 @@ impl Metrics {
             ends,
             ids: formation.edge_bound_ids(),
             table2: p.bound2,
+            stream: &[],
             positions,
             t,
             dt: p.dt,

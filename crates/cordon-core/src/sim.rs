@@ -305,6 +305,10 @@ pub struct Plan {
     pub terms_in_tiles: bool,
     /// Its [`Simulator::noisy_tiles`].
     pub noisy_tiles: bool,
+    /// Whether the noisy decides read each edge's squared bounds in edge
+    /// order ([`Simulator::noisy_tiles`] then hands them to the metrics,
+    /// which build none of their own).
+    pub squares_by_edge: bool,
 }
 
 /// The mutable state of a run.
@@ -332,9 +336,14 @@ pub struct Simulator<'a, const D: usize, T, L, M: MeasurementModel<D>, Y: AgentD
     /// A pairwise law's form and edge constants (any measurements).
     pairwise: Option<PairwiseTable>,
     /// Noisy measurements, a pairwise law and bounds that stream
-    /// ([`crate::edge_once::streams_bounds`]): per half-edge, in CSR order,
-    /// its squared bounds `(r_lo², r_hi², r²)` (m²) for the tiles; else empty.
+    /// ([`crate::edge_once::streams_bounds`]): the squared bounds
+    /// `(r_lo², r_hi², r²)` (m²) the decides read, per edge in edge order
+    /// when `squares_by_edge`, else per half-edge in CSR order (see
+    /// [`HalfSquares`]); else empty.
     half_squares: Vec<(f64, f64, f64)>,
+    /// Whether `half_squares` is in edge order: the edges are grouped by
+    /// tile ([`LocalTiles::of`]).
+    squares_by_edge: bool,
     /// Exact measurements and a pairwise law: each edge's term once.
     edge_once: Option<EdgeOnce<D>>,
     use_edge_once: bool,
@@ -426,7 +435,7 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
     obstacles: &'a [ObstacleSite<D>],
     obstacle_scratch: &mut [ObstacleObservation<'a, D>],
     table: &[EdgeBounds],
-    squares: &[(f64, f64, f64)],
+    squares: HalfSquares<'_>,
 ) -> Vector<D> {
     let p = positions[k];
     let mut to_target = sensing.relative(stream, p - xt);
@@ -463,9 +472,10 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
         } else {
             // The agent's half-edges' squared bounds, streamed: the same
             // constants as the table's.
-            for (n, &sq) in scratch.iter().zip(squares) {
+            squares.each(formation, formation.span(k, k + 1), |i, sq| {
+                let n = &scratch[i];
                 f += n.offset * term.scale(n.offset.norm_squared(), &term.constants_of_squares(sq));
-            }
+            });
         }
         return dynamics.saturate(combine(
             &to_target,
@@ -489,18 +499,52 @@ fn decide_agent<'a, const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentD
     dynamics.saturate(law.command(&obs))
 }
 
-/// Agent k's entries of the per-half-edge squared bounds, or none when
-/// they do not stream.
-#[inline(always)]
-fn agent_squares<'s>(
-    half_squares: &'s [(f64, f64, f64)],
-    formation: &Formation,
-    k: usize,
-) -> &'s [(f64, f64, f64)] {
-    if half_squares.is_empty() {
-        &[]
-    } else {
-        &half_squares[formation.span(k, k + 1)]
+/// The squared bounds `(r_lo², r_hi², r²)` (m²) that noisy decides read
+/// as a stream when the formation's bounds stream
+/// ([`crate::edge_once::streams_bounds`]), or none (`squares` empty).
+///
+/// When the edges are grouped by tile ([`LocalTiles::of`]) they are in
+/// edge order, 24 B per edge, and each half-edge reads its edge's through
+/// its signed edge index: the edges a tile's agents hold are then close
+/// to one another. Otherwise each half-edge holds its own copy in CSR
+/// order, 48 B per edge, so that scattered edges still read as a stream.
+/// Either way a half-edge gets the squares of its edge's bounds, so the
+/// same bits.
+#[derive(Clone, Copy)]
+struct HalfSquares<'s> {
+    squares: &'s [(f64, f64, f64)],
+    by_edge: bool,
+}
+
+impl HalfSquares<'_> {
+    /// No stream: the decides read the law's table of constants.
+    const NONE: Self = Self {
+        squares: &[],
+        by_edge: false,
+    };
+
+    fn is_empty(&self) -> bool {
+        self.squares.is_empty()
+    }
+
+    /// `f(i, squares)` for the half-edges `h.start + i` of `h` (CSR order),
+    /// in turn.
+    #[inline(always)]
+    fn each(
+        &self,
+        formation: &Formation,
+        h: std::ops::Range<usize>,
+        mut f: impl FnMut(usize, (f64, f64, f64)),
+    ) {
+        if self.by_edge {
+            for (i, &e) in formation.signed_half_edges()[h].iter().enumerate() {
+                f(i, self.squares[(e & !crate::formation::AT_B) as usize]);
+            }
+        } else {
+            for (i, &sq) in self.squares[h].iter().enumerate() {
+                f(i, sq);
+            }
+        }
     }
 }
 
@@ -560,7 +604,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
     accumulate: bool,
     scratch: &mut [NeighbourObservation<D>],
     table: &[EdgeBounds],
-    half_squares: &[(f64, f64, f64)],
+    half_squares: HalfSquares<'_>,
 ) {
     let standoffs = formation.standoffs();
     let (kt, kf) = (pw.form.target_gain, pw.form.formation_gain);
@@ -610,7 +654,7 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
                 &[],
                 &mut [],
                 table,
-                agent_squares(half_squares, formation, k),
+                half_squares,
             );
             if accumulate {
                 chatter[i] += (cmds[i] - old).norm_squared();
@@ -660,10 +704,10 @@ fn decide_tiles<const D: usize, L: Law<D>, M: MeasurementModel<D>, Y: AgentDynam
             }
         } else {
             // The tile's half-edges in CSR order, their bounds a stream.
-            for (h, &sq) in half_squares[h0..h0 + m].iter().enumerate() {
+            half_squares.each(formation, h0..h0 + m, |h, sq| {
                 let k = pw.form.term.constants_of_squares(sq);
                 t.g.set(h, t.x[h].norm_squared(), &k);
-            }
+            });
         }
         scale_tile(pw.form.term, &mut t.g, m);
         for a in 0..na {
@@ -724,10 +768,13 @@ where
         } else {
             None
         };
-        let half_squares = if Self::streams_half_edges(&sys) {
-            bound_squares(sys.formation, sys.formation.half_edge_bound_ids())
-        } else {
+        let squares_by_edge = Self::streams_half_edges(&sys) && LocalTiles::of(sys.formation).is_some();
+        let half_squares = if !Self::streams_half_edges(&sys) {
             Vec::new()
+        } else if squares_by_edge {
+            bound_squares(sys.formation, sys.formation.edge_bound_ids().iter().copied())
+        } else {
+            bound_squares(sys.formation, sys.formation.half_edge_bound_ids())
         };
         let mut s = Self {
             extra: initial.iter().map(|&p| sys.dynamics.at_rest(p)).collect(),
@@ -741,6 +788,7 @@ where
             parallel: n >= PARALLEL_MIN_AGENTS,
             pairwise,
             half_squares,
+            squares_by_edge,
             edge_once,
             use_edge_once: sys.formation.edges().len() >= EDGE_ONCE_MIN_EDGES,
             noisy_tiles,
@@ -1046,10 +1094,12 @@ where
                 PairwiseTable::planned_bytes(f.bound_table().len())
             } else {
                 0
-            } + if Self::streams_half_edges(sys) {
-                f.half_edges().len() * size_of::<(f64, f64, f64)>()
-            } else {
+            } + if !Self::streams_half_edges(sys) {
                 0
+            } else if LocalTiles::of(f).is_some() {
+                e * size_of::<(f64, f64, f64)>()
+            } else {
+                f.half_edges().len() * size_of::<(f64, f64, f64)>()
             } + noisy_tiles.as_ref().map_or(0, |t| t.bytes())
                 + if filter {
                     f.half_edges().len() * size_of::<Track<D>>()
@@ -1073,6 +1123,7 @@ where
                 || (tiles && Self::streams_half_edges(sys)),
             terms_in_tiles: edge_once && LocalTiles::of(f).is_some(),
             noisy_tiles: tiles && noisy_tiles.is_some(),
+            squares_by_edge: Self::streams_half_edges(sys) && LocalTiles::of(f).is_some(),
         }
     }
 
@@ -1141,9 +1192,12 @@ where
         let obstacles = self.obstacles;
         // Moving bounds update the table's constants, not the stream.
         let half_squares = if self.reshape.is_none() {
-            &self.half_squares[..]
+            HalfSquares {
+                squares: &self.half_squares,
+                by_edge: self.squares_by_edge,
+            }
         } else {
-            &[]
+            HalfSquares::NONE
         };
         let chunk =
             |c: usize,
@@ -1207,7 +1261,7 @@ where
                         obstacles,
                         oscratch,
                         table,
-                        agent_squares(half_squares, formation, k),
+                        half_squares,
                     );
                     if accumulate {
                         chatter[i] += (*u - old).norm_squared();
@@ -1412,7 +1466,14 @@ where
         applied: bool,
     ) -> Passes {
         let (accumulate, key) = self.begin_decide(t);
-        metrics.ensure_squares();
+        // The edges' squared bounds from the decides' stream when it is in
+        // edge order, else from the metrics' own.
+        let stream = if self.squares_by_edge {
+            &self.half_squares[..]
+        } else {
+            metrics.ensure_squares();
+            &[]
+        };
         let (parallel, sys) = (self.parallel, self.sys);
         let f = sys.formation;
         let p = metrics.parts(t);
@@ -1420,7 +1481,7 @@ where
         let (signs, prox, ledger) = (p.signs, p.proximity, p.ledger);
         let positions = &self.positions;
         let tiles = self.noisy_tiles.as_ref().expect("the noisy tiles");
-        let edges = EdgeRanges::new(f, p.bound2, positions, (t, p.dt, closest2));
+        let edges = EdgeRanges::new(f, (p.bound2, stream), positions, (t, p.dt, closest2));
         let mut order = |par: bool| order_pass(par, f, positions, signs, prox, (first, watching, closest2));
         let out = LocalOut {
             commands: &mut self.commands,
@@ -1440,7 +1501,10 @@ where
             key,
             accumulate,
             table: f.bound_table(),
-            half_squares: &self.half_squares,
+            half_squares: HalfSquares {
+                squares: &self.half_squares,
+                by_edge: self.squares_by_edge,
+            },
             tiles,
             edges,
             ledger,
@@ -2337,7 +2401,7 @@ struct NoisyPass<'s, const D: usize, L, M: MeasurementModel<D>, Y> {
     /// Whether the chatter sums add up.
     accumulate: bool,
     table: &'s [EdgeBounds],
-    half_squares: &'s [(f64, f64, f64)],
+    half_squares: HalfSquares<'s>,
     tiles: &'s LocalTiles,
     edges: EdgeRanges<'s, D>,
     ledger: &'s Ledger,
@@ -2516,7 +2580,7 @@ impl<const D: usize, T: TargetMotion<D>, L: Law<D>> OdeSystem for ClosedLoop<'_,
                 &[],
                 &mut [],
                 self.formation.bound_table(),
-                &[],
+                HalfSquares::NONE,
             );
             dy[k * D..(k + 1) * D].copy_from_slice(u.as_slice());
         }

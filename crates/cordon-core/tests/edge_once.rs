@@ -7,7 +7,7 @@ mod common;
 use common::report_bits;
 use cordon_core::dynamics::saturate;
 use cordon_core::dynamics::SingleIntegrator;
-use cordon_core::edge_once::streams_bounds;
+use cordon_core::edge_once::{streams_bounds, LocalTiles};
 use cordon_core::filter::MeasurementFilter;
 use cordon_core::formation::{Edge, EdgeBounds, Formation};
 use cordon_core::law::{Blf, Law, NeighbourObservation, Observation, Qlf};
@@ -763,6 +763,42 @@ fn edges_with_bounds_of_their_own_stream_them_with_the_same_runs() {
         let got = pool.install(|| decided_bits((&f, &x0), &blf, &noise, parallel));
         assert_eq!(got, expected, "noisy, parallel {parallel}");
     }
+    // Grouped by tile (two segments here), each half-edge reads its edge's
+    // squared bounds in edge order, 24 B per edge, and the noisy one pass
+    // hands them to the metrics; scattered edges keep a copy per half-edge
+    // in CSR order, 48 B per edge. The same bits either way.
+    let mut order: Vec<usize> = (0..f.edges().len()).collect();
+    for i in (1..order.len()).rev() {
+        order.swap(i, rng.random_range(0..=i));
+    }
+    let scattered =
+        Formation::new(f.standoffs().to_vec(), order.iter().map(|&e| f.edge(e)).collect()).unwrap();
+    assert!(streams_bounds(&scattered) && LocalTiles::of(&scattered).is_none());
+    let noisy_plan = |f: &Formation| {
+        let (target, _) = decide_target();
+        let dynamics = SingleIntegrator { max_speed: 2.0 };
+        let sys = System {
+            formation: f,
+            target: &target,
+            law: &blf,
+            sensing: &noise,
+            dynamics: &dynamics,
+        };
+        Simulator::plan(&sys, false, 0, false)
+    };
+    let (by_edge, by_half) = (noisy_plan(&f), noisy_plan(&scattered));
+    assert!(by_edge.squares_by_edge && by_edge.noisy_tiles);
+    assert!(!by_half.squares_by_edge && !by_half.noisy_tiles);
+    let tiles = LocalTiles::of(&f).unwrap().bytes();
+    assert_eq!(
+        by_half.footprint.edges + tiles,
+        by_edge.footprint.edges + 24 * f.edges().len()
+    );
+    let expected = law_bits((&scattered, &x0), &blf, &noise);
+    for parallel in [false, true] {
+        let got = pool.install(|| decided_bits((&scattered, &x0), &blf, &noise, parallel));
+        assert_eq!(got, expected, "noisy, scattered, parallel {parallel}");
+    }
     // The metrics hold the squared bounds (16 B per distinct bounds) only
     // for their own pass: the fused edge-once run, which streams them,
     // holds none; the first instant their own pass observes builds them.
@@ -1113,8 +1149,13 @@ proptest! {
     }
 }
 
+/// The noisy one pass reports what the separate passes report, bit for
+/// bit, serial and on 3 threads: with edges found outside their bounds, an
+/// agent with more neighbours than a tile holds, bounds shared through the
+/// table, bounds streamed in edge order (the metrics then holding no table
+/// of their own), and a run stopped by a non-finite distance.
 #[test]
-fn noisy_runs_in_one_pass_keep_violations_hubs_shared_bounds_and_non_finite_stops() {
+fn noisy_runs_in_one_pass_keep_violations_hubs_shared_and_streamed_bounds_and_non_finite_stops() {
     let noise = GaussianNoise {
         seed: 5,
         distance: 0.05,
@@ -1178,6 +1219,67 @@ fn noisy_runs_in_one_pass_keep_violations_hubs_shared_bounds_and_non_finite_stop
     let tiles = cordon_core::edge_once::LocalTiles::of(&ring).unwrap();
     assert_eq!(tiles.segments, 2);
     assert!(same(&ring, &ring_x0, "shared bounds").is_ok());
+    // Edges that each carry their own bounds stream them: the one pass
+    // reads each edge's squared bounds in edge order and hands them to the
+    // metrics, which keep the same records as their own pass does from
+    // their table, and build no table (16 B per distinct bounds).
+    let n = 22_000;
+    let radius = n as f64 / std::f64::consts::TAU;
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(13);
+    let own_x0: Vec<Vec2> = (0..n)
+        .map(|k| {
+            let a = std::f64::consts::TAU * k as f64 / n as f64;
+            Vec2::new(a.cos(), a.sin()) * radius
+        })
+        .collect();
+    let own = Formation::new(
+        vec![radius; n],
+        (1..=2)
+            .flat_map(|o| (0..n).map(move |a| (a, (a + o) % n)))
+            .map(|(a, b)| {
+                let d = (own_x0[a] - own_x0[b]).norm();
+                Edge {
+                    a,
+                    b,
+                    bounds: EdgeBounds::new(
+                        d,
+                        d * rng.random_range(0.9..0.9999),
+                        d * rng.random_range(1.0001..1.1),
+                    )
+                    .unwrap(),
+                }
+            })
+            .collect(),
+    )
+    .unwrap();
+    assert!(streams_bounds(&own) && LocalTiles::of(&own).is_some());
+    let (_, _, violated) = same(&own, &own_x0, "own bounds").unwrap();
+    assert!(
+        violated > 0 && violated < own.edges().len(),
+        "{violated} violated edges"
+    );
+    let metrics_bytes = |tiles: bool| {
+        let target = Target::Stationary {
+            position: Vec2::zeros(),
+        };
+        let dynamics = SingleIntegrator { max_speed: 1.5 };
+        let sys = System {
+            formation: &own,
+            target: &target,
+            law: &blf,
+            sensing: &noise,
+            dynamics: &dynamics,
+        };
+        let mut s = Simulator::new(sys, &own_x0).unwrap();
+        s.set_noisy_tiles(tiles);
+        assert_eq!(s.noisy_tiles(), tiles);
+        let r = s.run_sampled(50.0, 0.1, 1, &mut NoRecorder).unwrap();
+        r.metrics.memory_bytes()
+    };
+    assert_eq!(
+        metrics_bytes(false) - metrics_bytes(true),
+        16 * own.bound_table().len()
+    );
     // A run whose distances stop being finite stops at the same instant.
     let mut x0 = x0;
     x0[1500] = Vec2::new(f64::INFINITY, 0.0);
