@@ -430,24 +430,35 @@ fn update_edges<const D: usize>(
     base: u32,
     inp: EdgeInputs<'_, D>,
 ) -> EdgesFound {
+    if inp.stream.is_empty() {
+        let bounds = ids.iter().map(|&b| inp.table2[b as usize]);
+        edges_with(acc, ledger, ends, bounds, base, inp)
+    } else {
+        let stream = &inp.stream[base as usize..base as usize + acc.len()];
+        let bounds = stream.iter().map(|&(lo2, hi2, _)| [lo2, hi2]);
+        edges_with(acc, ledger, ends, bounds, base, inp)
+    }
+}
+
+/// [`update_edges`] with each edge's squared bounds `[r_lo², r_hi²]` (m²)
+/// from `bounds`, in turn.
+#[inline(always)]
+fn edges_with<const D: usize>(
+    acc: &mut [EdgeAcc],
+    ledger: &Ledger,
+    ends: &[[u32; 2]],
+    bounds: impl Iterator<Item = [f64; 2]>,
+    base: u32,
+    inp: EdgeInputs<'_, D>,
+) -> EdgesFound {
     let mut finite = true;
     let mut near = Nearest::above(inp.closest2);
     let mut rec = ledger.records(base, base + acc.len() as u32);
-    let mut one = |e: usize, a: &mut EdgeAcc, ends: [u32; 2], [lo2, hi2]: [f64; 2]| {
+    for (e, ((a, &ends), [lo2, hi2])) in acc.iter_mut().zip(ends).zip(bounds).enumerate() {
         let s = square_of(inp.positions, ends);
         let e = base + e as u32;
         finite &= edge_update(a, &mut rec, e, s, lo2, hi2, inp.t, inp.dt);
         nearest_edge(&mut near, s, e);
-    };
-    if inp.stream.is_empty() {
-        for (e, ((a, &ends), &b)) in acc.iter_mut().zip(ends).zip(ids).enumerate() {
-            one(e, a, ends, inp.table2[b as usize]);
-        }
-    } else {
-        let stream = &inp.stream[base as usize..base as usize + acc.len()];
-        for (e, ((a, &ends), &(lo2, hi2, _))) in acc.iter_mut().zip(ends).zip(stream).enumerate() {
-            one(e, a, ends, [lo2, hi2]);
-        }
     }
     (finite, near, rec.fresh())
 }
