@@ -201,10 +201,14 @@ where {
             sc.reshape.is_some(),
         )
     }
-    let law = scenario.extended(scenario.blf());
-    let plan = match &scenario.noise {
-        Some(n) => sim(scenario, &law, n),
-        None => sim(scenario, &law, &Perfect),
+    // The plan depends on the law's kind (pairwise, or the safe filter's
+    // per-agent law), not on BLF against QLF.
+    let law = || scenario.extended(scenario.blf());
+    let plan = match (scenario.safe(()), &scenario.noise) {
+        (None, Some(n)) => sim(scenario, &law(), n),
+        (None, None) => sim(scenario, &law(), &Perfect),
+        (Some(s), Some(n)) => sim(scenario, &s.with(law()), n),
+        (Some(s), None) => sim(scenario, &s.with(law()), &Perfect),
     };
     let sampled = matches!(scenario.timing, Timing::Sampled { .. });
     // The metrics build their own squared bounds unless the simulator's

@@ -343,6 +343,9 @@ fn check_prints_gamma_and_theorem_preconditions() {
     assert!(out.contains("gamma undefined"), "{out}");
 }
 
+/// `cordon check` names the path each run steps by: agent by agent, the
+/// edge-once pass with its terms tile by tile, the noisy one pass, and
+/// agent by agent again under the safe mode's per-agent filter.
 #[test]
 fn check_says_how_the_run_steps() {
     let out = run_ok(&["check", "paper-circle-noisy"]);
@@ -375,6 +378,22 @@ fn check_says_how_the_run_steps() {
         ),
         "{out}"
     );
+    // With the safe mode on, each agent's command goes through its own
+    // filter: the same ring steps agent by agent, exact or noisy.
+    let text = text.replace("rate = 100.0", "rate = 100.0\nsafe = true");
+    for (name, extra) in [
+        ("safe-ring.toml", ""),
+        ("safe-noisy-ring.toml", "\n[noise]\ndistance = 0.02\nseed = 3\n"),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, format!("{text}{extra}")).unwrap();
+        let out = run_ok(&["check", path.to_str().unwrap()]);
+        assert!(out.contains("safe mode on"), "{out}");
+        assert!(
+            out.contains("stepping: each agent from its own observation, agents split over the cores"),
+            "{name}: {out}"
+        );
+    }
 }
 
 /// `cordon check` warns when the safe mode's speed assumption fails: a

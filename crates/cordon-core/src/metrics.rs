@@ -517,6 +517,7 @@ impl<'a, const D: usize> EdgeRanges<'a, D> {
         positions: &'a [Vector<D>],
         (t, dt, closest2): (f64, f64, f64),
     ) -> Self {
+        debug_assert!(stream.is_empty() || stream.len() == formation.edges().len());
         Self {
             inp: EdgeInputs {
                 ends: formation.endpoints(),
@@ -727,8 +728,9 @@ impl Metrics {
             ledger: Ledger::default(),
             bound_table,
             // A formation whose bounds stream gives the simulator's fused
-            // pass the squares edge by edge: the metrics' table is built
-            // only if their own pass runs (`ensure_squares`).
+            // pass (and its noisy one pass, in edge order) the squares edge
+            // by edge: the metrics' table is built only if their own pass,
+            // or a noisy pass without that stream, runs (`ensure_squares`).
             bound2: if crate::edge_once::streams_bounds(formation) {
                 Vec::new()
             } else {
@@ -1194,11 +1196,14 @@ impl Metrics {
     }
 
     /// What the metrics of `formation` hold while stepping, by what it
-    /// grows with, when their own edge pass runs (`own_pass`: noisy and
-    /// per-agent runs, continuous time, replays; the first
+    /// grows with, when they build their own squared bounds (`own_pass`:
+    /// their own edge pass runs, in per-agent runs, continuous time,
+    /// replays and noisy runs whose stream is not in edge order; the first
     /// [`Self::observe`] then builds the squared bounds of a formation
-    /// whose bounds stream) or when the simulator's fused pass updates
-    /// them (`false`: [`Self::planned_bytes`]).
+    /// whose bounds stream) or when the simulator hands them each edge's
+    /// (`false`, [`Self::planned_bytes`]: its fused edge-once pass, or its
+    /// noisy one pass with the stream in edge order,
+    /// [`crate::sim::Plan::squares_by_edge`]).
     pub fn planned_footprint(formation: &Formation, own_pass: bool) -> Footprint {
         let squares = own_pass || !crate::edge_once::streams_bounds(formation);
         Self::bytes(

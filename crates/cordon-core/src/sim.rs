@@ -305,9 +305,11 @@ pub struct Plan {
     pub terms_in_tiles: bool,
     /// Its [`Simulator::noisy_tiles`].
     pub noisy_tiles: bool,
-    /// Whether the noisy decides read each edge's squared bounds in edge
-    /// order ([`Simulator::noisy_tiles`] then hands them to the metrics,
-    /// which build none of their own).
+    /// Whether the squared bounds noisy decides stream are laid out in
+    /// edge order, one entry per edge, rather than per half-edge (the
+    /// bounds stream and the edges are grouped by tile); when the run also
+    /// takes [`Simulator::noisy_tiles`], that pass hands them to the
+    /// metrics, which build none of their own.
     pub squares_by_edge: bool,
 }
 
@@ -538,7 +540,7 @@ impl HalfSquares<'_> {
     ) {
         if self.by_edge {
             for (i, &e) in formation.signed_half_edges()[h].iter().enumerate() {
-                f(i, self.squares[(e & !crate::formation::AT_B) as usize]);
+                f(i, self.squares[(e & !SIGN) as usize]);
             }
         } else {
             for (i, &sq) in self.squares[h].iter().enumerate() {
@@ -768,7 +770,8 @@ where
         } else {
             None
         };
-        let squares_by_edge = Self::streams_half_edges(&sys) && LocalTiles::of(sys.formation).is_some();
+        let squares_by_edge = Self::streams_half_edges(&sys)
+            && (noisy_tiles.is_some() || LocalTiles::of(sys.formation).is_some());
         let half_squares = if !Self::streams_half_edges(&sys) {
             Vec::new()
         } else if squares_by_edge {
@@ -1071,9 +1074,12 @@ where
         // Whether the run steps edge-once (and then reads no table of the
         // law's constants if the bounds stream).
         let edge_once_only = edge_once && e >= EDGE_ONCE_MIN_EDGES && !filter && obstacles == 0 && !reshape;
-        let noisy_tiles = Self::observes_noisy_tiles(sys)
+        // The edges' tiles if they are grouped by tile (looked for only
+        // where a path reads them), and the noisy one pass's if it applies.
+        let grouped = (edge_once || Self::observes_noisy_tiles(sys) || Self::streams_half_edges(sys))
             .then(|| LocalTiles::of(f))
             .flatten();
+        let noisy_tiles = grouped.as_ref().filter(|_| Self::observes_noisy_tiles(sys));
         let footprint = Footprint {
             agents: n * (2 * size_of::<Vector<D>>() + size_of::<Y::Extra>() + 8)
                 + if filter {
@@ -1096,11 +1102,11 @@ where
                 0
             } + if !Self::streams_half_edges(sys) {
                 0
-            } else if LocalTiles::of(f).is_some() {
+            } else if grouped.is_some() {
                 e * size_of::<(f64, f64, f64)>()
             } else {
                 f.half_edges().len() * size_of::<(f64, f64, f64)>()
-            } + noisy_tiles.as_ref().map_or(0, |t| t.bytes())
+            } + noisy_tiles.map_or(0, |t| t.bytes())
                 + if filter {
                     f.half_edges().len() * size_of::<Track<D>>()
                 } else {
@@ -1121,9 +1127,9 @@ where
             edge_once,
             bounds_stream: (edge_once && crate::edge_once::streams_bounds(f))
                 || (tiles && Self::streams_half_edges(sys)),
-            terms_in_tiles: edge_once && LocalTiles::of(f).is_some(),
+            terms_in_tiles: edge_once && grouped.is_some(),
             noisy_tiles: tiles && noisy_tiles.is_some(),
-            squares_by_edge: Self::streams_half_edges(sys) && LocalTiles::of(f).is_some(),
+            squares_by_edge: Self::streams_half_edges(sys) && grouped.is_some(),
         }
     }
 

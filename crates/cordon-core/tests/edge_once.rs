@@ -680,7 +680,8 @@ fn violation_records_equal_a_dense_count_over_every_instant() {
 
 /// Edges that each carry their own bounds, more of them than the bound
 /// table is looked up past, are read as a stream of squared bounds in edge
-/// order (and, by noisy tiles, in half-edge order), and the runs are the
+/// order (by noisy decides too, each half-edge its edge's, or, when the
+/// edges are scattered, each its own copy in half-edge order), and the runs are the
 /// same bits as every agent's own law's, serial and parallel, both laws,
 /// exact and noisy; a formation with few distinct bounds keeps the table.
 /// The planned memory counts the streams.
@@ -751,7 +752,7 @@ fn edges_with_bounds_of_their_own_stream_them_with_the_same_runs() {
     });
     assert_eq!(off - on, 40 * f.bound_table().len());
     assert_eq!(decided, command_bits(&f, &x0, &blf, true));
-    // Noisy tiles read each half-edge's squared bounds as a stream too.
+    // Noisy tiles read the edges' squared bounds as a stream too.
     let noise = GaussianNoise {
         seed: 3,
         distance: 0.05,
@@ -832,7 +833,7 @@ fn edges_with_bounds_of_their_own_stream_them_with_the_same_runs() {
     plan_matches(&f, &x0, &blf, &Perfect, &reshape);
     plan_matches(&f, &x0, &blf, &noise, &reshape);
     // A filtered noisy run decides agent by agent: from the stream of its
-    // half-edges' squared bounds, or, with (unchanging) moving bounds, from
+    // edges' squared bounds in edge order (the edges are grouped), or, with (unchanging) moving bounds, from
     // the table of the law's constants; the same bits either way.
     let (target, _) = decide_target();
     let dynamics = SingleIntegrator { max_speed: 2.0 };
