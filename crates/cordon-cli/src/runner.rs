@@ -215,9 +215,12 @@ where {
     // fused edge-once pass updates them, or its noisy one pass hands them
     // its stream in edge order.
     let own_pass = !(sampled && (plan.edge_once || (plan.noisy_tiles && plan.squares_by_edge)));
-    let footprint = scenario.formation.footprint()
+    let mut footprint = scenario.formation.footprint()
         + cordon_core::metrics::Metrics::planned_footprint(&scenario.formation, own_pass)
         + plan.footprint;
+    if scenario.reshape.is_some() {
+        footprint = footprint + cordon_core::metrics::Metrics::planned_moving_bounds(&scenario.formation);
+    }
     let proximity =
         cordon_core::metrics::Metrics::proximity_footprint(&scenario.formation, &scenario.initial);
     Stepping {

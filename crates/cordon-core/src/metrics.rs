@@ -1225,6 +1225,22 @@ impl Metrics {
         Proximity::at_start(formation, positions).footprint()
     }
 
+    /// What the metrics of `formation` add when they track moving bounds
+    /// ([`Self::track_bounds`], from its first call): each edge's running
+    /// least margin (8 B per edge) and their own copy of the bound table
+    /// (24 B per distinct bounds). Their squared bounds come on top: a run
+    /// with moving bounds builds them (`own_pass` of
+    /// [`Self::planned_footprint`]).
+    pub fn planned_moving_bounds(formation: &Formation) -> Footprint {
+        use std::mem::size_of;
+        Footprint {
+            agents: 0,
+            edges: formation.edges().len() * size_of::<f64>()
+                + std::mem::size_of_val(formation.bound_table()),
+            other: 0,
+        }
+    }
+
     /// Builds the squared bounds their own pass reads, if not yet built.
     /// Builds, on first use, the squared bounds `[r_lo², r_hi²]` (m²) of
     /// every entry of the formation's bound table that [`Self::parts`]

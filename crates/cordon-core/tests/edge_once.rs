@@ -830,6 +830,15 @@ fn edges_with_bounds_of_their_own_stream_them_with_the_same_runs() {
     );
     assert_eq!(m.memory_bytes(), own);
     let (f, reshape) = Reshape::new(f, &[], f64::INFINITY).unwrap();
+    // Tracking moving bounds adds each edge's running margin and the
+    // metrics' own copy of the bound table, as planned.
+    let mut m = Metrics::new(&f);
+    m.set_proximity(false);
+    m.track_bounds(&reshape, 0.0);
+    assert_eq!(
+        m.memory_bytes(),
+        (Metrics::planned_footprint(&f, true) + Metrics::planned_moving_bounds(&f)).total()
+    );
     plan_matches(&f, &x0, &blf, &Perfect, &reshape);
     plan_matches(&f, &x0, &blf, &noise, &reshape);
     // A filtered noisy run decides agent by agent: from the stream of its
