@@ -211,10 +211,9 @@ where {
         (Some(s), None) => sim(scenario, &s.with(law()), &Perfect),
     };
     let sampled = matches!(scenario.timing, Timing::Sampled { .. });
-    // The metrics build their own squared bounds unless the simulator's
-    // fused edge-once pass updates them, or its noisy one pass hands them
-    // its stream in edge order.
-    let own_pass = !(sampled && (plan.edge_once || (plan.noisy_tiles && plan.squares_by_edge)));
+    // The metrics build their own squared bounds unless the simulator
+    // hands them each edge's.
+    let own_pass = !(sampled && plan.hands_metrics_squares);
     let mut footprint = scenario.formation.footprint()
         + cordon_core::metrics::Metrics::planned_footprint(&scenario.formation, own_pass)
         + plan.footprint;

@@ -311,6 +311,11 @@ pub struct Plan {
     /// takes [`Simulator::noisy_tiles`], that pass hands them to the
     /// metrics, which build none of their own.
     pub squares_by_edge: bool,
+    /// Whether a sampled run hands the metrics each edge's squared bounds
+    /// (its fused edge-once pass, or its noisy one pass with the stream in
+    /// edge order), so that they build none of their own: `own_pass` of
+    /// [`crate::metrics::Metrics::planned_footprint`] is its negation.
+    pub hands_metrics_squares: bool,
 }
 
 /// The mutable state of a run.
@@ -770,8 +775,10 @@ where
         } else {
             None
         };
-        let squares_by_edge = Self::streams_half_edges(&sys)
-            && (noisy_tiles.is_some() || LocalTiles::of(sys.formation).is_some());
+        let squares_by_edge = Self::squares_by_edge(
+            &sys,
+            noisy_tiles.is_some() || LocalTiles::of(sys.formation).is_some(),
+        );
         let half_squares = if !Self::streams_half_edges(&sys) {
             Vec::new()
         } else if squares_by_edge {
@@ -1015,6 +1022,13 @@ where
         &self.positions
     }
 
+    /// Whether the squared bounds the noisy decides stream are in edge
+    /// order ([`HalfSquares`]): they stream, and the edges are `grouped`
+    /// by tile ([`LocalTiles::of`]).
+    fn squares_by_edge(sys: &System<'a, D, T, L, M, Y>, grouped: bool) -> bool {
+        Self::streams_half_edges(sys) && grouped
+    }
+
     /// Whether noisy tiles read each half-edge's squared bounds as a
     /// stream: noisy measurements, a pairwise law, and bounds that stream
     /// ([`crate::edge_once::streams_bounds`]).
@@ -1122,14 +1136,17 @@ where
         };
         let edge_once = edge_once_only;
         let tiles = !sys.sensing.is_exact() && !filter && obstacles == 0 && !reshape;
+        let noisy_tiles = tiles && noisy_tiles.is_some();
+        let squares_by_edge = Self::squares_by_edge(sys, grouped.is_some());
         Plan {
             footprint,
             edge_once,
             bounds_stream: (edge_once && crate::edge_once::streams_bounds(f))
                 || (tiles && Self::streams_half_edges(sys)),
             terms_in_tiles: edge_once && grouped.is_some(),
-            noisy_tiles: tiles && noisy_tiles.is_some(),
-            squares_by_edge: Self::streams_half_edges(sys) && grouped.is_some(),
+            noisy_tiles,
+            squares_by_edge,
+            hands_metrics_squares: edge_once || (noisy_tiles && squares_by_edge),
         }
     }
 

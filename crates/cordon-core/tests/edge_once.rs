@@ -788,8 +788,8 @@ fn edges_with_bounds_of_their_own_stream_them_with_the_same_runs() {
         Simulator::plan(&sys, false, 0, false)
     };
     let (by_edge, by_half) = (noisy_plan(&f), noisy_plan(&scattered));
-    assert!(by_edge.squares_by_edge && by_edge.noisy_tiles);
-    assert!(!by_half.squares_by_edge && !by_half.noisy_tiles);
+    assert!(by_edge.squares_by_edge && by_edge.noisy_tiles && by_edge.hands_metrics_squares);
+    assert!(!by_half.squares_by_edge && !by_half.noisy_tiles && !by_half.hands_metrics_squares);
     let tiles = LocalTiles::of(&f).unwrap().bytes();
     assert_eq!(
         by_half.footprint.edges + tiles,
